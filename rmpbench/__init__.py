@@ -1,0 +1,36 @@
+"""rmpbench: the reference benchmark for QP-based repetitive motion planning.
+
+Implements Zhang et al., "Comparisons among Six Numerical Methods for Solving Repetitive
+Motion Planning of Redundant Robot Manipulators": the QP of each control step, its LVI/PLPE
+form, the six iterative methods (94LVI, E47, M3, M4, M5, M6), and established QP solvers
+behind one :func:`solve` interface, with a KKT-verified :func:`reference` to check against.
+"""
+
+from __future__ import annotations
+
+from rmpbench.presets import available_presets, load_preset
+from rmpbench.problem import QP, STATUSES, Solution, make_qp
+from rmpbench.reference import Comparison, Reference, ReferenceFailure, compare, reference
+from rmpbench.registry import available_solvers, get_solver, register, solve, solve_qp
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "QP",
+    "STATUSES",
+    "Comparison",
+    "Reference",
+    "ReferenceFailure",
+    "Solution",
+    "__version__",
+    "available_presets",
+    "available_solvers",
+    "compare",
+    "get_solver",
+    "load_preset",
+    "make_qp",
+    "reference",
+    "register",
+    "solve",
+    "solve_qp",
+]

@@ -1,0 +1,1 @@
+"""Adapters that put off-the-shelf QP solvers behind the common interface."""

@@ -1,0 +1,69 @@
+"""cvxpy as a modelling cross-check: the same QP stated as a cvxpy problem."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from rmpbench.backends.qpsolvers_backend import not_found
+from rmpbench.problem import FAILED, QP, SOLVED, Solution
+
+#: cvxpy solvers registered as "cvxpy-<name>" when installed.
+CVXPY_SOLVERS = ("CLARABEL", "OSQP")
+
+
+class CvxpyBackend:
+    """min ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub built with cvxpy and solved by ``solver``."""
+
+    family = "cvxpy"
+
+    def __init__(self, solver: str) -> None:
+        self.solver = solver
+        self.name = f"cvxpy-{solver.lower()}"
+
+    def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
+        """Build and solve the cvxpy problem (``warm_start`` is not used by cvxpy here)."""
+        import cvxpy as cp
+
+        start = time.perf_counter()
+        try:
+            x = cp.Variable(qp.n)
+            equality = qp.J @ x == qp.rdot
+            objective = 0.5 * cp.quad_form(x, cp.psd_wrap(qp.H)) + qp.c @ x
+            problem = cp.Problem(cp.Minimize(objective), [equality, x >= qp.lb, x <= qp.ub])
+            problem.solve(solver=self.solver, **settings)
+        except Exception as exc:  # noqa: BLE001 - any modelling or solver error is a status
+            return Solution(
+                solver=self.name,
+                status=FAILED,
+                message=f"{type(exc).__name__}: {exc}",
+                wall_time=time.perf_counter() - start,
+            )
+        elapsed = time.perf_counter() - start
+        if problem.status not in ("optimal", "optimal_inaccurate") or x.value is None:
+            return not_found(self.name, qp, f"cvxpy status {problem.status!r}", start)
+        stats = problem.solver_stats
+        dual = equality.dual_value
+        return Solution(
+            solver=self.name,
+            status=SOLVED,
+            x=np.asarray(x.value, dtype=np.float64),
+            dual=None if dual is None else -np.asarray(dual, dtype=np.float64),
+            message=f"cvxpy status {problem.status!r}",
+            iterations=None if stats.num_iters is None else int(stats.num_iters),
+            wall_time=elapsed,
+            solve_time=stats.solve_time,
+            build_time=None if stats.setup_time is None else stats.setup_time,
+        )
+
+
+def installed_cvxpy_solvers() -> list[str]:
+    """The entries of :data:`CVXPY_SOLVERS` that cvxpy can use here."""
+    try:
+        import cvxpy as cp
+    except ImportError:
+        return []
+    have = set(cp.installed_solvers())
+    return [s for s in CVXPY_SOLVERS if s in have]

@@ -1,0 +1,91 @@
+"""Every installed qpsolvers backend as a registry entry (qpsolvers' own names)."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+import qpsolvers
+
+from rmpbench.backends.feasibility import is_feasible
+from rmpbench.problem import FAILED, INFEASIBLE, QP, SOLVED, Solution
+
+
+def _iterations(extras: dict) -> int | None:
+    for key in ("iterations", "iter"):
+        if key in extras:
+            value = extras[key]
+            if np.ndim(value) == 0:
+                return int(value)
+            return int(np.asarray(value).ravel()[0])
+    info = extras.get("info")
+    for attr in ("iter", "iterations"):
+        if info is not None and hasattr(info, attr):
+            return int(getattr(info, attr))
+    return None
+
+
+def not_found(name: str, qp: QP, message: str, start: float) -> Solution:
+    """A Solution for a backend that gave no point: "infeasible" only when the LP proves it."""
+    feasible = is_feasible(qp)
+    status = INFEASIBLE if feasible is False else FAILED
+    if feasible is False:
+        message = f"{message}; no point satisfies Jx = rdot and the bounds (LP check)"
+    return Solution(
+        solver=name, status=status, message=message, wall_time=time.perf_counter() - start
+    )
+
+
+class QpsolversBackend:
+    """A qpsolvers backend called through ``qpsolvers.solve_problem``."""
+
+    family = "qpsolvers"
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
+        """Solve ``qp``; ``warm_start`` (a Solution or an (n,) x) becomes qpsolvers' initvals."""
+        initvals = None
+        if warm_start is not None:
+            x0 = getattr(warm_start, "x", warm_start)
+            if x0 is not None and np.shape(x0) == (qp.n,):
+                initvals = np.asarray(x0, dtype=np.float64)
+        problem = qpsolvers.Problem(qp.H, qp.c, None, None, qp.J, qp.rdot, qp.lb, qp.ub)
+        start = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                sol = qpsolvers.solve_problem(
+                    problem, solver=self.name, initvals=initvals, **settings
+                )
+        except Exception as exc:  # noqa: BLE001 - any backend error becomes a status
+            return Solution(
+                solver=self.name,
+                status=FAILED,
+                message=f"{type(exc).__name__}: {exc}",
+                wall_time=time.perf_counter() - start,
+            )
+        elapsed = time.perf_counter() - start
+        extras = sol.extras if isinstance(sol.extras, dict) else {}
+        if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
+            return not_found(self.name, qp, "backend found no solution", start)
+        dual = None if sol.y is None else -np.asarray(sol.y, dtype=np.float64)
+        return Solution(
+            solver=self.name,
+            status=SOLVED,
+            x=np.asarray(sol.x, dtype=np.float64),
+            dual=dual,
+            message="backend reports success",
+            iterations=_iterations(extras),
+            wall_time=elapsed,
+            build_time=getattr(sol, "build_time", None),
+            solve_time=getattr(sol, "solve_time", None),
+        )
+
+
+def installed_backends() -> list[str]:
+    """Names of the qpsolvers backends that import on this machine."""
+    return sorted(qpsolvers.available_solvers)

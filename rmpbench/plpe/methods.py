@@ -1,0 +1,72 @@
+"""The six methods of the paper as (Q, ρ) rules for the iteration U ← U − ρ(U) Q e(U) (eq. (21)).
+
+Each rule writes the direction d = Q e into ``d`` and returns the step length ρ. Notation:
+‖v‖²_A = vᵀ A v, ee = ‖e‖₂², and eᵀMe = e₁ᵀ H e₁ because the off-diagonal blocks of M cancel.
+
+- 94LVI (22): Q = I,          ρ = ee / eᵀ(I+M)e
+- E47   (23): Q = M⁻¹,        ρ = ee / eᵀ(I+M⁻¹)e
+- M3    (24): Q = I + M⁻¹,    ρ = ee / ‖v‖²_{I+M⁻¹}, v = (I+M⁻¹)e. The paper writes
+  ‖(I+M⁻¹)e‖²_{I+M⁻¹}; this is the literal reading, vᵀ(I+M⁻¹)v with v = (I+M⁻¹)e.
+- M4    (25): Q = (I+M)⁻¹,    ρ = 1
+- M5    (26): Q = Mᵀ,         ρ = ee / ‖e‖²_{M(I+Mᵀ)} = ee / (eᵀMe + ‖Mᵀe‖²)
+- M6    (27): Q = I + M⁻¹,    ρ = ee / ‖e‖²_{M(I+Mᵀ)}
+
+The paper states (22)-(24) for symmetric M; M of eq. (19) is not symmetric (its off-diagonal
+blocks are −Jᵀ and J) and is only positive semidefinite. The rules are applied as written.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from rmpbench.plpe.blocks import apply_IpM_inv, apply_M, apply_Minv, apply_MT
+from rmpbench.plpe.linalg import dot
+
+#: Method names in the paper's order; the index is the method code used by compiled code.
+METHODS: tuple[str, ...] = ("94LVI", "E47", "M3", "M4", "M5", "M6")
+METHOD_CODES: dict[str, int] = {name: code for code, name in enumerate(METHODS)}
+LVI94, E47, M3, M4, M5, M6 = range(6)
+
+#: Methods whose rule needs M⁻¹ (and so a nonsingular S = J H⁻¹ Jᵀ).
+NEEDS_INVERSE: frozenset[str] = frozenset({"E47", "M3", "M6"})
+
+
+@njit(cache=True)
+def needs_inverse(method: int) -> bool:
+    """Whether the method's Q or ρ involves M⁻¹."""
+    return method == E47 or method == M3 or method == M6
+
+
+@njit(cache=True)
+def step_rule(method, H, J, n, m, F, e, ee, d, t1, t2):
+    """Write d = Q e and return ρ(U) for ``method``; t1, t2 are scratch vectors."""
+    N = n + m
+    if method == LVI94:
+        for i in range(N):
+            d[i] = e[i]
+        apply_M(H, J, n, m, e, t1)
+        return ee / (ee + dot(e, t1, N))
+    if method == E47:
+        apply_Minv(J, n, m, F, e, d, t1)
+        return ee / (ee + dot(e, d, N))
+    if method == M3:
+        apply_Minv(J, n, m, F, e, t1, t2)
+        for i in range(N):
+            d[i] = e[i] + t1[i]
+        apply_Minv(J, n, m, F, d, t1, t2)
+        return ee / (dot(d, d, N) + dot(d, t1, N))
+    if method == M4:
+        apply_IpM_inv(J, n, m, F, e, d, t1)
+        return 1.0
+    # M5 and M6 share ρ = ee / (eᵀMe + ‖Mᵀe‖²)
+    apply_M(H, J, n, m, e, t1)
+    apply_MT(H, J, n, m, e, t2)
+    rho = ee / (dot(e, t1, N) + dot(t2, t2, N))
+    if method == M5:
+        for i in range(N):
+            d[i] = t2[i]
+    else:
+        apply_Minv(J, n, m, F, e, t1, d)
+        for i in range(N):
+            d[i] = e[i] + t1[i]
+    return rho

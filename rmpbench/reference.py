@@ -1,0 +1,254 @@
+"""A verified reference optimum, and the comparison of any answer with it.
+
+The reference is the solution of the equality-constrained KKT system on an active set of
+bounds, found from an exact active-set solver's answer (DAQP, else quadprog) or by primal-dual
+active-set iterations, and then *verified*: the four KKT conditions
+
+    stationarity      H x + c − Jᵀ ς − z⁻ + z⁺ = 0          (15)
+    primal            J x = rdot,  lb ≤ x ≤ ub              (12)-(13)
+    dual              z⁻ ≥ 0, z⁺ ≥ 0                        (16)
+    complementarity   z⁻ᵢ (xᵢ − lbᵢ) = 0,  z⁺ᵢ (ubᵢ − xᵢ) = 0
+
+must hold to ``tol`` (1e-10 by default, relative to the size of the data). A problem whose
+reference cannot be verified raises :class:`ReferenceFailure`; no unverified answer is returned.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from rmpbench.problem import QP, Solution, make_qp
+
+_ACTIVE_SET_ROUNDS = 60
+
+
+class ReferenceFailure(RuntimeError):
+    """The optimum could not be verified (or the problem has no feasible point)."""
+
+    def __init__(self, message: str, kkt: dict[str, float] | None = None, infeasible=False):
+        super().__init__(message)
+        self.kkt = kkt or {}
+        self.infeasible = infeasible
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The verified optimum of one QP.
+
+    Attributes:
+        qp: the problem.
+        x: optimal x* [rad/s].
+        dual: equality multiplier ς* (eq. (15) sign).
+        z_lower, z_upper: bound multipliers ℘⁻, ℘⁺ ≥ 0 (eq. (15)).
+        active_lower, active_upper: which bounds are active at x*.
+        objective: ½x*ᵀHx* + cᵀx*.
+        kkt: the four KKT residuals, each ≤ tol × scale.
+        source: where the active set came from ("daqp", "quadprog", "active-set").
+    """
+
+    qp: QP
+    x: np.ndarray
+    dual: np.ndarray
+    z_lower: np.ndarray
+    z_upper: np.ndarray
+    active_lower: np.ndarray
+    active_upper: np.ndarray
+    objective: float
+    kkt: dict[str, float]
+    source: str
+
+    @property
+    def n_active(self) -> int:
+        """Number of active bounds."""
+        return int(np.count_nonzero(self.active_lower | self.active_upper))
+
+    @property
+    def U(self) -> np.ndarray:
+        """The PLPE vector U* = [x*; ς*] (Theorem 2)."""
+        return np.concatenate([self.x, self.dual])
+
+
+def _scale(qp: QP) -> float:
+    parts = [qp.H, qp.c, qp.J, qp.rdot]
+    return max(1.0, *(float(np.max(np.abs(p), initial=0.0)) for p in parts))
+
+
+def _kkt_on_active_set(qp: QP, lower: np.ndarray, upper: np.ndarray):
+    """Solve the KKT system with x fixed at the active bounds; return x, ς, z (= Hx+c−Jᵀς)."""
+    n, m = qp.n, qp.m
+    fixed = lower | upper
+    free = ~fixed
+    x = np.zeros(n)
+    x[lower] = qp.lb[lower]
+    x[upper] = qp.ub[upper]
+    nf = int(np.count_nonzero(free))
+    K = np.zeros((nf + m, nf + m))
+    K[:nf, :nf] = qp.H[np.ix_(free, free)]
+    K[:nf, nf:] = -qp.J[:, free].T
+    K[nf:, :nf] = qp.J[:, free]
+    rhs = np.concatenate([-qp.c[free] - qp.H[np.ix_(free, fixed)] @ x[fixed],
+                          qp.rdot - qp.J[:, fixed] @ x[fixed]])
+    try:
+        sol = np.linalg.solve(K, rhs)
+        # one step of iterative refinement
+        sol += np.linalg.solve(K, rhs - K @ sol)
+    except np.linalg.LinAlgError:
+        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+    x[free] = sol[:nf]
+    dual = sol[nf:]
+    z = qp.H @ x + qp.c - qp.J.T @ dual
+    return x, dual, z
+
+
+def _residuals(qp: QP, x, dual, lower, upper) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
+    z = qp.H @ x + qp.c - qp.J.T @ dual
+    both = lower & upper
+    z_lo = np.where(lower, z, 0.0)
+    z_hi = np.where(upper, -z, 0.0)
+    # a variable with lb = ub is fixed: its multiplier may have either sign
+    z_lo = np.where(both, np.maximum(z, 0.0), z_lo)
+    z_hi = np.where(both, np.maximum(-z, 0.0), z_hi)
+    kkt = {
+        "stationarity": float(np.max(np.abs(z - z_lo + z_hi), initial=0.0)),
+        "primal": max(qp.equality_residual(x), qp.bound_violation(x)),
+        "dual": float(max(0.0, -np.min(z_lo, initial=0.0), -np.min(z_hi, initial=0.0))),
+        "complementarity": float(
+            max(
+                np.max(np.abs(z_lo * (x - qp.lb)), initial=0.0),
+                np.max(np.abs(z_hi * (qp.ub - x)), initial=0.0),
+            )
+        ),
+    }
+    return kkt, z_lo, z_hi
+
+
+def _active_from_point(qp: QP, x: np.ndarray, delta: float):
+    lower = x - qp.lb <= delta
+    upper = qp.ub - x <= delta
+    upper &= ~lower | (qp.lb == qp.ub)
+    return lower, upper
+
+
+def _candidates(qp: QP):
+    """Starting points: exact active-set solvers first, then x of the bound-free problem."""
+    import qpsolvers
+
+    problem = qpsolvers.Problem(qp.H, qp.c, None, None, qp.J, qp.rdot, qp.lb, qp.ub)
+    for name in ("daqp", "quadprog"):
+        if name not in qpsolvers.available_solvers:
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                sol = qpsolvers.solve_problem(problem, solver=name)
+        except Exception:  # noqa: BLE001, S112 - a failing candidate is skipped
+            continue
+        if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
+            yield name, np.asarray(sol.x, dtype=np.float64)
+    none = np.zeros(qp.n, dtype=bool)
+    x, _, _ = _kkt_on_active_set(qp, none, none)
+    yield "active-set", np.clip(x, qp.lb, qp.ub)
+
+
+def reference_qp(qp: QP, *, tol: float = 1e-10) -> Reference:
+    """The verified optimum of a validated QP (see the module docstring)."""
+    scale = _scale(qp)
+    bound = tol * scale
+    width = float(np.max(qp.ub - qp.lb, initial=1.0))
+    best: dict[str, float] | None = None
+    for source, x0 in _candidates(qp):
+        lower, upper = _active_from_point(qp, x0, 1e-9 * max(1.0, width))
+        seen: set[bytes] = set()
+        for _ in range(_ACTIVE_SET_ROUNDS):
+            key = np.packbits(np.concatenate([lower, upper])).tobytes()
+            if key in seen:
+                break
+            seen.add(key)
+            x, dual, _ = _kkt_on_active_set(qp, lower, upper)
+            kkt, z_lo, z_hi = _residuals(qp, x, dual, lower, upper)
+            if best is None or max(kkt.values()) < max(best.values()):
+                best = kkt
+            if max(kkt.values()) <= bound:
+                return Reference(
+                    qp=qp,
+                    x=x,
+                    dual=dual,
+                    z_lower=z_lo,
+                    z_upper=z_hi,
+                    active_lower=lower.copy(),
+                    active_upper=upper.copy(),
+                    objective=qp.objective(x),
+                    kkt=kkt,
+                    source=source,
+                )
+            # primal-dual active-set update: fix violated bounds, free wrong-sign multipliers
+            new_lower = (lower & (z_lo > bound)) | (~lower & ~upper & (x < qp.lb - bound))
+            new_upper = (upper & (z_hi > bound)) | (~lower & ~upper & (x > qp.ub + bound))
+            new_lower |= lower & (qp.lb == qp.ub)
+            new_upper &= ~new_lower
+            lower, upper = new_lower, new_upper
+    from rmpbench.backends.feasibility import is_feasible
+
+    if is_feasible(qp) is False:
+        raise ReferenceFailure(
+            "no point satisfies Jx = rdot and the bounds (LP check)", best, infeasible=True
+        )
+    worst = "" if best is None else ", ".join(f"{k} {v:.2e}" for k, v in best.items())
+    raise ReferenceFailure(f"optimum could not be verified to {bound:.1e}: best KKT {worst}", best)
+
+
+def reference(H, c, J, rdot, lb, ub, *, tol: float = 1e-10) -> Reference:
+    """The KKT-verified optimum of min ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub.
+
+    Raises:
+        ValueError: invalid problem data (naming the argument).
+        ReferenceFailure: the problem is infeasible, or no candidate passes the KKT check.
+    """
+    return reference_qp(make_qp(H, c, J, rdot, lb, ub), tol=tol)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """How far one answer is from the reference.
+
+    Attributes:
+        status: the solver's status.
+        x_error: ‖x − x*‖∞ [rad/s] (inf when there is no x).
+        objective_gap: f(x) − f(x*) (may be negative for an infeasible x).
+        equality_residual: ‖Jx − rdot‖∞ [m/s].
+        bound_violation: worst violation of lb ≤ x ≤ ub [rad/s].
+        passed: status "solved" and x_error ≤ tol.
+        tol: the tolerance used.
+    """
+
+    status: str
+    x_error: float
+    objective_gap: float
+    equality_residual: float
+    bound_violation: float
+    passed: bool
+    tol: float
+
+
+def compare(solution: Solution, ref: Reference, tol: float = 1e-6) -> Comparison:
+    """Compare ``solution`` with the verified reference ``ref``; pass at ‖x − x*‖∞ ≤ tol."""
+    qp = ref.qp
+    if solution.x is None:
+        inf = float("inf")
+        return Comparison(solution.status, inf, inf, inf, inf, False, tol)
+    x = np.asarray(solution.x, dtype=np.float64)
+    if x.shape != ref.x.shape:
+        raise ValueError(f"solution: x has shape {x.shape}, reference has {ref.x.shape}")
+    err = float(np.max(np.abs(x - ref.x)))
+    return Comparison(
+        status=solution.status,
+        x_error=err,
+        objective_gap=qp.objective(x) - ref.objective,
+        equality_residual=qp.equality_residual(x),
+        bound_violation=qp.bound_violation(x),
+        passed=solution.status == "solved" and err <= tol,
+        tol=tol,
+    )

@@ -1,0 +1,155 @@
+"""name → solver: the six PLPE methods, every installed qpsolvers backend and cvxpy.
+
+A solver is any object with ``name``, ``family`` and
+``solve(qp: QP, settings: dict, warm_start) -> Solution``. :func:`register` adds one.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Protocol
+
+from rmpbench.backends.cvxpy_backend import CvxpyBackend, installed_cvxpy_solvers
+from rmpbench.backends.qpsolvers_backend import QpsolversBackend, installed_backends
+from rmpbench.plpe.methods import METHODS
+from rmpbench.plpe.solver import PLPESolver
+from rmpbench.presets import load_preset
+from rmpbench.problem import FAILED, QP, SOLVED, Solution, make_qp
+
+
+class Solver(Protocol):
+    """What the registry holds."""
+
+    name: str
+    family: str
+
+    def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution: ...
+
+
+_REGISTRY: dict[str, Solver] = {}
+
+
+def _populate() -> None:
+    for method in METHODS:
+        _REGISTRY[method] = PLPESolver(method)
+    for name in installed_backends():
+        _REGISTRY[name] = QpsolversBackend(name)
+    for solver in installed_cvxpy_solvers():
+        backend = CvxpyBackend(solver)
+        _REGISTRY[backend.name] = backend
+
+
+def register(solver: Solver, *, replace: bool = False) -> None:
+    """Add ``solver`` under ``solver.name``."""
+    if solver.name in _REGISTRY and not replace:
+        raise ValueError(f"solver: {solver.name!r} is already registered")
+    _REGISTRY[solver.name] = solver
+
+
+def unregister(name: str) -> None:
+    """Remove a solver added with :func:`register`."""
+    _REGISTRY.pop(name, None)
+
+
+def available_solvers(family: str | None = None) -> list[str]:
+    """Registered solver names (the six methods first), optionally of one family.
+
+    Families: "plpe" (the paper's methods), "qpsolvers", "cvxpy"; "qp" means both of the last.
+    """
+    names = list(_REGISTRY)
+    if family is None:
+        return names
+    if family == "qp":
+        return [n for n in names if _REGISTRY[n].family in ("qpsolvers", "cvxpy")]
+    return [n for n in names if _REGISTRY[n].family == family]
+
+
+def get_solver(name: str) -> Solver:
+    """The registered solver ``name``; a ValueError lists the valid names otherwise."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ValueError(
+            f"solver: unknown solver {name!r}; valid solvers: {', '.join(_REGISTRY)}"
+        ) from None
+
+
+def solve_qp(
+    name: str,
+    qp: QP,
+    *,
+    preset: str = "paper",
+    warm_start: Any = None,
+    **settings: Any,
+) -> Solution:
+    """Solve a validated QP with solver ``name``; never raises on a solver's failure.
+
+    Settings given here override those of the preset. An answer the solver labels "solved"
+    that violates Jx = rdot or the bounds by more than the preset's feasibility_tol is
+    relabelled "failed": a point that is not feasible is never reported as solved.
+    """
+    solver = get_solver(name)
+    spec = load_preset(preset)
+    merged = spec.settings_for(name)
+    merged.update(settings)
+    start = time.perf_counter()
+    try:
+        sol = solver.solve(qp, merged, warm_start)
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a solver that raises gets a status
+        return Solution(
+            solver=name,
+            status=FAILED,
+            message=f"{type(exc).__name__}: {exc}",
+            wall_time=time.perf_counter() - start,
+        )
+    if sol.status == SOLVED and sol.x is not None:
+        violation = max(qp.equality_residual(sol.x), qp.bound_violation(sol.x))
+        if violation > spec.feasibility_tol:
+            sol.status = FAILED
+            sol.message = (
+                f"reported solved, but the point violates the constraints by {violation:.3g}"
+                f" > feasibility_tol {spec.feasibility_tol:g}; {sol.message}"
+            )
+    return sol
+
+
+def solve(
+    solver: str,
+    H,
+    c,
+    J,
+    rdot,
+    lb,
+    ub,
+    *,
+    preset: str = "paper",
+    warm_start: Any = None,
+    **settings: Any,
+) -> Solution:
+    """Minimise ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub with the registered ``solver``.
+
+    Args:
+        solver: a name from :func:`available_solvers` ("E47", "daqp", "cvxpy-clarabel", …).
+        H: Hessian (n×n), symmetric positive definite; I in the RMP scheme (eq. (11)).
+        c: linear cost (n,); λ(θ − θ(0)) [rad/s] in the RMP scheme.
+        J: equality matrix (m×n), m ≤ n; the Jacobian 𝒥(θ) [m/rad] (eq. (12)).
+        rdot: equality right-hand side (m,); the end-effector velocity [m/s] (eq. (12)).
+        lb: lower bound ζ⁻ on x [rad/s] (eq. (10)).
+        ub: upper bound ζ⁺ on x [rad/s] (eq. (10)).
+        preset: accuracy preset (solvers/<preset>.toml), "paper" or "high".
+        warm_start: a previous Solution, a PLPE vector U (n+m,) or a primal x (n,).
+        **settings: overrides of the preset's settings for this solver.
+
+    Returns:
+        A Solution; a solver that fails gives a status and a message, it does not raise.
+
+    Raises:
+        ValueError: invalid problem data (naming the argument), unknown solver or preset.
+    """
+    return solve_qp(solver, make_qp(H, c, J, rdot, lb, ub), preset=preset, warm_start=warm_start,
+                    **settings)
+
+
+_populate()
