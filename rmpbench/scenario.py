@@ -1,0 +1,228 @@
+"""Scenarios: a robot, a closed path and the scheme's coefficients, read from TOML.
+
+A scenario file (scenarios/<name>.toml)::
+
+    [scenario]
+    description = "the paper's four-petal path"
+    T = 15.0          # duration [s]
+    tau = 0.001       # control step τ [s]
+    lambda = 4.0      # drift-free coefficient λ (eq. (4)); 0 turns the criterion off
+    kappa = 0.0       # position feedback gain κ [1/s] (0 in the paper)
+    # nu = 1.7        # ν of eq. (9) [1/s]; default: the bound of Remark 1
+
+    [robot]
+    name = "puma560"  # see rmpbench.robots.available_robots()
+    params = { d6 = 0.05625 }
+    # q0 = [...], q_min, q_max, qd_min, qd_max: optional overrides
+
+    [path]
+    kind = "four_petals"   # four_petals | five_star | circle | figure_eight
+    size = 0.1             # [m]
+    plane = "xy"           # xy | xz | yz
+    tilt_deg = 0.0
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+
+from rmpbench import robots as robot_catalogue
+from rmpbench.data import data_dir
+from rmpbench.paths import Path, make_path
+from rmpbench.robots.chain import Robot
+from rmpbench.scheme import remark1_nu
+
+_SCENARIO_KEYS = {"description", "T", "tau", "lambda", "kappa", "nu"}
+_ROBOT_KEYS = {"name", "params", "q0", "q_min", "q_max", "qd_min", "qd_max"}
+_PATH_KEYS = {"kind", "size", "plane", "tilt_deg"}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario.
+
+    Attributes:
+        name: the scenario's name (file stem).
+        description: one line.
+        robot: the robot with its limits and θ(0).
+        path: the desired closed path, starting at f(θ(0)).
+        T: duration [s]; tau: control step τ [s].
+        lam: drift-free coefficient λ (eq. (4)); kappa: feedback gain κ [1/s].
+        nu: ν of eq. (9) [1/s].
+        source: the file it came from.
+    """
+
+    name: str
+    description: str
+    robot: Robot
+    path: Path
+    T: float
+    tau: float
+    lam: float
+    nu: float
+    kappa: float
+    source: str
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps, round(T / τ)."""
+        return int(round(self.T / self.tau))
+
+    def settings(self) -> dict[str, Any]:
+        """The scalar settings, for reports."""
+        return {
+            "robot": self.robot.name,
+            "path": self.path.kind,
+            "T": self.T,
+            "tau": self.tau,
+            "lambda": self.lam,
+            "nu": self.nu,
+            "kappa": self.kappa,
+            "steps": self.steps,
+        }
+
+
+def available_scenarios() -> list[str]:
+    """Names of the packaged scenarios."""
+    return sorted(p.stem for p in data_dir("scenarios").glob("*.toml"))
+
+
+def _number(where: str, table: str, key: str, value: Any, *, positive=False, nonneg=False):
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{where}: [{table}] {key} must be a number, got {value!r}")
+    value = float(value)
+    if not np.isfinite(value):
+        raise ValueError(f"{where}: [{table}] {key} must be finite, got {value!r}")
+    if positive and value <= 0:
+        raise ValueError(f"{where}: [{table}] {key} must be positive, got {value!r}")
+    if nonneg and value < 0:
+        raise ValueError(f"{where}: [{table}] {key} must be ≥ 0, got {value!r}")
+    return value
+
+
+def _table(where: str, raw: dict, name: str, allowed: set[str]) -> dict:
+    table = raw.get(name)
+    if not isinstance(table, dict):
+        raise ValueError(f"{where}: missing table [{name}]")
+    unknown = set(table) - allowed
+    if unknown:
+        raise ValueError(
+            f"{where}: [{name}] has unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}"
+        )
+    return table
+
+
+def _resolve(name_or_path: str | FilePath) -> FilePath:
+    path = FilePath(name_or_path)
+    if path.suffix == ".toml":
+        if not path.is_file():
+            raise ValueError(f"scenario: file {str(path)!r} does not exist")
+        return path
+    candidate = data_dir("scenarios") / f"{name_or_path}.toml"
+    if not candidate.is_file():
+        raise ValueError(
+            f"scenario: unknown scenario {str(name_or_path)!r}; valid scenarios: "
+            f"{', '.join(available_scenarios())} (or a path to a .toml file)"
+        )
+    return candidate
+
+
+def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
+    """Validate a parsed TOML document; errors name ``where``, the key and the problem."""
+    unknown = set(raw) - {"scenario", "robot", "path"}
+    if unknown:
+        raise ValueError(f"{where}: unknown table(s) {sorted(unknown)}")
+    head = _table(where, raw, "scenario", _SCENARIO_KEYS)
+    rob = _table(where, raw, "robot", _ROBOT_KEYS)
+    pth = _table(where, raw, "path", _PATH_KEYS)
+    if "name" not in rob:
+        raise ValueError(f"{where}: [robot] is missing key 'name'")
+    params = rob.get("params", {})
+    if not isinstance(params, dict):
+        raise ValueError(f"{where}: [robot] params must be a table")
+    try:
+        robot = robot_catalogue.get(str(rob["name"]), **params)
+        limits = {k: rob[k] for k in ("q0", "q_min", "q_max", "qd_min", "qd_max") if k in rob}
+        if limits:
+            robot = robot.with_limits(**limits)
+    except ValueError as exc:
+        raise ValueError(f"{where}: [robot] {exc}") from None
+    T = _number(where, "scenario", "T", head.get("T", 15.0), positive=True)
+    tau = _number(where, "scenario", "tau", head.get("tau", 1e-3), positive=True)
+    if tau > T:
+        raise ValueError(f"{where}: [scenario] tau = {tau} is longer than T = {T}")
+    lam = _number(where, "scenario", "lambda", head.get("lambda", 4.0), nonneg=True)
+    kappa = _number(where, "scenario", "kappa", head.get("kappa", 0.0), nonneg=True)
+    nu_min = remark1_nu(robot)
+    nu = _number(where, "scenario", "nu", head.get("nu", nu_min), positive=True)
+    if "kind" not in pth:
+        raise ValueError(f"{where}: [path] is missing key 'kind'")
+    try:
+        r0 = robot.fk(robot.q0)
+        if robot.m == 2:
+            r0 = np.array([r0[0], r0[1], 0.0])
+        path = make_path(
+            str(pth["kind"]),
+            r0,
+            T,
+            size=pth.get("size"),
+            plane=str(pth.get("plane", "xy")),
+            tilt_deg=_number(where, "path", "tilt_deg", pth.get("tilt_deg", 0.0)),
+        )
+    except ValueError as exc:
+        raise ValueError(f"{where}: [path] {exc}") from None
+    return Scenario(
+        name=name,
+        description=str(head.get("description", "")),
+        robot=robot,
+        path=path,
+        T=T,
+        tau=tau,
+        lam=lam,
+        nu=nu,
+        kappa=kappa,
+        source=where,
+    )
+
+
+_OVERRIDES = {"T", "tau", "lam", "lambda", "kappa", "nu", "q0"}
+
+
+def load_scenario(name_or_path: str | FilePath, **overrides: Any) -> Scenario:
+    """Load a packaged scenario by name, or a .toml file by path, and validate it.
+
+    ``overrides`` replace scenario values: T, tau, lam (or "lambda"), kappa, nu, q0.
+    """
+    unknown = set(overrides) - _OVERRIDES
+    if unknown:
+        raise ValueError(f"overrides: unknown key(s) {sorted(unknown)}; allowed: {sorted(_OVERRIDES)}")
+    path = _resolve(name_or_path)
+    with path.open("rb") as fh:
+        try:
+            raw = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    head = raw.setdefault("scenario", {})
+    for key, value in overrides.items():
+        if key == "q0":
+            raw.setdefault("robot", {})["q0"] = list(np.asarray(value, dtype=float))
+        else:
+            head["lambda" if key == "lam" else key] = value
+    return parse_scenario(raw, str(path), path.stem)
+
+
+def with_changes(scenario: Scenario, **changes: Any) -> Scenario:
+    """A copy of ``scenario`` with T, tau, lam, kappa or nu changed (path rebuilt for T)."""
+    allowed = {"T", "tau", "lam", "kappa", "nu"}
+    unknown = set(changes) - allowed
+    if unknown:
+        raise ValueError(f"changes: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+    out = replace(scenario, **{k: float(v) for k, v in changes.items()})
+    if "T" in changes:
+        out = replace(out, path=replace(out.path, T=float(changes["T"])))
+    return out
