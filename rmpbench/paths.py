@@ -85,16 +85,30 @@ def _circle(p: Path, t):
     """A circle of radius R through r0: centre r0 − R u, one turn with s(t) = 2π sin²(πt/(2T))."""
     s, sdot = _rest_to_rest(t, p.T, 2 * np.pi)
     R = p.size
-    return _embed(p.r0, p.u, p.v, R * (np.cos(s) - 1), R * np.sin(s),
-                  -R * np.sin(s) * sdot, R * np.cos(s) * sdot)
+    return _embed(
+        p.r0,
+        p.u,
+        p.v,
+        R * (np.cos(s) - 1),
+        R * np.sin(s),
+        -R * np.sin(s) * sdot,
+        R * np.cos(s) * sdot,
+    )
 
 
 def _figure_eight(p: Path, t):
     """Lemniscate of Gerono through r0: (a sin s, a sin s cos s), s(t) = 2π sin²(πt/(2T))."""
     s, sdot = _rest_to_rest(t, p.T, 2 * np.pi)
     A = p.size
-    return _embed(p.r0, p.u, p.v, A * np.sin(s), A * np.sin(s) * np.cos(s),
-                  A * np.cos(s) * sdot, A * np.cos(2 * s) * sdot)
+    return _embed(
+        p.r0,
+        p.u,
+        p.v,
+        A * np.sin(s),
+        A * np.sin(s) * np.cos(s),
+        A * np.cos(s) * sdot,
+        A * np.cos(2 * s) * sdot,
+    )
 
 
 #: The order in which the pentagram's vertices are visited.
@@ -102,7 +116,7 @@ STAR_ORDER = (0, 2, 4, 1, 3, 0)
 
 
 def star_vertices(p: Path) -> np.ndarray:
-    """The five vertices [m] (5, 3): circumradius R, at 90° + 72°k about the centre; r0 = vertex 0."""
+    """The five vertices [m] (5, 3): circumradius R at 90° + 72°k; r0 is vertex 0."""
     k = np.arange(5)
     ang = np.deg2rad(90.0 + 72.0 * k)
     centre = p.r0 - p.size * p.v

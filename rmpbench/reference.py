@@ -89,8 +89,9 @@ def _kkt_on_active_set(qp: QP, lower: np.ndarray, upper: np.ndarray):
     K[:nf, :nf] = qp.H[np.ix_(free, free)]
     K[:nf, nf:] = -qp.J[:, free].T
     K[nf:, :nf] = qp.J[:, free]
-    rhs = np.concatenate([-qp.c[free] - qp.H[np.ix_(free, fixed)] @ x[fixed],
-                          qp.rdot - qp.J[:, fixed] @ x[fixed]])
+    rhs = np.concatenate(
+        [-qp.c[free] - qp.H[np.ix_(free, fixed)] @ x[fixed], qp.rdot - qp.J[:, fixed] @ x[fixed]]
+    )
     try:
         sol = np.linalg.solve(K, rhs)
         # one step of iterative refinement
@@ -144,7 +145,7 @@ def _candidates(qp: QP):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 sol = qpsolvers.solve_problem(problem, solver=name)
-        except Exception:  # noqa: BLE001, S112 - a failing candidate is skipped
+        except Exception:
             continue
         if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
             yield name, np.asarray(sol.x, dtype=np.float64)

@@ -97,7 +97,7 @@ def solve_qp(
         sol = solver.solve(qp, merged, warm_start)
     except ValueError:
         raise
-    except Exception as exc:  # noqa: BLE001 - a solver that raises gets a status
+    except Exception as exc:
         return Solution(
             solver=name,
             status=FAILED,
@@ -148,8 +148,9 @@ def solve(
     Raises:
         ValueError: invalid problem data (naming the argument), unknown solver or preset.
     """
-    return solve_qp(solver, make_qp(H, c, J, rdot, lb, ub), preset=preset, warm_start=warm_start,
-                    **settings)
+    return solve_qp(
+        solver, make_qp(H, c, J, rdot, lb, ub), preset=preset, warm_start=warm_start, **settings
+    )
 
 
 _populate()

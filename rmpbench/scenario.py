@@ -71,7 +71,7 @@ class Scenario:
     @property
     def steps(self) -> int:
         """Number of control steps, round(T / τ)."""
-        return int(round(self.T / self.tau))
+        return round(self.T / self.tau)
 
     def settings(self) -> dict[str, Any]:
         """The scalar settings, for reports."""
@@ -200,7 +200,9 @@ def load_scenario(name_or_path: str | FilePath, **overrides: Any) -> Scenario:
     """
     unknown = set(overrides) - _OVERRIDES
     if unknown:
-        raise ValueError(f"overrides: unknown key(s) {sorted(unknown)}; allowed: {sorted(_OVERRIDES)}")
+        raise ValueError(
+            f"overrides: unknown key(s) {sorted(unknown)}; allowed: {sorted(_OVERRIDES)}"
+        )
     path = _resolve(name_or_path)
     with path.open("rb") as fh:
         try:

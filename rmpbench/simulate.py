@@ -14,7 +14,7 @@ from numba import njit
 from rmpbench.plpe.core import ST_SOLVED, solve_into
 from rmpbench.plpe.methods import METHOD_CODES
 from rmpbench.presets import load_preset
-from rmpbench.problem import QP, STATUSES, SOLVED, Solution
+from rmpbench.problem import QP, SOLVED, STATUSES, Solution
 from rmpbench.reference import ReferenceFailure, reference_qp
 from rmpbench.registry import get_solver, solve_qp
 from rmpbench.scenario import Scenario
@@ -148,13 +148,36 @@ def track_compiled(
         theta[0, i] = theta0[i]
     for k in range(N):
         th = theta[k]
-        build_step(dh, modified, base, axes, q_min, q_max, qd_min, qd_max, th, theta0,
-                   r_d[k], rdot_d[k], lam, nu, kappa, pos, J, c, rdot, lb, ub, work)
+        build_step(
+            dh,
+            modified,
+            base,
+            axes,
+            q_min,
+            q_max,
+            qd_min,
+            qd_max,
+            th,
+            theta0,
+            r_d[k],
+            rdot_d[k],
+            lam,
+            nu,
+            kappa,
+            pos,
+            J,
+            c,
+            rdot,
+            lb,
+            ub,
+            work,
+        )
         for r in range(m):
             r_act[k, r] = pos[r]
         t0 = _now() if record_times else 0.0
-        st, it, _ = solve_into(method, H, J, c, rdot, lb, ub, U, tol, max_iter, omega, rcond,
-                               F, V, trace)
+        st, it, _ = solve_into(
+            method, H, J, c, rdot, lb, ub, U, tol, max_iter, omega, rcond, F, V, trace
+        )
         if record_times:
             step_time[k] = _now() - t0
         status[k] = st
@@ -171,8 +194,30 @@ def track_compiled(
                 theta_dot[k, i] = 0.0
         for i in range(n):
             theta[k + 1, i] = th[i] + tau * theta_dot[k, i]
-    build_step(dh, modified, base, axes, q_min, q_max, qd_min, qd_max, theta[N], theta0,
-               r_d[N], rdot_d[N], lam, nu, kappa, pos, J, c, rdot, lb, ub, work)
+    build_step(
+        dh,
+        modified,
+        base,
+        axes,
+        q_min,
+        q_max,
+        qd_min,
+        qd_max,
+        theta[N],
+        theta0,
+        r_d[N],
+        rdot_d[N],
+        lam,
+        nu,
+        kappa,
+        pos,
+        J,
+        c,
+        rdot,
+        lb,
+        ub,
+        work,
+    )
     for r in range(m):
         r_act[N, r] = pos[r]
 
@@ -250,8 +295,23 @@ def track(
     for k in range(scenario.steps):
         pos, J, rdot = np.zeros(m), np.zeros((m, n)), np.zeros(m)
         c, lb, ub = np.zeros(n), np.zeros(n), np.zeros(n)
-        build_step(*_robot_args(scenario), theta[k], rb.q0, r_d[k], rdot_d[k], scenario.lam,
-                   scenario.nu, scenario.kappa, pos, J, c, rdot, lb, ub, work)
+        build_step(
+            *_robot_args(scenario),
+            theta[k],
+            rb.q0,
+            r_d[k],
+            rdot_d[k],
+            scenario.lam,
+            scenario.nu,
+            scenario.kappa,
+            pos,
+            J,
+            c,
+            rdot,
+            lb,
+            ub,
+            work,
+        )
         r_act[k] = pos
         qp = QP(H=H, c=c, J=J, rdot=rdot, lb=lb, ub=ub)
         t0 = time.perf_counter()
@@ -268,9 +328,23 @@ def track(
         theta[k + 1] = theta[k] + scenario.tau * theta_dot[k]
     total = time.perf_counter() - start
     pos = np.zeros(m)
-    build_step(*_robot_args(scenario), theta[-1], rb.q0, r_d[-1], rdot_d[-1], scenario.lam,
-               scenario.nu, scenario.kappa, pos, np.zeros((m, n)), np.zeros(n), np.zeros(m),
-               np.zeros(n), np.zeros(n), work)
+    build_step(
+        *_robot_args(scenario),
+        theta[-1],
+        rb.q0,
+        r_d[-1],
+        rdot_d[-1],
+        scenario.lam,
+        scenario.nu,
+        scenario.kappa,
+        pos,
+        np.zeros((m, n)),
+        np.zeros(n),
+        np.zeros(m),
+        np.zeros(n),
+        np.zeros(n),
+        work,
+    )
     r_act[-1] = pos
     return _finish(scenario, solver, preset, t, r_d, arrays, total, message)
 
@@ -354,8 +428,23 @@ def subproblems(scenario: Scenario, *, stride: int = 1) -> SubproblemStream:
     for k in range(N):
         pos, J, c, rdot = np.zeros(m), np.zeros((m, n)), np.zeros(n), np.zeros(m)
         lb, ub = np.zeros(n), np.zeros(n)
-        build_step(*_robot_args(scenario), theta[k], rb.q0, r_d[k], rdot_d[k], scenario.lam,
-                   scenario.nu, scenario.kappa, pos, J, c, rdot, lb, ub, work)
+        build_step(
+            *_robot_args(scenario),
+            theta[k],
+            rb.q0,
+            r_d[k],
+            rdot_d[k],
+            scenario.lam,
+            scenario.nu,
+            scenario.kappa,
+            pos,
+            J,
+            c,
+            rdot,
+            lb,
+            ub,
+            work,
+        )
         qp = QP(H=H, c=c, J=J, rdot=rdot, lb=lb, ub=ub)
         try:
             ref = reference_qp(qp)
@@ -365,9 +454,16 @@ def subproblems(scenario: Scenario, *, stride: int = 1) -> SubproblemStream:
             ) from None
         theta[k + 1] = theta[k] + scenario.tau * ref.x
         if j < K and keep[j] == k:
-            for key, value in (("q", c), ("A", J), ("b", rdot), ("lb", lb), ("ub", ub),
-                               ("x_ref", ref.x), ("dual_ref", ref.dual),
-                               ("active", ref.active_lower | ref.active_upper)):
+            for key, value in (
+                ("q", c),
+                ("A", J),
+                ("b", rdot),
+                ("lb", lb),
+                ("ub", ub),
+                ("x_ref", ref.x),
+                ("dual_ref", ref.dual),
+                ("active", ref.active_lower | ref.active_upper),
+            ):
                 out[key][j] = value
             j += 1
     P = np.broadcast_to(H, (K, n, n)).copy()

@@ -34,7 +34,7 @@ class CvxpyBackend:
             objective = 0.5 * cp.quad_form(x, cp.psd_wrap(qp.H)) + qp.c @ x
             problem = cp.Problem(cp.Minimize(objective), [equality, x >= qp.lb, x <= qp.ub])
             problem.solve(solver=self.solver, **settings)
-        except Exception as exc:  # noqa: BLE001 - any modelling or solver error is a status
+        except Exception as exc:
             return Solution(
                 solver=self.name,
                 status=FAILED,

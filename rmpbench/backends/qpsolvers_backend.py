@@ -61,7 +61,7 @@ class QpsolversBackend:
                 sol = qpsolvers.solve_problem(
                     problem, solver=self.name, initvals=initvals, **settings
                 )
-        except Exception as exc:  # noqa: BLE001 - any backend error becomes a status
+        except Exception as exc:
             return Solution(
                 solver=self.name,
                 status=FAILED,

@@ -73,10 +73,14 @@ class Robot:
         fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
         for key, value in overrides.items():
             if key not in ("q_min", "q_max", "qd_min", "qd_max", "q0"):
-                raise ValueError(f"{key}: not a limit of a robot (q_min, q_max, qd_min, qd_max, q0)")
+                raise ValueError(
+                    f"{key}: not a limit of a robot (q_min, q_max, qd_min, qd_max, q0)"
+                )
             arr = np.asarray(value, dtype=np.float64)
             if arr.shape != (self.n,):
-                raise ValueError(f"{key}: expected {self.n} values for {self.name}, got {arr.shape}")
+                raise ValueError(
+                    f"{key}: expected {self.n} values for {self.name}, got {arr.shape}"
+                )
             fields[key] = arr
         robot = Robot(**fields)
         robot.validate()

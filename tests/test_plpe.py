@@ -1,0 +1,133 @@
+"""The PLPE form, the block operators and the six (Q, ρ) rules against dense numpy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rmpbench.families import random_family
+from rmpbench.plpe.blocks import (
+    FACTOR_OK,
+    FACTOR_S_SINGULAR,
+    apply_IpM_inv,
+    apply_M,
+    apply_Minv,
+    apply_MT,
+    factorize,
+    workspace,
+)
+from rmpbench.plpe.core import residual, solve_into
+from rmpbench.plpe.form import dense_rule, plpe_form
+from rmpbench.plpe.linalg import cholesky_into, cholesky_solve
+from rmpbench.plpe.methods import METHOD_CODES, METHODS, step_rule
+
+
+def test_form_blocks_are_those_of_eqs_18_19(rmp_problems):
+    qp = rmp_problems[0][0]
+    f = plpe_form(qp, omega=1e10)
+    n, m = qp.n, qp.m
+    assert np.array_equal(f.M[:n, :n], qp.H)
+    assert np.array_equal(f.M[:n, n:], -qp.J.T)
+    assert np.array_equal(f.M[n:, :n], qp.J)
+    assert np.array_equal(f.M[n:, n:], np.zeros((m, m)))
+    assert np.array_equal(f.q, np.concatenate([qp.c, -qp.rdot]))
+    assert np.array_equal(f.lower, np.concatenate([qp.lb, -1e10 * np.ones(m)]))
+    assert np.array_equal(f.upper, np.concatenate([qp.ub, 1e10 * np.ones(m)]))
+
+
+def test_error_vanishes_at_reference_optimum_theorems_1_2(random_problems):
+    for qp, ref in zip(*random_problems, strict=True):
+        f = plpe_form(qp)
+        assert np.linalg.norm(f.error(ref.U)) <= 1e-9 * max(1.0, np.abs(qp.c).max())
+        # and not at a perturbed dual: the dual of the reference is the right one
+        wrong = ref.U.copy()
+        wrong[qp.n] += 1e-3
+        assert np.linalg.norm(f.error(wrong)) > 1e-6
+
+
+def test_cholesky_kernels_match_numpy():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(7, 7))
+    A = A @ A.T + 0.5 * np.eye(7)
+    L = np.zeros((7, 7))
+    assert cholesky_into(A, 7, L, 1e-14)
+    assert np.allclose(L, np.linalg.cholesky(A), atol=1e-12)
+    b = rng.normal(size=7)
+    y = np.zeros(7)
+    cholesky_solve(L, 7, b, y)
+    assert np.allclose(y, np.linalg.solve(A, b), atol=1e-12)
+    assert not cholesky_into(np.zeros((3, 3)), 3, np.zeros((3, 3)), 1e-12)
+
+
+def test_block_operators_match_dense_forms():
+    for qp in random_family(30, seed=5):
+        n, m = qp.n, qp.m
+        f = plpe_form(qp)
+        F, V = workspace(n, m)
+        assert factorize(qp.H, qp.J, n, m, F, V, 1e-14) == FACTOR_OK
+        r = np.random.default_rng(n * 10 + m).normal(size=n + m)
+        out = np.zeros(n + m)
+        tmp = np.zeros(n + m)
+        apply_M(qp.H, qp.J, n, m, r, out)
+        assert np.allclose(out, f.M @ r, atol=1e-12)
+        apply_MT(qp.H, qp.J, n, m, r, out)
+        assert np.allclose(out, f.M.T @ r, atol=1e-12)
+        apply_Minv(qp.J, n, m, F, r, out, tmp)
+        assert np.allclose(out, np.linalg.solve(f.M, r), rtol=1e-8, atol=1e-9)
+        apply_IpM_inv(qp.J, n, m, F, r, out, tmp)
+        assert np.allclose(out, np.linalg.solve(np.eye(n + m) + f.M, r), atol=1e-10)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_step_rule_matches_the_paper_literally(method):
+    for qp in random_family(20, seed=7):
+        n, m = qp.n, qp.m
+        f = plpe_form(qp)
+        F, V = workspace(n, m)
+        factorize(qp.H, qp.J, n, m, F, V, 1e-14)
+        U = np.random.default_rng(n + m).normal(size=n + m)
+        e = np.zeros(n + m)
+        ee = residual(qp.H, qp.J, qp.c, qp.rdot, qp.lb, qp.ub, 1e10, U, np.zeros(n + m), e)
+        assert np.allclose(e, f.error(U), atol=1e-12)
+        d = np.zeros(n + m)
+        rho = step_rule(METHOD_CODES[method], qp.H, qp.J, n, m, F, e, ee, d,
+                        np.zeros(n + m), np.zeros(n + m))  # fmt: skip
+        d_ref, rho_ref = dense_rule(method, f, f.error(U))
+        assert rho == pytest.approx(rho_ref, rel=1e-8)
+        assert np.allclose(d, d_ref, rtol=1e-7, atol=1e-9)
+
+
+def test_one_iteration_is_eq_21():
+    qp = random_family(1, seed=11)[0]
+    n, m = qp.n, qp.m
+    f = plpe_form(qp)
+    for method in METHODS:
+        U = np.zeros(n + m)
+        F, V = workspace(n, m)
+        _status, iters, _ = solve_into(
+            METHOD_CODES[method],
+            qp.H,
+            qp.J,
+            qp.c,
+            qp.rdot,
+            qp.lb,
+            qp.ub,
+            U,
+            0.0,
+            1,
+            1e10,
+            1e-14,
+            F,
+            V,
+            np.zeros(0),
+        )
+        d, rho = dense_rule(method, f, f.error(np.zeros(n + m)))
+        assert iters == 1
+        assert np.allclose(U, -rho * d, atol=1e-10)
+
+
+def test_rank_deficient_J_is_singular_for_methods_needing_the_inverse():
+    H = np.eye(4)
+    J = np.array([[1.0, 0.0, 1.0, 0.0], [2.0, 0.0, 2.0, 0.0]])
+    F, V = workspace(4, 2)
+    assert factorize(H, J, 4, 2, F, V, 1e-12) == FACTOR_S_SINGULAR

@@ -1,0 +1,119 @@
+"""The scheme, scenarios, closed-loop tracking and the subproblem stream."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rmpbench.reference import reference_qp
+from rmpbench.scenario import available_scenarios, load_scenario, with_changes
+from rmpbench.scheme import remark1_nu
+from rmpbench.simulate import SubproblemStream, subproblems, track
+
+QUICK = {"tau": 0.01}
+
+
+def test_catalogue_has_the_paper_scenarios_and_stress_scenarios():
+    names = set(available_scenarios())
+    assert {"four_petals", "five_star", "four_petals_no_drift_criterion",
+            "five_star_no_drift_criterion", "five_star_joint5_limit",
+            "four_petals_joint5_limit"} <= names  # fmt: skip
+
+
+def test_default_nu_is_remark_1():
+    sc = load_scenario("four_petals")
+    rb = sc.robot
+    assert sc.nu == pytest.approx(max((rb.qd_max - rb.qd_min) / (rb.q_max - rb.q_min)))
+    assert sc.nu == pytest.approx(3.0 / (0.0349 + 1.7453))
+    assert remark1_nu(rb) == sc.nu
+
+
+def test_scenario_file_errors_name_file_key_and_problem(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[scenario]\nT = -1\n[robot]\nname = "puma560"\n[path]\nkind = "circle"\n')
+    with pytest.raises(ValueError, match=r"bad.toml: \[scenario\] T must be positive"):
+        load_scenario(bad)
+    bad.write_text('[scenario]\nTT = 1\n[robot]\nname = "puma560"\n[path]\nkind = "circle"\n')
+    with pytest.raises(ValueError, match=r"bad.toml: \[scenario\] has unknown key"):
+        load_scenario(bad)
+    bad.write_text('[scenario]\n[robot]\nname = "puma560"\n')
+    with pytest.raises(ValueError, match=r"bad.toml: missing table \[path\]"):
+        load_scenario(bad)
+    bad.write_text('[scenario]\n[robot]\nname = "puma560"\nq0 = [0, 0]\n[path]\nkind = "circle"\n')
+    with pytest.raises(ValueError, match=r"bad.toml: \[robot\] q0: expected 6 values"):
+        load_scenario(bad)
+    with pytest.raises(ValueError, match="unknown scenario 'nope'; valid scenarios:"):
+        load_scenario("nope")
+
+
+def test_step_qp_is_eqs_9_to_13():
+    sc = load_scenario("four_petals", **QUICK)
+    stream = subproblems(sc, stride=50)
+    rb = sc.robot
+    for k, j in enumerate(range(0, sc.steps, 50)):
+        theta = stream.theta[j]
+        assert np.allclose(stream.q[k], sc.lam * (theta - rb.q0))
+        assert np.allclose(stream.A[k], rb.jacobian(theta))
+        _, rdot = sc.path.evaluate([j * sc.tau])
+        assert np.allclose(stream.b[k], rdot[0])
+        assert np.allclose(stream.lb[k], np.maximum(rb.qd_min, sc.nu * (rb.q_min - theta)))
+        assert np.allclose(stream.ub[k], np.minimum(rb.qd_max, sc.nu * (rb.q_max - theta)))
+
+
+def test_compiled_loop_matches_a_python_loop_with_the_same_method():
+    sc = load_scenario("five_star", **QUICK)
+    compiled = track(sc, "E47", preset="high")
+    stream = subproblems(sc)
+    # with an exact-enough method the closed loop follows the reference trajectory
+    assert np.max(np.abs(compiled.theta - stream.theta)) <= 1e-7
+    m = compiled.metrics()
+    assert m["failed_steps"] == 0
+    assert m["drift_norm"] == pytest.approx(np.linalg.norm(compiled.theta[-1] - compiled.theta[0]))
+    err = compiled.r_desired - np.array([sc.robot.fk(q) for q in compiled.theta])
+    assert m["max_position_error"] == pytest.approx(np.max(np.linalg.norm(err, axis=1)))
+
+
+def test_backend_tracking_agrees_with_plpe_tracking():
+    sc = load_scenario("four_petals", **QUICK)
+    a = track(sc, "daqp", preset="high")
+    b = track(sc, "M6", preset="high")
+    assert np.max(np.abs(a.theta - b.theta)) <= 1e-7
+    assert np.all(np.isfinite(a.step_time))
+
+
+def test_drift_free_criterion_reduces_drift():
+    on = track(load_scenario("four_petals", tau=0.005), "E47", preset="high").metrics()
+    off = track(load_scenario("four_petals_no_drift_criterion", tau=0.005), "E47",
+                preset="high").metrics()  # fmt: skip
+    assert on["drift_norm"] < off["drift_norm"]
+
+
+def test_failed_steps_hold_still_and_are_marked():
+    sc = load_scenario("four_petals", **QUICK)
+    tr = track(sc, "M3", preset="high", max_iter=1)
+    assert tr.failed and tr.n_failed_steps > 0
+    bad = tr.status != 0
+    assert np.all(tr.theta_dot[bad] == 0.0)
+    assert "max_iter" in tr.message
+
+
+@pytest.mark.parametrize("name", ["five_star_joint5_limit", "four_petals_joint5_limit"])
+def test_stress_scenarios_keep_a_bound_active_on_ten_percent_of_steps(name):
+    sc = with_changes(load_scenario(name), tau=0.005)
+    stream = subproblems(sc)
+    assert stream.active_fraction >= 0.10
+    tr = track(sc, "E47", preset="high")
+    assert tr.metrics()["joint_limit_violation"] == 0.0
+    assert tr.metrics()["velocity_limit_violation"] <= 1e-9
+
+
+def test_stream_round_trips_through_npz(tmp_path):
+    stream = subproblems(load_scenario("five_star", **QUICK),
+                         stride=10)  # fmt: skip
+    stream.save(tmp_path / "s.npz")
+    back = SubproblemStream.load(tmp_path / "s.npz")
+    assert len(back) == len(stream)
+    for field in ("P", "q", "A", "b", "lb", "ub", "x_ref", "dual_ref", "active", "theta"):
+        assert np.array_equal(getattr(back, field), getattr(stream, field))
+    ref = reference_qp(back.qp(3))
+    assert np.allclose(ref.x, back.x_ref[3], atol=1e-12)
