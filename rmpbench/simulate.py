@@ -260,6 +260,7 @@ def track(
     *,
     preset: str = "paper",
     record_times: bool = False,
+    time_limit: float | None = None,
     **settings: Any,
 ) -> Trajectory:
     """Track ``scenario`` in closed loop with the registered ``solver``.
@@ -267,6 +268,8 @@ def track(
     PLPE methods run the whole loop in compiled code; other solvers are called once per step
     from Python with the previous step's Solution as warm start. ``record_times`` stores each
     step's solve time (always stored for non-PLPE solvers). ``settings`` override the preset.
+    ``time_limit`` [s] stops a Python-driven loop that runs longer; its remaining steps are
+    marked "failed" and the trajectory's message says so.
     """
     get_solver(solver)  # a ValueError for an unknown name
     t, r_d, rdot_d = _reference_arrays(scenario)
@@ -293,6 +296,11 @@ def track(
     message = ""
     start = time.perf_counter()
     for k in range(scenario.steps):
+        if time_limit is not None and time.perf_counter() - start > time_limit:
+            status[k:] = STATUSES.index("failed")
+            theta[k + 1 :] = theta[k]
+            message = f"time limit of {time_limit:g} s reached at step {k} of {scenario.steps}"
+            break
         pos, J, rdot = np.zeros(m), np.zeros((m, n)), np.zeros(m)
         c, lb, ub = np.zeros(n), np.zeros(n), np.zeros(n)
         build_step(

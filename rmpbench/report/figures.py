@@ -1,0 +1,148 @@
+"""The report's figures (matplotlib, PNG), drawn from the stored per-step data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from rmpbench.plpe.methods import METHODS
+
+
+def _steps(out: Path, scenario: str, solver: str):
+    path = out / "steps" / f"{scenario}__{solver}.npz"
+    if not path.is_file():
+        return None
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _first(out: Path, scenario: str, solvers: list[str]):
+    for s in solvers:
+        d = _steps(out, scenario, s)
+        if d is not None:
+            return s, d
+    return None, None
+
+
+def fig_paths(out: Path, scenarios: list[str], solvers: list[str]) -> Path | None:
+    """Desired paths and the tracked end-effector in 3-D (the paper's Fig. 1)."""
+    data = [(sc, *_first(out, sc, solvers)) for sc in scenarios]
+    data = [d for d in data if d[2] is not None and d[2]["r_desired"].shape[1] == 3]
+    if not data:
+        return None
+    fig = plt.figure(figsize=(4.2 * len(data), 4))
+    for i, (sc, solver, d) in enumerate(data):
+        ax = fig.add_subplot(1, len(data), i + 1, projection="3d")
+        rd, ra = d["r_desired"], d["r_actual"]
+        ax.plot(*rd.T, "k-", lw=1.0, label="desired $r_d$")
+        ax.plot(*ra[::25].T, "r.", ms=1.5, label=f"tracked ({solver})")
+        ax.set_title(sc, fontsize=9)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+        ax.legend(fontsize=7)
+    return _save(fig, out / "figures" / "paths.png")
+
+
+def fig_drift_criterion(out: Path, pairs: list[tuple[str, str]], solver: str) -> Path | None:
+    """Joint angles with λ = 0 and with λ = 4 (the paper's Fig. 2)."""
+    rows = [(a, b, _steps(out, a, solver), _steps(out, b, solver)) for a, b in pairs]
+    rows = [r for r in rows if r[2] is not None and r[3] is not None]
+    if not rows:
+        return None
+    fig, axes = plt.subplots(len(rows), 2, figsize=(10, 3.2 * len(rows)), squeeze=False)
+    for i, (off_name, on_name, off, on) in enumerate(rows):
+        for j, (name, d) in enumerate(((off_name, off), (on_name, on))):
+            ax = axes[i, j]
+            ax.plot(d["t"], d["theta"], lw=1)
+            drift = np.linalg.norm(d["theta"][-1] - d["theta"][0])
+            ax.set_title(f"{name}: ‖θ(T) − θ(0)‖ = {drift:.2e} rad", fontsize=9)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("θ [rad]")
+        axes[i, 0].legend([f"θ{k + 1}" for k in range(off["theta"].shape[1])], fontsize=7,
+                          ncol=2)  # fmt: skip
+    return _save(fig, out / "figures" / f"drift_criterion_{solver}.png")
+
+
+def fig_joints(out: Path, scenario: str, solver: str) -> Path | None:
+    """Joint angles and velocities with their limits (the paper's Figs. 3 and 5)."""
+    d = _steps(out, scenario, solver)
+    if d is None:
+        return None
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 3.6))
+    n = d["theta"].shape[1]
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i in range(n):
+        col = colors[i % len(colors)]
+        a.plot(d["t"], d["theta"][:, i], color=col, lw=1, label=f"θ{i + 1}")
+        b.plot(d["t"][:-1], d["theta_dot"][:, i], color=col, lw=1, label=f"θ̇{i + 1}")
+        span = d["theta"][:, i].max() - d["theta"][:, i].min()
+        for lim in (d["q_min"][i], d["q_max"][i]):
+            if abs(lim - d["theta"][:, i]).min() < max(0.25, 2 * span):
+                a.axhline(lim, color=col, ls="--", lw=0.7)
+    b.axhline(d["qd_max"].max(), color="k", ls="--", lw=0.7)
+    b.axhline(d["qd_min"].min(), color="k", ls="--", lw=0.7)
+    a.set_title(f"{scenario}, {solver}: joint angles (dashed: nearby limits)", fontsize=9)
+    b.set_title("joint velocities (dashed: velocity limits)", fontsize=9)
+    for ax, lab in ((a, "θ [rad]"), (b, "θ̇ [rad/s]")):
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(lab)
+        ax.legend(fontsize=7, ncol=2)
+    return _save(fig, out / "figures" / f"joints_{scenario}_{solver}.png")
+
+
+def fig_errors(out: Path, scenario: str, solvers: list[str]) -> Path | None:
+    """End-effector error ε = r_d − f(θ) over time, one panel per solver (Figs. 4, 6)."""
+    data = [(s, _steps(out, scenario, s)) for s in solvers]
+    data = [(s, d) for s, d in data if d is not None]
+    if not data:
+        return None
+    cols = 3
+    rows = int(np.ceil(len(data) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(12, 2.6 * rows), squeeze=False, sharex=True)
+    for ax, (s, d) in zip(axes.flat, data, strict=False):
+        err = d["r_desired"] - d["r_actual"]
+        for j, lab in enumerate("xyz"[: err.shape[1]]):
+            ax.plot(d["t"], err[:, j], lw=0.8, label=f"ε{lab}")
+        ax.set_title(f"{s}: max ‖ε‖ = {np.linalg.norm(err, axis=1).max():.2e} m", fontsize=9)
+        ax.set_ylabel("ε [m]")
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+    for ax in axes.flat[len(data) :]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    return _save(fig, out / "figures" / f"errors_{scenario}.png")
+
+
+def fig_solve_time(out: Path, scenario: str, tracking: pd.DataFrame) -> Path | None:
+    """Per-step solve latency per solver in closed loop: p50 bar, p99 and max markers."""
+    t = tracking[tracking.scenario == scenario].dropna(subset=["us_p50"])
+    if t.empty:
+        return None
+    fig, ax = plt.subplots(figsize=(max(5, 0.55 * len(t) + 2), 3.4))
+    x = np.arange(len(t))
+    colors = ["tab:blue" if s in METHODS else "tab:gray" for s in t.solver]
+    ax.bar(x, t.us_p50, color=colors, label="p50")
+    ax.plot(x, t.us_p99, "k_", ms=14, label="p99")
+    ax.plot(x, t.us_max, "rv", ms=4, label="max")
+    ax.set_yscale("log")
+    ax.set_xticks(x, t.solver, rotation=45, ha="right")
+    ax.set_ylabel("solve time per step [µs]")
+    ax.set_title(f"{scenario}: per-step solve time in closed loop (blue: PLPE methods)",
+                 fontsize=9)  # fmt: skip
+    ax.legend(fontsize=7)
+    return _save(fig, out / "figures" / f"solve_time_{scenario}.png")
