@@ -46,8 +46,10 @@ def resolve_solvers(value: str) -> list[str]:
     valid = available_solvers()
     bad = [n for n in names if n not in valid]
     if bad:
-        raise UsageError(f"solver: unknown solver(s) {', '.join(bad)}; valid solvers: "
-                         f"{', '.join(valid)} (or all, plpe, qp)")  # fmt: skip
+        raise UsageError(
+            f"solver: unknown solver(s) {', '.join(bad)}; valid solvers: "
+            f"{', '.join(valid)} (or all, plpe, qp)"
+        )
     return names
 
 
@@ -55,8 +57,9 @@ def resolve_preset(value: str) -> str:
     from rmpbench.presets import available_presets
 
     if value not in available_presets():
-        raise UsageError(f"preset: unknown preset {value!r}; valid presets: "
-                         f"{', '.join(available_presets())}")  # fmt: skip
+        raise UsageError(
+            f"preset: unknown preset {value!r}; valid presets: {', '.join(available_presets())}"
+        )
     return value
 
 
@@ -67,24 +70,36 @@ def _parser() -> argparse.ArgumentParser:
         "manipulators: the six PLPE methods of Zhang et al. and off-the-shelf solvers.",
     )
     sub = p.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run the benchmark and write the report",
-                         description="Track every scenario in closed loop with every solver, "
-                         "cross-validate every solver on the subproblem stream against the "
-                         "verified optimum, and write CSV tables, figures and report.md.")  # fmt: skip
-    run.add_argument("--scenarios", default="all",
-                     help="'all', NAME[,NAME...] from `rmpbench list scenarios`, or FILE.toml "
-                     "(default: all)")  # fmt: skip
-    run.add_argument("--solvers", default="all",
-                     help="'all', 'plpe' (the six methods), 'qp' (off-the-shelf), or "
-                     "NAME[,NAME...] (default: all)")  # fmt: skip
+    run = sub.add_parser(
+        "run",
+        help="run the benchmark and write the report",
+        description="Track every scenario in closed loop with every solver, "
+        "cross-validate every solver on the subproblem stream against the "
+        "verified optimum, and write CSV tables, figures and report.md.",
+    )
+    run.add_argument(
+        "--scenarios",
+        default="all",
+        help="'all', NAME[,NAME...] from `rmpbench list scenarios`, or FILE.toml (default: all)",
+    )
+    run.add_argument(
+        "--solvers",
+        default="all",
+        help="'all', 'plpe' (the six methods), 'qp' (off-the-shelf), or "
+        "NAME[,NAME...] (default: all)",
+    )
     run.add_argument(
         "--preset",
         default="paper",
         help="accuracy preset from `rmpbench list presets` (default: paper)",
     )
-    run.add_argument("--repeats", type=int, default=None,
-                     help="closed-loop repeats of every solver for the timing tables "
-                     "(default: 5 for PLPE methods, 1 for off-the-shelf solvers)")  # fmt: skip
+    run.add_argument(
+        "--repeats",
+        type=int,
+        default=None,
+        help="closed-loop repeats of every solver for the timing tables "
+        "(default: 5 for PLPE methods, 1 for off-the-shelf solvers)",
+    )
     run.add_argument(
         "--jobs",
         type=int,
@@ -149,11 +164,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         settings["repeats"] = settings["backend_repeats"] = args.repeats
     out = args.out or f"reports/run-{time.strftime('%Y%m%d-%H%M%S')}"
     config = RunConfig(
-        scenarios=scenarios, solvers=solvers, preset=preset, out=out, jobs=args.jobs,
+        scenarios=scenarios,
+        solvers=solvers,
+        preset=preset,
+        out=out,
+        jobs=args.jobs,
         quick=args.quick,
         track_solvers=[s for s in solvers if get_solver(s).family in families],
         **settings,
-    )  # fmt: skip
+    )
     cases = config.cases()
     bar = tqdm(total=len(cases), unit="case", dynamic_ncols=True)
     if args.resume:
@@ -172,8 +191,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         execute(config, resume=args.resume, progress=progress)
     except KeyboardInterrupt:
         bar.close()
-        print(f"\ninterrupted: finished cases are kept; continue with "
-              f"`rmpbench run ... --out {out} --resume`", file=sys.stderr)  # fmt: skip
+        print(
+            f"\ninterrupted: finished cases are kept; continue with "
+            f"`rmpbench run ... --out {out} --resume`",
+            file=sys.stderr,
+        )
         return 130
     bar.close()
     report = write_report(out)

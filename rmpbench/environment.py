@@ -8,9 +8,23 @@ from datetime import UTC, datetime
 from importlib import metadata
 
 _PACKAGES = (
-    "rmpbench", "numpy", "scipy", "numba", "qpsolvers", "osqp", "clarabel", "proxsuite", "daqp",
-    "quadprog", "piqp", "highspy", "scs", "cvxpy", "pandas", "matplotlib",
-)  # fmt: skip
+    "rmpbench",
+    "numpy",
+    "scipy",
+    "numba",
+    "qpsolvers",
+    "osqp",
+    "clarabel",
+    "proxsuite",
+    "daqp",
+    "quadprog",
+    "piqp",
+    "highspy",
+    "scs",
+    "cvxpy",
+    "pandas",
+    "matplotlib",
+)
 
 
 def cpu_model() -> str:

@@ -95,13 +95,19 @@ def _table(family: str, problems: list[QP], preset: str) -> list[dict]:
                 if sol.solved:
                     solved += 1
                     worst = max(worst, compare(sol, ref).x_error)
-            rows.append({
-                "family": family, "preset": preset, "method": method, "start": start,
-                "solved": f"{solved}/{len(problems)}",
-                "iter_median": float(np.median(iters)), "iter_max": int(np.max(iters)),
-                "us_median": 1e6 * float(np.median(times)),
-                "worst_x_error_solved": worst,
-            })  # fmt: skip
+            rows.append(
+                {
+                    "family": family,
+                    "preset": preset,
+                    "method": method,
+                    "start": start,
+                    "solved": f"{solved}/{len(problems)}",
+                    "iter_median": float(np.median(iters)),
+                    "iter_max": int(np.max(iters)),
+                    "us_median": 1e6 * float(np.median(times)),
+                    "worst_x_error_solved": worst,
+                }
+            )
     return rows
 
 

@@ -156,18 +156,27 @@ def _run_track(config: RunConfig, case: Case, out: Path) -> dict:
         tr.step_time = timed.step_time
     lat = percentiles(tr.step_time)
     row.update({f"latency_{k}": v for k, v in lat.items()})
-    row["status"] = "time_limit" if "time limit" in tr.message else (
-        "failed" if tr.failed else "ok")  # fmt: skip
+    row["status"] = (
+        "time_limit" if "time limit" in tr.message else ("failed" if tr.failed else "ok")
+    )
     row["message"] = tr.message
     row["steps"] = sc.steps
     if case.repeat == 0:
         _save_npz_atomic(
             out / "steps" / f"{case.scenario}__{case.solver}.npz",
-            t=tr.t, theta=tr.theta, theta_dot=tr.theta_dot, r_desired=tr.r_desired,
-            r_actual=tr.r_actual, status=tr.status, iterations=tr.iterations,
-            step_time=tr.step_time, q_min=tr.q_min, q_max=tr.q_max, qd_min=tr.qd_min,
+            t=tr.t,
+            theta=tr.theta,
+            theta_dot=tr.theta_dot,
+            r_desired=tr.r_desired,
+            r_actual=tr.r_actual,
+            status=tr.status,
+            iterations=tr.iterations,
+            step_time=tr.step_time,
+            q_min=tr.q_min,
+            q_max=tr.q_max,
+            qd_min=tr.qd_min,
             qd_max=tr.qd_max,
-        )  # fmt: skip
+        )
     return row
 
 
@@ -185,20 +194,43 @@ def _run_xval(config: RunConfig, case: Case, out: Path) -> dict:
         wall = time.perf_counter() - t0
         previous = sol if sol.solved else None
         ref = Reference(
-            qp=qp, x=stream.x_ref[k], dual=stream.dual_ref[k], z_lower=np.zeros(qp.n),
-            z_upper=np.zeros(qp.n), active_lower=stream.active[k],
-            active_upper=np.zeros(qp.n, dtype=bool), objective=qp.objective(stream.x_ref[k]),
-            kkt={}, source="stream",
-        )  # fmt: skip
+            qp=qp,
+            x=stream.x_ref[k],
+            dual=stream.dual_ref[k],
+            z_lower=np.zeros(qp.n),
+            z_upper=np.zeros(qp.n),
+            active_lower=stream.active[k],
+            active_upper=np.zeros(qp.n, dtype=bool),
+            objective=qp.objective(stream.x_ref[k]),
+            kkt={},
+            source="stream",
+        )
         cmp = compare(sol, ref, tol=preset.success_tol)
         solve_time = sol.solve_time if sol.solve_time is not None else wall
         records.append(
-            (k, sol.status, cmp.passed, cmp.x_error, cmp.objective_gap,
-             max(cmp.equality_residual, cmp.bound_violation), wall, solve_time,
-             -1 if sol.iterations is None else sol.iterations)
-        )  # fmt: skip
-    cols = ("k", "status", "passed", "x_error", "objective_gap", "violation", "wall_time",
-            "solve_time", "iterations")  # fmt: skip
+            (
+                k,
+                sol.status,
+                cmp.passed,
+                cmp.x_error,
+                cmp.objective_gap,
+                max(cmp.equality_residual, cmp.bound_violation),
+                wall,
+                solve_time,
+                -1 if sol.iterations is None else sol.iterations,
+            )
+        )
+    cols = (
+        "k",
+        "status",
+        "passed",
+        "x_error",
+        "objective_gap",
+        "violation",
+        "wall_time",
+        "solve_time",
+        "iterations",
+    )
     arr = {c: np.array([r[i] for r in records]) for i, c in enumerate(cols)}
     _save_npz_atomic(out / "steps" / f"xval__{case.scenario}__{case.solver}.npz", **arr)
     passed = arr["passed"].astype(bool)

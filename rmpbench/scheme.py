@@ -25,10 +25,29 @@ def remark1_nu(robot: Robot) -> float:
 
 @njit(cache=True)
 def build_step(
-    dh, modified, base, axes, q_min, q_max, qd_min, qd_max,
-    theta, theta0, r_d, rdot_d, lam, nu, kappa,
-    pos, J, c, rdot, lb, ub, work,
-):  # fmt: skip
+    dh,
+    modified,
+    base,
+    axes,
+    q_min,
+    q_max,
+    qd_min,
+    qd_max,
+    theta,
+    theta0,
+    r_d,
+    rdot_d,
+    lam,
+    nu,
+    kappa,
+    pos,
+    J,
+    c,
+    rdot,
+    lb,
+    ub,
+    work,
+):
     """Fill pos = f(θ), J, c, rdot, lb, ub of the step-k QP at θ (all outputs preallocated)."""
     fk_jacobian(dh, modified, base, theta, axes, pos, J, work)
     n = theta.shape[0]

@@ -118,10 +118,34 @@ def _now() -> float:
 
 @njit(cache=True)
 def track_compiled(
-    method, dh, modified, base, axes, q_min, q_max, qd_min, qd_max, theta0,
-    r_d, rdot_d, lam, nu, kappa, tau, tol, max_iter, omega, rcond, record_times,
-    theta, theta_dot, r_act, status, iterations, step_time,
-):  # fmt: skip
+    method,
+    dh,
+    modified,
+    base,
+    axes,
+    q_min,
+    q_max,
+    qd_min,
+    qd_max,
+    theta0,
+    r_d,
+    rdot_d,
+    lam,
+    nu,
+    kappa,
+    tau,
+    tol,
+    max_iter,
+    omega,
+    rcond,
+    record_times,
+    theta,
+    theta_dot,
+    r_act,
+    status,
+    iterations,
+    step_time,
+):
     """The whole closed loop for a PLPE method in compiled code (scheme, solve, integrate).
 
     Each step warm-starts from the previous step's U. A step that is not solved holds still
@@ -247,11 +271,25 @@ def _finish(scenario, solver, preset, t, r_d, arrays, total, message="") -> Traj
         k = int(np.flatnonzero(status != ST_SOLVED)[0])
         message = f"step {k} (t = {t[k]:.4f} s): {STATUSES[status[k]]}"
     return Trajectory(
-        scenario=scenario.name, solver=solver, preset=preset, t=t, theta=theta,
-        theta_dot=theta_dot, r_desired=r_d, r_actual=r_act, status=status,
-        iterations=iterations, step_time=step_time, total_time=total, q_min=rb.q_min,
-        q_max=rb.q_max, qd_min=rb.qd_min, qd_max=rb.qd_max, failed=failed, message=message,
-    )  # fmt: skip
+        scenario=scenario.name,
+        solver=solver,
+        preset=preset,
+        t=t,
+        theta=theta,
+        theta_dot=theta_dot,
+        r_desired=r_d,
+        r_actual=r_act,
+        status=status,
+        iterations=iterations,
+        step_time=step_time,
+        total_time=total,
+        q_min=rb.q_min,
+        q_max=rb.q_max,
+        qd_min=rb.qd_min,
+        qd_max=rb.qd_max,
+        failed=failed,
+        message=message,
+    )
 
 
 def track(
@@ -280,11 +318,22 @@ def track(
         cfg.update(settings)
         start = time.perf_counter()
         track_compiled(
-            METHOD_CODES[solver], *_robot_args(scenario), rb.q0, r_d, rdot_d,
-            scenario.lam, scenario.nu, scenario.kappa, scenario.tau, float(cfg["tol"]),
-            int(cfg["max_iter"]), float(cfg["omega"]), float(cfg["rcond"]), record_times,
+            METHOD_CODES[solver],
+            *_robot_args(scenario),
+            rb.q0,
+            r_d,
+            rdot_d,
+            scenario.lam,
+            scenario.nu,
+            scenario.kappa,
+            scenario.tau,
+            float(cfg["tol"]),
+            int(cfg["max_iter"]),
+            float(cfg["omega"]),
+            float(cfg["rcond"]),
+            record_times,
             *arrays,
-        )  # fmt: skip
+        )
         total = time.perf_counter() - start
         return _finish(scenario, solver, preset, t, r_d, arrays, total)
     theta, theta_dot, r_act, status, iterations, step_time = arrays
@@ -385,8 +434,9 @@ class SubproblemStream:
 
     def qp(self, k: int) -> QP:
         """The k-th problem."""
-        return QP(H=self.P[k], c=self.q[k], J=self.A[k], rdot=self.b[k], lb=self.lb[k],
-                  ub=self.ub[k])  # fmt: skip
+        return QP(
+            H=self.P[k], c=self.q[k], J=self.A[k], rdot=self.b[k], lb=self.lb[k], ub=self.ub[k]
+        )
 
     @property
     def active_fraction(self) -> float:
@@ -396,10 +446,19 @@ class SubproblemStream:
     def save(self, path: str | FilePath) -> None:
         """Write an .npz file (fields as above)."""
         np.savez_compressed(
-            path, scenario=np.array(self.scenario), P=self.P, q=self.q, A=self.A, b=self.b,
-            lb=self.lb, ub=self.ub, x_ref=self.x_ref, dual_ref=self.dual_ref,
-            active=self.active, theta=self.theta,
-        )  # fmt: skip
+            path,
+            scenario=np.array(self.scenario),
+            P=self.P,
+            q=self.q,
+            A=self.A,
+            b=self.b,
+            lb=self.lb,
+            ub=self.ub,
+            x_ref=self.x_ref,
+            dual_ref=self.dual_ref,
+            active=self.active,
+            theta=self.theta,
+        )
 
     @classmethod
     def load(cls, path: str | FilePath) -> SubproblemStream:
@@ -428,10 +487,15 @@ def subproblems(scenario: Scenario, *, stride: int = 1) -> SubproblemStream:
     keep = list(range(0, N, stride))
     K = len(keep)
     out = {
-        "q": np.zeros((K, n)), "A": np.zeros((K, m, n)), "b": np.zeros((K, m)),
-        "lb": np.zeros((K, n)), "ub": np.zeros((K, n)), "x_ref": np.zeros((K, n)),
-        "dual_ref": np.zeros((K, m)), "active": np.zeros((K, n), dtype=bool),
-    }  # fmt: skip
+        "q": np.zeros((K, n)),
+        "A": np.zeros((K, m, n)),
+        "b": np.zeros((K, m)),
+        "lb": np.zeros((K, n)),
+        "ub": np.zeros((K, n)),
+        "x_ref": np.zeros((K, n)),
+        "dual_ref": np.zeros((K, m)),
+        "active": np.zeros((K, n), dtype=bool),
+    }
     j = 0
     for k in range(N):
         pos, J, c, rdot = np.zeros(m), np.zeros((m, n)), np.zeros(n), np.zeros(m)

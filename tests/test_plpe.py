@@ -90,8 +90,9 @@ def test_step_rule_matches_the_paper_literally(method):
         ee = residual(qp.H, qp.J, qp.c, qp.rdot, qp.lb, qp.ub, 1e10, U, np.zeros(n + m), e)
         assert np.allclose(e, f.error(U), atol=1e-12)
         d = np.zeros(n + m)
-        rho = step_rule(METHOD_CODES[method], qp.H, qp.J, n, m, F, e, ee, d,
-                        np.zeros(n + m), np.zeros(n + m))  # fmt: skip
+        rho = step_rule(
+            METHOD_CODES[method], qp.H, qp.J, n, m, F, e, ee, d, np.zeros(n + m), np.zeros(n + m)
+        )
         d_ref, rho_ref = dense_rule(method, f, f.error(U))
         assert rho == pytest.approx(rho_ref, rel=1e-8)
         assert np.allclose(d, d_ref, rtol=1e-7, atol=1e-9)

@@ -18,8 +18,9 @@ def test_jacobian_matches_central_differences(robot):
     for _ in range(50):
         q = rng.uniform(robot.q_min, robot.q_max)
         J = robot.jacobian(q)
-        fd = np.column_stack([(robot.fk(q + h * e) - robot.fk(q - h * e)) / (2 * h)
-                              for e in np.eye(robot.n)])  # fmt: skip
+        fd = np.column_stack(
+            [(robot.fk(q + h * e) - robot.fk(q - h * e)) / (2 * h) for e in np.eye(robot.n)]
+        )
         assert np.max(np.abs(J - fd)) <= 1e-7
 
 

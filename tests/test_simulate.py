@@ -15,9 +15,14 @@ QUICK = {"tau": 0.01}
 
 def test_catalogue_has_the_paper_scenarios_and_stress_scenarios():
     names = set(available_scenarios())
-    assert {"four_petals", "five_star", "four_petals_no_drift_criterion",
-            "five_star_no_drift_criterion", "five_star_joint5_limit",
-            "four_petals_joint5_limit"} <= names  # fmt: skip
+    assert {
+        "four_petals",
+        "five_star",
+        "four_petals_no_drift_criterion",
+        "five_star_no_drift_criterion",
+        "five_star_joint5_limit",
+        "four_petals_joint5_limit",
+    } <= names
 
 
 def test_default_nu_is_remark_1():
@@ -83,8 +88,9 @@ def test_backend_tracking_agrees_with_plpe_tracking():
 
 def test_drift_free_criterion_reduces_drift():
     on = track(load_scenario("four_petals", tau=0.005), "E47", preset="high").metrics()
-    off = track(load_scenario("four_petals_no_drift_criterion", tau=0.005), "E47",
-                preset="high").metrics()  # fmt: skip
+    off = track(
+        load_scenario("four_petals_no_drift_criterion", tau=0.005), "E47", preset="high"
+    ).metrics()
     assert on["drift_norm"] < off["drift_norm"]
 
 
@@ -108,8 +114,7 @@ def test_stress_scenarios_keep_a_bound_active_on_ten_percent_of_steps(name):
 
 
 def test_stream_round_trips_through_npz(tmp_path):
-    stream = subproblems(load_scenario("five_star", **QUICK),
-                         stride=10)  # fmt: skip
+    stream = subproblems(load_scenario("five_star", **QUICK), stride=10)
     stream.save(tmp_path / "s.npz")
     back = SubproblemStream.load(tmp_path / "s.npz")
     assert len(back) == len(stream)

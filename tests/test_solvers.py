@@ -25,8 +25,9 @@ def test_registry_lists_six_methods_and_five_backends():
 
 def test_unknown_solver_lists_valid_names():
     with pytest.raises(ValueError, match="valid solvers: 94LVI, E47"):
-        rmpbench.solve("nope", np.eye(2), np.zeros(2), np.ones((1, 2)), [1.0], -np.ones(2),
-                       np.ones(2))  # fmt: skip
+        rmpbench.solve(
+            "nope", np.eye(2), np.zeros(2), np.ones((1, 2)), [1.0], -np.ones(2), np.ones(2)
+        )
 
 
 @pytest.mark.parametrize("family", ["rmp_problems", "random_problems"])
@@ -81,8 +82,14 @@ def test_warm_start_from_solution_reduces_iterations(rmp_problems):
     ],
 )
 def test_bad_input_names_the_argument(kwargs, match):
-    args = {"H": np.eye(2), "c": np.zeros(2), "J": np.ones((1, 2)), "rdot": [1.0],
-            "lb": -np.ones(2), "ub": np.ones(2)}  # fmt: skip
+    args = {
+        "H": np.eye(2),
+        "c": np.zeros(2),
+        "J": np.ones((1, 2)),
+        "rdot": [1.0],
+        "lb": -np.ones(2),
+        "ub": np.ones(2),
+    }
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         rmpbench.solve("E47", **args)
@@ -119,8 +126,9 @@ def test_raising_backend_gives_failed_status():
 
     rmpbench.register(Broken())
     try:
-        sol = rmpbench.solve("broken", np.eye(2), np.zeros(2), np.ones((1, 2)), [1.0],
-                             -np.ones(2), np.ones(2))  # fmt: skip
+        sol = rmpbench.solve(
+            "broken", np.eye(2), np.zeros(2), np.ones((1, 2)), [1.0], -np.ones(2), np.ones(2)
+        )
         assert sol.status == "failed" and "boom" in sol.message
     finally:
         rmpbench.registry.unregister("broken")

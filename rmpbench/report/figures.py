@@ -72,8 +72,7 @@ def fig_drift_criterion(out: Path, pairs: list[tuple[str, str]], solver: str) ->
             ax.set_title(f"{name}: ‖θ(T) − θ(0)‖ = {drift:.2e} rad", fontsize=9)
             ax.set_xlabel("t [s]")
             ax.set_ylabel("θ [rad]")
-        axes[i, 0].legend([f"θ{k + 1}" for k in range(off["theta"].shape[1])], fontsize=7,
-                          ncol=2)  # fmt: skip
+        axes[i, 0].legend([f"θ{k + 1}" for k in range(off["theta"].shape[1])], fontsize=7, ncol=2)
     return _save(fig, out / "figures" / f"drift_criterion_{solver}.png")
 
 
@@ -142,7 +141,6 @@ def fig_solve_time(out: Path, scenario: str, tracking: pd.DataFrame) -> Path | N
     ax.set_yscale("log")
     ax.set_xticks(x, t.solver, rotation=45, ha="right")
     ax.set_ylabel("solve time per step [µs]")
-    ax.set_title(f"{scenario}: per-step solve time in closed loop (blue: PLPE methods)",
-                 fontsize=9)  # fmt: skip
+    ax.set_title(f"{scenario}: per-step solve time in closed loop (blue: PLPE methods)", fontsize=9)
     ax.legend(fontsize=7)
     return _save(fig, out / "figures" / f"solve_time_{scenario}.png")

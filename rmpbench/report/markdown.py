@@ -22,8 +22,10 @@ from rmpbench.report.tables import (
 )
 from rmpbench.runner import load_cases
 
-_DRIFT_PAIRS = [("four_petals_no_drift_criterion", "four_petals"),
-                ("five_star_no_drift_criterion", "five_star")]  # fmt: skip
+_DRIFT_PAIRS = [
+    ("four_petals_no_drift_criterion", "four_petals"),
+    ("five_star_no_drift_criterion", "five_star"),
+]
 
 
 def _md(df: pd.DataFrame, drop=("message",)) -> str:
@@ -44,12 +46,13 @@ def summary_table(out: Path) -> pd.DataFrame:
     keys = ["scenario", "solver"]
     parts = []
     if not timing.empty:
-        parts.append(timing[keys + ["median_s"]].rename(columns={"median_s": "time [s]"}))
+        parts.append(timing[[*keys, "median_s"]].rename(columns={"median_s": "time [s]"}))
     if not tracking.empty:
-        parts.append(tracking[keys + ["status", "drift_norm", "max_position_error",
-                                      "iterations_mean"]])  # fmt: skip
+        parts.append(
+            tracking[[*keys, "status", "drift_norm", "max_position_error", "iterations_mean"]]
+        )
     if not xval.empty:
-        parts.append(xval[keys + ["success_rate", "sgm_ratio"]])
+        parts.append(xval[[*keys, "success_rate", "sgm_ratio"]])
     if not parts:
         return pd.DataFrame()
     table = parts[0]
@@ -105,10 +108,19 @@ def write_report(out: str | Path) -> Path:
         "to the best solver of the scenario.",
     ]
     if config.get("jobs", 1) > 1:
-        lines.append(f"- **this run used {config['jobs']} parallel jobs: its timings are not "
-                     "comparable with a sequential run's.**")  # fmt: skip
-    lines += ["", "## Summary\n", _md(summary_table(out)), "## What the tables mean\n",
-              _LEGEND, "## Subproblem streams\n", _md(tables["streams"])]  # fmt: skip
+        lines.append(
+            f"- **this run used {config['jobs']} parallel jobs: its timings are not "
+            "comparable with a sequential run's.**"
+        )
+    lines += [
+        "",
+        "## Summary\n",
+        _md(summary_table(out)),
+        "## What the tables mean\n",
+        _LEGEND,
+        "## Subproblem streams\n",
+        _md(tables["streams"]),
+    ]
     lines.append(_img(figures.fig_paths(out, scenarios, methods + tracked), out, "paths"))
     pairs = [p for p in _DRIFT_PAIRS if p[0] in scenarios and p[1] in scenarios]
     if pairs and methods:
@@ -117,16 +129,22 @@ def write_report(out: str | Path) -> Path:
             _img(figures.fig_drift_criterion(out, pairs, methods[0]), out, "drift"),
         ]
     for sc in scenarios:
-        sel = {k: v[v.scenario == sc] if "scenario" in v else v for k, v in tables.items()
-               if k in ("timing", "tracking", "drift", "xval")}  # fmt: skip
-        lines += [f"## Scenario `{sc}`\n", "### Compute time per trajectory (Tables II, V)\n",
-                  _md(sel["timing"].drop(columns="scenario")),
-                  "### Tracking: drift, error, iterations, per-step latency\n",
-                  _md(sel["tracking"].drop(columns="scenario")),
-                  "### Joint drift θ(T) − θ(0) [rad] (Tables III, IV)\n",
-                  _md(sel["drift"].drop(columns="scenario")),
-                  "### Cross-validation against the verified optimum\n",
-                  _md(sel["xval"].drop(columns="scenario"))]  # fmt: skip
+        sel = {
+            k: v[v.scenario == sc] if "scenario" in v else v
+            for k, v in tables.items()
+            if k in ("timing", "tracking", "drift", "xval")
+        }
+        lines += [
+            f"## Scenario `{sc}`\n",
+            "### Compute time per trajectory (Tables II, V)\n",
+            _md(sel["timing"].drop(columns="scenario")),
+            "### Tracking: drift, error, iterations, per-step latency\n",
+            _md(sel["tracking"].drop(columns="scenario")),
+            "### Joint drift θ(T) − θ(0) [rad] (Tables III, IV)\n",
+            _md(sel["drift"].drop(columns="scenario")),
+            "### Cross-validation against the verified optimum\n",
+            _md(sel["xval"].drop(columns="scenario")),
+        ]
         if methods:
             lines.append(_img(figures.fig_joints(out, sc, methods[0]), out, "joints"))
         lines.append(
@@ -137,8 +155,11 @@ def write_report(out: str | Path) -> Path:
             )
         )
         lines.append(_img(figures.fig_solve_time(out, sc, tables["tracking"]), out, "time"))
-        failures = sel["tracking"][sel["tracking"].status != "ok"] if not sel[
-            "tracking"].empty else sel["tracking"]  # fmt: skip
+        failures = (
+            sel["tracking"][sel["tracking"].status != "ok"]
+            if not sel["tracking"].empty
+            else sel["tracking"]
+        )
         if not failures.empty:
             lines.append("Closed-loop cases not clean:\n")
             for _, r in failures.iterrows():

@@ -32,17 +32,20 @@ def timing_table(df: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame()
     tr = tr[tr["status"] != "error"]
     g = tr.groupby(["scenario", "solver"])["total_time"]
-    out = pd.DataFrame({"repeats": g.size(), "median_s": g.median(), "min_s": g.min(),
-                        "max_s": g.max()}).reset_index()  # fmt: skip
-    out["us_per_step"] = 1e6 * out["median_s"] / tr.groupby(["scenario", "solver"])[
-        "steps"].first().values  # fmt: skip
+    out = pd.DataFrame(
+        {"repeats": g.size(), "median_s": g.median(), "min_s": g.min(), "max_s": g.max()}
+    ).reset_index()
+    out["us_per_step"] = (
+        1e6 * out["median_s"] / tr.groupby(["scenario", "solver"])["steps"].first().values
+    )
     return _sorted(out)
 
 
 def _sorted(out: pd.DataFrame) -> pd.DataFrame:
     order = {s: i for i, s in enumerate(_order(out["solver"]))}
-    return out.sort_values(["scenario", "solver"], key=lambda c: c.map(order) if
-                           c.name == "solver" else c).reset_index(drop=True)  # fmt: skip
+    return out.sort_values(
+        ["scenario", "solver"], key=lambda c: c.map(order) if c.name == "solver" else c
+    ).reset_index(drop=True)
 
 
 def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -51,9 +54,22 @@ def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
     if tr.empty:
         return pd.DataFrame()
     tr = tr[tr["repeat"] == 0]
-    cols = ["scenario", "solver", "status", "drift_norm", "max_position_error",
-            "iterations_mean", "iterations_max", "latency_p50", "latency_p99", "latency_max",
-            "failed_steps", "joint_limit_violation", "velocity_limit_violation", "message"]  # fmt: skip
+    cols = [
+        "scenario",
+        "solver",
+        "status",
+        "drift_norm",
+        "max_position_error",
+        "iterations_mean",
+        "iterations_max",
+        "latency_p50",
+        "latency_p99",
+        "latency_max",
+        "failed_steps",
+        "joint_limit_violation",
+        "velocity_limit_violation",
+        "message",
+    ]
     out = tr.reindex(columns=cols).copy()
     for c in ("latency_p50", "latency_p99", "latency_max"):
         out[c.replace("latency", "us")] = 1e6 * out.pop(c)
@@ -66,8 +82,10 @@ def drift_table(df: pd.DataFrame) -> pd.DataFrame:
     if tr.empty:
         return pd.DataFrame()
     tr = tr[tr["repeat"] == 0]
-    joints = sorted((c for c in tr.columns if c.startswith("drift_") and c[6:].isdigit()),
-                    key=lambda c: int(c[6:]))  # fmt: skip
+    joints = sorted(
+        (c for c in tr.columns if c.startswith("drift_") and c[6:].isdigit()),
+        key=lambda c: int(c[6:]),
+    )
     out = tr.reindex(columns=["scenario", "solver", *joints, "drift_norm"]).copy()
     return _sorted(out)
 
@@ -78,9 +96,21 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
     xv = _kind(df, "xval")
     if xv.empty:
         return pd.DataFrame()
-    cols = ["scenario", "solver", "status", "problems", "success_rate", "x_error_median",
-            "x_error_worst", "objective_gap_worst", "violation_worst", "solve_time_median",
-            "wall_time_median", "solve_time_sgm", "message"]  # fmt: skip
+    cols = [
+        "scenario",
+        "solver",
+        "status",
+        "problems",
+        "success_rate",
+        "x_error_median",
+        "x_error_worst",
+        "objective_gap_worst",
+        "violation_worst",
+        "solve_time_median",
+        "wall_time_median",
+        "solve_time_sgm",
+        "message",
+    ]
     out = xv.reindex(columns=cols).copy()
     best = out.groupby("scenario")["solve_time_sgm"].transform("min")
     out["sgm_ratio"] = out["solve_time_sgm"] / best
@@ -94,8 +124,9 @@ def stream_table(df: pd.DataFrame) -> pd.DataFrame:
     st = _kind(df, "stream")
     if st.empty:
         return pd.DataFrame()
-    return st.reindex(columns=["scenario", "status", "problems", "active_fraction",
-                               "message"]).reset_index(drop=True)  # fmt: skip
+    return st.reindex(
+        columns=["scenario", "status", "problems", "active_fraction", "message"]
+    ).reset_index(drop=True)
 
 
 def paper_comparison(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
@@ -108,17 +139,22 @@ def paper_comparison(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
         for method in METHODS:
             ours_t = timing[(timing.scenario == scenario) & (timing.solver == method)]
             ours_d = drift[(drift.scenario == scenario) & (drift.solver == method)]
-            rows.append({
-                "method": method,
-                f"paper time median [s] (Table {t_no})": float(np.median(times[method])),
-                "rmpbench time median [s]": float(ours_t.median_s.iloc[0]) if len(ours_t)
-                else np.nan,
-                f"paper drift norm [rad] (Table {d_no})": drifts[method][-1],
-                "rmpbench drift norm [rad]": float(ours_d.drift_norm.iloc[0]) if len(ours_d)
-                else np.nan,
-                "rmpbench max error [m]": float(ours_d.max_position_error.iloc[0])
-                if len(ours_d) else np.nan,
-            })  # fmt: skip
+            rows.append(
+                {
+                    "method": method,
+                    f"paper time median [s] (Table {t_no})": float(np.median(times[method])),
+                    "rmpbench time median [s]": float(ours_t.median_s.iloc[0])
+                    if len(ours_t)
+                    else np.nan,
+                    f"paper drift norm [rad] (Table {d_no})": drifts[method][-1],
+                    "rmpbench drift norm [rad]": float(ours_d.drift_norm.iloc[0])
+                    if len(ours_d)
+                    else np.nan,
+                    "rmpbench max error [m]": float(ours_d.max_position_error.iloc[0])
+                    if len(ours_d)
+                    else np.nan,
+                }
+            )
         table = pd.DataFrame(rows)
         table["paper rank"] = table.iloc[:, 1].rank(method="min").astype(int)
         table["rmpbench rank"] = table["rmpbench time median [s]"].rank(method="min")
