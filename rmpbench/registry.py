@@ -10,6 +10,7 @@ import time
 from typing import Any, Protocol
 
 from rmpbench.backends.cvxpy_backend import CvxpyBackend, installed_cvxpy_solvers
+from rmpbench.backends.native import NATIVE
 from rmpbench.backends.qpsolvers_backend import QpsolversBackend, installed_backends
 from rmpbench.plpe.methods import METHODS
 from rmpbench.plpe.solver import PLPESolver
@@ -34,6 +35,10 @@ def _populate() -> None:
         _REGISTRY[method] = PLPESolver(method)
     for name in installed_backends():
         _REGISTRY[name] = QpsolversBackend(name)
+    for adapter in NATIVE:
+        base = adapter.name.removesuffix("-native")
+        if base in _REGISTRY:
+            _REGISTRY[adapter.name] = adapter()
     for solver in installed_cvxpy_solvers():
         backend = CvxpyBackend(solver)
         _REGISTRY[backend.name] = backend
@@ -54,13 +59,14 @@ def unregister(name: str) -> None:
 def available_solvers(family: str | None = None) -> list[str]:
     """Registered solver names (the six methods first), optionally of one family.
 
-    Families: "plpe" (the paper's methods), "qpsolvers", "cvxpy"; "qp" means both of the last.
+    Families: "plpe" (the paper's methods), "qpsolvers", "native" (adapters that keep a
+    workspace between calls), "cvxpy"; "qp" means the last three.
     """
     names = list(_REGISTRY)
     if family is None:
         return names
     if family == "qp":
-        return [n for n in names if _REGISTRY[n].family in ("qpsolvers", "cvxpy")]
+        return [n for n in names if _REGISTRY[n].family in ("qpsolvers", "native", "cvxpy")]
     return [n for n in names if _REGISTRY[n].family == family]
 
 

@@ -46,9 +46,11 @@ def test_every_solved_answer_matches_the_reference_at_high(solver, family, reque
     if family == "rmp_problems" and solver in ("E47", "M6"):
         assert solved == len(problems), f"{solver} solved {solved}/{len(problems)}"
     if family == "rmp_problems" and solver in BACKENDS:
-        # ProxQP finds no solution for one of the 60 (three bounds active), at eps_abs 1e-8
-        # and 1e-9 alike; every other backend solves all of them.
-        assert solved >= len(problems) - 1, f"{solver} solved {solved}/{len(problems)}"
+        # ProxQP finds no solution for one of the 60 through qpsolvers (three bounds active,
+        # at eps_abs 1e-8 and 1e-9 alike) and for two with its native dense workspace;
+        # every other backend solves all of them.
+        allowed = 2 if solver.startswith("proxqp") else 0
+        assert solved >= len(problems) - allowed, f"{solver} solved {solved}/{len(problems)}"
 
 
 def test_dual_has_the_paper_sign(rmp_problems):

@@ -1,0 +1,233 @@
+"""Native adapters that keep a solver's workspace between calls (beside the qpsolvers path).
+
+qpsolvers builds each solver's problem from scratch on every call. In a control loop the
+problem's structure does not change from step to step, so a solver can keep its workspace
+and be updated and warm-started instead; these adapters measure what each solver can do
+then. Registered as "daqp-native", "osqp-native" and "proxqp-native".
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from rmpbench.backends.qpsolvers_backend import not_found
+from rmpbench.problem import FAILED, QP, SOLVED, Solution
+
+
+def _x0(warm_start: Any, n: int) -> np.ndarray | None:
+    x0 = getattr(warm_start, "x", warm_start)
+    if x0 is not None and np.shape(x0) == (n,):
+        return np.asarray(x0, dtype=np.float64)
+    return None
+
+
+class DaqpNative:
+    """DAQP's own Python call: simple bounds and equality rows, warm-started active set."""
+
+    family = "native"
+    name = "daqp-native"
+
+    def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
+        import daqp
+
+        n, m = qp.n, qp.m
+        upper = np.concatenate([qp.ub, qp.rdot])
+        lower = np.concatenate([qp.lb, qp.rdot])
+        sense = np.zeros(n + m, dtype=np.int32)
+        sense[n:] = 5  # equality
+        x0 = _x0(warm_start, n)
+        extra = {} if x0 is None else {"primal_start": x0}
+        start = time.perf_counter()
+        x, _, flag, info = daqp.solve(qp.H, qp.c, qp.J, upper, lower, sense, **settings, **extra)
+        wall = time.perf_counter() - start
+        if flag != 1 or not np.all(np.isfinite(x)):
+            return not_found(self.name, qp, f"daqp exit flag {flag}", start)
+        lam = np.asarray(info["lam"], dtype=np.float64)
+        return Solution(
+            solver=self.name,
+            status=SOLVED,
+            x=np.asarray(x, dtype=np.float64),
+            dual=-lam[n:],
+            message="daqp exit flag 1",
+            iterations=int(info["iterations"]),
+            wall_time=wall,
+            build_time=float(info["setup_time"]),
+            solve_time=float(info["solve_time"]),
+        )
+
+
+class OsqpNative:
+    """OSQP with one workspace: set up once per problem size, then ``update`` and warm start.
+
+    Constraints are stacked as l ≤ [J; I] x ≤ u, the equality rows with l = u = rdot. The
+    sparsity pattern is dense (every entry of J and of the upper triangle of H is stored),
+    so the values can be updated in place. A change of settings or size sets up again.
+    """
+
+    family = "native"
+    name = "osqp-native"
+
+    def __init__(self) -> None:
+        self._solver = None
+        self._key: tuple | None = None
+        self._H: np.ndarray | None = None
+
+    def _setup(self, qp: QP, settings: dict[str, Any]) -> None:
+        import osqp
+        import scipy.sparse as sp
+
+        n, m = qp.n, qp.m
+        P = sp.csc_matrix((self._upper_data(qp.H), *self._upper_pattern(n)), shape=(n, n))
+        A = sp.csc_matrix(np.vstack([np.ones((m, n)), np.eye(n)]))
+        A.data[:] = self._a_data(qp)
+        solver = osqp.OSQP()
+        solver.setup(
+            P,
+            qp.c,
+            A,
+            np.concatenate([qp.rdot, qp.lb]),
+            np.concatenate([qp.rdot, qp.ub]),
+            verbose=False,
+            warm_starting=True,
+            **settings,
+        )
+        self._solver = solver
+        self._H = qp.H.copy()
+
+    @staticmethod
+    def _upper_pattern(n: int):
+        rows, cols = [], []
+        for j in range(n):
+            for i in range(j + 1):
+                rows.append(i)
+                cols.append(j)
+        indices = np.array(rows, dtype=np.int64)
+        indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))]).astype(np.int64)
+        return indices, indptr
+
+    @staticmethod
+    def _upper_data(H: np.ndarray) -> np.ndarray:
+        n = H.shape[0]
+        return np.concatenate([H[: j + 1, j] for j in range(n)])
+
+    @staticmethod
+    def _a_data(qp: QP) -> np.ndarray:
+        # csc of [J; I] with J dense: column j holds J[:, j] then the 1 of row m + j
+        n, m = qp.n, qp.m
+        data = np.empty((n, m + 1))
+        data[:, :m] = qp.J.T
+        data[:, m] = 1.0
+        return data.ravel()
+
+    def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
+        key = (qp.n, qp.m, tuple(sorted(settings.items())))
+        start = time.perf_counter()
+        try:
+            if self._key != key:
+                self._setup(qp, settings)
+                self._key = key
+            else:
+                upd = {
+                    "q": qp.c,
+                    "l": np.concatenate([qp.rdot, qp.lb]),
+                    "u": np.concatenate([qp.rdot, qp.ub]),
+                    "Ax": self._a_data(qp),
+                }
+                if not np.array_equal(qp.H, self._H):
+                    upd["Px"] = self._upper_data(qp.H)
+                    self._H = qp.H.copy()
+                self._solver.update(**upd)
+            x0 = _x0(warm_start, qp.n)
+            if x0 is not None:
+                self._solver.warm_start(x=x0)
+            res = self._solver.solve()
+        except Exception as exc:
+            self._key = None
+            return Solution(
+                solver=self.name,
+                status=FAILED,
+                message=f"{type(exc).__name__}: {exc}",
+                wall_time=time.perf_counter() - start,
+            )
+        wall = time.perf_counter() - start
+        status = str(getattr(res.info, "status", "")).lower()
+        if status != "solved" or res.x is None or not np.all(np.isfinite(res.x)):
+            return not_found(self.name, qp, f"osqp status {status!r}", start)
+        info = res.info
+        return Solution(
+            solver=self.name,
+            status=SOLVED,
+            x=np.array(res.x, dtype=np.float64),
+            dual=-np.array(res.y[: qp.m], dtype=np.float64),
+            message="osqp status 'solved'",
+            iterations=int(info.iter),
+            wall_time=wall,
+            build_time=float(getattr(info, "update_time", 0.0) or getattr(info, "setup_time", 0.0)),
+            solve_time=float(info.solve_time),
+        )
+
+
+class ProxqpNative:
+    """ProxQP's dense backend with box constraints: init once per size, then update and
+    warm start from the previous result."""
+
+    family = "native"
+    name = "proxqp-native"
+
+    def __init__(self) -> None:
+        self._qp = None
+        self._key: tuple | None = None
+
+    def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
+        from proxsuite import proxqp
+
+        key = (qp.n, qp.m, tuple(sorted(settings.items())))
+        start = time.perf_counter()
+        try:
+            if self._key != key:
+                solver = proxqp.dense.QP(qp.n, qp.m, 0, True)
+                for name, value in settings.items():
+                    setattr(solver.settings, name, value)
+                solver.init(qp.H, qp.c, qp.J, qp.rdot, None, None, None, qp.lb, qp.ub)
+                self._qp, self._key = solver, key
+            else:
+                self._qp.update(H=qp.H, g=qp.c, A=qp.J, b=qp.rdot, l_box=qp.lb, u_box=qp.ub)
+            # warm start from the workspace's previous result only when the caller passes a
+            # warm start (the previous step of a loop); from an unrelated problem ProxQP may
+            # report the next one primal infeasible.
+            self._qp.settings.initial_guess = (
+                proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                if warm_start is not None
+                else proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+            )
+            self._qp.solve()
+        except Exception as exc:
+            self._key = None
+            return Solution(
+                solver=self.name,
+                status=FAILED,
+                message=f"{type(exc).__name__}: {exc}",
+                wall_time=time.perf_counter() - start,
+            )
+        wall = time.perf_counter() - start
+        res = self._qp.results
+        solved = res.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
+        if not solved or not np.all(np.isfinite(res.x)):
+            return not_found(self.name, qp, f"proxqp status {res.info.status}", start)
+        return Solution(
+            solver=self.name,
+            status=SOLVED,
+            x=np.array(res.x, dtype=np.float64),
+            dual=-np.array(res.y, dtype=np.float64),
+            message="proxqp solved",
+            iterations=int(res.info.iter),
+            wall_time=wall,
+            build_time=float(res.info.setup_time) * 1e-6,
+            solve_time=float(res.info.solve_time) * 1e-6,
+        )
+
+
+NATIVE = (DaqpNative, OsqpNative, ProxqpNative)
