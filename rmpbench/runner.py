@@ -145,8 +145,9 @@ def _run_track(config: RunConfig, case: Case, out: Path) -> dict:
     sc = _scenario(config, case.scenario)
     if case.solver in METHODS:
         # compile (or load from numba's cache) outside the timed loop
-        track(with_changes(sc, T=20 * sc.tau), case.solver, preset=config.preset)
-        track(with_changes(sc, T=20 * sc.tau), case.solver, preset=config.preset, record_times=True)
+        short = with_changes(sc, T=20 * sc.tau)
+        track(short, case.solver, preset=config.preset, max_iter=1)
+        track(short, case.solver, preset=config.preset, max_iter=1, record_times=True)
     tr = track(sc, case.solver, preset=config.preset, time_limit=config.case_time_limit)
     row = {k: v for k, v in tr.metrics().items() if k != "drift"}
     if case.solver in METHODS and case.repeat == 0:

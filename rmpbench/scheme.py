@@ -23,7 +23,7 @@ def remark1_nu(robot: Robot) -> float:
     return float(np.max((robot.qd_max - robot.qd_min) / (robot.q_max - robot.q_min)))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def build_step(
     dh,
     modified,

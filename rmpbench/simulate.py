@@ -9,10 +9,10 @@ from typing import Any
 
 import numba
 import numpy as np
-from numba import njit
+from numba import literally, njit
 
 from rmpbench.plpe.core import ST_SOLVED, solve_into
-from rmpbench.plpe.methods import METHOD_CODES
+from rmpbench.plpe.methods import E47, LVI94, M3, M4, M5, M6, METHOD_CODES
 from rmpbench.presets import load_preset
 from rmpbench.problem import QP, SOLVED, STATUSES, Solution
 from rmpbench.reference import ReferenceFailure, reference_qp
@@ -100,9 +100,9 @@ class Trajectory:
         return out
 
 
-def _reference_arrays(scenario: Scenario):
+def _reference_arrays(scenario: Scenario, max_steps: int | None = None):
     robot = scenario.robot
-    N = scenario.steps
+    N = scenario.steps if max_steps is None else min(scenario.steps, max_steps)
     t = np.arange(N + 1) * scenario.tau
     r, rdot = scenario.path.evaluate(t)
     axes = robot.axes
@@ -117,41 +117,42 @@ def _now() -> float:
 
 
 @njit(cache=True)
-def track_compiled(
-    method,
-    dh,
-    modified,
-    base,
-    axes,
-    q_min,
-    q_max,
-    qd_min,
-    qd_max,
-    theta0,
-    r_d,
-    rdot_d,
-    lam,
-    nu,
-    kappa,
-    tau,
-    tol,
-    max_iter,
-    omega,
-    rcond,
-    record_times,
-    theta,
-    theta_dot,
-    r_act,
-    status,
-    iterations,
-    step_time,
-):
+def track_compiled(method, args):
     """The whole closed loop for a PLPE method in compiled code (scheme, solve, integrate).
 
     Each step warm-starts from the previous step's U. A step that is not solved holds still
     (θ̇ = 0) and the next step starts again from the last solved U. With ``record_times``
     each step's solve is timed (through a short object-mode call, ~1 µs of overhead).
+    ``args`` is the tuple (dh, modified, base, axes, q_min, q_max, …) built by :func:`track`.
     """
+    (
+        dh,
+        modified,
+        base,
+        axes,
+        q_min,
+        q_max,
+        qd_min,
+        qd_max,
+        theta0,
+        r_d,
+        rdot_d,
+        lam,
+        nu,
+        kappa,
+        tau,
+        tol,
+        max_iter,
+        omega,
+        rcond,
+        record_times,
+        theta,
+        theta_dot,
+        r_act,
+        status,
+        iterations,
+        step_time,
+    ) = args
     n = theta0.shape[0]
     m = axes.shape[0]
     N = r_d.shape[0] - 1
@@ -162,16 +163,23 @@ def track_compiled(
     lb = np.zeros(n)
     ub = np.zeros(n)
     pos = np.zeros(m)
-    work = np.zeros((n, 6))
+    work = np.zeros((n + 4, 6))
     F = np.zeros((6, n + m, n + m))
-    V = np.zeros((8, n + m))
+    V = (np.zeros(n + m), np.zeros(n + m), np.zeros(n + m), np.zeros(n + m), np.zeros(n + m))
     U = np.zeros(n + m)
     U_good = np.zeros(n + m)
     trace = np.zeros(0)
+    th = np.zeros(n)  # θ_k, r_d(t_k), ṙ_d(t_k) copied in: cheaper than row views
+    rk = np.zeros(m)
+    rdk = np.zeros(m)
     for i in range(n):
         theta[0, i] = theta0[i]
     for k in range(N):
-        th = theta[k]
+        for i in range(n):
+            th[i] = theta[k, i]
+        for r in range(m):
+            rk[r] = r_d[k, r]
+            rdk[r] = rdot_d[k, r]
         build_step(
             dh,
             modified,
@@ -183,8 +191,8 @@ def track_compiled(
             qd_max,
             th,
             theta0,
-            r_d[k],
-            rdot_d[k],
+            rk,
+            rdk,
             lam,
             nu,
             kappa,
@@ -200,7 +208,22 @@ def track_compiled(
             r_act[k, r] = pos[r]
         t0 = _now() if record_times else 0.0
         st, it, _ = solve_into(
-            method, H, J, c, rdot, lb, ub, U, tol, max_iter, omega, rcond, F, V, trace
+            literally(method),
+            H,
+            J,
+            c,
+            rdot,
+            lb,
+            ub,
+            U,
+            tol,
+            max_iter,
+            omega,
+            rcond,
+            F,
+            V,
+            trace,
+            True,
         )
         if record_times:
             step_time[k] = _now() - t0
@@ -246,8 +269,43 @@ def track_compiled(
         r_act[N, r] = pos[r]
 
 
-def _empty(scenario: Scenario):
-    n, m, N = scenario.robot.n, scenario.robot.m, scenario.steps
+# One entry per method, so that a call from Python passes the method to track_compiled as a
+# compile-time constant (numba.literally) without numba's per-call literal re-dispatch.
+@njit(cache=True)
+def _track_94lvi(args):
+    track_compiled(LVI94, args)
+
+
+@njit(cache=True)
+def _track_e47(args):
+    track_compiled(E47, args)
+
+
+@njit(cache=True)
+def _track_m3(args):
+    track_compiled(M3, args)
+
+
+@njit(cache=True)
+def _track_m4(args):
+    track_compiled(M4, args)
+
+
+@njit(cache=True)
+def _track_m5(args):
+    track_compiled(M5, args)
+
+
+@njit(cache=True)
+def _track_m6(args):
+    track_compiled(M6, args)
+
+
+TRACK_ENTRIES = (_track_94lvi, _track_e47, _track_m3, _track_m4, _track_m5, _track_m6)
+
+
+def _empty(scenario: Scenario, N: int):
+    n, m = scenario.robot.n, scenario.robot.m
     return (
         np.zeros((N + 1, n)),
         np.zeros((N, n)),
@@ -299,6 +357,7 @@ def track(
     preset: str = "paper",
     record_times: bool = False,
     time_limit: float | None = None,
+    max_steps: int | None = None,
     **settings: Any,
 ) -> Trajectory:
     """Track ``scenario`` in closed loop with the registered ``solver``.
@@ -307,48 +366,51 @@ def track(
     from Python with the previous step's Solution as warm start. ``record_times`` stores each
     step's solve time (always stored for non-PLPE solvers). ``settings`` override the preset.
     ``time_limit`` [s] stops a Python-driven loop that runs longer; its remaining steps are
-    marked "failed" and the trajectory's message says so.
+    marked "failed" and the trajectory's message says so. ``max_steps`` runs only the first
+    steps of the scenario (for benchmarks of slow solvers).
     """
     get_solver(solver)  # a ValueError for an unknown name
-    t, r_d, rdot_d = _reference_arrays(scenario)
-    arrays = _empty(scenario)
+    t, r_d, rdot_d = _reference_arrays(scenario, max_steps)
+    N = t.shape[0] - 1
+    arrays = _empty(scenario, N)
     rb = scenario.robot
     if solver in METHOD_CODES:
         cfg = load_preset(preset).settings_for(solver)
         cfg.update(settings)
         start = time.perf_counter()
-        track_compiled(
-            METHOD_CODES[solver],
-            *_robot_args(scenario),
-            rb.q0,
-            r_d,
-            rdot_d,
-            scenario.lam,
-            scenario.nu,
-            scenario.kappa,
-            scenario.tau,
-            float(cfg["tol"]),
-            int(cfg["max_iter"]),
-            float(cfg["omega"]),
-            float(cfg["rcond"]),
-            record_times,
-            *arrays,
+        TRACK_ENTRIES[METHOD_CODES[solver]](
+            (
+                *_robot_args(scenario),
+                rb.q0,
+                r_d,
+                rdot_d,
+                scenario.lam,
+                scenario.nu,
+                scenario.kappa,
+                scenario.tau,
+                float(cfg["tol"]),
+                int(cfg["max_iter"]),
+                float(cfg["omega"]),
+                float(cfg["rcond"]),
+                record_times,
+                *arrays,
+            )
         )
         total = time.perf_counter() - start
         return _finish(scenario, solver, preset, t, r_d, arrays, total)
     theta, theta_dot, r_act, status, iterations, step_time = arrays
     n, m = rb.n, rb.m
     H = np.eye(n)
-    work = np.zeros((n, 6))
+    work = np.zeros((n + 4, 6))
     theta[0] = rb.q0
     previous: Solution | None = None
     message = ""
     start = time.perf_counter()
-    for k in range(scenario.steps):
+    for k in range(N):
         if time_limit is not None and time.perf_counter() - start > time_limit:
             status[k:] = STATUSES.index("failed")
             theta[k + 1 :] = theta[k]
-            message = f"time limit of {time_limit:g} s reached at step {k} of {scenario.steps}"
+            message = f"time limit of {time_limit:g} s reached at step {k} of {N}"
             break
         pos, J, rdot = np.zeros(m), np.zeros((m, n)), np.zeros(m)
         c, lb, ub = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -481,7 +543,7 @@ def subproblems(scenario: Scenario, *, stride: int = 1) -> SubproblemStream:
     t, r_d, rdot_d = _reference_arrays(scenario)
     n, m, N = rb.n, rb.m, scenario.steps
     H = np.eye(n)
-    work = np.zeros((n, 6))
+    work = np.zeros((n + 4, 6))
     theta = np.zeros((N + 1, n))
     theta[0] = rb.q0
     keep = list(range(0, N, stride))

@@ -16,10 +16,12 @@ from rmpbench.plpe.blocks import (
     factorize,
     workspace,
 )
-from rmpbench.plpe.core import residual, solve_into
+from rmpbench.plpe.core import residual
+from rmpbench.plpe.entries import ENTRIES
 from rmpbench.plpe.form import dense_rule, plpe_form
-from rmpbench.plpe.linalg import cholesky_into, cholesky_solve
+from rmpbench.plpe.linalg import cholesky_inplace, cholesky_solve, invert_inplace
 from rmpbench.plpe.methods import METHOD_CODES, METHODS, step_rule
+from rmpbench.problem import make_qp
 
 
 def test_form_blocks_are_those_of_eqs_18_19(rmp_problems):
@@ -49,49 +51,63 @@ def test_cholesky_kernels_match_numpy():
     rng = np.random.default_rng(3)
     A = rng.normal(size=(7, 7))
     A = A @ A.T + 0.5 * np.eye(7)
-    L = np.zeros((7, 7))
-    assert cholesky_into(A, 7, L, 1e-14)
-    assert np.allclose(L, np.linalg.cholesky(A), atol=1e-12)
-    b = rng.normal(size=7)
-    y = np.zeros(7)
-    cholesky_solve(L, 7, b, y)
-    assert np.allclose(y, np.linalg.solve(A, b), atol=1e-12)
-    assert not cholesky_into(np.zeros((3, 3)), 3, np.zeros((3, 3)), 1e-12)
+    F = np.zeros((2, 14, 14))
+    F[1, :7, :7] = A
+    assert cholesky_inplace(F, 1, 7, 1e-14)
+    expected = np.linalg.cholesky(A)
+    # the factor keeps reciprocal pivots on its diagonal
+    assert np.allclose(np.tril(F[1, :7, :7], -1), np.tril(expected, -1), atol=1e-12)
+    assert np.allclose(np.diag(F[1, :7, :7]), 1.0 / np.diag(expected), atol=1e-12)
+    b = rng.normal(size=9)
+    y = np.zeros(9)
+    cholesky_solve(F, 1, 7, b, y, 2)
+    assert np.allclose(y[2:], np.linalg.solve(A, b[2:]), atol=1e-12)
+    invert_inplace(F, 1, 7, np.zeros(7))
+    assert np.allclose(F[1, :7, :7], np.linalg.inv(A), atol=1e-10)
+    F[0, :3, :3] = 0.0
+    assert not cholesky_inplace(F, 0, 3, 1e-12)
+
+
+def _identity_variants(problems):
+    for qp in problems:
+        yield qp, False
+        yield make_qp(np.eye(qp.n), qp.c, qp.J, qp.rdot, qp.lb, qp.ub), True
 
 
 def test_block_operators_match_dense_forms():
-    for qp in random_family(30, seed=5):
+    for qp, h_identity in _identity_variants(random_family(30, seed=5)):
         n, m = qp.n, qp.m
         f = plpe_form(qp)
         F, V = workspace(n, m)
-        assert factorize(qp.H, qp.J, n, m, F, V, 1e-14) == FACTOR_OK
+        assert factorize(qp.H, qp.J, n, m, F, V[0], 1e-14, h_identity) == FACTOR_OK
         r = np.random.default_rng(n * 10 + m).normal(size=n + m)
         out = np.zeros(n + m)
         tmp = np.zeros(n + m)
-        apply_M(qp.H, qp.J, n, m, r, out)
+        apply_M(qp.H, qp.J, n, m, r, out, h_identity)
         assert np.allclose(out, f.M @ r, atol=1e-12)
-        apply_MT(qp.H, qp.J, n, m, r, out)
+        apply_MT(qp.H, qp.J, n, m, r, out, h_identity)
         assert np.allclose(out, f.M.T @ r, atol=1e-12)
-        apply_Minv(qp.J, n, m, F, r, out, tmp)
+        apply_Minv(qp.J, n, m, F, r, out, tmp, h_identity)
         assert np.allclose(out, np.linalg.solve(f.M, r), rtol=1e-8, atol=1e-9)
-        apply_IpM_inv(qp.J, n, m, F, r, out, tmp)
+        apply_IpM_inv(qp.J, n, m, F, r, out, tmp, h_identity)
         assert np.allclose(out, np.linalg.solve(np.eye(n + m) + f.M, r), atol=1e-10)
 
 
 @pytest.mark.parametrize("method", METHODS)
 def test_step_rule_matches_the_paper_literally(method):
-    for qp in random_family(20, seed=7):
+    for qp, h_identity in _identity_variants(random_family(20, seed=7)):
         n, m = qp.n, qp.m
         f = plpe_form(qp)
         F, V = workspace(n, m)
-        factorize(qp.H, qp.J, n, m, F, V, 1e-14)
+        factorize(qp.H, qp.J, n, m, F, V[0], 1e-14, h_identity)
         U = np.random.default_rng(n + m).normal(size=n + m)
         e = np.zeros(n + m)
-        ee = residual(qp.H, qp.J, qp.c, qp.rdot, qp.lb, qp.ub, 1e10, U, np.zeros(n + m), e)
+        w = np.zeros(n + m)
+        ee = residual(qp.H, qp.J, qp.c, qp.rdot, qp.lb, qp.ub, 1e10, U, w, e, h_identity)
         assert np.allclose(e, f.error(U), atol=1e-12)
         d = np.zeros(n + m)
         rho = step_rule(
-            METHOD_CODES[method], qp.H, qp.J, n, m, F, e, ee, d, np.zeros(n + m), np.zeros(n + m)
+            METHOD_CODES[method], qp.H, qp.J, n, m, F, e, ee, d, w, np.zeros(n + m), h_identity
         )
         d_ref, rho_ref = dense_rule(method, f, f.error(U))
         assert rho == pytest.approx(rho_ref, rel=1e-8)
@@ -105,23 +121,8 @@ def test_one_iteration_is_eq_21():
     for method in METHODS:
         U = np.zeros(n + m)
         F, V = workspace(n, m)
-        _status, iters, _ = solve_into(
-            METHOD_CODES[method],
-            qp.H,
-            qp.J,
-            qp.c,
-            qp.rdot,
-            qp.lb,
-            qp.ub,
-            U,
-            0.0,
-            1,
-            1e10,
-            1e-14,
-            F,
-            V,
-            np.zeros(0),
-        )
+        args = (qp.H, qp.J, qp.c, qp.rdot, qp.lb, qp.ub, U, 0.0, 1, 1e10, 1e-14, F, V)
+        _status, iters, _ = ENTRIES[METHOD_CODES[method]](*args, np.zeros(0), False)
         d, rho = dense_rule(method, f, f.error(np.zeros(n + m)))
         assert iters == 1
         assert np.allclose(U, -rho * d, atol=1e-10)
@@ -131,4 +132,5 @@ def test_rank_deficient_J_is_singular_for_methods_needing_the_inverse():
     H = np.eye(4)
     J = np.array([[1.0, 0.0, 1.0, 0.0], [2.0, 0.0, 2.0, 0.0]])
     F, V = workspace(4, 2)
-    assert factorize(H, J, 4, 2, F, V, 1e-12) == FACTOR_S_SINGULAR
+    assert factorize(H, J, 4, 2, F, V[0], 1e-12, True) == FACTOR_S_SINGULAR
+    assert factorize(H, J, 4, 2, F, V[0], 1e-12, False) == FACTOR_S_SINGULAR

@@ -17,7 +17,8 @@ blocks are −Jᵀ and J) and is only positive semidefinite. The rules are appli
 
 from __future__ import annotations
 
-from numba import njit
+from numba import errors, njit, types
+from numba.extending import overload
 
 from rmpbench.plpe.blocks import apply_IpM_inv, apply_M, apply_Minv, apply_MT
 from rmpbench.plpe.linalg import dot
@@ -37,36 +38,84 @@ def needs_inverse(method: int) -> bool:
     return method == E47 or method == M3 or method == M6
 
 
-@njit(cache=True)
-def step_rule(method, H, J, n, m, F, e, ee, d, t1, t2):
-    """Write d = Q e and return ρ(U) for ``method``; t1, t2 are scratch vectors."""
+@njit(cache=True, inline="always")
+def rule_94lvi(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """(22): Q = I, ρ = ee / eᵀ(I+M)e."""
     N = n + m
-    if method == LVI94:
-        for i in range(N):
-            d[i] = e[i]
-        apply_M(H, J, n, m, e, t1)
-        return ee / (ee + dot(e, t1, N))
-    if method == E47:
-        apply_Minv(J, n, m, F, e, d, t1)
-        return ee / (ee + dot(e, d, N))
-    if method == M3:
-        apply_Minv(J, n, m, F, e, t1, t2)
-        for i in range(N):
-            d[i] = e[i] + t1[i]
-        apply_Minv(J, n, m, F, d, t1, t2)
-        return ee / (dot(d, d, N) + dot(d, t1, N))
-    if method == M4:
-        apply_IpM_inv(J, n, m, F, e, d, t1)
-        return 1.0
-    # M5 and M6 share ρ = ee / (eᵀMe + ‖Mᵀe‖²)
-    apply_M(H, J, n, m, e, t1)
-    apply_MT(H, J, n, m, e, t2)
+    for i in range(N):
+        d[i] = e[i]
+    apply_M(H, J, n, m, e, t1, h_identity)
+    return ee / (ee + dot(e, t1, N))
+
+
+@njit(cache=True, inline="always")
+def rule_e47(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """(23): Q = M⁻¹, ρ = ee / eᵀ(I+M⁻¹)e."""
+    apply_Minv(J, n, m, F, e, d, t1, h_identity)
+    return ee / (ee + dot(e, d, n + m))
+
+
+@njit(cache=True, inline="always")
+def rule_m3(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """(24): Q = I + M⁻¹, ρ = ee / vᵀ(I+M⁻¹)v with v = (I+M⁻¹)e (the literal reading)."""
+    N = n + m
+    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
+    for i in range(N):
+        d[i] = e[i] + t1[i]
+    apply_Minv(J, n, m, F, d, t1, t2, h_identity)
+    return ee / (dot(d, d, N) + dot(d, t1, N))
+
+
+@njit(cache=True, inline="always")
+def rule_m4(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """(25): Q = (I+M)⁻¹, ρ = 1."""
+    apply_IpM_inv(J, n, m, F, e, d, t1, h_identity)
+    return 1.0
+
+
+@njit(cache=True, inline="always")
+def rule_m5(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """(26): Q = Mᵀ, ρ = ee / (eᵀMe + ‖Mᵀe‖²)."""
+    N = n + m
+    apply_M(H, J, n, m, e, t1, h_identity)
+    apply_MT(H, J, n, m, e, d, h_identity)
+    return ee / (dot(e, t1, N) + dot(d, d, N))
+
+
+@njit(cache=True, inline="always")
+def rule_m6(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """(27): Q = I + M⁻¹, ρ = ee / (eᵀMe + ‖Mᵀe‖²)."""
+    N = n + m
+    apply_M(H, J, n, m, e, t1, h_identity)
+    apply_MT(H, J, n, m, e, t2, h_identity)
     rho = ee / (dot(e, t1, N) + dot(t2, t2, N))
-    if method == M5:
-        for i in range(N):
-            d[i] = t2[i]
-    else:
-        apply_Minv(J, n, m, F, e, t1, d)
-        for i in range(N):
-            d[i] = e[i] + t1[i]
+    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
+    for i in range(N):
+        d[i] = e[i] + t1[i]
     return rho
+
+
+_RULES = (rule_94lvi, rule_e47, rule_m3, rule_m4, rule_m5, rule_m6)
+
+
+def step_rule(method, H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """Write d = Q e and return ρ(U) for ``method``; t1, t2 are scratch vectors.
+
+    In compiled code ``method`` must be a compile-time constant (the core passes it through
+    numba.literally): the overload below then compiles in that method's rule alone. Called
+    from Python (or with NUMBA_DISABLE_JIT=1) it dispatches at run time.
+    ``h_identity`` tells the block operators that H = I (see :mod:`rmpbench.plpe.blocks`).
+    """
+    return _RULES[method](H, J, n, m, F, e, ee, d, t1, t2, h_identity)
+
+
+@overload(step_rule, inline="always")
+def _step_rule_compiled(method, H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    if not isinstance(method, types.IntegerLiteral):
+        raise errors.TypingError("step_rule: method must be a compile-time constant")
+    rule = _RULES[method.literal_value]
+
+    def impl(method, H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+        return rule(H, J, n, m, F, e, ee, d, t1, t2, h_identity)
+
+    return impl

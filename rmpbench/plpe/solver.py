@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 from rmpbench.plpe.blocks import workspace
-from rmpbench.plpe.core import ST_SINGULAR, solve_into
+from rmpbench.plpe.core import ST_SINGULAR
+from rmpbench.plpe.entries import ENTRIES
 from rmpbench.plpe.methods import METHOD_CODES
 from rmpbench.problem import QP, STATUSES, Solution
 
@@ -65,9 +66,9 @@ class PLPESolver:
         F, V = workspace(qp.n, qp.m)
         trace = settings.get("trace")
         trace = np.zeros(0) if trace is None else trace
+        h_identity = bool(np.array_equal(qp.H, np.eye(qp.n)))
         start = time.perf_counter()
-        code, iters, res = solve_into(
-            self.code,
+        code, iters, res = ENTRIES[self.code](
             qp.H,
             qp.J,
             qp.c,
@@ -82,6 +83,7 @@ class PLPESolver:
             F,
             V,
             trace,
+            h_identity,
         )
         elapsed = time.perf_counter() - start
         status = STATUSES[code]

@@ -64,7 +64,7 @@ class Robot:
         q = self._check_q(q)
         pos = np.zeros(self.m)
         jac = np.zeros((self.m, self.n))
-        work = np.zeros((self.n, 6))
+        work = np.zeros((self.n + 4, 6))
         fk_jacobian(self.dh, self.modified, self.base, q, self.axes, pos, jac, work)
         return pos, jac
 

@@ -15,46 +15,47 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
-def _compose(R, p, ct, st, d, a, ca, sa, modified):
-    """Apply one DH transform to the running frame (R, p) in place."""
+@njit(cache=True, inline="always")
+def _compose(W, o, ct, st, d, a, ca, sa, modified):
+    """Apply one DH transform to the running frame in place: rotation R = W[o:o+3, 0:3],
+    position p = W[o+3, 0:3] (addressed by index: a view would cost more than the math)."""
     # columns of the running rotation
     if modified:
         # Rx(α) Tx(a) first
-        p[0] += a * R[0, 0]
-        p[1] += a * R[1, 0]
-        p[2] += a * R[2, 0]
+        W[o + 3, 0] += a * W[o + 0, 0]
+        W[o + 3, 1] += a * W[o + 1, 0]
+        W[o + 3, 2] += a * W[o + 2, 0]
         for r in range(3):
-            y = R[r, 1]
-            z = R[r, 2]
-            R[r, 1] = ca * y + sa * z
-            R[r, 2] = -sa * y + ca * z
+            y = W[o + r, 1]
+            z = W[o + r, 2]
+            W[o + r, 1] = ca * y + sa * z
+            W[o + r, 2] = -sa * y + ca * z
         # then Rz(θ) Tz(d)
         for r in range(3):
-            x = R[r, 0]
-            y = R[r, 1]
-            R[r, 0] = ct * x + st * y
-            R[r, 1] = -st * x + ct * y
-        p[0] += d * R[0, 2]
-        p[1] += d * R[1, 2]
-        p[2] += d * R[2, 2]
+            x = W[o + r, 0]
+            y = W[o + r, 1]
+            W[o + r, 0] = ct * x + st * y
+            W[o + r, 1] = -st * x + ct * y
+        W[o + 3, 0] += d * W[o + 0, 2]
+        W[o + 3, 1] += d * W[o + 1, 2]
+        W[o + 3, 2] += d * W[o + 2, 2]
     else:
         for r in range(3):
-            x = R[r, 0]
-            y = R[r, 1]
-            R[r, 0] = ct * x + st * y
-            R[r, 1] = -st * x + ct * y
-        p[0] += d * R[0, 2] + a * R[0, 0]
-        p[1] += d * R[1, 2] + a * R[1, 0]
-        p[2] += d * R[2, 2] + a * R[2, 0]
+            x = W[o + r, 0]
+            y = W[o + r, 1]
+            W[o + r, 0] = ct * x + st * y
+            W[o + r, 1] = -st * x + ct * y
+        W[o + 3, 0] += d * W[o + 0, 2] + a * W[o + 0, 0]
+        W[o + 3, 1] += d * W[o + 1, 2] + a * W[o + 1, 0]
+        W[o + 3, 2] += d * W[o + 2, 2] + a * W[o + 2, 0]
         for r in range(3):
-            y = R[r, 1]
-            z = R[r, 2]
-            R[r, 1] = ca * y + sa * z
-            R[r, 2] = -sa * y + ca * z
+            y = W[o + r, 1]
+            z = W[o + r, 2]
+            W[o + r, 1] = ca * y + sa * z
+            W[o + r, 2] = -sa * y + ca * z
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fk_jacobian(dh, modified, base, q, axes, pos, jac, work):
     """End-effector position and position Jacobian at joint angles q [rad].
 
@@ -66,13 +67,14 @@ def fk_jacobian(dh, modified, base, q, axes, pos, jac, work):
         axes: task rows of the 3-D position to keep, e.g. [0, 1, 2] or [0, 1] (planar).
         pos: out, (len(axes),) position [m].
         jac: out, (len(axes), n) position Jacobian [m/rad].
-        work: scratch, (n, 6) or larger: joint axes and origins.
+        work: scratch, (n + 4, 6): joint axes and origins, then the running frame.
     """
     n = dh.shape[0]
-    R = np.eye(3)
-    p = np.zeros(3)
-    for k in range(3):
-        p[k] = base[k]
+    o = n  # the running frame lives in rows n..n+3 of work
+    for r in range(3):
+        for k in range(3):
+            work[o + r, k] = 1.0 if r == k else 0.0
+        work[o + 3, r] = base[r]
     for i in range(n):
         d = dh[i, 0]
         a = dh[i, 1]
@@ -82,32 +84,32 @@ def fk_jacobian(dh, modified, base, q, axes, pos, jac, work):
             # the joint axis is z after Rx(α) Tx(a)
             ca = np.cos(al)
             sa = np.sin(al)
-            px = p[0] + a * R[0, 0]
-            py = p[1] + a * R[1, 0]
-            pz = p[2] + a * R[2, 0]
-            work[i, 0] = -sa * R[0, 1] + ca * R[0, 2]
-            work[i, 1] = -sa * R[1, 1] + ca * R[1, 2]
-            work[i, 2] = -sa * R[2, 1] + ca * R[2, 2]
+            px = work[o + 3, 0] + a * work[o + 0, 0]
+            py = work[o + 3, 1] + a * work[o + 1, 0]
+            pz = work[o + 3, 2] + a * work[o + 2, 0]
+            work[i, 0] = -sa * work[o + 0, 1] + ca * work[o + 0, 2]
+            work[i, 1] = -sa * work[o + 1, 1] + ca * work[o + 1, 2]
+            work[i, 2] = -sa * work[o + 2, 1] + ca * work[o + 2, 2]
             work[i, 3] = px
             work[i, 4] = py
             work[i, 5] = pz
         else:
-            work[i, 0] = R[0, 2]
-            work[i, 1] = R[1, 2]
-            work[i, 2] = R[2, 2]
-            work[i, 3] = p[0]
-            work[i, 4] = p[1]
-            work[i, 5] = p[2]
-        _compose(R, p, np.cos(th), np.sin(th), d, a, np.cos(al), np.sin(al), modified)
+            work[i, 0] = work[o + 0, 2]
+            work[i, 1] = work[o + 1, 2]
+            work[i, 2] = work[o + 2, 2]
+            work[i, 3] = work[o + 3, 0]
+            work[i, 4] = work[o + 3, 1]
+            work[i, 5] = work[o + 3, 2]
+        _compose(work, o, np.cos(th), np.sin(th), d, a, np.cos(al), np.sin(al), modified)
     for r in range(axes.shape[0]):
-        pos[r] = p[axes[r]]
+        pos[r] = work[o + 3, axes[r]]
     for i in range(n):
         zx = work[i, 0]
         zy = work[i, 1]
         zz = work[i, 2]
-        dx = p[0] - work[i, 3]
-        dy = p[1] - work[i, 4]
-        dz = p[2] - work[i, 5]
+        dx = work[o + 3, 0] - work[i, 3]
+        dy = work[o + 3, 1] - work[i, 4]
+        dz = work[o + 3, 2] - work[i, 5]
         cx = zy * dz - zz * dy
         cy = zz * dx - zx * dz
         cz = zx * dy - zy * dx
