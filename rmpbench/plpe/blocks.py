@@ -102,7 +102,8 @@ def factorize(H, J, n, m, F, col, rcond, h_identity, need_minv=True, need_ipm_in
     Only the factors of M⁻¹ (``need_minv``) and of (I+M)⁻¹ (``need_ipm_inv``) asked for are
     computed. Returns FACTOR_OK, FACTOR_H_NOT_PD when H has no Cholesky factor, or
     FACTOR_S_SINGULAR when S = J H⁻¹ Jᵀ is singular or worse conditioned than ``rcond``
-    allows (J rank-deficient); (I+M)⁻¹ is always available, since K = I + J (I+H)⁻¹ Jᵀ is positive definite.
+    allows (J rank-deficient); (I+M)⁻¹ is always available, since K = I + J (I+H)⁻¹ Jᵀ is
+    positive definite.
     """
     if h_identity:
         for r in range(m):
