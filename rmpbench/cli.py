@@ -119,6 +119,18 @@ def _parser() -> argparse.ArgumentParser:
     )
     lst = sub.add_parser("list", help="list scenarios, solvers or presets")
     lst.add_argument("what", choices=["scenarios", "solvers", "presets"])
+    bench = sub.add_parser(
+        "bench",
+        help="measure ns/iteration, µs/solve, closed-loop µs/step, batch rate, scaling",
+        description="Performance benchmark at preset high: every PLPE method and backend in "
+        "one process and one run; writes bench.md, bench.json and scaling.png.",
+    )
+    bench.add_argument(
+        "--quick",
+        action="store_true",
+        help="coarse control step, fewer repeats and sizes (about a minute)",
+    )
+    bench.add_argument("--out", default="reports/bench", help="output folder")
     rep = sub.add_parser("report", help="rebuild report.md and the tables of a run folder")
     rep.add_argument("dir", help="a folder written by `rmpbench run`")
     return p
@@ -213,6 +225,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "list":
             return _cmd_list(args.what)
+        if args.command == "bench":
+            from rmpbench.bench import run_bench
+
+            path = run_bench(
+                args.out,
+                quick=args.quick,
+                progress=lambda msg: print(f"bench: {msg}", file=sys.stderr),
+            )
+            print(path.read_text())
+            print(path)
+            return 0
         if args.command == "report":
             from rmpbench.report import write_report
 
