@@ -418,7 +418,8 @@ def render_markdown(result: dict) -> str:
             f"| {name} | " + " | ".join(cells) + f" | {'' if exp is None else f'{exp:.2f}'} |"
         )
     lines.append(
-        "\nµs per closed-loop step; – = not run (over the time budget at a smaller n)."
+        "\nµs per closed-loop step (mean iterations per step); – = not run (over the time "
+        "budget at a smaller n)."
         "\n\n![scaling](scaling.png)\n"
     )
     jit = result["jit"]
