@@ -47,9 +47,17 @@ def _spread(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
+#: A measurement whose warm-up call takes longer than this [s] is repeated once only.
+SLOW_CALL = 10.0
+
+
 def _timed(repeats: int, fn, *args, **kwargs) -> list[float]:
-    """Wall times [s] of ``repeats`` calls of fn(*args, **kwargs) after one warm-up call."""
+    """Wall times [s] of ``repeats`` calls of fn(*args, **kwargs) after one warm-up call
+    (one call only when the warm-up took longer than SLOW_CALL)."""
+    t0 = time.perf_counter()
     fn(*args, **kwargs)  # warm-up (compilation, caches)
+    if time.perf_counter() - t0 > SLOW_CALL:
+        repeats = 1
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -58,11 +66,25 @@ def _timed(repeats: int, fn, *args, **kwargs) -> list[float]:
     return out
 
 
-def bench_plpe(stream, scenario, repeats: int) -> list[dict[str, Any]]:
-    """Per-method figures for the six PLPE methods."""
+def _fields(stream, sel):
+    return tuple(
+        np.ascontiguousarray(getattr(stream, f)[sel]) for f in ("P", "q", "A", "b", "lb", "ub")
+    )
+
+
+def bench_plpe(stream, scenario, repeats: int, sample: int, run: int) -> list[dict[str, Any]]:
+    """Per-method figures for the six PLPE methods.
+
+    Cold solves and the batch use every ``sample``-th QP of the stream (independent
+    problems); warm-started solves the first ``run`` consecutive QPs; the closed loop the
+    whole trajectory.
+    """
     cfg = load_preset(PRESET).plpe
-    fields = (stream.P, stream.q, stream.A, stream.b, stream.lb, stream.ub)
-    K = len(stream)
+    fields = _fields(stream, slice(None, None, sample))
+    along = _fields(stream, slice(0, run))
+    x_along = stream.x_ref[:run]
+    K = fields[1].shape[0]
+    Kw = along[1].shape[0]
     n = stream.q.shape[1]
     rows = []
     for method in METHODS:
@@ -75,13 +97,15 @@ def bench_plpe(stream, scenario, repeats: int) -> list[dict[str, Any]]:
         iters = int(it_cold.sum())
         ns_iter = 1e9 * (statistics.median(t_cold) - statistics.median(t_zero)) / max(iters, 1)
         # warm-started along the path
-        t_warm = _timed(repeats, solve_stream, code, *fields, cfg, warm=True)
-        U_w, st_w, it_w = solve_stream(code, *fields, cfg, warm=True)
-        err_w = float(np.max(np.abs(U_w[:, :n] - stream.x_ref)[st_w == 0], initial=0.0))
+        t_warm = _timed(repeats, solve_stream, code, *along, cfg, warm=True)
+        U_w, st_w, it_w = solve_stream(code, *along, cfg, warm=True)
+        err_w = float(np.max(np.abs(U_w[:, :n] - x_along)[st_w == 0], initial=0.0))
         # batch, cold, all threads
         t_batch = _timed(repeats, solve_stream, code, *fields, cfg, warm=False)
         # closed loop
-        loops = [track(scenario, method, preset=PRESET) for _ in range(repeats + 1)][1:]
+        first = track(scenario, method, preset=PRESET)
+        reps = 1 if first.total_time > SLOW_CALL else repeats
+        loops = [track(scenario, method, preset=PRESET) for _ in range(reps)]
         t_loop = [tr.total_time for tr in loops]
         steps = scenario.steps
         rows.append(
@@ -91,7 +115,7 @@ def bench_plpe(stream, scenario, repeats: int) -> list[dict[str, Any]]:
                 "ns_per_iteration": ns_iter,
                 "iterations_cold_mean": float(it_cold.mean()),
                 "solved_cold": float(np.mean(st_cold == 0)),
-                "us_per_warm_solve": {k: 1e6 * v / K for k, v in _spread(t_warm).items()},
+                "us_per_warm_solve": {k: 1e6 * v / Kw for k, v in _spread(t_warm).items()},
                 "iterations_warm_mean": float(it_w.mean()),
                 "solved_warm": float(np.mean(st_w == 0)),
                 "worst_x_error_warm": err_w,
@@ -120,9 +144,12 @@ def _serial_cold(code, fields, cfg):
         set_num_threads(threads)
 
 
-def bench_backend(name: str, stream, scenario, repeats: int, steps: int) -> dict[str, Any]:
-    """Per-backend figures: warm solves along the stream, closed loop on the first steps."""
-    K = len(stream)
+def bench_backend(
+    name: str, stream, scenario, repeats: int, steps: int, run: int
+) -> dict[str, Any]:
+    """Per-backend figures: warm solves along the first ``run`` QPs of the stream, closed
+    loop on the first ``steps`` steps."""
+    K = min(len(stream), run)
     walls, solves, errs, solved = [], [], [], 0
     previous = None
     for k in range(K):
@@ -267,12 +294,13 @@ def run_bench(out: str | Path, *, quick: bool = False, progress=print) -> Path:
     except ReferenceFailure as exc:
         raise RuntimeError(f"bench: the reference stream failed: {exc}") from exc
     progress("PLPE methods")
-    rows = bench_plpe(stream, scenario, repeats)
+    sample, run = (5, 1500) if quick else (10, 3000)
+    rows = bench_plpe(stream, scenario, repeats, sample, run)
     backends = [s for s in available_solvers() if get_solver(s).family in ("qpsolvers", "native")]
     loop_steps = 300 if quick else 2000
     for name in backends:
         progress(f"backend {name}")
-        rows.append(bench_backend(name, stream, scenario, max(1, repeats - 2), loop_steps))
+        rows.append(bench_backend(name, stream, scenario, max(1, repeats - 2), loop_steps, run))
     _ratios(rows)
     progress("scaling")
     sizes = (4, 8, 16, 32) if quick else (4, 8, 16, 32, 64)
@@ -356,7 +384,10 @@ def render_markdown(result: dict) -> str:
         f"{env['packages'].get('numba')}; qpsolvers {env['packages'].get('qpsolvers')}.",
         f"Preset `{result['preset']}`; scenario four_petals, {result['scenario']['steps']} "
         f"steps (τ = {result['scenario']['tau']:g} s); stream of {result['stream_problems']} "
-        f"QPs; medians over {result['repeats']} repeats after a warm-up, [min, max] beside. "
+        f"QPs (cold solves and the batch on every {result['cold_sample_every']}-th, warm "
+        f"solves on the first {result['warm_run']} in sequence); medians over "
+        f"{result['repeats']} repeats after a warm-up (one when a call takes over "
+        f"{SLOW_CALL:g} s), [min, max] beside. "
         f"Off-the-shelf closed loops are timed on the first "
         f"{result['backend_closed_loop_steps']} steps and scaled to the trajectory.\n",
         "## PLPE methods\n",

@@ -131,6 +131,20 @@ def _parser() -> argparse.ArgumentParser:
         help="coarse control step, fewer repeats and sizes (about a minute)",
     )
     bench.add_argument("--out", default="reports/bench", help="output folder")
+    ana = sub.add_parser(
+        "analyze",
+        help="check the paper's claims with data (convergence, Theorem 3, λ, tol/τ/κ, stress)",
+        description="Convergence, Theorem 3, drift against λ, accuracy against tol/τ/κ and the "
+        "constraint-active scenarios; writes OUT/analysis/. Pointed at a run folder, that run's "
+        "report.md gains the analysis section.",
+    )
+    ana.add_argument(
+        "--scenarios",
+        default="four_petals,five_star,five_star_joint5_limit,four_petals_joint5_limit",
+        help="scenarios for convergence, Theorem 3 and the stress study",
+    )
+    ana.add_argument("--quick", action="store_true", help="τ = 10 ms and shorter caps")
+    ana.add_argument("--out", default="reports/analysis", help="output folder")
     rep = sub.add_parser("report", help="rebuild report.md and the tables of a run folder")
     rep.add_argument("dir", help="a folder written by `rmpbench run`")
     return p
@@ -235,6 +249,22 @@ def main(argv: list[str] | None = None) -> int:
             )
             print(path.read_text())
             print(path)
+            return 0
+        if args.command == "analyze":
+            from rmpbench.analysis import run_analysis
+
+            names = resolve_scenarios(args.scenarios)
+            md = run_analysis(
+                names,
+                args.out,
+                quick=args.quick,
+                progress=lambda msg: print(f"analyze: {msg}", file=sys.stderr),
+            )
+            if Path(args.out, "cases").is_dir():
+                from rmpbench.report import write_report
+
+                print(write_report(args.out))
+            print(md)
             return 0
         if args.command == "report":
             from rmpbench.report import write_report

@@ -170,6 +170,14 @@ def write_report(out: str | Path) -> Path:
         if sc in scenarios:
             bound = PAPER_ERROR_BOUND[sc]
             lines += [f"### `{sc}` (paper's error bound: {bound:g} m)\n", _md(table)]
+    if (out / "analysis" / "meta.json").is_file():
+        from rmpbench.analysis import analysis_section
+
+        lines += [
+            analysis_section(out / "analysis", heading="##")
+            .replace("](convergence_", "](analysis/convergence_")
+            .replace("](drift_vs_lambda", "](analysis/drift_vs_lambda")
+        ]
     errors = df[df.status == "error"] if "status" in df else df.iloc[0:0]
     if not errors.empty:
         lines += ["## Cases that raised\n"]

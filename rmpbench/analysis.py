@@ -1,0 +1,376 @@
+"""``rmpbench analyze``: the paper's claims, checked with data.
+
+- Convergence of each method on representative subproblems of each scenario, cold and warm
+  started: ‖e(U_k)‖ against k, iterations to 1e-3, 1e-6 and 1e-9, the empirical linear rate.
+- Theorem 3 (eq. (28)): ‖U_{k+1} − U*‖²_G ≤ ‖U_k − U*‖²_G − ρ‖e(U_k)‖², G = I + (Mᵀ)⁻¹,
+  checked at every iteration of an independent dense iteration (the paper's formulas with
+  numpy), with the smallest eigenvalue of G's symmetric part (G is not symmetric, and when
+  that eigenvalue is not positive the G-"norm" is not a norm).
+- The drift-free criterion: drift against λ, and its cost in position error and effort.
+- Accuracy and step size: drift and position error against tol, τ and κ.
+- Constraint-active scenarios: which methods still match the reference, how their
+  iterations grow, and whether any trajectory violates a joint or velocity limit.
+
+Results go to ``analysis/`` in the output folder (CSV, PNG, analysis.md); a run folder that
+holds them gets the analysis section in its report.md.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from rmpbench.plpe.form import dense_rule, plpe_form
+from rmpbench.plpe.methods import METHODS
+from rmpbench.presets import load_preset
+from rmpbench.reference import reference_qp
+from rmpbench.registry import solve_qp
+from rmpbench.scenario import load_scenario
+from rmpbench.simulate import SubproblemStream, subproblems, track
+
+LEVELS = (1e-3, 1e-6, 1e-9)
+PAPER_PATHS = ("four_petals", "five_star")
+LAMBDAS = (0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+
+
+def representative(stream: SubproblemStream, count: int = 3) -> list[int]:
+    """Steps to study: spread over the path, preferring ones with an active bound."""
+    K = len(stream)
+    active = np.flatnonzero(np.any(stream.active, axis=1))
+    pool = active if active.size >= count else np.arange(1, K)
+    picks = pool[np.linspace(0, pool.size - 1, count + 2).astype(int)[1:-1]]
+    return sorted({int(k) for k in picks if k >= 1})
+
+
+def convergence(stream: SubproblemStream, steps: list[int], max_iter: int) -> pd.DataFrame:
+    """‖e(U_k)‖₂ traces of every method, cold (U⁰ = 0) and warm (U⁰ = the previous step's
+    optimum, what a closed loop starts from). One row per (step, method, start)."""
+    cfg = dict(load_preset("high").plpe, tol=1e-12, max_iter=max_iter)
+    rows = []
+    for k in steps:
+        qp = stream.qp(k)
+        warm = np.concatenate([stream.x_ref[k - 1], stream.dual_ref[k - 1]])
+        for method in METHODS:
+            for start, U0 in (("cold", None), ("warm", warm)):
+                trace = np.full(max_iter + 1, np.nan)
+                sol = solve_qp(method, qp, preset="high", warm_start=U0, **dict(cfg, trace=trace))
+                used = trace[np.isfinite(trace)]
+                row: dict[str, Any] = {
+                    "step": k,
+                    "method": method,
+                    "start": start,
+                    "status": sol.status,
+                    "iterations": sol.iterations,
+                    "trace": used,
+                }
+                for level in LEVELS:
+                    hit = np.flatnonzero(used <= level)
+                    row[f"iters_to_{level:.0e}"] = int(hit[0]) if hit.size else None
+                row["linear_rate"] = linear_rate(used)
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def linear_rate(trace: np.ndarray) -> float | None:
+    """Geometric-mean contraction of ‖e‖ per iteration between 1e-3 and 1e-9 (or the end)."""
+    if trace.size < 3:
+        return None
+    hi = np.flatnonzero(trace <= 1e-3)
+    if hi.size == 0:
+        a, b = trace.size // 2, trace.size - 1
+    else:
+        a = int(hi[0])
+        lo = np.flatnonzero(trace <= 1e-9)
+        b = int(lo[0]) if lo.size else trace.size - 1
+    if b - a < 2 or not (trace[a] > 0 and trace[b] > 0):
+        return None
+    return float((trace[b] / trace[a]) ** (1.0 / (b - a)))
+
+
+def theorem3(stream: SubproblemStream, steps: list[int], iterations: int) -> pd.DataFrame:
+    """Check eq. (28) at every iteration of the dense, literal iteration of each method."""
+    rows = []
+    for k in steps:
+        qp = stream.qp(k)
+        ref = reference_qp(qp)
+        form = plpe_form(qp)
+        N = form.M.shape[0]
+        G = np.eye(N) + np.linalg.inv(form.M.T)
+        sym_min = float(np.min(np.linalg.eigvalsh(0.5 * (G + G.T))))
+        Ustar = ref.U
+        for method in METHODS:
+            U = np.zeros(N)
+            held = total = 0
+            worst = 0.0
+            for _ in range(iterations):
+                e = form.error(U)
+                ee = float(e @ e)
+                if ee <= 1e-24:
+                    break
+                d, rho = dense_rule(method, form, e)
+                U_next = U - rho * d
+                v0, v1 = U - Ustar, U_next - Ustar
+                lhs = float(v1 @ G @ v1)
+                rhs = float(v0 @ G @ v0) - rho * ee
+                scale = max(1.0, abs(float(v0 @ G @ v0)))
+                total += 1
+                if lhs <= rhs + 1e-12 * scale:
+                    held += 1
+                else:
+                    worst = max(worst, (lhs - rhs) / scale)
+                U = U_next
+            rows.append(
+                {
+                    "step": k,
+                    "method": method,
+                    "iterations_checked": total,
+                    "share_holding": held / total if total else float("nan"),
+                    "worst_relative_violation": worst,
+                    "G_sym_min_eigenvalue": sym_min,
+                    "G_norm_is_a_norm": sym_min > 0,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def drift_vs_lambda(paths, lambdas, tau: float | None) -> pd.DataFrame:
+    """Drift, max position error and solve effort against λ (E47, presets paper and high)."""
+    rows = []
+    for name in paths:
+        for lam in lambdas:
+            for preset in ("paper", "high"):
+                sc = load_scenario(name, lam=lam, **({} if tau is None else {"tau": tau}))
+                m = track(sc, "E47", preset=preset).metrics()
+                rows.append(
+                    {
+                        "scenario": name,
+                        "lambda": lam,
+                        "preset": preset,
+                        "drift_norm": m["drift_norm"],
+                        "max_position_error": m["max_position_error"],
+                        "iterations_mean": m["iterations_mean"],
+                        "time_s": m["total_time"],
+                        "failed_steps": m["failed_steps"],
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def accuracy_vs_settings(paths, tols, taus, kappas) -> pd.DataFrame:
+    """Drift and max position error of E47 against its tolerance, τ and κ."""
+    rows = []
+    for name in paths:
+        for tol in tols:
+            for tau in taus:
+                for kappa in kappas:
+                    sc = load_scenario(name, tau=tau, kappa=kappa)
+                    m = track(sc, "E47", preset="high", tol=tol).metrics()
+                    rows.append(
+                        {
+                            "scenario": name,
+                            "tol": tol,
+                            "tau_ms": 1e3 * tau,
+                            "kappa": kappa,
+                            "drift_norm": m["drift_norm"],
+                            "max_position_error": m["max_position_error"],
+                            "iterations_mean": m["iterations_mean"],
+                            "failed_steps": m["failed_steps"],
+                        }
+                    )
+    return pd.DataFrame(rows)
+
+
+def stress(names, solvers, preset: str, tau: float | None, stride: int) -> pd.DataFrame:
+    """Per stress scenario and solver: share of the stream matching the reference, iterations
+    in closed loop, and the worst joint- and velocity-limit violation of the trajectory."""
+    rows = []
+    tol = load_preset(preset).success_tol
+    for name in names:
+        sc = load_scenario(name, **({} if tau is None else {"tau": tau}))
+        stream = subproblems(sc, stride=stride)
+        for solver in solvers:
+            passed = 0
+            previous = None
+            for k in range(len(stream)):
+                sol = solve_qp(solver, stream.qp(k), preset=preset, warm_start=previous)
+                previous = sol if sol.solved else None
+                ref_x = stream.x_ref[k]
+                passed += bool(sol.solved and np.max(np.abs(sol.x - ref_x)) <= tol)
+            m = track(sc, solver, preset=preset).metrics()
+            rows.append(
+                {
+                    "scenario": name,
+                    "solver": solver,
+                    "preset": preset,
+                    "active_fraction": stream.active_fraction,
+                    "stream_match_rate": passed / len(stream),
+                    "iterations_mean": m["iterations_mean"],
+                    "iterations_max": m["iterations_max"],
+                    "failed_steps": m["failed_steps"],
+                    "joint_limit_violation": m["joint_limit_violation"],
+                    "velocity_limit_violation": m["velocity_limit_violation"],
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def _plot_convergence(conv: pd.DataFrame, scenario: str, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharey=True)
+    for ax, method in zip(axes.flat, METHODS, strict=True):
+        sub = conv[conv.method == method]
+        for _, r in sub.iterrows():
+            style = "-" if r.start == "cold" else "--"
+            ax.semilogy(np.maximum(r.trace, 1e-16), style, lw=0.9, label=f"step {r.step} {r.start}")
+        for level in LEVELS:
+            ax.axhline(level, color="grey", lw=0.4)
+        ax.set_title(method, fontsize=9)
+        ax.set_xscale("symlog", linthresh=10)
+        ax.set_xlabel("iteration k")
+    axes[0, 0].set_ylabel("‖e(U_k)‖₂")
+    axes[1, 0].set_ylabel("‖e(U_k)‖₂")
+    axes[0, 0].legend(fontsize=6)
+    fig.suptitle(f"{scenario}: convergence (solid cold, dashed warm)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _plot_lambda(df: pd.DataFrame, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for (name, preset), sub in df.groupby(["scenario", "preset"]):
+        x = sub["lambda"].replace(0.0, 0.25)
+        a.loglog(x, sub.drift_norm, "-o", ms=3, label=f"{name} ({preset})")
+        b.loglog(x, sub.max_position_error, "-o", ms=3, label=f"{name} ({preset})")
+    a.set_xlabel("λ (λ = 0 drawn at 0.25)")
+    a.set_ylabel("‖θ(T) − θ(0)‖ [rad]")
+    b.set_xlabel("λ (λ = 0 drawn at 0.25)")
+    b.set_ylabel("max ‖ε‖ [m]")
+    a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run_analysis(
+    scenarios: list[str], out: str | Path, *, quick: bool = False, progress=print
+) -> Path:
+    """Run every study on ``scenarios`` and write out/analysis/{*.csv, *.png, analysis.md}."""
+    out = Path(out) / "analysis"
+    out.mkdir(parents=True, exist_ok=True)
+    tau = 0.01 if quick else None
+    conv_rows, thm_rows, figures = [], [], {}
+    for name in scenarios:
+        progress(f"convergence and Theorem 3: {name}")
+        sc = load_scenario(name, **({} if tau is None else {"tau": tau}))
+        stream = subproblems(sc)
+        steps = representative(stream, 2 if quick else 3)
+        conv = convergence(stream, steps, 5000 if quick else 20000)
+        conv.insert(0, "scenario", name)
+        figures[name] = _plot_convergence(conv, name, out / f"convergence_{name}.png")
+        conv_rows.append(conv.drop(columns="trace"))
+        thm = theorem3(stream, steps, 300 if quick else 2000)
+        thm.insert(0, "scenario", name)
+        thm_rows.append(thm)
+    conv = pd.concat(conv_rows, ignore_index=True)
+    thm = pd.concat(thm_rows, ignore_index=True)
+    progress("drift against lambda")
+    lam = drift_vs_lambda(PAPER_PATHS, LAMBDAS, tau)
+    _plot_lambda(lam, out / "drift_vs_lambda.png")
+    progress("accuracy against tol, tau, kappa")
+    acc = accuracy_vs_settings(
+        PAPER_PATHS, LEVELS, (0.01, 0.001) if quick else (0.01, 0.001, 0.0001), (0.0, 10.0)
+    )
+    progress("constraint-active scenarios")
+    stressed = [n for n in scenarios if n not in PAPER_PATHS and "no_drift" not in n]
+    st = stress(
+        ["four_petals", *stressed], [*METHODS, "daqp"], "paper", tau, stride=10 if quick else 5
+    )
+    tables = {
+        "convergence": conv,
+        "theorem3": thm,
+        "drift_vs_lambda": lam,
+        "accuracy": acc,
+        "stress": st,
+    }
+    for key, table in tables.items():
+        table.to_csv(out / f"{key}.csv", index=False)
+    (out / "meta.json").write_text(json.dumps({"scenarios": scenarios, "quick": quick}))
+    md = out / "analysis.md"
+    md.write_text("# rmpbench analysis\n\n" + analysis_section(out, heading="##"))
+    return md
+
+
+def _md(df: pd.DataFrame) -> str:
+    return df.to_markdown(index=False, floatfmt=".3g") + "\n"
+
+
+def analysis_section(folder: Path, heading: str = "##") -> str:
+    """The analysis as Markdown, from the CSVs and figures in ``folder`` (image links are
+    relative to ``folder``'s parent when the section goes into a run's report.md)."""
+    folder = Path(folder)
+    meta = json.loads((folder / "meta.json").read_text())
+    conv = pd.read_csv(folder / "convergence.csv")
+    thm = pd.read_csv(folder / "theorem3.csv")
+    lam = pd.read_csv(folder / "drift_vs_lambda.csv")
+    acc = pd.read_csv(folder / "accuracy.csv")
+    st = pd.read_csv(folder / "stress.csv")
+    h, hh = heading, heading + "#"
+    prefix = "" if heading == "##" else "analysis/"
+    parts = [
+        f"{h} Analysis: the paper's claims against the data\n",
+        f"Scenarios: {', '.join(meta['scenarios'])}"
+        + (" (quick: τ = 10 ms)" if meta["quick"] else "")
+        + ".\n",
+    ]
+    parts += [
+        f"{hh} Convergence (cold: U⁰ = 0; warm: the previous step's optimum)\n",
+        "Iterations to reach ‖e‖₂ ≤ 1e-3, 1e-6, 1e-9 (empty: not reached within the "
+        "cap), and the empirical linear rate ‖e_{k+1}‖/‖e_k‖ between 1e-3 and 1e-9.\n",
+        _md(conv.drop(columns=["iterations"])),
+    ]
+    for name in meta["scenarios"]:
+        parts.append(f"![convergence {name}]({prefix}convergence_{name}.png)\n")
+    summary = thm.groupby("method").agg(
+        iterations=("iterations_checked", "sum"),
+        share_holding=("share_holding", "mean"),
+        worst=("worst_relative_violation", "max"),
+        G_norm_is_a_norm=("G_norm_is_a_norm", "all"),
+    )
+    parts += [
+        f"{hh} Theorem 3 (eq. (28)) at every iteration\n",
+        "‖U_{k+1} − U*‖²_G ≤ ‖U_k − U*‖²_G − ρ‖e‖², G = I + (Mᵀ)⁻¹, checked on the "
+        "iterates of the paper's formulas run densely with numpy. G is not symmetric; "
+        "`G_norm_is_a_norm` says whether its symmetric part is positive definite (the "
+        "smallest eigenvalue is in the CSV).\n",
+        _md(summary.reset_index()),
+        _md(thm),
+    ]
+    parts += [
+        f"{hh} The drift-free criterion: drift against λ (E47)\n",
+        _md(lam),
+        f"![drift vs lambda]({prefix}drift_vs_lambda.png)\n",
+        f"{hh} Accuracy and step size (E47, tolerance on ‖e‖₂, τ, κ)\n",
+        _md(acc),
+        f"{hh} Constraint-active scenarios (preset paper)\n",
+        "stream_match_rate: share of the subproblem stream answered within the preset's "
+        "success_tol of the verified optimum; limit violations are of the closed-loop "
+        "trajectory (0 for a good run).\n",
+        _md(st),
+    ]
+    return "\n".join(parts)

@@ -1,0 +1,112 @@
+"""The analysis and benchmark helpers against independent computations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rmpbench.analysis import convergence, linear_rate, representative, theorem3
+from rmpbench.bench import fit_exponents, planar_scenario
+from rmpbench.cli import main
+from rmpbench.plpe.batch import solve_stream
+from rmpbench.plpe.form import dense_rule, plpe_form
+from rmpbench.plpe.methods import METHOD_CODES, METHODS
+from rmpbench.presets import load_preset
+from rmpbench.registry import solve_qp
+from rmpbench.scenario import load_scenario
+from rmpbench.simulate import subproblems, track
+
+
+@pytest.fixture(scope="module")
+def stream():
+    return subproblems(load_scenario("five_star_joint5_limit", tau=0.02))
+
+
+def test_compiled_traces_follow_the_dense_iteration_of_the_paper(stream):
+    k = representative(stream, 1)[0]
+    conv = convergence(stream, [k], 40)
+    qp = stream.qp(k)
+    form = plpe_form(qp)
+    for method in METHODS:
+        row = conv[(conv.method == method) & (conv.start == "cold")].iloc[0]
+        U = np.zeros(qp.n + qp.m)
+        dense = []
+        for _ in range(min(len(row.trace), 30)):
+            e = form.error(U)
+            dense.append(np.linalg.norm(e))
+            d, rho = dense_rule(method, form, e)
+            U = U - rho * d
+        assert np.allclose(row.trace[: len(dense)], dense, rtol=1e-6, atol=1e-12), method
+
+
+def test_linear_rate_of_a_geometric_sequence():
+    assert linear_rate(0.5 ** np.arange(60)) == pytest.approx(0.5)
+    assert linear_rate(np.array([1.0])) is None
+
+
+def test_theorem3_holds_where_its_proof_applies_and_reports_shares(stream):
+    table = theorem3(stream, representative(stream, 1), 200)
+    assert set(table.method) == set(METHODS)
+    assert table.share_holding.between(0.0, 1.0).all()
+    # M is monotone, so G = I + M⁻ᵀ has a positive definite symmetric part here
+    assert table.G_norm_is_a_norm.all()
+
+
+def test_representative_steps_prefer_active_bounds(stream):
+    steps = representative(stream, 3)
+    assert all(stream.active[k].any() for k in steps)
+
+
+def test_batch_solves_equal_one_by_one_solves(stream):
+    cfg = load_preset("high").plpe
+    fields = (stream.P, stream.q, stream.A, stream.b, stream.lb, stream.ub)
+    U, status, _ = solve_stream(METHOD_CODES["E47"], *fields, cfg, warm=True)
+    previous = None
+    for k in range(0, len(stream), 37):
+        sol = solve_qp("E47", stream.qp(k), preset="high", warm_start=None if k == 0 else U[k - 1])
+        assert sol.status == "solved" and status[k] == 0
+        assert np.allclose(sol.x, U[k, : stream.q.shape[1]], atol=1e-12)
+        previous = sol
+    assert previous is not None
+    Uc, sc, _ = solve_stream(METHOD_CODES["E47"], *fields, cfg, warm=False)
+    assert np.all(sc == 0)
+    assert np.max(np.abs(Uc[:, :6] - stream.x_ref)) <= 1e-8
+
+
+def test_fit_exponents_recovers_a_power_law():
+    rows = [{"n": n, "solver": "x", "us_per_step": 3.0 * n**1.5} for n in (4, 8, 16, 32)]
+    assert fit_exponents(rows)["x"] == pytest.approx(1.5)
+
+
+def test_planar_scaling_scenario_tracks():
+    tr = track(planar_scenario(8), "E47", preset="high", max_steps=200)
+    assert tr.n_failed_steps == 0
+    assert tr.theta.shape == (201, 8)
+
+
+def test_analyze_cli_writes_the_section_into_a_run_report(tmp_path):
+    assert (
+        main(
+            [
+                "run",
+                "--scenarios",
+                "five_star_joint5_limit",
+                "--solvers",
+                "E47",
+                "--quick",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            ["analyze", "--scenarios", "five_star_joint5_limit", "--quick", "--out", str(tmp_path)]
+        )
+        == 0
+    )
+    report = (tmp_path / "report.md").read_text()
+    assert "Analysis: the paper's claims against the data" in report
+    assert "Theorem 3" in report
+    assert (tmp_path / "analysis" / "convergence_five_star_joint5_limit.png").is_file()
