@@ -216,11 +216,14 @@ def bench_scaling(sizes, solvers, steps: int, budget: float) -> list[dict[str, A
             track(sc, name, preset=PRESET, max_steps=20)
             tr = track(sc, name, preset=PRESET, max_steps=steps)
             per = tr.total_time / (tr.t.shape[0] - 1)
+            known = tr.iterations[tr.iterations >= 0]
             rows.append(
                 {
                     "n": n,
                     "solver": name,
                     "us_per_step": 1e6 * per,
+                    "iterations_mean": float(known.mean()) if known.size else None,
+                    "steps": int(tr.t.shape[0] - 1),
                     "failed_steps": tr.n_failed_steps,
                     "note": "",
                 }
@@ -231,10 +234,15 @@ def bench_scaling(sizes, solvers, steps: int, budget: float) -> list[dict[str, A
 
 
 def fit_exponents(rows) -> dict[str, float]:
-    """Least-squares slope of log(µs per step) against log(n), per solver."""
+    """Least-squares slope of log(µs per step) against log(n), per solver, over the sizes at
+    which every step was solved."""
     out = {}
     for name in dict.fromkeys(r["solver"] for r in rows):
-        pts = [(r["n"], r["us_per_step"]) for r in rows if r["solver"] == name and r["us_per_step"]]
+        pts = [
+            (r["n"], r["us_per_step"])
+            for r in rows
+            if r["solver"] == name and r["us_per_step"] and not r.get("failed_steps")
+        ]
         if len(pts) >= 2:
             x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
             out[name] = float(np.polyfit(x, y, 1)[0])
@@ -315,6 +323,8 @@ def run_bench(out: str | Path, *, quick: bool = False, progress=print) -> Path:
         "stream_problems": len(stream),
         "repeats": repeats,
         "quick": quick,
+        "cold_sample_every": sample,
+        "warm_run": run,
         "backend_closed_loop_steps": loop_steps,
         "solvers": rows,
         "scaling": scaling,
@@ -439,18 +449,23 @@ def render_markdown(result: dict) -> str:
         for n in sizes:
             row = next(r for r in result["scaling"] if r["solver"] == name and r["n"] == n)
             it = row.get("iterations_mean")
+            bad = row.get("failed_steps") or 0
             cells.append(
                 "–"
                 if not row["us_per_step"]
-                else f"{row['us_per_step']:.3g}" + ("" if it is None else f" ({it:.0f} it)")
+                else f"{row['us_per_step']:.3g}"
+                + ("" if it is None else f" ({it:.0f} it)")
+                + (f" **{bad} failed**" if bad else "")
             )
         exp = result["scaling_exponents"].get(name)
         lines.append(
             f"| {name} | " + " | ".join(cells) + f" | {'' if exp is None else f'{exp:.2f}'} |"
         )
     lines.append(
-        "\nµs per closed-loop step (mean iterations per step); – = not run (over the time "
-        "budget at a smaller n)."
+        "\nµs per closed-loop step (mean iterations per step); **failed**: steps not solved "
+        "within max_iter (the loop then holds still, so such a time is not that of tracking "
+        "the path; the exponent is fitted over the sizes without failures); – = not run "
+        "(over the time budget at a smaller n)."
         "\n\n![scaling](scaling.png)\n"
     )
     jit = result["jit"]

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from rmpbench.backends.qpsolvers_backend import not_found
-from rmpbench.problem import FAILED, QP, SOLVED, Solution
+from rmpbench.backends.qpsolvers_backend import not_found, raised
+from rmpbench.problem import QP, SOLVED, Solution
 
 #: cvxpy solvers registered as "cvxpy-<name>" when installed.
 CVXPY_SOLVERS = ("CLARABEL", "OSQP")
@@ -35,12 +35,7 @@ class CvxpyBackend:
             problem = cp.Problem(cp.Minimize(objective), [equality, x >= qp.lb, x <= qp.ub])
             problem.solve(solver=self.solver, **settings)
         except Exception as exc:
-            return Solution(
-                solver=self.name,
-                status=FAILED,
-                message=f"{type(exc).__name__}: {exc}",
-                wall_time=time.perf_counter() - start,
-            )
+            return raised(self.name, exc, start)
         elapsed = time.perf_counter() - start
         if problem.status not in ("optimal", "optimal_inaccurate") or x.value is None:
             return not_found(self.name, qp, f"cvxpy status {problem.status!r}", start)

@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from rmpbench.backends.qpsolvers_backend import not_found
-from rmpbench.problem import FAILED, QP, SOLVED, Solution
+from rmpbench.backends.qpsolvers_backend import not_found, raised
+from rmpbench.problem import QP, SOLVED, Solution
 
 
 def _x0(warm_start: Any, n: int) -> np.ndarray | None:
@@ -146,12 +146,7 @@ class OsqpNative:
             res = self._solver.solve()
         except Exception as exc:
             self._key = None
-            return Solution(
-                solver=self.name,
-                status=FAILED,
-                message=f"{type(exc).__name__}: {exc}",
-                wall_time=time.perf_counter() - start,
-            )
+            return raised(self.name, exc, start)
         wall = time.perf_counter() - start
         status = str(getattr(res.info, "status", "")).lower()
         if status != "solved" or res.x is None or not np.all(np.isfinite(res.x)):
@@ -206,12 +201,7 @@ class ProxqpNative:
             self._qp.solve()
         except Exception as exc:
             self._key = None
-            return Solution(
-                solver=self.name,
-                status=FAILED,
-                message=f"{type(exc).__name__}: {exc}",
-                wall_time=time.perf_counter() - start,
-            )
+            return raised(self.name, exc, start)
         wall = time.perf_counter() - start
         res = self._qp.results
         solved = res.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED

@@ -27,6 +27,16 @@ def _iterations(extras: dict) -> int | None:
     return None
 
 
+def raised(name: str, exc: Exception, start: float) -> Solution:
+    """A Solution for a backend that raised: status "failed", the exception as the message."""
+    return Solution(
+        solver=name,
+        status=FAILED,
+        message=f"{type(exc).__name__}: {exc}",
+        wall_time=time.perf_counter() - start,
+    )
+
+
 def not_found(name: str, qp: QP, message: str, start: float) -> Solution:
     """A Solution for a backend that gave no point: "infeasible" only when the LP proves it."""
     feasible = is_feasible(qp)
@@ -62,12 +72,7 @@ class QpsolversBackend:
                     problem, solver=self.name, initvals=initvals, **settings
                 )
         except Exception as exc:
-            return Solution(
-                solver=self.name,
-                status=FAILED,
-                message=f"{type(exc).__name__}: {exc}",
-                wall_time=time.perf_counter() - start,
-            )
+            return raised(self.name, exc, start)
         elapsed = time.perf_counter() - start
         extras = sol.extras if isinstance(sol.extras, dict) else {}
         if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
