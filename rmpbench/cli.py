@@ -112,7 +112,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--quick",
         action="store_true",
-        help="coarse control step (τ = 10 ms) and one repeat: a first look",
+        help="coarse control step (τ = 20 ms) and one repeat: a first look",
     )
     run.add_argument(
         "--resume", action="store_true", help="skip the cases already finished in --out"
