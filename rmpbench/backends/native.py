@@ -215,8 +215,10 @@ class ProxqpNative:
             message="proxqp solved",
             iterations=int(res.info.iter),
             wall_time=wall,
-            build_time=float(res.info.setup_time) * 1e-6,
-            solve_time=float(res.info.solve_time) * 1e-6,
+            # ProxQP times itself only with settings.compute_timings, which slows every call;
+            # without it it reports 0, which is recorded as unknown
+            build_time=float(res.info.setup_time) * 1e-6 or None,
+            solve_time=float(res.info.solve_time) * 1e-6 or None,
         )
 
 
