@@ -110,3 +110,18 @@ def test_analyze_cli_writes_the_section_into_a_run_report(tmp_path):
     assert "Analysis: the paper's claims against the data" in report
     assert "Theorem 3" in report
     assert (tmp_path / "analysis" / "convergence_five_star_joint5_limit.png").is_file()
+
+
+def test_bench_markdown_renders_the_committed_benchmark():
+    import json
+    from pathlib import Path
+
+    from rmpbench.bench import render_markdown
+
+    path = Path(__file__).resolve().parent.parent / "reports/reference/bench/bench.json"
+    result = json.loads(path.read_text())
+    md = render_markdown(result)
+    for section in ("## PLPE methods", "## Off-the-shelf solvers", "## Scaling", "## Start-up"):
+        assert section in md
+    e47 = next(r for r in result["solvers"] if r["solver"] == "E47")
+    assert f"| E47 | {e47['ns_per_iteration']:.0f} |" in md
