@@ -7,8 +7,6 @@ import sys
 import time
 from pathlib import Path
 
-from rmpbench.plpe.methods import METHODS
-
 EXIT_USAGE = 2
 
 
@@ -279,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
 
 
-__all__ = ["METHODS", "main"]
+__all__ = ["main"]
 
 if __name__ == "__main__":
     sys.exit(main())

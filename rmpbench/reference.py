@@ -236,18 +236,23 @@ class Comparison:
 
 def compare(solution: Solution, ref: Reference, tol: float = 1e-6) -> Comparison:
     """Compare ``solution`` with the verified reference ``ref``; pass at ‖x − x*‖∞ ≤ tol."""
-    qp = ref.qp
+    return compare_to_optimum(solution, ref.qp, ref.x, tol)
+
+
+def compare_to_optimum(solution: Solution, qp: QP, x_star, tol: float = 1e-6) -> Comparison:
+    """Compare ``solution`` with a known optimum x* of ``qp`` (e.g. a stored stream's x_ref)."""
+    x_star = np.asarray(x_star, dtype=np.float64)
     if solution.x is None:
         inf = float("inf")
         return Comparison(solution.status, inf, inf, inf, inf, False, tol)
     x = np.asarray(solution.x, dtype=np.float64)
-    if x.shape != ref.x.shape:
-        raise ValueError(f"solution: x has shape {x.shape}, reference has {ref.x.shape}")
-    err = float(np.max(np.abs(x - ref.x)))
+    if x.shape != x_star.shape:
+        raise ValueError(f"solution: x has shape {x.shape}, reference has {x_star.shape}")
+    err = float(np.max(np.abs(x - x_star)))
     return Comparison(
         status=solution.status,
         x_error=err,
-        objective_gap=qp.objective(x) - ref.objective,
+        objective_gap=qp.objective(x) - qp.objective(x_star),
         equality_residual=qp.equality_residual(x),
         bound_violation=qp.bound_violation(x),
         passed=solution.status == "solved" and err <= tol,

@@ -30,7 +30,7 @@ from rmpbench.data import data_dir
 from rmpbench.metrics import percentiles, shifted_geometric_mean
 from rmpbench.plpe.methods import METHODS
 from rmpbench.presets import load_preset
-from rmpbench.reference import compare
+from rmpbench.reference import compare_to_optimum
 from rmpbench.registry import get_solver, solve_qp
 from rmpbench.scenario import load_scenario, with_changes
 from rmpbench.simulate import SubproblemStream, subproblems, track
@@ -184,8 +184,6 @@ def _run_track(config: RunConfig, case: Case, out: Path) -> dict:
 def _run_xval(config: RunConfig, case: Case, out: Path) -> dict:
     stream = SubproblemStream.load(out / "streams" / f"{case.scenario}.npz")
     preset = load_preset(config.preset)
-    from rmpbench.reference import Reference
-
     records = []
     previous = None
     for k in range(len(stream)):
@@ -194,19 +192,7 @@ def _run_xval(config: RunConfig, case: Case, out: Path) -> dict:
         sol = solve_qp(case.solver, qp, preset=config.preset, warm_start=previous)
         wall = time.perf_counter() - t0
         previous = sol if sol.solved else None
-        ref = Reference(
-            qp=qp,
-            x=stream.x_ref[k],
-            dual=stream.dual_ref[k],
-            z_lower=np.zeros(qp.n),
-            z_upper=np.zeros(qp.n),
-            active_lower=stream.active[k],
-            active_upper=np.zeros(qp.n, dtype=bool),
-            objective=qp.objective(stream.x_ref[k]),
-            kkt={},
-            source="stream",
-        )
-        cmp = compare(sol, ref, tol=preset.success_tol)
+        cmp = compare_to_optimum(sol, qp, stream.x_ref[k], tol=preset.success_tol)
         solve_time = sol.solve_time if sol.solve_time is not None else wall
         records.append(
             (

@@ -74,23 +74,8 @@ def _parallel(method, args):
         for k in range(c * K // chunks, (c + 1) * K // chunks):
             for i in range(n + m):
                 U[i] = U_out[k, i]
-            st, it, _ = solve_into(
-                method,
-                P[k],
-                A[k],
-                q[k],
-                b[k],
-                lb[k],
-                ub[k],
-                U,
-                tol,
-                max_iter,
-                omega,
-                rcond,
-                F,
-                V,
-                np.zeros(0),
-                h_identity,
+            st, it, _ = _one(
+                method, P, q, A, b, lb, ub, k, U, tol, max_iter, omega, rcond, F, V, h_identity
             )
             status[k] = st
             iters[k] = it
