@@ -9,19 +9,20 @@ behind one :func:`solve` interface, with a KKT-verified :func:`reference` to che
 from __future__ import annotations
 
 from rmpbench.presets import available_presets, load_preset
-from rmpbench.problem import QP, STATUSES, Solution, make_qp
+from rmpbench.problem import QP, Solution, make_qp
 from rmpbench.reference import Comparison, Reference, ReferenceFailure, compare, reference
 from rmpbench.registry import available_solvers, get_solver, register, solve, solve_qp
+from rmpbench.status import Status
 
 __version__ = "0.1.0"
 
 __all__ = [
     "QP",
-    "STATUSES",
     "Comparison",
     "Reference",
     "ReferenceFailure",
     "Solution",
+    "Status",
     "__version__",
     "available_presets",
     "available_solvers",

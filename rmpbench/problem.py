@@ -15,13 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: Status values a :class:`Solution` can carry.
-SOLVED = "solved"
-MAX_ITER = "max_iter"
-INFEASIBLE = "infeasible"
-SINGULAR = "singular"
-FAILED = "failed"
-STATUSES = (SOLVED, MAX_ITER, INFEASIBLE, SINGULAR, FAILED)
+from rmpbench.status import Status
 
 #: Relative tolerance on ‖H − Hᵀ‖ when checking symmetry.
 _SYMMETRY_RTOL = 1e-10
@@ -132,7 +126,7 @@ class Solution:
 
     Attributes:
         solver: registry name of the solver.
-        status: one of :data:`STATUSES`.
+        status: a :class:`rmpbench.status.Status`.
         x: primal solution θ̇ [rad/s] (n,), or None when the solver gave nothing.
         dual: equality multiplier ς (m,) with the paper's sign, Hx + c = Jᵀς + ℘⁻ − ℘⁺ (eq. (15)).
         message: human-readable detail (why it failed, what the backend said).
@@ -142,10 +136,11 @@ class Solution:
         solve_time: time inside the solver [s], where known; excludes wrapper overhead.
         U: final PLPE vector [x; ς] (n+m,), usable as the next warm start.
         residual: the method's own stopping quantity (‖e(U)‖₂ for PLPE methods), where known.
+        extras: further detail, e.g. the scaled KKT residuals of the optimality check.
     """
 
     solver: str
-    status: str
+    status: Status
     x: np.ndarray | None = None
     dual: np.ndarray | None = None
     message: str = ""
@@ -157,7 +152,10 @@ class Solution:
     residual: float | None = None
     extras: dict = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        self.status = Status.parse(self.status)
+
     @property
     def solved(self) -> bool:
-        """True when the status is "solved"."""
-        return self.status == SOLVED
+        """True when the status is SOLVED."""
+        return self.status == Status.SOLVED

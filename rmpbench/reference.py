@@ -221,7 +221,7 @@ class Comparison:
         objective_gap: f(x) − f(x*) (may be negative for an infeasible x).
         equality_residual: ‖Jx − rdot‖∞ [m/s].
         bound_violation: worst violation of lb ≤ x ≤ ub [rad/s].
-        passed: status "solved" and x_error ≤ tol.
+        passed: status SOLVED and x_error ≤ tol.
         tol: the tolerance used.
     """
 
@@ -255,6 +255,6 @@ def compare_to_optimum(solution: Solution, qp: QP, x_star, tol: float = 1e-6) ->
         objective_gap=qp.objective(x) - qp.objective(x_star),
         equality_residual=qp.equality_residual(x),
         bound_violation=qp.bound_violation(x),
-        passed=solution.status == "solved" and err <= tol,
+        passed=solution.solved and err <= tol,
         tol=tol,
     )

@@ -1,7 +1,9 @@
-"""name → solver: the six PLPE methods, every installed qpsolvers backend and cvxpy.
+"""name → solver: the six PLPE methods, the compiled-tier adapters, every installed
+qpsolvers backend, the native adapters and cvxpy.
 
 A solver is any object with ``name``, ``family`` and
-``solve(qp: QP, settings: dict, warm_start) -> Solution``. :func:`register` adds one.
+``solve(qp: QP, settings: dict, warm_start) -> Solution``; one with ``has_kernel`` also
+gives ``state(n, m, settings)`` for the compiled loop. :func:`register` adds one.
 """
 
 from __future__ import annotations
@@ -9,13 +11,17 @@ from __future__ import annotations
 import time
 from typing import Any, Protocol
 
+from rmpbench.backends._common import initial_vector
 from rmpbench.backends.cvxpy_backend import CvxpyBackend, installed_cvxpy_solvers
 from rmpbench.backends.native import NATIVE
 from rmpbench.backends.qpsolvers_backend import QpsolversBackend, installed_backends
+from rmpbench.checks import checked_status
 from rmpbench.plpe.methods import METHODS
-from rmpbench.plpe.solver import PLPESolver
+from rmpbench.plpe.solver import plpe_solver
 from rmpbench.presets import load_preset
-from rmpbench.problem import FAILED, QP, SOLVED, Solution, make_qp
+from rmpbench.problem import QP, Solution, make_qp
+from rmpbench.settings import check_settings
+from rmpbench.status import Status
 
 
 class Solver(Protocol):
@@ -32,7 +38,7 @@ _REGISTRY: dict[str, Solver] = {}
 
 def _populate() -> None:
     for method in METHODS:
-        _REGISTRY[method] = PLPESolver(method)
+        _REGISTRY[method] = plpe_solver(method)
     for name in installed_backends():
         _REGISTRY[name] = QpsolversBackend(name)
     for adapter in NATIVE:
@@ -98,26 +104,24 @@ def solve_qp(
     spec = load_preset(preset)
     merged = spec.settings_for(name)
     merged.update(settings)
+    spec_of = getattr(solver, "spec", None)
+    if spec_of is not None:
+        merged = check_settings(name, spec_of, merged)
+    if warm_start is not None:
+        initial_vector(qp, warm_start)  # a ValueError for a warm start of the wrong shape
     start = time.perf_counter()
     try:
         sol = solver.solve(qp, merged, warm_start)
-    except ValueError:
-        raise
     except Exception as exc:
         return Solution(
             solver=name,
-            status=FAILED,
+            status=Status.FAILED,
             message=f"{type(exc).__name__}: {exc}",
             wall_time=time.perf_counter() - start,
         )
-    if sol.status == SOLVED and sol.x is not None:
-        violation = max(qp.equality_residual(sol.x), qp.bound_violation(sol.x))
-        if violation > spec.feasibility_tol:
-            sol.status = FAILED
-            sol.message = (
-                f"reported solved, but the point violates the constraints by {violation:.3g}"
-                f" > feasibility_tol {spec.feasibility_tol:g}; {sol.message}"
-            )
+    status, note = checked_status(qp, sol.x, sol.status, spec)
+    if note:
+        sol.status, sol.message = status, f"{note}; {sol.message}"
     return sol
 
 

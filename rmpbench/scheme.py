@@ -24,38 +24,23 @@ def remark1_nu(robot: Robot) -> float:
 
 
 @njit(cache=True, inline="always")
-def build_step(
-    dh,
-    modified,
-    base,
-    axes,
-    q_min,
-    q_max,
-    qd_min,
-    qd_max,
-    theta,
-    theta0,
-    r_d,
-    rdot_d,
-    lam,
-    nu,
-    kappa,
-    pos,
-    J,
-    c,
-    rdot,
-    lb,
-    ub,
-    work,
-):
-    """Fill pos = f(θ), J, c, rdot, lb, ub of the step-k QP at θ (all outputs preallocated)."""
-    fk_jacobian(dh, modified, base, theta, axes, pos, J, work)
-    n = theta.shape[0]
-    for i in range(n):
-        c[i] = lam * (theta[i] - theta0[i])
-        lo = nu * (q_min[i] - theta[i])
-        hi = nu * (q_max[i] - theta[i])
-        lb[i] = qd_min[i] if qd_min[i] > lo else lo
-        ub[i] = qd_max[i] if qd_max[i] < hi else hi
-    for r in range(axes.shape[0]):
-        rdot[r] = rdot_d[r] + kappa * (r_d[r] - pos[r])
+def build_step(robot, scheme, theta, r_d, rdot_d, step, pos, work):
+    """Fill pos = f(θ) and the QP of the step at θ (step.H is left as it is: I).
+
+    Args:
+        robot: a RobotBundle; scheme: a SchemeBundle (λ, ν, κ).
+        theta: θ_k [rad] (n,); r_d, rdot_d: r_d(t_k) [m] and ṙ_d(t_k) [m/s] (m,).
+        step: a StepQP whose J, c, rdot, lb, ub are written; pos: out, f(θ_k) [m] (m,).
+        work: FK scratch (n + 4, 6).
+    """
+    fk_jacobian(robot.chain, theta, pos, step.J, work)
+    lam = scheme.lam
+    nu = scheme.nu
+    for i in range(theta.shape[0]):
+        step.c[i] = lam * (theta[i] - robot.q0[i])
+        lo = nu * (robot.q_min[i] - theta[i])
+        hi = nu * (robot.q_max[i] - theta[i])
+        step.lb[i] = robot.qd_min[i] if robot.qd_min[i] > lo else lo
+        step.ub[i] = robot.qd_max[i] if robot.qd_max[i] < hi else hi
+    for r in range(pos.shape[0]):
+        step.rdot[r] = rdot_d[r] + scheme.kappa * (r_d[r] - pos[r])

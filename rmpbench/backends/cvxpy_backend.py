@@ -7,8 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from rmpbench.backends.qpsolvers_backend import not_found, raised
-from rmpbench.problem import QP, SOLVED, Solution
+from rmpbench.backends._common import not_found, raised
+from rmpbench.problem import QP, Solution
+from rmpbench.status import Status
 
 #: cvxpy solvers registered as "cvxpy-<name>" when installed.
 CVXPY_SOLVERS = ("CLARABEL", "OSQP")
@@ -43,7 +44,7 @@ class CvxpyBackend:
         dual = equality.dual_value
         return Solution(
             solver=self.name,
-            status=SOLVED,
+            status=Status.SOLVED,
             x=np.asarray(x.value, dtype=np.float64),
             dual=None if dual is None else -np.asarray(dual, dtype=np.float64),
             message=f"cvxpy status {problem.status!r}",

@@ -13,15 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from rmpbench.backends.qpsolvers_backend import not_found, raised
-from rmpbench.problem import QP, SOLVED, Solution
-
-
-def _x0(warm_start: Any, n: int) -> np.ndarray | None:
-    x0 = getattr(warm_start, "x", warm_start)
-    if x0 is not None and np.shape(x0) == (n,):
-        return np.asarray(x0, dtype=np.float64)
-    return None
+from rmpbench.backends._common import not_found, paper_dual, primal_start, raised
+from rmpbench.problem import QP, Solution
+from rmpbench.status import Status
 
 
 class DaqpNative:
@@ -38,7 +32,7 @@ class DaqpNative:
         lower = np.concatenate([qp.lb, qp.rdot])
         sense = np.zeros(n + m, dtype=np.int32)
         sense[n:] = 5  # equality
-        x0 = _x0(warm_start, n)
+        x0 = primal_start(qp, warm_start)
         extra = {} if x0 is None else {"primal_start": x0}
         start = time.perf_counter()
         x, _, flag, info = daqp.solve(qp.H, qp.c, qp.J, upper, lower, sense, **settings, **extra)
@@ -48,9 +42,9 @@ class DaqpNative:
         lam = np.asarray(info["lam"], dtype=np.float64)
         return Solution(
             solver=self.name,
-            status=SOLVED,
+            status=Status.SOLVED,
             x=np.asarray(x, dtype=np.float64),
-            dual=-lam[n:],
+            dual=paper_dual(lam[n:], m),
             message="daqp exit flag 1",
             iterations=int(info["iterations"]),
             wall_time=wall,
@@ -140,7 +134,7 @@ class OsqpNative:
                     upd["Px"] = self._upper_data(qp.H)
                     self._H = qp.H.copy()
                 self._solver.update(**upd)
-            x0 = _x0(warm_start, qp.n)
+            x0 = primal_start(qp, warm_start)
             if x0 is not None:
                 self._solver.warm_start(x=x0)
             res = self._solver.solve()
@@ -154,9 +148,9 @@ class OsqpNative:
         info = res.info
         return Solution(
             solver=self.name,
-            status=SOLVED,
+            status=Status.SOLVED,
             x=np.array(res.x, dtype=np.float64),
-            dual=-np.array(res.y[: qp.m], dtype=np.float64),
+            dual=paper_dual(res.y, qp.m),
             message="osqp status 'solved'",
             iterations=int(info.iter),
             wall_time=wall,
@@ -209,9 +203,9 @@ class ProxqpNative:
             return not_found(self.name, qp, f"proxqp status {res.info.status}", start)
         return Solution(
             solver=self.name,
-            status=SOLVED,
+            status=Status.SOLVED,
             x=np.array(res.x, dtype=np.float64),
-            dual=-np.array(res.y, dtype=np.float64),
+            dual=paper_dual(res.y, qp.m),
             message="proxqp solved",
             iterations=int(res.info.iter),
             wall_time=wall,

@@ -9,8 +9,9 @@ from typing import Any
 import numpy as np
 import qpsolvers
 
-from rmpbench.backends.feasibility import is_feasible
-from rmpbench.problem import FAILED, INFEASIBLE, QP, SOLVED, Solution
+from rmpbench.backends._common import not_found, paper_dual, primal_start, raised
+from rmpbench.problem import QP, Solution
+from rmpbench.status import Status
 
 
 def _iterations(extras: dict) -> int | None:
@@ -27,27 +28,6 @@ def _iterations(extras: dict) -> int | None:
     return None
 
 
-def raised(name: str, exc: Exception, start: float) -> Solution:
-    """A Solution for a backend that raised: status "failed", the exception as the message."""
-    return Solution(
-        solver=name,
-        status=FAILED,
-        message=f"{type(exc).__name__}: {exc}",
-        wall_time=time.perf_counter() - start,
-    )
-
-
-def not_found(name: str, qp: QP, message: str, start: float) -> Solution:
-    """A Solution for a backend that gave no point: "infeasible" only when the LP proves it."""
-    feasible = is_feasible(qp)
-    status = INFEASIBLE if feasible is False else FAILED
-    if feasible is False:
-        message = f"{message}; no point satisfies Jx = rdot and the bounds (LP check)"
-    return Solution(
-        solver=name, status=status, message=message, wall_time=time.perf_counter() - start
-    )
-
-
 class QpsolversBackend:
     """A qpsolvers backend called through ``qpsolvers.solve_problem``."""
 
@@ -58,11 +38,7 @@ class QpsolversBackend:
 
     def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
         """Solve ``qp``; ``warm_start`` (a Solution or an (n,) x) becomes qpsolvers' initvals."""
-        initvals = None
-        if warm_start is not None:
-            x0 = getattr(warm_start, "x", warm_start)
-            if x0 is not None and np.shape(x0) == (qp.n,):
-                initvals = np.asarray(x0, dtype=np.float64)
+        initvals = primal_start(qp, warm_start)
         problem = qpsolvers.Problem(qp.H, qp.c, None, None, qp.J, qp.rdot, qp.lb, qp.ub)
         start = time.perf_counter()
         try:
@@ -77,12 +53,11 @@ class QpsolversBackend:
         extras = sol.extras if isinstance(sol.extras, dict) else {}
         if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
             return not_found(self.name, qp, "backend found no solution", start)
-        dual = None if sol.y is None else -np.asarray(sol.y, dtype=np.float64)
         return Solution(
             solver=self.name,
-            status=SOLVED,
+            status=Status.SOLVED,
             x=np.asarray(sol.x, dtype=np.float64),
-            dual=dual,
+            dual=paper_dual(sol.y, qp.m),
             message="backend reports success",
             iterations=_iterations(extras),
             wall_time=elapsed,

@@ -5,7 +5,8 @@
 
 with U = [x; ς], q = [c; −rdot] and Ω = [lb; −ω1] ≤ U ≤ [ub; ω1] (eqs. (18)-(19)).
 The loop allocates nothing: all vectors live in the workspace V, all factors in F
-(see :mod:`rmpbench.plpe.blocks`).
+(see :mod:`rmpbench.plpe.blocks`). :func:`iteration` makes the loop for one (Q, ρ) rule,
+so each method gets its own machine code from this one source.
 """
 
 from __future__ import annotations
@@ -14,10 +15,13 @@ import numpy as np
 from numba import njit
 
 from rmpbench.plpe.blocks import FACTOR_H_NOT_PD, FACTOR_OK, apply_M, factorize
-from rmpbench.plpe.methods import M4, needs_inverse, step_rule
+from rmpbench.status import Status
 
-#: Status codes returned by compiled code, indices into rmpbench.problem.STATUSES.
-ST_SOLVED, ST_MAX_ITER, ST_INFEASIBLE, ST_SINGULAR, ST_FAILED = range(5)
+_SOLVED = int(Status.SOLVED)
+_MAX_ITER = int(Status.MAX_ITER)
+_INFEASIBLE = int(Status.INFEASIBLE)
+_SINGULAR = int(Status.SINGULAR)
+_FAILED = int(Status.FAILED)
 
 
 @njit(cache=True, inline="always")
@@ -41,65 +45,80 @@ def residual(H, J, c, rdot, lb, ub, omega, U, w, e, h_identity):
     return ee
 
 
-@njit(cache=True, inline="always")
-def iterate(method, H, J, c, rdot, lb, ub, U, tol, max_iter, omega, F, V, trace, h_identity):
-    """Run the iteration from U (updated in place); F must hold the factors of H and J.
+def iteration(rule):
+    """The iteration of the method with (Q, ρ) rule ``rule`` (one of
+    :data:`rmpbench.plpe.methods.RULES`), compiled with the rule inlined:
+    ``iterate(state, qp, U, h_identity) -> (status, iterations, ‖e(U)‖₂ at exit)``.
 
-    ``method`` is compiled in as a constant (numba.literally): each method gets its own
-    machine code from this one source, with the other five rules pruned away.
-    ``trace`` receives ‖e(U_k)‖₂ for k = 0, 1, … up to its length (pass an empty array to
-    skip); ``h_identity`` says H = I. Returns (status code, iterations, ‖e(U)‖₂ at exit).
+    It runs from U (updated in place); state.F must hold the factors; ``state.trace``
+    receives ‖e(U_k)‖₂ for k = 0, 1, … up to its length; ``h_identity`` (a constant where
+    the caller can make it one) says H = I.
     """
+
+    @njit(inline="always")
+    def iterate(state, qp, U, h_identity):
+        H = qp.H
+        c = qp.c
+        J = qp.J
+        rdot = qp.rdot
+        lb = qp.lb
+        ub = qp.ub
+        tol = state.tol
+        max_iter = state.max_iter
+        omega = state.omega
+        F = state.F
+        trace = state.trace
+        n = H.shape[0]
+        m = J.shape[0]
+        N = n + m
+        V = state.V
+        w = V[0]
+        e = V[1]
+        d = V[2]
+        t1 = V[3]
+        t2 = V[4]
+        status = _MAX_ITER
+        k = 0
+        tol2 = tol * tol
+        while True:
+            ee = residual(H, J, c, rdot, lb, ub, omega, U, w, e, h_identity)
+            if k < trace.shape[0]:
+                trace[k] = np.sqrt(ee)
+            if not np.isfinite(ee):
+                status = _FAILED
+                break
+            if ee <= tol2:
+                status = _SOLVED
+                break
+            if k >= max_iter:
+                status = _MAX_ITER
+                break
+            rho = rule(H, J, n, m, F, e, ee, d, t1, t2, h_identity)
+            if not (rho > 0.0 and np.isfinite(rho)):
+                status = _FAILED
+                break
+            for i in range(N):
+                U[i] -= rho * d[i]
+            k += 1
+        if status == _SOLVED:
+            for r in range(m):
+                if abs(U[n + r]) >= 0.5 * omega:
+                    status = _INFEASIBLE
+        return status, k, np.sqrt(ee)
+
+    return iterate
+
+
+@njit(cache=True, inline="always")
+def factor_status(H, J, F, col, rcond, h_identity, need_minv, need_ipm_inv):
+    """Factorise for a method (see :func:`rmpbench.plpe.blocks.factorize`); returns
+    SOLVED's value when the factors are ready, else FAILED (H not positive definite) or
+    SINGULAR (S = J H⁻¹ Jᵀ singular or worse conditioned than ``rcond``)."""
     n = H.shape[0]
     m = J.shape[0]
-    N = n + m
-    w, e, d, t1, t2 = V
-    status = ST_MAX_ITER
-    k = 0
-    res = np.inf
-    tol2 = tol * tol
-    while True:
-        ee = residual(H, J, c, rdot, lb, ub, omega, U, w, e, h_identity)
-        if k < trace.shape[0]:
-            trace[k] = np.sqrt(ee)
-        if not np.isfinite(ee):
-            status = ST_FAILED
-            break
-        if ee <= tol2:
-            status = ST_SOLVED
-            break
-        if k >= max_iter:
-            status = ST_MAX_ITER
-            break
-        rho = step_rule(method, H, J, n, m, F, e, ee, d, t1, t2, h_identity)
-        if not (rho > 0.0 and np.isfinite(rho)):
-            status = ST_FAILED
-            break
-        for i in range(N):
-            U[i] -= rho * d[i]
-        k += 1
-    res = np.sqrt(ee)
-    if status == ST_SOLVED:
-        for r in range(m):
-            if abs(U[n + r]) >= 0.5 * omega:
-                status = ST_INFEASIBLE
-    return status, k, res
-
-
-@njit(cache=True, inline="always")
-def solve_into(
-    method, H, J, c, rdot, lb, ub, U, tol, max_iter, omega, rcond, F, V, trace, h_identity
-):
-    """Factorise, then iterate from U (updated in place). Returns (status, iterations, ‖e‖₂).
-
-    A method that needs M⁻¹ returns ST_SINGULAR when S = J H⁻¹ Jᵀ is singular or worse
-    conditioned than ``rcond`` (J rank-deficient); U is then left unchanged.
-    """
-    n = H.shape[0]
-    m = J.shape[0]
-    code = factorize(H, J, n, m, F, V[0], rcond, h_identity, needs_inverse(method), method == M4)
+    code = factorize(H, J, n, m, F, col, rcond, h_identity, need_minv, need_ipm_inv)
     if code == FACTOR_H_NOT_PD:
-        return ST_FAILED, 0, np.inf
+        return _FAILED
     if code != FACTOR_OK:
-        return ST_SINGULAR, 0, np.inf
-    return iterate(method, H, J, c, rdot, lb, ub, U, tol, max_iter, omega, F, V, trace, h_identity)
+        return _SINGULAR
+    return _SOLVED

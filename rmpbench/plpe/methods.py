@@ -17,8 +17,7 @@ blocks are −Jᵀ and J) and is only positive semidefinite. The rules are appli
 
 from __future__ import annotations
 
-from numba import errors, njit, types
-from numba.extending import overload
+from numba import njit
 
 from rmpbench.plpe.blocks import apply_IpM_inv, apply_M, apply_Minv, apply_MT
 from rmpbench.plpe.linalg import dot
@@ -26,16 +25,11 @@ from rmpbench.plpe.linalg import dot
 #: Method names in the paper's order; the index is the method code used by compiled code.
 METHODS: tuple[str, ...] = ("94LVI", "E47", "M3", "M4", "M5", "M6")
 METHOD_CODES: dict[str, int] = {name: code for code, name in enumerate(METHODS)}
-LVI94, E47, M3, M4, M5, M6 = range(6)
 
 #: Methods whose rule needs M⁻¹ (and so a nonsingular S = J H⁻¹ Jᵀ).
 NEEDS_INVERSE: frozenset[str] = frozenset({"E47", "M3", "M6"})
-
-
-@njit(cache=True)
-def needs_inverse(method: int) -> bool:
-    """Whether the method's Q or ρ involves M⁻¹."""
-    return method == E47 or method == M3 or method == M6
+#: Methods whose rule needs (I + M)⁻¹.
+NEEDS_IPM_INVERSE: frozenset[str] = frozenset({"M4"})
 
 
 @njit(cache=True, inline="always")
@@ -95,27 +89,12 @@ def rule_m6(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     return rho
 
 
-_RULES = (rule_94lvi, rule_e47, rule_m3, rule_m4, rule_m5, rule_m6)
-
-
-def step_rule(method, H, J, n, m, F, e, ee, d, t1, t2, h_identity):
-    """Write d = Q e and return ρ(U) for ``method``; t1, t2 are scratch vectors.
-
-    In compiled code ``method`` must be a compile-time constant (the core passes it through
-    numba.literally): the overload below then compiles in that method's rule alone. Called
-    from Python (or with NUMBA_DISABLE_JIT=1) it dispatches at run time.
-    ``h_identity`` tells the block operators that H = I (see :mod:`rmpbench.plpe.blocks`).
-    """
-    return _RULES[method](H, J, n, m, F, e, ee, d, t1, t2, h_identity)
-
-
-@overload(step_rule, inline="always")
-def _step_rule_compiled(method, H, J, n, m, F, e, ee, d, t1, t2, h_identity):
-    if not isinstance(method, types.IntegerLiteral):
-        raise errors.TypingError("step_rule: method must be a compile-time constant")
-    rule = _RULES[method.literal_value]
-
-    def impl(method, H, J, n, m, F, e, ee, d, t1, t2, h_identity):
-        return rule(H, J, n, m, F, e, ee, d, t1, t2, h_identity)
-
-    return impl
+#: method name → its rule (the one table the compiled kernel and the tests read).
+RULES = {
+    "94LVI": rule_94lvi,
+    "E47": rule_e47,
+    "M3": rule_m3,
+    "M4": rule_m4,
+    "M5": rule_m5,
+    "M6": rule_m6,
+}

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rmpbench.robots.kinematics import fk_jacobian
+from rmpbench.robots.kinematics import Chain, fk_jacobian, make_chain
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,10 @@ class Robot:
         """Task dimension."""
         return self.axes.shape[0]
 
+    def chain(self) -> Chain:
+        """The chain as compiled code reads it (DH rows, cos α, sin α, base, task axes)."""
+        return make_chain(self.dh, self.modified, self.base, self.axes)
+
     def _check_q(self, q) -> np.ndarray:
         q = np.asarray(q, dtype=np.float64)
         if q.shape != (self.n,):
@@ -65,7 +69,7 @@ class Robot:
         pos = np.zeros(self.m)
         jac = np.zeros((self.m, self.n))
         work = np.zeros((self.n + 4, 6))
-        fk_jacobian(self.dh, self.modified, self.base, q, self.axes, pos, jac, work)
+        fk_jacobian(self.chain(), q, pos, jac, work)
         return pos, jac
 
     def with_limits(self, **overrides) -> Robot:

@@ -1,6 +1,8 @@
 """Compiled forward kinematics and position Jacobian of a revolute DH chain.
 
-A chain is an (n, 4) array of rows (d, a, α, θ offset) [m, m, rad, rad].
+A chain is a :class:`Chain`: the (n, 4) DH rows (d, a, α, θ offset) [m, m, rad, rad] with
+cos α and sin α computed once (they are constant), the convention, the base position and the
+task axes.
 
 - standard DH:  Tᵢ = Rz(θᵢ) Tz(dᵢ) Tx(aᵢ) Rx(αᵢ); joint i turns about z of frame i−1.
 - modified DH (Craig): Tᵢ = Rx(αᵢ₋₁) Tx(aᵢ₋₁) Rz(θᵢ) Tz(dᵢ); joint i turns about z of frame i.
@@ -11,8 +13,42 @@ and origin the joint turns about, and p_e the end-effector position.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
+
+
+class Chain(NamedTuple):
+    """A revolute DH chain as compiled code reads it.
+
+    Attributes:
+        dh: (n, 4) rows (d [m], a [m], α [rad], θ offset [rad]).
+        cos_alpha, sin_alpha: cos α and sin α of every row (n,).
+        modified: True for modified (Craig) DH, False for standard DH.
+        base: (3,) position of frame 0 [m].
+        axes: task rows of the 3-D position to keep, e.g. [0, 1, 2] or [0, 1] (planar).
+    """
+
+    dh: np.ndarray
+    cos_alpha: np.ndarray
+    sin_alpha: np.ndarray
+    modified: bool
+    base: np.ndarray
+    axes: np.ndarray
+
+
+def make_chain(dh: np.ndarray, modified: bool, base: np.ndarray, axes: np.ndarray) -> Chain:
+    """A :class:`Chain` from DH rows (float64 copies, C-contiguous)."""
+    dh = np.ascontiguousarray(dh, dtype=np.float64)
+    return Chain(
+        dh=dh,
+        cos_alpha=np.cos(dh[:, 2]),
+        sin_alpha=np.sin(dh[:, 2]),
+        modified=bool(modified),
+        base=np.ascontiguousarray(base, dtype=np.float64),
+        axes=np.ascontiguousarray(axes, dtype=np.int64),
+    )
 
 
 @njit(cache=True, inline="always")
@@ -56,19 +92,20 @@ def _compose(W, o, ct, st, d, a, ca, sa, modified):
 
 
 @njit(cache=True, inline="always")
-def fk_jacobian(dh, modified, base, q, axes, pos, jac, work):
+def fk_jacobian(chain, q, pos, jac, work):
     """End-effector position and position Jacobian at joint angles q [rad].
 
     Args:
-        dh: (n, 4) rows (d, a, α, offset).
-        modified: True for modified (Craig) DH, False for standard DH.
-        base: (3,) base position [m] (the chain's frame 0 is translated by it).
+        chain: the :class:`Chain` (its frame 0 is translated by ``chain.base``).
         q: (n,) joint angles [rad].
-        axes: task rows of the 3-D position to keep, e.g. [0, 1, 2] or [0, 1] (planar).
-        pos: out, (len(axes),) position [m].
+        pos: out, (len(chain.axes),) position [m].
         jac: out, (len(axes), n) position Jacobian [m/rad].
         work: scratch, (n + 4, 6): joint axes and origins, then the running frame.
     """
+    dh = chain.dh
+    modified = chain.modified
+    base = chain.base
+    axes = chain.axes
     n = dh.shape[0]
     o = n  # the running frame lives in rows n..n+3 of work
     for r in range(3):
@@ -78,12 +115,11 @@ def fk_jacobian(dh, modified, base, q, axes, pos, jac, work):
     for i in range(n):
         d = dh[i, 0]
         a = dh[i, 1]
-        al = dh[i, 2]
+        ca = chain.cos_alpha[i]
+        sa = chain.sin_alpha[i]
         th = q[i] + dh[i, 3]
         if modified:
             # the joint axis is z after Rx(α) Tx(a)
-            ca = np.cos(al)
-            sa = np.sin(al)
             px = work[o + 3, 0] + a * work[o + 0, 0]
             py = work[o + 3, 1] + a * work[o + 1, 0]
             pz = work[o + 3, 2] + a * work[o + 2, 0]
@@ -100,7 +136,7 @@ def fk_jacobian(dh, modified, base, q, axes, pos, jac, work):
             work[i, 3] = work[o + 3, 0]
             work[i, 4] = work[o + 3, 1]
             work[i, 5] = work[o + 3, 2]
-        _compose(work, o, np.cos(th), np.sin(th), d, a, np.cos(al), np.sin(al), modified)
+        _compose(work, o, np.cos(th), np.sin(th), d, a, ca, sa, modified)
     for r in range(axes.shape[0]):
         pos[r] = work[o + 3, axes[r]]
     for i in range(n):

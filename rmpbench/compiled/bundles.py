@@ -1,0 +1,161 @@
+"""Argument bundles of the compiled tier: named tuples that numba passes as one argument.
+
+- :class:`RobotBundle`: the chain and its limits (eqs. (7)-(8)) and θ(0);
+- :class:`SchemeBundle`: the scheme's coefficients λ, ν, κ and the control step τ;
+- :class:`StepQP`: the preallocated QP of one control step (paper eqs. (11)-(13)), in the
+  field names of :class:`rmpbench.problem.QP`;
+- :class:`LoopOutput`: what a closed loop records per step.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from rmpbench.robots.kinematics import Chain
+
+
+class RobotBundle(NamedTuple):
+    """A robot as compiled code reads it.
+
+    Attributes:
+        chain: the DH chain and task axes.
+        q_min, q_max: joint limits θ⁻, θ⁺ [rad] (eq. (7)).
+        qd_min, qd_max: joint-velocity limits θ̇⁻, θ̇⁺ [rad/s] (eq. (8)).
+        q0: start configuration θ(0) [rad].
+    """
+
+    chain: Chain
+    q_min: np.ndarray
+    q_max: np.ndarray
+    qd_min: np.ndarray
+    qd_max: np.ndarray
+    q0: np.ndarray
+
+
+class SchemeBundle(NamedTuple):
+    """The RMP scheme's coefficients.
+
+    Attributes:
+        lam: drift-free coefficient λ (eq. (4)).
+        nu: ν of eq. (9) [1/s].
+        kappa: position feedback gain κ [1/s] (0 in the paper).
+        tau: control step τ [s].
+    """
+
+    lam: float
+    nu: float
+    kappa: float
+    tau: float
+
+
+class StepQP(NamedTuple):
+    """min ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub, as preallocated float64 arrays."""
+
+    H: np.ndarray
+    c: np.ndarray
+    J: np.ndarray
+    rdot: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+
+
+class LoopOutput(NamedTuple):
+    """Per-step records of a closed loop of N steps (n joints, m task rows).
+
+    Attributes:
+        theta: θ_k [rad] (N+1, n); theta_dot: θ̇_k [rad/s] (N, n), 0 on unsolved steps.
+        r_actual: f(θ_k) [m] (N+1, m).
+        status: Status value per step (N,); iterations: per step (N,), −1 where unknown.
+        step_ns: solve time per step [ns] (N,), −1 where not recorded.
+    """
+
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    r_actual: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    step_ns: np.ndarray
+
+
+class LoopWork(NamedTuple):
+    """Scratch of the closed loop, allocated by the caller (see closed_loop for why).
+
+    Attributes:
+        qp: the step's QP; pos: f(θ_k) [m] (m,); fk: FK scratch (n + 4, 6).
+        U, U_good: the current and the last solved [x; ς] (n+m,).
+        theta, r, rdot: θ_k, r_d(t_k), ṙ_d(t_k) copied in (cheaper than row views).
+        timespec: (2,) int64 for the clock.
+    """
+
+    qp: StepQP
+    pos: np.ndarray
+    fk: np.ndarray
+    U: np.ndarray
+    U_good: np.ndarray
+    theta: np.ndarray
+    r: np.ndarray
+    rdot: np.ndarray
+    timespec: np.ndarray
+
+
+def loop_work(n: int, m: int) -> LoopWork:
+    """Zeroed scratch for a closed loop of n joints and m task rows."""
+    return LoopWork(
+        qp=step_qp(n, m),
+        pos=np.zeros(m),
+        fk=np.zeros((n + 4, 6)),
+        U=np.zeros(n + m),
+        U_good=np.zeros(n + m),
+        theta=np.zeros(n),
+        r=np.zeros(m),
+        rdot=np.zeros(m),
+        timespec=np.zeros(2, dtype=np.int64),
+    )
+
+
+def robot_bundle(robot) -> RobotBundle:
+    """The bundle of a :class:`rmpbench.robots.Robot`."""
+    return RobotBundle(
+        chain=robot.chain(),
+        q_min=robot.q_min,
+        q_max=robot.q_max,
+        qd_min=robot.qd_min,
+        qd_max=robot.qd_max,
+        q0=robot.q0,
+    )
+
+
+def scheme_bundle(scenario) -> SchemeBundle:
+    """The bundle of a :class:`rmpbench.scenario.Scenario`'s coefficients."""
+    return SchemeBundle(
+        lam=float(scenario.lam),
+        nu=float(scenario.nu),
+        kappa=float(scenario.kappa),
+        tau=float(scenario.tau),
+    )
+
+
+def step_qp(n: int, m: int) -> StepQP:
+    """A zeroed StepQP for n joints and m task rows, with H = I (eq. (11))."""
+    return StepQP(
+        H=np.eye(n),
+        c=np.zeros(n),
+        J=np.zeros((m, n)),
+        rdot=np.zeros(m),
+        lb=np.zeros(n),
+        ub=np.zeros(n),
+    )
+
+
+def loop_output(N: int, n: int, m: int) -> LoopOutput:
+    """Zeroed records for a closed loop of N steps."""
+    return LoopOutput(
+        theta=np.zeros((N + 1, n)),
+        theta_dot=np.zeros((N, n)),
+        r_actual=np.zeros((N + 1, m)),
+        status=np.zeros(N, dtype=np.int64),
+        iterations=np.full(N, -1, dtype=np.int64),
+        step_ns=np.full(N, -1, dtype=np.int64),
+    )

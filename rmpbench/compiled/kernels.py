@@ -1,0 +1,83 @@
+"""How compiled code finds a solver's kernel: from the class of its state, at compile time.
+
+A compiled solver is a *state* class (a ``typing.NamedTuple`` holding its settings and
+workspace) and a *kernel*, an ``@njit(inline="always")`` function ``kernel(state, qp, U) ->
+(status, iterations)`` registered for that class with :func:`register_kernel`.
+
+Code that solves (the closed loop, the stream passes) is written once as a *body factory*,
+``factory(kernel) -> body(state, *args)``, and turned by :func:`with_kernel` into a function
+that numba compiles once per state class with that class's kernel inlined in the body: the
+solver is a parameter of the one loop, nothing is dispatched per step, and everything stays
+cacheable (a NamedTuple class is pickled by name, which a dispatcher passed as an argument
+is not; numba's cache misses on every process for such an argument).
+
+The kernel contract:
+
+- ``qp`` is a :class:`rmpbench.compiled.bundles.StepQP`; the kernel reads it, never writes it;
+- ``U`` (n+m,) holds the warm start [x; ς] on entry and the answer on exit, with the dual in
+  the paper's sign, Hx + c = Jᵀς + ℘⁻ − ℘⁺ (eq. (15)); U is left as it was when there is no
+  answer;
+- it returns (Status value, iterations) as two int64, iterations −1 where unknown;
+- ``state.info`` (float64, length ≥ 2) receives the solver's own residual in info[0] and its
+  own solve time [s] in info[1] (NaN where it has none);
+- it allocates nothing: everything it needs lives in ``state``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from numba import njit, types
+from numba.extending import overload
+
+#: state class → its kernel.
+_KERNELS: dict[type, Callable] = {}
+
+#: Length of every state's ``info`` array.
+INFO_SIZE = 4
+INFO_RESIDUAL = 0
+INFO_SOLVE_TIME = 1
+
+
+def register_kernel(state_class: type, kernel: Callable) -> None:
+    """Make ``kernel`` the kernel of states of ``state_class`` (a NamedTuple with ``info``)."""
+    if not (isinstance(state_class, type) and issubclass(state_class, tuple)):
+        raise TypeError(f"state_class: expected a NamedTuple class, got {state_class!r}")
+    if not hasattr(state_class, "_fields") or "info" not in state_class._fields:
+        raise TypeError(f"state_class: {state_class.__name__} needs an 'info' field")
+    _KERNELS[state_class] = kernel
+
+
+def kernel_of(state_class: type) -> Callable:
+    """The kernel registered for ``state_class``; KeyError when there is none."""
+    return _KERNELS[state_class]
+
+
+def with_kernel(factory: Callable[[Callable], Callable]) -> Callable:
+    """``f(state, *args)`` running ``factory(kernel_of(type(state)))(state, *args)``.
+
+    In compiled code the kernel is resolved from the state's NamedTuple class when the
+    caller is compiled, and the body is compiled for it (the kernel inlined); from Python
+    (or with NUMBA_DISABLE_JIT=1) the body runs as plain Python.
+    """
+
+    def run(state, *args):
+        return factory(kernel_of(type(state)))(state, *args)
+
+    @overload(run)
+    def _run_compiled(state, *args):
+        if not isinstance(state, types.BaseNamedTuple):
+            return None
+        kernel = _KERNELS.get(state.instance_class)
+        if kernel is None:
+            return None
+        body = njit(factory(kernel))
+
+        def impl(state, *args):
+            return body(state, *args)
+
+        return impl
+
+    run.__name__ = factory.__name__
+    run.__doc__ = factory.__doc__
+    return run

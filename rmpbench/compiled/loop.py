@@ -1,0 +1,165 @@
+"""The one compiled closed loop and the compiled passes over a stream of QPs.
+
+Each is written once as a body over the solver's kernel (see
+:func:`rmpbench.compiled.kernels.with_kernel`): one source serves the six PLPE methods and
+the compiled-tier adapters of off-the-shelf solvers alike, and numba compiles (and caches)
+one specialisation per state class, the kernel inlined.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import get_num_threads, njit, prange
+
+from rmpbench.compiled.bundles import StepQP
+from rmpbench.compiled.ffi import now_ns
+from rmpbench.compiled.kernels import with_kernel
+from rmpbench.scheme import build_step
+from rmpbench.status import Status
+
+_SOLVED = int(Status.SOLVED)
+
+
+def _closed_loop(kernel):
+    def body(state, robot, scheme, r_d, rdot_d, out, work, clock):
+        n = robot.q0.shape[0]
+        m = r_d.shape[1]
+        N = r_d.shape[0] - 1
+        qp = work.qp
+        th = work.theta
+        U = work.U
+        U_good = work.U_good
+        U[:] = 0.0
+        U_good[:] = 0.0
+        out.theta[0, :] = robot.q0
+        for k in range(N + 1):
+            for i in range(n):
+                th[i] = out.theta[k, i]
+            for r in range(m):
+                work.r[r] = r_d[k, r]
+                work.rdot[r] = rdot_d[k, r]
+            build_step(robot, scheme, th, work.r, work.rdot, qp, work.pos, work.fk)
+            for r in range(m):
+                out.r_actual[k, r] = work.pos[r]
+            if k == N:
+                break
+            t0 = now_ns(clock, work.timespec) if clock != 0 else 0
+            status, iterations = kernel(state, qp, U)
+            if clock != 0:
+                out.step_ns[k] = now_ns(clock, work.timespec) - t0
+            out.status[k] = status
+            out.iterations[k] = iterations
+            solved = status == _SOLVED
+            for i in range(n + m):
+                if solved:
+                    U_good[i] = U[i]
+                else:
+                    U[i] = U_good[i]
+            for i in range(n):
+                out.theta_dot[k, i] = U[i] if solved else 0.0
+                out.theta[k + 1, i] = th[i] + scheme.tau * out.theta_dot[k, i]
+
+    return body
+
+
+def _solve_one(kernel):
+    def body(state, qp, U):
+        return kernel(state, qp, U)
+
+    return body
+
+
+def _solve_sequence(kernel):
+    def body(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, warm, clock):
+        K, n = c.shape
+        m = rdot.shape[1]
+        Uk = np.zeros(n + m)
+        ts = np.zeros(2, dtype=np.int64)
+        for k in range(K):
+            if k == 0 or not (warm and status[k - 1] == _SOLVED):
+                for i in range(n + m):
+                    Uk[i] = U[k, i]
+            qp = StepQP(H[k], c[k], J[k], rdot[k], lb[k], ub[k])
+            t0 = now_ns(clock, ts) if clock != 0 else 0
+            st, it = kernel(state, qp, Uk)
+            if clock != 0:
+                step_ns[k] = now_ns(clock, ts) - t0
+            status[k] = st
+            iterations[k] = it
+            for i in range(n + m):
+                U[k, i] = Uk[i]
+
+    return body
+
+
+def _solve_chunks(kernel):
+    def body(state, states, H, c, J, rdot, lb, ub, U, status, iterations):
+        K, n = c.shape
+        m = rdot.shape[1]
+        chunks = len(states)
+        for j in prange(chunks):
+            Uk = np.zeros(n + m)
+            for k in range(j * K // chunks, (j + 1) * K // chunks):
+                for i in range(n + m):
+                    Uk[i] = U[k, i]
+                qp = StepQP(H[k], c[k], J[k], rdot[k], lb[k], ub[k])
+                st, it = kernel(states[j], qp, Uk)
+                status[k] = st
+                iterations[k] = it
+                for i in range(n + m):
+                    U[k, i] = Uk[i]
+
+    return body
+
+
+_closed_loop_for = with_kernel(_closed_loop)
+_solve_one_for = with_kernel(_solve_one)
+_solve_sequence_for = with_kernel(_solve_sequence)
+_solve_chunks_for = with_kernel(_solve_chunks)
+
+
+@njit(cache=True)
+def closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock):
+    """Track r_d in closed loop: per step FK, Jacobian, the QP (eqs. (9)-(13)), the solve and
+    the Euler step θ_{k+1} = θ_k + τθ̇_k, all compiled, with no Python per step.
+
+    Each step warm-starts from the previous step's answer U. A step that is not solved
+    holds still (θ̇ = 0) and the next one starts again from the last solved U.
+
+    Args:
+        robot: RobotBundle; scheme: SchemeBundle; state: a registered solver state.
+        r_d, rdot_d: r_d(t_k) [m] and ṙ_d(t_k) [m/s], (N+1, m).
+        out: LoopOutput of N steps, written; work: LoopWork (scratch).
+        clock: address of clock_gettime to time each solve into out.step_ns, or 0 (untimed).
+    """
+    _closed_loop_for(state, robot, scheme, r_d, rdot_d, out, work, clock)
+
+
+@njit(cache=True)
+def solve_one(state, qp, U):
+    """One solve of a StepQP into U (the kernel behind ``rmpbench.solve``)."""
+    return _solve_one_for(state, qp, U)
+
+
+@njit(cache=True)
+def solve_sequence(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, warm, clock):
+    """Solve the stacked QPs k = 0..K−1 in order (arrays (K, …) in StepQP's field names).
+
+    ``warm``: problem k starts from problem k−1's answer when that one was solved, else
+    (and always without ``warm``) from U[k] as given. U[k] receives answer k; status,
+    iterations and (with a clock address) step_ns [ns] are written per problem.
+    """
+    _solve_sequence_for(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, warm, clock)
+
+
+# numba cannot cache parallel (parfor) functions: this one compiles in each process.
+@njit(parallel=True)
+def solve_parallel(states, H, c, J, rdot, lb, ub, U, status, iterations):
+    """Solve every stacked QP from its own U[k] (cold when zero) on every thread, with one
+    state per chunk (``states``: a tuple of states of one class, one per thread)."""
+    _solve_chunks_for(states[0], states, H, c, J, rdot, lb, ub, U, status, iterations)
+
+
+def thread_count() -> int:
+    """numba's thread count (the number of states :func:`solve_parallel` wants)."""
+    return get_num_threads()

@@ -1,0 +1,96 @@
+"""The Python face of a compiled kernel: a registry solver that can also hand its state to
+the compiled loop.
+
+:class:`CompiledSolver` serves the six PLPE methods and the compiled-tier adapters of
+off-the-shelf solvers. ``solve(qp, settings, warm_start)`` runs the kernel once through
+:func:`rmpbench.compiled.loop.solve_one` (a call from Python: the python-api tier);
+``state(n, m, settings)`` builds the state that :func:`rmpbench.compiled.loop.closed_loop`
+and the stream passes run with no Python per solve (the compiled tier).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from rmpbench.backends._common import initial_vector
+from rmpbench.compiled.bundles import StepQP
+from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SOLVE_TIME
+from rmpbench.compiled.loop import solve_one
+from rmpbench.problem import QP, Solution
+from rmpbench.settings import SettingSpec, check_settings
+from rmpbench.status import Status
+
+#: make_state(n, m, settings, H, warm) -> a registered state; H None means H = I.
+StateFactory = Callable[..., Any]
+
+
+class CompiledSolver:
+    """A solver whose solve is a compiled kernel (see :mod:`rmpbench.compiled.kernels`).
+
+    Attributes:
+        name: registry name; family: "plpe" or "compiled".
+        spec: the settings it takes (name → SettingSpec).
+        make_state: ``make_state(n, m, settings, H=None, warm=True)``.
+        describe: ``describe(status, iterations, info) -> str``, the message of an answer.
+    """
+
+    has_kernel = True
+
+    def __init__(
+        self,
+        name: str,
+        family: str,
+        spec: dict[str, SettingSpec],
+        make_state: StateFactory,
+        describe: Callable[[Status, int, np.ndarray], str] | None = None,
+    ) -> None:
+        self.name = name
+        self.family = family
+        self.spec = spec
+        self.make_state = make_state
+        self.describe = describe or (lambda status, iterations, info: f"{status.label}")
+        self._last: tuple[tuple, Any] | None = None
+
+    def state(self, n: int, m: int, settings: dict[str, Any], *, H=None, warm: bool = True):
+        """A state for problems with n variables and m equality rows (H None: H = I)."""
+        check_settings(self.name, self.spec, settings)
+        return self.make_state(n, m, settings, H=H, warm=warm)
+
+    def _state_for(self, qp: QP, settings: dict[str, Any]):
+        identity = bool(np.array_equal(qp.H, np.eye(qp.n)))
+        key = (qp.n, qp.m, repr(sorted(settings.items())), None if identity else qp.H.tobytes())
+        if self._last is None or self._last[0] != key:
+            state = self.state(qp.n, qp.m, settings, H=None if identity else qp.H)
+            self._last = (key, state)
+        return self._last[1]
+
+    def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
+        """Solve ``qp`` once from ``warm_start`` (a Solution, U (n+m,) or x (n,))."""
+        U = initial_vector(qp, warm_start)
+        state = self._state_for(qp, settings)
+        step = StepQP(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)
+        start = time.perf_counter()
+        code, iterations = solve_one(state, step, U)
+        elapsed = time.perf_counter() - start
+        status = Status(code)
+        usable = status == Status.SOLVED or (
+            status in (Status.MAX_ITER, Status.INFEASIBLE) and np.all(np.isfinite(U))
+        )
+        info = state.info
+        internal = float(info[INFO_SOLVE_TIME])
+        return Solution(
+            solver=self.name,
+            status=status,
+            x=U[: qp.n].copy() if usable else None,
+            dual=U[qp.n :].copy() if usable else None,
+            message=self.describe(status, int(iterations), info),
+            iterations=int(iterations) if iterations >= 0 else None,
+            wall_time=elapsed,
+            solve_time=internal if np.isfinite(internal) else None,
+            U=U if usable else None,
+            residual=float(info[INFO_RESIDUAL]) if np.isfinite(info[INFO_RESIDUAL]) else None,
+        )

@@ -1,0 +1,124 @@
+"""The six PLPE methods as compiled-tier kernels (see :mod:`rmpbench.compiled.kernels`).
+
+Each method has its own state class, a subclass of :class:`PLPEState`, and its own kernel
+made from the one iteration core with its rule (the table
+:data:`rmpbench.plpe.methods.RULES`): each method is compiled on its own, with its rule
+inlined, and nothing is decided per iteration.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+
+from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SIZE, register_kernel
+from rmpbench.plpe.blocks import workspace
+from rmpbench.plpe.core import factor_status, iteration
+from rmpbench.plpe.methods import METHOD_CODES, NEEDS_INVERSE, NEEDS_IPM_INVERSE, RULES
+from rmpbench.status import Status
+
+_SOLVED = int(Status.SOLVED)
+
+
+class PLPEState(NamedTuple):
+    """Settings and workspace of one PLPE method for problems of one size.
+
+    Attributes:
+        method: method code (index into METHODS).
+        tol: stop at ‖e(U)‖₂ ≤ tol (Algorithm 1); max_iter: iteration cap.
+        omega: ω, the finite stand-in for +∞ on the dual box (eq. (18)).
+        rcond: pivot ratio under which S = J H⁻¹ Jᵀ counts as singular.
+        h_identity: H = I (the RMP scheme): the block operators skip H.
+        warm: start from U as given (else from U = 0 at every solve).
+        F: factor workspace (6, n+m, n+m); V: five vectors (n+m,).
+        trace: receives ‖e(U_k)‖₂ per iteration up to its length (empty: off).
+        info: info[0] = ‖e(U)‖₂ at exit.
+    """
+
+    method: int
+    tol: float
+    max_iter: int
+    omega: float
+    rcond: float
+    h_identity: bool
+    warm: bool
+    F: np.ndarray
+    V: tuple
+    trace: np.ndarray
+    info: np.ndarray
+
+
+def plpe_kernel(method: str):
+    """The kernel of ``method``: factorise, then iterate from U (eqs. (21)-(27)).
+
+    The method's rule and the factors it needs are compile-time constants, and H = I (the
+    RMP scheme) runs its own copy of the code with H folded away.
+    """
+    iterate = iteration(RULES[method])
+    need_minv = method in NEEDS_INVERSE
+    need_ipm_inv = method in NEEDS_IPM_INVERSE
+
+    @njit(inline="always")
+    def solve(state, qp, U, h_identity):
+        status = factor_status(
+            qp.H, qp.J, state.F, state.V[0], state.rcond, h_identity, need_minv, need_ipm_inv
+        )
+        if status != _SOLVED:
+            return status, 0, np.inf
+        return iterate(state, qp, U, h_identity)
+
+    @njit(inline="always")
+    def kernel(state, qp, U):
+        if not state.warm:
+            U[:] = 0.0
+        if state.h_identity:
+            status, iterations, res = solve(state, qp, U, True)
+        else:
+            status, iterations, res = solve(state, qp, U, False)
+        state.info[INFO_RESIDUAL] = res
+        return status, iterations
+
+    return kernel
+
+
+def _state_class(name: str) -> type:
+    cls = type(f"PLPEState_{name}", (PLPEState,), {"__slots__": ()})
+    cls.__module__ = __name__
+    cls.__doc__ = f"The state of method {name} (its class selects its kernel)."
+    return cls
+
+
+#: method name → its state class (each a name of this module, so that pickle finds it).
+STATE_CLASSES: dict[str, type] = {name: _state_class(name) for name in RULES}
+globals().update({cls.__name__: cls for cls in STATE_CLASSES.values()})
+for _name, _cls in STATE_CLASSES.items():
+    register_kernel(_cls, plpe_kernel(_name))
+
+
+def plpe_state(
+    method: str,
+    n: int,
+    m: int,
+    settings: dict[str, Any],
+    *,
+    h_identity: bool = True,
+    trace: np.ndarray | None = None,
+    warm: bool = True,
+) -> PLPEState:
+    """A state for ``method`` on n variables and m equality rows under ``settings``."""
+    F, V = workspace(n, m)
+    return STATE_CLASSES[method](
+        method=METHOD_CODES[method],
+        tol=float(settings["tol"]),
+        max_iter=int(settings["max_iter"]),
+        omega=float(settings["omega"]),
+        rcond=float(settings["rcond"]),
+        h_identity=bool(h_identity),
+        warm=bool(warm),
+        F=F,
+        V=V,
+        trace=np.zeros(0) if trace is None else trace,
+        info=np.full(INFO_SIZE, np.nan),
+    )

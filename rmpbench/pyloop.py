@@ -1,0 +1,73 @@
+"""The closed loop driven from Python: one ``solve_qp`` call per step (the python-api tier).
+
+Kinematics and the scheme run compiled (:func:`rmpbench.scheme.build_step`, as in the
+compiled loop); the solve is a call through :func:`rmpbench.registry.solve_qp`, so the
+time of a step includes the Python around it. The step's wall time is recorded, and the
+solver's own solve time beside it where the solver reports one (the solver-internal tier).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from rmpbench.compiled.bundles import LoopOutput, RobotBundle, SchemeBundle, step_qp
+from rmpbench.problem import QP, Solution
+from rmpbench.registry import solve_qp
+from rmpbench.scheme import build_step
+from rmpbench.status import Status
+
+
+def python_loop(
+    robot: RobotBundle,
+    scheme: SchemeBundle,
+    solver: str,
+    r_d: np.ndarray,
+    rdot_d: np.ndarray,
+    out: LoopOutput,
+    internal_s: np.ndarray,
+    *,
+    preset: str,
+    settings: dict,
+    time_limit: float | None,
+) -> str:
+    """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called
+    from Python each step. ``internal_s`` (N,) receives the solver's own solve time [s]
+    (NaN where it has none). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
+    Returns the first failure's message ("" when every step was solved)."""
+    N = r_d.shape[0] - 1
+    n, m = robot.q0.shape[0], r_d.shape[1]
+    qp_arrays = step_qp(n, m)
+    pos, work = np.zeros(m), np.zeros((n + 4, 6))
+    out.theta[0] = robot.q0
+    previous: Solution | None = None
+    message = ""
+    start = time.perf_counter()
+    for k in range(N + 1):
+        build_step(robot, scheme, out.theta[k], r_d[k], rdot_d[k], qp_arrays, pos, work)
+        out.r_actual[k] = pos
+        if k == N:
+            break
+        if time_limit is not None and time.perf_counter() - start > time_limit:
+            out.status[k:] = Status.NOT_RUN
+            out.theta[k + 1 :] = out.theta[k]
+            message = f"time limit of {time_limit:g} s reached at step {k} of {N}"
+            build_step(robot, scheme, out.theta[N], r_d[N], rdot_d[N], qp_arrays, pos, work)
+            out.r_actual[k + 1 :] = pos
+            break
+        qp = QP(*(a.copy() for a in qp_arrays))
+        t0 = time.perf_counter_ns()
+        sol = solve_qp(solver, qp, preset=preset, warm_start=previous, **settings)
+        out.step_ns[k] = time.perf_counter_ns() - t0
+        internal_s[k] = np.nan if sol.solve_time is None else sol.solve_time
+        out.status[k] = sol.status
+        out.iterations[k] = -1 if sol.iterations is None else sol.iterations
+        if sol.solved and sol.x is not None:
+            out.theta_dot[k] = sol.x
+            previous = sol
+        else:
+            out.theta_dot[k] = 0.0
+            message = message or f"step {k}: {sol.status.label}: {sol.message}"
+        out.theta[k + 1] = out.theta[k] + scheme.tau * out.theta_dot[k]
+    return message

@@ -1,0 +1,298 @@
+"""The stream of QPs along a scenario's reference trajectory, and one pass of a solver over it.
+
+- :func:`subproblems`: the QP of every step along the reference trajectory (the closed loop
+  driven by each step's verified optimum), with those optima;
+- :func:`solve_along`: a solver over a stream, warm-started in sequence or cold, every
+  answer compared with the verified optimum under one success rule.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+
+from rmpbench.checks import checked_status
+from rmpbench.compiled.bundles import robot_bundle, scheme_bundle, step_qp
+from rmpbench.compiled.ffi import CLOCK_ADDRESS
+from rmpbench.compiled.loop import solve_sequence
+from rmpbench.presets import load_preset
+from rmpbench.problem import QP, Solution
+from rmpbench.reference import ReferenceFailure, reference_qp
+from rmpbench.registry import get_solver, solve_qp
+from rmpbench.scenario import Scenario
+from rmpbench.scheme import build_step
+from rmpbench.status import Status
+from rmpbench.tracking import COMPILED, PYTHON_API, as_scenario, reference_arrays
+
+_FIELDS = ("H", "c", "J", "rdot", "lb", "ub")
+
+
+@dataclass
+class SubproblemStream:
+    """The QPs along a scenario's reference trajectory, with their verified optima.
+
+    Fields are stacked over the K kept steps, in the names of :class:`rmpbench.problem.QP`:
+    H (K, n, n), c (K, n), J (K, m, n), rdot (K, m), lb, ub (K, n); x_ref (K, n) and
+    dual_ref (K, m) are the verified optima, active (K, n) marks the active bounds, step
+    (K,) is each QP's control-step index, theta (N+1, n) is the reference trajectory.
+    """
+
+    scenario: str
+    H: np.ndarray
+    c: np.ndarray
+    J: np.ndarray
+    rdot: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    x_ref: np.ndarray
+    dual_ref: np.ndarray
+    active: np.ndarray
+    step: np.ndarray
+    theta: np.ndarray
+
+    def __len__(self) -> int:
+        return self.c.shape[0]
+
+    def qp(self, k: int) -> QP:
+        """The k-th problem."""
+        return QP(*(getattr(self, f)[k] for f in _FIELDS))
+
+    def arrays(self, sel=slice(None)) -> tuple[np.ndarray, ...]:
+        """(H, c, J, rdot, lb, ub) of the selected problems, C-contiguous."""
+        return tuple(np.ascontiguousarray(getattr(self, f)[sel]) for f in _FIELDS)
+
+    @property
+    def active_fraction(self) -> float:
+        """Share of steps whose optimum has at least one active bound."""
+        return float(np.mean(np.any(self.active, axis=1))) if len(self) else 0.0
+
+    def save(self, path: str | FilePath) -> None:
+        """Write an .npz file (fields as above)."""
+        fields = {k: v for k, v in self.__dict__.items() if k != "scenario"}
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, scenario=np.array(self.scenario), **fields)
+
+    @classmethod
+    def load(cls, path: str | FilePath) -> SubproblemStream:
+        """Read a file written by :meth:`save`."""
+        with np.load(path) as data:
+            fields = {k: data[k] for k in data.files}
+        fields["scenario"] = str(fields["scenario"])
+        return cls(**fields)
+
+
+def subproblems(scenario: Scenario | str, *, stride: int = 1) -> SubproblemStream:
+    """The QP of every step along the reference trajectory (every ``stride``-th kept).
+
+    Raises:
+        ValueError: stride < 1.
+        ReferenceFailure: when the optimum of some step cannot be verified.
+    """
+    if not isinstance(stride, int) or stride < 1:
+        raise ValueError(f"stride: must be an integer ≥ 1, got {stride!r}")
+    scenario = as_scenario(scenario)
+    rb = scenario.robot
+    t, r_d, rdot_d = reference_arrays(scenario)
+    n, m, N = rb.n, rb.m, scenario.steps
+    robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
+    qp, pos, work = step_qp(n, m), np.zeros(m), np.zeros((n + 4, 6))
+    theta = np.zeros((N + 1, n))
+    theta[0] = rb.q0
+    keep = np.arange(0, N, stride)
+    out: dict[str, Any] = {f: np.zeros((keep.size, *getattr(qp, f).shape)) for f in _FIELDS}
+    out["x_ref"], out["dual_ref"] = np.zeros((keep.size, n)), np.zeros((keep.size, m))
+    out["active"] = np.zeros((keep.size, n), dtype=bool)
+    j = 0
+    for k in range(N):
+        build_step(robot, scheme, theta[k], r_d[k], rdot_d[k], qp, pos, work)
+        try:
+            ref = reference_qp(QP(*qp))
+        except ReferenceFailure as exc:
+            raise ReferenceFailure(
+                f"{scenario.name}: step {k} (t = {t[k]:.4f} s): {exc}", exc.kkt, exc.infeasible
+            ) from None
+        theta[k + 1] = theta[k] + scenario.tau * ref.x
+        if j < keep.size and keep[j] == k:
+            for f in _FIELDS:
+                out[f][j] = getattr(qp, f)
+            out["x_ref"][j], out["dual_ref"][j] = ref.x, ref.dual
+            out["active"][j] = ref.active_lower | ref.active_upper
+            j += 1
+    return SubproblemStream(scenario=scenario.name, step=keep, theta=theta, **out)
+
+
+@dataclass
+class AlongResult:
+    """A solver's pass over a stream: per-QP arrays (K,) and the one success rule.
+
+    Attributes:
+        solver, preset, tier, warm: what was run.
+        status: Status value per QP; iterations: −1 where unknown.
+        x: answers (K, n), NaN where there is none.
+        time_s: solve time per QP [s] in ``tier`` (compiled: the kernel alone; python-api:
+            the whole solve_qp call); internal_s: the solver's own solve time [s] (NaN
+            where it has none).
+        x_error: ‖x − x*‖∞ [rad/s] (inf without x); objective_gap: f(x) − f(x*);
+        violation: worst of ‖Jx − rdot‖∞ and the bound violation.
+        passed: status SOLVED and x_error ≤ success_tol (the preset's).
+        messages: the first failure's message, if any.
+    """
+
+    solver: str
+    preset: str
+    tier: str
+    warm: bool
+    success_tol: float
+    status: np.ndarray
+    iterations: np.ndarray
+    x: np.ndarray
+    time_s: np.ndarray
+    internal_s: np.ndarray
+    x_error: np.ndarray
+    objective_gap: np.ndarray
+    violation: np.ndarray
+    passed: np.ndarray
+    message: str = ""
+
+    def summary(self) -> dict[str, Any]:
+        """Shares, worst errors and time statistics of the pass."""
+        with_x = np.isfinite(self.x_error)
+
+        def worst(a):
+            return float(np.max(np.abs(a[with_x]))) if with_x.any() else float("inf")
+
+        return {
+            "problems": int(self.status.shape[0]),
+            "success_rate": float(np.mean(self.passed)),
+            "solved_rate": float(np.mean(self.status == Status.SOLVED)),
+            "x_error_median": float(np.median(self.x_error[with_x])) if with_x.any() else np.inf,
+            "x_error_worst": worst(self.x_error),
+            "objective_gap_worst": worst(self.objective_gap),
+            "violation_worst": worst(self.violation),
+            "time_median": float(np.nanmedian(self.time_s)),
+            "internal_median": float(np.nanmedian(self.internal_s))
+            if np.isfinite(self.internal_s).any()
+            else float("nan"),
+            "iterations_mean": float(np.mean(self.iterations[self.iterations >= 0]))
+            if np.any(self.iterations >= 0)
+            else float("nan"),
+        }
+
+
+def solve_along(
+    stream: SubproblemStream,
+    solver: str,
+    preset: str = "paper",
+    *,
+    warm: bool = True,
+    tier: str | None = None,
+    sel=slice(None),
+    **settings: Any,
+) -> AlongResult:
+    """Solve the stream's QPs (``sel`` of them) with ``solver`` and score every answer.
+
+    ``warm``: each QP starts from the previous answer when that one was solved (what a
+    control loop does), else from scratch; without ``warm`` every QP starts cold.
+    ``tier``: "compiled" runs the solver's kernel over the stream with no Python per QP
+    (solvers with a kernel; their default), "python-api" calls solve_qp once per QP.
+    """
+    entry = get_solver(solver)
+    compiled = getattr(entry, "has_kernel", False)
+    tier = tier or (COMPILED if compiled else PYTHON_API)
+    spec = load_preset(preset)
+    arrays = stream.arrays(sel)
+    K = arrays[1].shape[0]
+    x_ref = stream.x_ref[sel]
+    if tier == COMPILED:
+        if not compiled:
+            raise ValueError(f"tier: {solver} has no compiled kernel; use tier {PYTHON_API!r}")
+        status, iterations, x, time_s, internal = _along_compiled(
+            entry, spec, arrays, warm, settings
+        )
+        message = ""
+    elif tier == PYTHON_API:
+        status, iterations, x, time_s, internal, message = _along_python(
+            solver, preset, stream, sel, warm, settings
+        )
+    else:
+        raise ValueError(f"tier: must be {COMPILED!r} or {PYTHON_API!r}, got {tier!r}")
+    x_error = np.full(K, np.inf)
+    gap = np.full(K, np.inf)
+    violation = np.full(K, np.inf)
+    for k in range(K):
+        if np.all(np.isfinite(x[k])):
+            qp = QP(*(a[k] for a in arrays))
+            x_error[k] = float(np.max(np.abs(x[k] - x_ref[k])))
+            gap[k] = qp.objective(x[k]) - qp.objective(x_ref[k])
+            violation[k] = max(qp.equality_residual(x[k]), qp.bound_violation(x[k]))
+            if tier == COMPILED:
+                status[k], note = checked_status(qp, x[k], Status(status[k]), spec)
+                message = message or note
+    passed = (status == Status.SOLVED) & (x_error <= spec.success_tol)
+    return AlongResult(
+        solver=solver,
+        preset=preset,
+        tier=tier,
+        warm=warm,
+        success_tol=spec.success_tol,
+        status=status,
+        iterations=iterations,
+        x=x,
+        time_s=time_s,
+        internal_s=internal,
+        x_error=x_error,
+        objective_gap=gap,
+        violation=violation,
+        passed=passed,
+        message=message,
+    )
+
+
+def _along_compiled(entry, spec, arrays, warm, settings):
+    K, n = arrays[1].shape
+    m = arrays[3].shape[1]
+    merged = dict(spec.settings_for(entry.name), **settings)
+    H0 = arrays[0][0]
+    if not np.all(arrays[0] == H0):
+        raise ValueError("stream: the compiled tier needs the same H in every QP of the stream")
+    identity = bool(np.array_equal(H0, np.eye(n)))
+    state = entry.state(n, m, merged, H=None if identity else H0, warm=warm)
+    U = np.zeros((K, n + m))
+    status = np.zeros(K, dtype=np.int64)
+    iterations = np.zeros(K, dtype=np.int64)
+    step_ns = np.full(K, -1, dtype=np.int64)
+    solve_sequence(state, *arrays, U, status, iterations, step_ns, warm, CLOCK_ADDRESS)
+    x = U[:, :n].copy()
+    x[status != Status.SOLVED] = np.nan
+    return status, iterations, x, step_ns * 1e-9, np.full(K, np.nan)
+
+
+def _along_python(solver, preset, stream, sel, warm, settings):
+    idx = np.arange(len(stream))[sel]
+    K, n = idx.size, stream.c.shape[1]
+    status = np.zeros(K, dtype=np.int64)
+    iterations = np.full(K, -1, dtype=np.int64)
+    x = np.full((K, n), np.nan)
+    time_s = np.zeros(K)
+    internal = np.full(K, np.nan)
+    previous: Solution | None = None
+    message = ""
+    for j, k in enumerate(idx):
+        qp = stream.qp(int(k))
+        t0 = time.perf_counter()
+        sol = solve_qp(solver, qp, preset=preset, warm_start=previous, **settings)
+        time_s[j] = time.perf_counter() - t0
+        status[j] = sol.status
+        iterations[j] = -1 if sol.iterations is None else sol.iterations
+        if sol.solve_time is not None:
+            internal[j] = sol.solve_time
+        if sol.x is not None and sol.solved:
+            x[j] = sol.x
+        previous = sol if (warm and sol.solved) else None
+        if not sol.solved:
+            message = message or f"QP {k}: {sol.status.label}: {sol.message}"
+    return status, iterations, x, time_s, internal, message

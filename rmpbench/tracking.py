@@ -1,0 +1,237 @@
+"""Closed-loop tracking of a scenario: :func:`track` and the :class:`Trajectory` it returns.
+
+A solver with a compiled kernel runs in :func:`rmpbench.compiled.loop.closed_loop` (tier
+"compiled": no Python per step); any solver runs in :func:`rmpbench.pyloop.python_loop`
+(tier "python-api": one ``solve_qp`` call per step). Both build the step's QP with the same
+compiled scheme and integrate the same way, so their trajectories agree to the solvers'
+accuracy.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rmpbench.compiled.bundles import loop_output, loop_work, robot_bundle, scheme_bundle
+from rmpbench.compiled.ffi import CLOCK_ADDRESS
+from rmpbench.compiled.loop import closed_loop
+from rmpbench.presets import load_preset
+from rmpbench.pyloop import python_loop
+from rmpbench.registry import get_solver
+from rmpbench.scenario import Scenario, load_scenario
+from rmpbench.status import Status
+
+#: Timing tiers: how a time was measured.
+COMPILED = "compiled"
+SOLVER_INTERNAL = "solver-internal"
+PYTHON_API = "python-api"
+TIERS = (COMPILED, SOLVER_INTERNAL, PYTHON_API)
+
+
+@dataclass
+class Trajectory:
+    """One closed-loop run.
+
+    Attributes:
+        scenario, solver, preset: what was run; tier: "compiled" or "python-api".
+        t: times t_k [s] (N+1,).
+        theta: joint angles θ_k [rad] (N+1, n).
+        theta_dot: joint velocities θ̇_k [rad/s] (N, n), 0 on steps that were not solved.
+        r_desired: r_d(t_k) [m] (N+1, m); r_actual: f(θ_k) [m] (N+1, m).
+        status: per-step Status value (N,).
+        iterations: per-step iterations (N,), −1 where the solver does not report them.
+        step_time: per-step solve time [s] (N,) in the run's tier, NaN where not recorded.
+        internal_time: per-step solve time [s] by the solver's own clock (N,), NaN where it
+            has none (the solver-internal tier; python-api runs only).
+        total_time: wall time of the whole loop [s].
+        failed: True when any step was not solved.
+        message: the first failure's message, if any.
+    """
+
+    scenario: str
+    solver: str
+    preset: str
+    tier: str
+    t: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    r_desired: np.ndarray
+    r_actual: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    step_time: np.ndarray
+    internal_time: np.ndarray
+    total_time: float
+    q_min: np.ndarray
+    q_max: np.ndarray
+    qd_min: np.ndarray
+    qd_max: np.ndarray
+    failed: bool = False
+    message: str = ""
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps N."""
+        return int(self.status.shape[0])
+
+    @property
+    def n_failed_steps(self) -> int:
+        """Steps whose status was not SOLVED."""
+        return int(np.count_nonzero(self.status != Status.SOLVED))
+
+    def error(self) -> np.ndarray:
+        """End-effector error ε(t_k) = r_d(t_k) − f(θ_k) [m] (N+1, m) (Figs. 4, 6)."""
+        return self.r_desired - self.r_actual
+
+    def metrics(self) -> dict[str, Any]:
+        """Drift (Tables III-IV), max position error (Figs. 4, 6), limit violations, effort."""
+        drift = self.theta[-1] - self.theta[0]
+        err = np.linalg.norm(self.error(), axis=1)
+        q_viol = max(
+            float(np.max(self.q_min - self.theta, initial=0.0)),
+            float(np.max(self.theta - self.q_max, initial=0.0)),
+        )
+        qd_viol = max(
+            float(np.max(self.qd_min - self.theta_dot, initial=0.0)),
+            float(np.max(self.theta_dot - self.qd_max, initial=0.0)),
+        )
+        known = self.iterations[self.iterations >= 0]
+        out: dict[str, Any] = {
+            "drift": drift,
+            "drift_norm": float(np.linalg.norm(drift)),
+            "max_position_error": float(np.max(err)),
+            "final_position_error": float(err[-1]),
+            "joint_limit_violation": q_viol,
+            "velocity_limit_violation": qd_viol,
+            "failed_steps": self.n_failed_steps,
+            "iterations_mean": float(np.mean(known)) if known.size else float("nan"),
+            "iterations_max": int(np.max(known)) if known.size else -1,
+            "total_time": self.total_time,
+        }
+        for i, d in enumerate(drift):
+            out[f"drift_{i + 1}"] = float(d)
+        return out
+
+
+def reference_arrays(scenario: Scenario, max_steps: int | None = None):
+    """(t, r_d, ṙ_d) at the control steps of ``scenario`` on its task axes [s, m, m/s]."""
+    N = scenario.steps if max_steps is None else min(scenario.steps, max_steps)
+    t = np.arange(N + 1) * scenario.tau
+    r, rdot = scenario.path.evaluate(t)
+    axes = scenario.robot.axes
+    return t, np.ascontiguousarray(r[:, axes]), np.ascontiguousarray(rdot[:, axes])
+
+
+def as_scenario(scenario: Scenario | str) -> Scenario:
+    """A Scenario, or the packaged scenario (or .toml file) of that name."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, str):
+        return load_scenario(scenario)
+    raise TypeError(
+        f"scenario: expected a Scenario or a scenario name, got {type(scenario).__name__}"
+    )
+
+
+def track(
+    scenario: Scenario | str,
+    solver: str,
+    *,
+    preset: str = "paper",
+    tier: str | None = None,
+    record_times: bool = False,
+    time_limit: float | None = None,
+    max_steps: int | None = None,
+    warm: bool = True,
+    **settings: Any,
+) -> Trajectory:
+    """Track ``scenario`` in closed loop with the registered ``solver``.
+
+    Args:
+        scenario: a Scenario or the name of one.
+        solver: a registry name.
+        preset: accuracy preset; ``settings`` override its values for this solver.
+        tier: "compiled" (solvers with a kernel; the default for them) or "python-api"
+            (every solver; the default for the others).
+        record_times: time every step in the compiled tier (python-api steps always are).
+        time_limit: [s] stop a python-api loop that runs longer; its remaining steps are
+            NOT_RUN and the trajectory's message says so.
+        max_steps: run only the first steps of the scenario.
+        warm: each step starts from the previous answer (else every solve is cold).
+
+    Raises:
+        ValueError: unknown solver, preset, tier or setting, or an invalid setting value.
+        TypeError: ``scenario`` is neither a Scenario nor a name.
+    """
+    scenario = as_scenario(scenario)
+    entry = get_solver(solver)
+    compiled = getattr(entry, "has_kernel", False)
+    tier = tier or (COMPILED if compiled else PYTHON_API)
+    if tier not in (COMPILED, PYTHON_API):
+        raise ValueError(f"tier: must be {COMPILED!r} or {PYTHON_API!r}, got {tier!r}")
+    if tier == COMPILED and not compiled:
+        raise ValueError(f"tier: {solver} has no compiled kernel; use tier {PYTHON_API!r}")
+    merged = load_preset(preset).settings_for(solver)
+    merged.update(settings)
+    t, r_d, rdot_d = reference_arrays(scenario, max_steps)
+    rb = scenario.robot
+    N = t.shape[0] - 1
+    out = loop_output(N, rb.n, rb.m)
+    robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
+    internal = np.full(N, np.nan)
+    message = ""
+    if tier == COMPILED:
+        state = entry.state(rb.n, rb.m, merged, warm=warm)
+        clock = CLOCK_ADDRESS if record_times else 0
+        start = time.perf_counter()
+        closed_loop(robot, scheme, state, r_d, rdot_d, out, loop_work(rb.n, rb.m), clock)
+        total = time.perf_counter() - start
+    else:
+        if not warm:
+            raise ValueError("warm: a python-api loop is always warm-started")
+        start = time.perf_counter()
+        message = python_loop(
+            robot,
+            scheme,
+            solver,
+            r_d,
+            rdot_d,
+            out,
+            internal,
+            preset=preset,
+            settings=settings,
+            time_limit=time_limit,
+        )
+        total = time.perf_counter() - start
+    status = out.status
+    failed = bool(np.any(status != Status.SOLVED))
+    if failed and not message:
+        k = int(np.flatnonzero(status != Status.SOLVED)[0])
+        message = f"step {k} (t = {t[k]:.4f} s): {Status(status[k]).label}"
+    step_time = np.where(out.step_ns >= 0, out.step_ns * 1e-9, np.nan)
+    return Trajectory(
+        scenario=scenario.name,
+        solver=solver,
+        preset=preset,
+        tier=tier,
+        t=t,
+        theta=out.theta,
+        theta_dot=out.theta_dot,
+        r_desired=r_d,
+        r_actual=out.r_actual,
+        status=status,
+        iterations=out.iterations,
+        step_time=step_time,
+        internal_time=internal,
+        total_time=total,
+        q_min=rb.q_min,
+        q_max=rb.q_max,
+        qd_min=rb.qd_min,
+        qd_max=rb.qd_max,
+        failed=failed,
+        message=message,
+    )
