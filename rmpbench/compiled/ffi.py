@@ -75,6 +75,29 @@ def c_function(spec: str):
     return call
 
 
+def _load(kind):
+    @intrinsic
+    def load(typingctx, address):
+        if not isinstance(address, types.Integer):
+            return None
+        sig = kind(address)
+
+        def codegen(context, builder, signature, llargs):
+            ptr_type = context.get_value_type(kind).as_pointer()
+            value = context.cast(builder, llargs[0], signature.args[0], types.int64)
+            return builder.load(builder.inttoptr(value, ptr_type))
+
+        return sig, codegen
+
+    load.__doc__ = f"The {kind} stored at an int64 address (for fields of a C struct)."
+    return load
+
+
+load_int32 = _load(types.int32)
+load_int64 = _load(types.int64)
+load_float64 = _load(types.float64)
+
+
 def symbol_address(library: str | Path, name: str) -> int:
     """The address of the exported symbol ``name`` of the shared library ``library``.
 

@@ -28,6 +28,11 @@ from rmpbench.status import Status
 StateFactory = Callable[..., Any]
 
 
+class Unavailable(RuntimeError):
+    """A compiled adapter cannot be registered here (library missing, version or symbols
+    not those its struct layouts are pinned to); the message says why."""
+
+
 class CompiledSolver:
     """A solver whose solve is a compiled kernel (see :mod:`rmpbench.compiled.kernels`).
 

@@ -8,6 +8,7 @@ inlined, and nothing is decided per iteration.
 
 from __future__ import annotations
 
+import sys
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -16,7 +17,7 @@ from numba import njit
 from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SIZE, register_kernel
 from rmpbench.plpe.blocks import workspace
 from rmpbench.plpe.core import factor_status, iteration
-from rmpbench.plpe.methods import METHOD_CODES, NEEDS_INVERSE, NEEDS_IPM_INVERSE, RULES
+from rmpbench.plpe.methods import NEEDS_INVERSE, NEEDS_IPM_INVERSE, RULES
 from rmpbench.status import Status
 
 _SOLVED = int(Status.SOLVED)
@@ -26,7 +27,6 @@ class PLPEState(NamedTuple):
     """Settings and workspace of one PLPE method for problems of one size.
 
     Attributes:
-        method: method code (index into METHODS).
         tol: stop at ‖e(U)‖₂ ≤ tol (Algorithm 1); max_iter: iteration cap.
         omega: ω, the finite stand-in for +∞ on the dual box (eq. (18)).
         rcond: pivot ratio under which S = J H⁻¹ Jᵀ counts as singular.
@@ -37,7 +37,6 @@ class PLPEState(NamedTuple):
         info: info[0] = ‖e(U)‖₂ at exit.
     """
 
-    method: int
     tol: float
     max_iter: int
     omega: float
@@ -50,15 +49,14 @@ class PLPEState(NamedTuple):
     info: np.ndarray
 
 
-def plpe_kernel(method: str):
-    """The kernel of ``method``: factorise, then iterate from U (eqs. (21)-(27)).
+def plpe_kernel(rule, need_minv: bool, need_ipm_inv: bool):
+    """The kernel of the method with (Q, ρ) rule ``rule``: factorise (M⁻¹'s factors with
+    ``need_minv``, (I+M)⁻¹'s with ``need_ipm_inv``), then iterate from U (eqs. (21)-(27)).
 
-    The method's rule and the factors it needs are compile-time constants, and H = I (the
-    RMP scheme) runs its own copy of the code with H folded away.
+    The rule and the factors are compile-time constants, and H = I (the RMP scheme) runs
+    its own copy of the code with H folded away.
     """
-    iterate = iteration(RULES[method])
-    need_minv = method in NEEDS_INVERSE
-    need_ipm_inv = method in NEEDS_IPM_INVERSE
+    iterate = iteration(rule)
 
     @njit(inline="always")
     def solve(state, qp, U, h_identity):
@@ -83,18 +81,33 @@ def plpe_kernel(method: str):
     return kernel
 
 
-def _state_class(name: str) -> type:
+#: method name → its state class.
+STATE_CLASSES: dict[str, type] = {}
+
+
+def register_method(
+    name: str, rule, *, module: str, need_minv: bool, need_ipm_inv: bool = False
+) -> type:
+    """Make ``name`` a PLPE method with (Q, ρ) rule ``rule``: a state class of its own,
+    named ``PLPEState_<name>`` in the module named ``module`` (where pickle, and so numba's
+    cache, finds it), with the kernel :func:`plpe_kernel` makes for the rule."""
     cls = type(f"PLPEState_{name}", (PLPEState,), {"__slots__": ()})
-    cls.__module__ = __name__
-    cls.__doc__ = f"The state of method {name} (its class selects its kernel)."
+    cls.__module__ = module
+    cls.__doc__ = f"The state of PLPE method {name} (its class selects its kernel)."
+    setattr(sys.modules[module], cls.__name__, cls)
+    register_kernel(cls, plpe_kernel(rule, need_minv, need_ipm_inv))
+    STATE_CLASSES[name] = cls
     return cls
 
 
-#: method name → its state class (each a name of this module, so that pickle finds it).
-STATE_CLASSES: dict[str, type] = {name: _state_class(name) for name in RULES}
-globals().update({cls.__name__: cls for cls in STATE_CLASSES.values()})
-for _name, _cls in STATE_CLASSES.items():
-    register_kernel(_cls, plpe_kernel(_name))
+for _name, _rule in RULES.items():
+    register_method(
+        _name,
+        _rule,
+        module=__name__,
+        need_minv=_name in NEEDS_INVERSE,
+        need_ipm_inv=_name in NEEDS_IPM_INVERSE,
+    )
 
 
 def plpe_state(
@@ -110,7 +123,6 @@ def plpe_state(
     """A state for ``method`` on n variables and m equality rows under ``settings``."""
     F, V = workspace(n, m)
     return STATE_CLASSES[method](
-        method=METHOD_CODES[method],
         tol=float(settings["tol"]),
         max_iter=int(settings["max_iter"]),
         omega=float(settings["omega"]),
