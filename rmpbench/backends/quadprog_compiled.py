@@ -326,7 +326,9 @@ def inverse_factor(address: int, H: np.ndarray) -> np.ndarray:
     ws["G"][:] = np.asarray(H, dtype=np.float64).ravel(order="F")
     code = _call(address, ws, n, np.zeros((0, n)), np.zeros(0), 0, 0, 0)
     if code != 0:
-        raise ValueError(f"H: qpgen2_ could not factorise it (returned {code}: not positive definite)")
+        raise ValueError(
+            f"H: qpgen2_ could not factorise it (returned {code}: not positive definite)"
+        )
     return ws["G"].reshape((n, n), order="F").copy()
 
 
