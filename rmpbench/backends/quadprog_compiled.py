@@ -122,10 +122,13 @@ class QuadprogState(NamedTuple):
         H0: the fixed H (n, n) the factor is for (I in the RMP scheme).
         Rinv: R⁻¹ of H0 = RᵀR, column-major, flattened (n*n,).
         G: qpgen2_'s G (n*n,), overwritten by each solve.
-        a: av = −c (n,); C: constraint normals (q, n), rows [J; I; −I] (the I rows are set
-            once: qpgen2_ only reads C); b: bv = [rdot; lb; −ub] (q,).
-        x: xv (n,); lagr: λ (q,); obj: (1,) objective; iact: (q,) int32; nact: (1,) int32;
-            iters: (2,) int32; work: (work_length(n, q),).
+        a: av = −c (n,) [rad/s in the RMP scheme]; C: constraint normals (q, n), rows
+            [J; I; −I] (the ±I rows are set once: qpgen2_ only reads C); b: bv =
+            [rdot; lb; −ub] (q,) [m/s; rad/s; rad/s].
+        x: xv, the answer x (n,) [rad/s]; lagr: λ (q,), λ[:m] = ς; obj: (1,) objective;
+            iact: (q,) int32, 1-based active constraints; nact: (1,) int32; iters: (2,)
+            int32, iter[0] outer passes (constraint additions + 1), iter[1] drops;
+            work: (work_length(n, q),).
         info: info[INFO_CODE] = qpgen2_'s return value (or a CODE_*), info[INFO_DROPS] =
             iter[1]; no residual, no internal clock (NaN).
     """
