@@ -29,8 +29,10 @@ from rmpbench.plpe.methods import METHODS
 from rmpbench.presets import load_preset
 from rmpbench.reference import reference_qp
 from rmpbench.registry import solve_qp
+from rmpbench.report.plotting import plt, save
 from rmpbench.scenario import load_scenario
-from rmpbench.simulate import SubproblemStream, subproblems, track
+from rmpbench.stream import SubproblemStream, solve_along, subproblems
+from rmpbench.tracking import track
 
 LEVELS = (1e-3, 1e-6, 1e-9)
 PAPER_PATHS = ("four_petals", "five_star")
@@ -188,18 +190,11 @@ def stress(names, solvers, preset: str, tau: float | None, stride: int) -> pd.Da
     """Per stress scenario and solver: share of the stream matching the reference, iterations
     in closed loop, and the worst joint- and velocity-limit violation of the trajectory."""
     rows = []
-    tol = load_preset(preset).success_tol
     for name in names:
         sc = load_scenario(name, **({} if tau is None else {"tau": tau}))
         stream = subproblems(sc, stride=stride)
         for solver in solvers:
-            passed = 0
-            previous = None
-            for k in range(len(stream)):
-                sol = solve_qp(solver, stream.qp(k), preset=preset, warm_start=previous)
-                previous = sol if sol.solved else None
-                ref_x = stream.x_ref[k]
-                passed += bool(sol.solved and np.max(np.abs(sol.x - ref_x)) <= tol)
+            along = solve_along(stream, solver, preset, warm=True)
             m = track(sc, solver, preset=preset).metrics()
             rows.append(
                 {
@@ -207,7 +202,7 @@ def stress(names, solvers, preset: str, tau: float | None, stride: int) -> pd.Da
                     "solver": solver,
                     "preset": preset,
                     "active_fraction": stream.active_fraction,
-                    "stream_match_rate": passed / len(stream),
+                    "stream_match_rate": float(np.mean(along.passed)),
                     "iterations_mean": m["iterations_mean"],
                     "iterations_max": m["iterations_max"],
                     "failed_steps": m["failed_steps"],
@@ -219,11 +214,6 @@ def stress(names, solvers, preset: str, tau: float | None, stride: int) -> pd.Da
 
 
 def _plot_convergence(conv: pd.DataFrame, scenario: str, path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharey=True)
     for ax, method in zip(axes.flat, METHODS, strict=True):
         sub = conv[conv.method == method]
@@ -239,18 +229,10 @@ def _plot_convergence(conv: pd.DataFrame, scenario: str, path: Path) -> Path:
     axes[1, 0].set_ylabel("‖e(U_k)‖₂")
     axes[0, 0].legend(fontsize=6)
     fig.suptitle(f"{scenario}: convergence (solid cold, dashed warm)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def _plot_lambda(df: pd.DataFrame, path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
     for (name, preset), sub in df.groupby(["scenario", "preset"]):
         x = sub["lambda"].replace(0.0, 0.25)
@@ -261,10 +243,7 @@ def _plot_lambda(df: pd.DataFrame, path: Path) -> Path:
     b.set_xlabel("λ (λ = 0 drawn at 0.25)")
     b.set_ylabel("max ‖ε‖ [m]")
     a.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def run_analysis(

@@ -1,20 +1,19 @@
-"""``rmpbench bench``: where the time goes, measured in one process and one run.
+"""``rmpbench bench``: where the time goes, measured like for like, in one process and run.
 
-For every PLPE method and every backend (qpsolvers path and native adapters), at preset
-"high" on the paper's four-petal scenario:
+Every figure carries its timing tier, and figures are ranked only within a tier:
 
-- ns per iteration (PLPE): compiled cold solves of the subproblem stream, the time of a
-  factorisation-only pass subtracted, divided by the iterations done;
-- µs per warm-started solve along the path: each QP of the stream from the previous answer;
-- closed-loop µs per step and ms per trajectory: :func:`rmpbench.simulate.track`;
-- batch problems/s (PLPE): the whole stream, cold, on every thread (numba ``prange``);
-- the worst ‖x − x*‖∞ on the stream (equal accuracy is part of the comparison);
-- the ratio to the fastest off-the-shelf solver (qpsolvers path) and to the fastest native
-  adapter in the same run.
+- ``compiled``: no Python per solve. The six PLPE methods and the compiled-tier adapters
+  (``daqp-compiled``, ``osqp-compiled``, ``quadprog-compiled``), each QP timed inside the
+  compiled pass by a nanosecond clock, and each closed loop run whole in compiled code;
+- ``python-api``: a call per QP (or per step) through qpsolvers or ``rmpbench.solve``;
+- ``solver-internal``: the solver's own clock, read in the python-api runs.
 
-Every figure is a median over repeats after a warm-up, with min and max. A scaling study on
-the planar n-link arm (n = 4 … 64) fits the exponent of µs per step against n. JIT compile
-time is measured separately in fresh subprocesses (empty, then warm numba cache).
+Measured, at preset "high", on the streams of :data:`STREAMS`: ns per QP (median, p50,
+p99, max) cold and warm, iterations, the worst ‖x − x*‖∞ against the verified optimum;
+closed-loop ns per step; the fixed cost of a step with no solver (the null kernel); ns per
+iteration of the PLPE methods; the parallel batch rate; a scaling study on the planar
+n-link arm; and JIT start-up in fresh processes. :func:`run_bench` returns the results as
+a dict (bench.json); :mod:`rmpbench.report.bench` renders it.
 """
 
 from __future__ import annotations
@@ -31,157 +30,180 @@ from typing import Any
 
 import numpy as np
 
+from rmpbench.compiled.bundles import loop_output, loop_work, robot_bundle, scheme_bundle
+from rmpbench.compiled.kernels import null_state
+from rmpbench.compiled.loop import closed_loop, solve_parallel, solve_sequence, thread_count
 from rmpbench.environment import environment
-from rmpbench.plpe.batch import solve_stream
-from rmpbench.plpe.methods import METHOD_CODES, METHODS
+from rmpbench.metrics import percentiles
+from rmpbench.plpe.methods import METHODS
 from rmpbench.presets import load_preset
-from rmpbench.reference import ReferenceFailure
-from rmpbench.registry import available_solvers, get_solver, solve_qp
+from rmpbench.registry import available_solvers, get_solver
 from rmpbench.scenario import load_scenario, parse_scenario
-from rmpbench.simulate import subproblems, track
+from rmpbench.status import Status
+from rmpbench.stream import SubproblemStream, solve_along, subproblems
+from rmpbench.tracking import COMPILED, PYTHON_API, SOLVER_INTERNAL, reference_arrays, track
 
 PRESET = "high"
+#: The streams of the like-for-like comparison (the paper's path and two with active limits).
+STREAMS = ("four_petals", "four_petals_joint5_limit", "five_star_joint5_limit")
+#: Solvers also measured through the Python API, beside their compiled counterparts.
+PYTHON_API_PEERS = ("E47", "daqp", "osqp", "quadprog")
 
 
-def _spread(values: list[float]) -> dict[str, float]:
-    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
+def compiled_solvers() -> list[str]:
+    """Every registered solver with a compiled kernel (the six methods first)."""
+    return [s for s in available_solvers() if getattr(get_solver(s), "has_kernel", False)]
 
 
-#: A measurement whose warm-up call takes longer than this [s] is repeated once only.
-SLOW_CALL = 10.0
+def _ns(values) -> dict[str, float]:
+    """Median, p50, p99 and max of times [s], in ns."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v) & (v >= 0)]
+    if not v.size:
+        return {"median": float("nan"), "p50": float("nan"), "p99": float("nan"), "max": np.nan}
+    p = percentiles(v)
+    return {"median": 1e9 * float(np.median(v)), **{k: 1e9 * x for k, x in p.items()}}
 
 
-def _timed(repeats: int, fn, *args, **kwargs) -> list[float]:
-    """Wall times [s] of ``repeats`` calls of fn(*args, **kwargs) after one warm-up call
-    (one call only when the warm-up took longer than SLOW_CALL)."""
-    t0 = time.perf_counter()
-    fn(*args, **kwargs)  # warm-up (compilation, caches)
-    if time.perf_counter() - t0 > SLOW_CALL:
-        repeats = 1
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn(*args, **kwargs)
-        out.append(time.perf_counter() - t0)
-    return out
-
-
-def _fields(stream, sel):
-    return tuple(
-        np.ascontiguousarray(getattr(stream, f)[sel]) for f in ("P", "q", "A", "b", "lb", "ub")
-    )
-
-
-def bench_plpe(stream, scenario, repeats: int, sample: int, run: int) -> list[dict[str, Any]]:
-    """Per-method figures for the six PLPE methods.
-
-    Cold solves and the batch use every ``sample``-th QP of the stream (independent
-    problems); warm-started solves the first ``run`` consecutive QPs; the closed loop the
-    whole trajectory.
-    """
-    cfg = load_preset(PRESET).plpe
-    fields = _fields(stream, slice(None, None, sample))
-    along = _fields(stream, slice(0, run))
-    x_along = stream.x_ref[:run]
-    K = fields[1].shape[0]
-    Kw = along[1].shape[0]
-    n = stream.q.shape[1]
-    rows = []
-    for method in METHODS:
-        code = METHOD_CODES[method]
-        # ns per iteration: serial cold solves minus a factorisation-only pass (max_iter 0)
-        zero = dict(cfg, max_iter=0)
-        t_cold = _timed(repeats, _serial_cold, code, fields, cfg)
-        t_zero = _timed(repeats, _serial_cold, code, fields, zero)
-        _, st_cold, it_cold = _serial_cold(code, fields, cfg)
-        iters = int(it_cold.sum())
-        ns_iter = 1e9 * (statistics.median(t_cold) - statistics.median(t_zero)) / max(iters, 1)
-        # warm-started along the path
-        t_warm = _timed(repeats, solve_stream, code, *along, cfg, warm=True)
-        U_w, st_w, it_w = solve_stream(code, *along, cfg, warm=True)
-        err_w = float(np.max(np.abs(U_w[:, :n] - x_along)[st_w == 0], initial=0.0))
-        # batch, cold, all threads
-        t_batch = _timed(repeats, solve_stream, code, *fields, cfg, warm=False)
-        # closed loop
-        first = track(scenario, method, preset=PRESET)
-        reps = 1 if first.total_time > SLOW_CALL else repeats
-        loops = [track(scenario, method, preset=PRESET) for _ in range(reps)]
-        t_loop = [tr.total_time for tr in loops]
-        steps = scenario.steps
-        rows.append(
-            {
-                "solver": method,
-                "family": "plpe",
-                "ns_per_iteration": ns_iter,
-                "iterations_cold_mean": float(it_cold.mean()),
-                "solved_cold": float(np.mean(st_cold == 0)),
-                "us_per_warm_solve": {k: 1e6 * v / Kw for k, v in _spread(t_warm).items()},
-                "iterations_warm_mean": float(it_w.mean()),
-                "solved_warm": float(np.mean(st_w == 0)),
-                "worst_x_error_warm": err_w,
-                "us_per_step": {k: 1e6 * v / steps for k, v in _spread(t_loop).items()},
-                "ms_per_trajectory": {k: 1e3 * v for k, v in _spread(t_loop).items()},
-                "closed_loop_failed_steps": int(loops[0].n_failed_steps),
-                "batch_problems_per_s": {
-                    "median": K / statistics.median(t_batch),
-                    "min": K / max(t_batch),
-                    "max": K / min(t_batch),
-                },
-            }
-        )
-    return rows
-
-
-def _serial_cold(code, fields, cfg):
-    """Cold solves of every problem (each from U = 0) on one thread."""
-    from numba import get_num_threads, set_num_threads
-
-    threads = get_num_threads()
-    set_num_threads(1)
-    try:
-        return solve_stream(code, *fields, cfg, warm=False)
-    finally:
-        set_num_threads(threads)
-
-
-def bench_backend(
-    name: str, stream, scenario, repeats: int, steps: int, run: int
+def bench_stream(
+    stream: SubproblemStream, solver: str, *, warm: bool, tier: str, sel=slice(None)
 ) -> dict[str, Any]:
-    """Per-backend figures: warm solves along the first ``run`` QPs of the stream, closed
-    loop on the first ``steps`` steps."""
-    K = min(len(stream), run)
-    walls, solves, errs, solved = [], [], [], 0
-    previous = None
-    for k in range(K):
-        qp = stream.qp(k)
-        t0 = time.perf_counter()
-        sol = solve_qp(name, qp, preset=PRESET, warm_start=previous)
-        walls.append(time.perf_counter() - t0)
-        if sol.solve_time:  # ProxQP reports 0 unless asked to time itself
-            solves.append(sol.solve_time)
-        if sol.solved:
-            solved += 1
-            errs.append(float(np.max(np.abs(sol.x - stream.x_ref[k]))))
-            previous = sol
-        else:
-            previous = None
-    loops = [track(scenario, name, preset=PRESET, max_steps=steps) for _ in range(repeats)]
-    t_loop = [tr.total_time / (tr.t.shape[0] - 1) for tr in loops]
-    return {
-        "solver": name,
-        "family": get_solver(name).family,
-        "us_per_warm_solve": {
-            "median": 1e6 * statistics.median(walls),
-            "min": 1e6 * min(walls),
-            "max": 1e6 * max(walls),
+    """Per-QP time, iterations and accuracy of ``solver`` along ``stream`` in ``tier``.
+
+    The pass runs twice; the second is measured (the first compiles and warms caches).
+    """
+    solve_along(stream, solver, PRESET, warm=warm, tier=tier, sel=slice(0, 50))
+    along = solve_along(stream, solver, PRESET, warm=warm, tier=tier, sel=sel)
+    solved = along.status == Status.SOLVED
+    row: dict[str, Any] = {
+        "stream": stream.scenario,
+        "solver": solver,
+        "tier": tier,
+        "start": "warm" if warm else "cold",
+        "problems": int(along.status.shape[0]),
+        "solved": float(np.mean(solved)),
+        "passed": float(np.mean(along.passed)),
+        "worst_x_error": float(np.max(along.x_error[solved], initial=0.0))
+        if solved.any()
+        else float("inf"),
+        "iterations_mean": float(np.mean(along.iterations[along.iterations >= 0]))
+        if np.any(along.iterations >= 0)
+        else None,
+        "ns_per_qp": _ns(along.time_s),
+    }
+    if tier == PYTHON_API and np.isfinite(along.internal_s).any():
+        row["ns_per_qp_solver_internal"] = _ns(along.internal_s)
+    return row
+
+
+def bench_loop(scenario, solver: str, *, tier: str, repeats: int, max_steps=None) -> dict:
+    """Closed-loop ns per step (median over untimed repeats) and per-step latency (a timed
+    pass) of ``solver`` in ``tier``."""
+    track(scenario, solver, preset=PRESET, tier=tier, max_steps=20)
+    runs = [
+        track(scenario, solver, preset=PRESET, tier=tier, max_steps=max_steps)
+        for _ in range(repeats)
+    ]
+    per_step = [tr.total_time / tr.steps for tr in runs]
+    timed = track(
+        scenario, solver, preset=PRESET, tier=tier, max_steps=max_steps, record_times=True
+    )
+    row = {
+        "scenario": scenario.name,
+        "solver": solver,
+        "tier": tier,
+        "steps": runs[0].steps,
+        "failed_steps": runs[0].n_failed_steps,
+        "ns_per_step": {
+            "median": 1e9 * statistics.median(per_step),
+            "min": 1e9 * min(per_step),
+            "max": 1e9 * max(per_step),
         },
-        "us_solve_time_median": 1e6 * statistics.median(solves) if solves else None,
-        "solved_warm": solved / K,
-        "worst_x_error_warm": max(errs) if errs else float("inf"),
-        "us_per_step": {k: 1e6 * v for k, v in _spread(t_loop).items()},
-        "ms_per_trajectory": {k: 1e3 * v * scenario.steps for k, v in _spread(t_loop).items()},
-        "closed_loop_steps_measured": int(loops[0].t.shape[0] - 1),
-        "closed_loop_failed_steps": int(loops[0].n_failed_steps),
+        "solve_latency_ns": _ns(timed.step_time),
+        "iterations_mean": float(np.mean(runs[0].iterations[runs[0].iterations >= 0]))
+        if np.any(runs[0].iterations >= 0)
+        else None,
+    }
+    if tier == PYTHON_API and np.isfinite(timed.internal_time).any():
+        row["solve_latency_ns_solver_internal"] = _ns(timed.internal_time)
+    return row
+
+
+def fixed_cost(scenario, repeats: int) -> dict[str, float]:
+    """ns per closed-loop step with the null kernel: FK, Jacobian, QP data and integration,
+    and no solver (the compiled tier's floor)."""
+    rb = scenario.robot
+    _, r_d, rdot_d = reference_arrays(scenario)
+    N = r_d.shape[0] - 1
+    args = (robot_bundle(rb), scheme_bundle(scenario), null_state(), r_d, rdot_d)
+    times = []
+    for _ in range(repeats + 1):
+        out, work = loop_output(N, rb.n, rb.m), loop_work(rb.n, rb.m)
+        t0 = time.perf_counter()
+        closed_loop(*args, out, work, 0)
+        times.append(time.perf_counter() - t0)
+    per = [1e9 * t / N for t in times[1:]]
+    return {"median": statistics.median(per), "min": min(per), "max": max(per), "steps": N}
+
+
+def ns_per_iteration(stream: SubproblemStream, method: str, repeats: int, sample: int) -> dict:
+    """ns per iteration of a PLPE method: serial cold solves of every ``sample``-th QP,
+    minus a pass that stops after the first residual (factorisation and setup only),
+    divided by the iterations done (compiled tier)."""
+    arrays = stream.arrays(slice(None, None, sample))
+    K, n = arrays[1].shape
+    m = arrays[3].shape[1]
+    cfg = load_preset(PRESET).settings_for(method)
+    entry = get_solver(method)
+
+    def passes(settings):
+        state = entry.state(n, m, settings, warm=False)
+        out = []
+        for _ in range(repeats + 1):
+            U = np.zeros((K, n + m))
+            st, it = np.zeros(K, dtype=np.int64), np.zeros(K, dtype=np.int64)
+            t0 = time.perf_counter()
+            solve_sequence(state, *arrays, U, st, it, np.zeros(K, dtype=np.int64), False, 0)
+            out.append(time.perf_counter() - t0)
+        return statistics.median(out[1:]), it
+
+    full, iterations = passes(cfg)
+    setup, _ = passes(dict(cfg, tol=1e300))
+    total = int(iterations.sum())
+    return {
+        "method": method,
+        "problems": K,
+        "iterations_mean": total / K,
+        "ns_per_iteration": 1e9 * (full - setup) / max(total, 1),
+        "ns_setup_per_qp": 1e9 * setup / K,
+    }
+
+
+def batch_rate(stream: SubproblemStream, solver: str, repeats: int, sample: int) -> dict:
+    """Problems per second of cold solves on every thread (numba prange, one state each)."""
+    arrays = stream.arrays(slice(None, None, sample))
+    K, n = arrays[1].shape
+    m = arrays[3].shape[1]
+    cfg = load_preset(PRESET).settings_for(solver)
+    states = tuple(get_solver(solver).state(n, m, cfg, warm=False) for _ in range(thread_count()))
+    rates = []
+    for _ in range(repeats + 1):
+        U = np.zeros((K, n + m))
+        st, it = np.zeros(K, dtype=np.int64), np.zeros(K, dtype=np.int64)
+        t0 = time.perf_counter()
+        solve_parallel(states, *arrays, U, st, it)
+        rates.append(K / (time.perf_counter() - t0))
+    rates = rates[1:]
+    return {
+        "solver": solver,
+        "threads": len(states),
+        "problems": K,
+        "problems_per_s": {
+            "median": statistics.median(rates),
+            "min": min(rates),
+            "max": max(rates),
+        },
+        "solved": float(np.mean(st == Status.SOLVED)),
     }
 
 
@@ -196,34 +218,34 @@ def planar_scenario(n: int, T: float = 15.0, tau: float = 1e-3):
 
 
 def bench_scaling(sizes, solvers, steps: int, budget: float) -> list[dict[str, Any]]:
-    """µs per closed-loop step against n; a solver that takes longer than ``budget`` seconds
-    at one size is not run at larger sizes (and the row says so)."""
+    """Closed-loop µs per step against n, each solver in its own tier (compiled where it has
+    a kernel, else python-api); a solver over ``budget`` seconds at one size is not run at
+    larger sizes (and the row says so)."""
     rows = []
     skipped: dict[str, int] = {}
     for n in sizes:
         sc = planar_scenario(n)
         for name in solvers:
+            tier = COMPILED if getattr(get_solver(name), "has_kernel", False) else PYTHON_API
+            row = {"n": n, "solver": name, "tier": tier}
             if name in skipped:
                 rows.append(
                     {
-                        "n": n,
-                        "solver": name,
+                        **row,
                         "us_per_step": None,
-                        "note": f"skipped: over {budget:g} s at n = {skipped[name]}",
+                        "note": f"over {budget:g} s at n = {skipped[name]}",
                     }
                 )
                 continue
-            track(sc, name, preset=PRESET, max_steps=20)
-            tr = track(sc, name, preset=PRESET, max_steps=steps)
-            per = tr.total_time / (tr.t.shape[0] - 1)
+            track(sc, name, preset=PRESET, tier=tier, max_steps=20)
+            tr = track(sc, name, preset=PRESET, tier=tier, max_steps=steps)
             known = tr.iterations[tr.iterations >= 0]
             rows.append(
                 {
-                    "n": n,
-                    "solver": name,
-                    "us_per_step": 1e6 * per,
+                    **row,
+                    "us_per_step": 1e6 * tr.total_time / tr.steps,
                     "iterations_mean": float(known.mean()) if known.size else None,
-                    "steps": int(tr.t.shape[0] - 1),
+                    "steps": tr.steps,
                     "failed_steps": tr.n_failed_steps,
                     "note": "",
                 }
@@ -253,235 +275,122 @@ _JIT_SNIPPET = """
 import time
 t0 = time.perf_counter()
 import rmpbench
-from rmpbench.scenario import load_scenario
-from rmpbench.simulate import track
+from rmpbench.tracking import track
 t1 = time.perf_counter()
-track(load_scenario("four_petals"), "E47", preset="high", max_steps=10)
-t2 = time.perf_counter()
+out = [t1 - t0]
+for solver in {solvers!r}:
+    t = time.perf_counter()
+    track("four_petals", solver, preset="high", max_steps=10)
+    out.append(time.perf_counter() - t)
+t = time.perf_counter()
 rmpbench.solve("E47", *[__import__("numpy").eye(6), [0.0] * 6, [[1.0] + [0.0] * 5], [0.1],
                [-1.0] * 6, [1.0] * 6])
-t3 = time.perf_counter()
-print(t1 - t0, t2 - t1, t3 - t2)
+out.append(time.perf_counter() - t)
+print(*out)
 """
 
 
-def bench_jit() -> dict[str, Any]:
-    """Start-up in fresh processes: with an empty numba cache, then with it filled."""
-    out = {}
+def bench_jit(solvers=("E47", "daqp-compiled")) -> dict[str, Any]:
+    """Start-up in fresh processes with an empty numba cache, then with it filled: import,
+    the first compiled closed loop of each solver, the first ``rmpbench.solve``."""
+    solvers = [s for s in solvers if s in available_solvers()]
+    out: dict[str, Any] = {"solvers": solvers}
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for label in ("first_run", "cached_run"):
             t0 = time.perf_counter()
             res = subprocess.run(
-                [sys.executable, "-c", _JIT_SNIPPET],
+                [sys.executable, "-c", _JIT_SNIPPET.format(solvers=solvers)],
                 env=env,
                 check=True,
                 capture_output=True,
                 text=True,
             )
-            total = time.perf_counter() - t0
-            imp, loop, solve = (float(v) for v in res.stdout.split())
+            values = [float(v) for v in res.stdout.split()]
             out[label] = {
-                "process_s": total,
-                "import_s": imp,
-                "first_track_E47_s": loop,
-                "first_solve_E47_s": solve,
+                "process_s": time.perf_counter() - t0,
+                "import_s": values[0],
+                "first_track_s": dict(zip(solvers, values[1:-1], strict=True)),
+                "first_solve_E47_s": values[-1],
             }
     return out
 
 
 def run_bench(out: str | Path, *, quick: bool = False, progress=print) -> Path:
-    """Run every measurement and write bench.json, bench.md and scaling.png under ``out``."""
+    """Run every measurement, write bench.json, and render bench.md and its figures."""
+    from rmpbench.report.bench import write_bench
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     repeats = 3 if quick else 5
-    scenario = load_scenario("four_petals", **({"tau": 0.01} if quick else {}))
-    progress(f"subproblem stream of {scenario.name} ({scenario.steps} steps)")
-    try:
-        stream = subproblems(scenario)
-    except ReferenceFailure as exc:
-        raise RuntimeError(f"bench: the reference stream failed: {exc}") from exc
-    progress("PLPE methods")
-    sample, run = (5, 1500) if quick else (10, 3000)
-    rows = bench_plpe(stream, scenario, repeats, sample, run)
-    backends = [s for s in available_solvers() if get_solver(s).family in ("qpsolvers", "native")]
-    loop_steps = 300 if quick else 2000
-    for name in backends:
-        progress(f"backend {name}")
-        rows.append(bench_backend(name, stream, scenario, max(1, repeats - 2), loop_steps, run))
-    _ratios(rows)
-    progress("scaling")
-    sizes = (4, 8, 16, 32) if quick else (4, 8, 16, 32, 64)
-    fast = [r["solver"] for r in rows if r["family"] != "plpe"]
-    scaling = bench_scaling(sizes, list(METHODS) + fast, 100 if quick else 500, budget=20.0)
-    progress("JIT start-up")
-    jit = bench_jit()
-    result = {
+    tau = {"tau": 0.005} if quick else {}
+    compiled = compiled_solvers()
+    peers = [s for s in PYTHON_API_PEERS if s in available_solvers()]
+    result: dict[str, Any] = {
         "environment": environment(),
         "preset": PRESET,
-        "scenario": scenario.settings(),
-        "stream_problems": len(stream),
-        "repeats": repeats,
         "quick": quick,
-        "cold_sample_every": sample,
-        "warm_run": run,
-        "backend_closed_loop_steps": loop_steps,
-        "solvers": rows,
-        "scaling": scaling,
-        "scaling_exponents": fit_exponents(scaling),
-        "jit": jit,
+        "repeats": repeats,
+        "streams": [],
+        "stream_rows": [],
+        "loop_rows": [],
     }
-    (out / "bench.json").write_text(json.dumps(result, indent=2, default=float))
-    _plot_scaling(scaling, out / "scaling.png")
-    md = out / "bench.md"
-    md.write_text(render_markdown(result))
-    return md
-
-
-def _ratios(rows) -> None:
-    def med(r):
-        return r["us_per_step"]["median"]
-
-    qps = [r for r in rows if r["family"] == "qpsolvers" and r["closed_loop_failed_steps"] == 0]
-    nat = [r for r in rows if r["family"] == "native" and r["closed_loop_failed_steps"] == 0]
-    best_q = min(qps, key=med) if qps else None
-    best_n = min(nat, key=med) if nat else None
-    for r in rows:
-        r["speedup_vs_fastest_qpsolvers"] = med(best_q) / med(r) if best_q else None
-        r["speedup_vs_fastest_native"] = med(best_n) / med(r) if best_n else None
-        r["fastest_qpsolvers"] = best_q["solver"] if best_q else None
-        r["fastest_native"] = best_n["solver"] if best_n else None
-
-
-def _plot_scaling(rows, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for name in dict.fromkeys(r["solver"] for r in rows):
-        pts = [(r["n"], r["us_per_step"]) for r in rows if r["solver"] == name and r["us_per_step"]]
-        if pts:
-            style = "-o" if name in METHODS else "--s"
-            ax.loglog(*zip(*pts, strict=True), style, ms=3, label=name)
-    ax.set_xlabel("joints n (planar arm)")
-    ax.set_ylabel("closed-loop µs per step")
-    ax.set_title("Scaling with the number of joints (preset high)", fontsize=10)
-    ax.legend(fontsize=7, ncol=3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def _fmt(d, key="median", scale=1.0, digits=3):
-    if d is None:
-        return ""
-    if isinstance(d, dict):
-        return (
-            f"{d[key] * scale:.{digits}g} [{d['min'] * scale:.{digits}g}, "
-            f"{d['max'] * scale:.{digits}g}]"
-        )
-    return f"{d * scale:.{digits}g}"
-
-
-def render_markdown(result: dict) -> str:
-    """bench.md from bench.json's content."""
-    env = result["environment"]
-    lines = [
-        "# rmpbench bench\n",
-        f"{env['date']}; {env['cpu']} ({env['cores']} cores); Python {env['python']}; numba "
-        f"{env['packages'].get('numba')}; qpsolvers {env['packages'].get('qpsolvers')}.",
-        f"Preset `{result['preset']}`; scenario four_petals, {result['scenario']['steps']} "
-        f"steps (τ = {result['scenario']['tau']:g} s); stream of {result['stream_problems']} "
-        f"QPs (cold solves and the batch on every {result['cold_sample_every']}-th, warm "
-        f"solves on the first {result['warm_run']} in sequence); medians over "
-        f"{result['repeats']} repeats after a warm-up (one when a call takes over "
-        f"{SLOW_CALL:g} s), [min, max] beside. "
-        f"Off-the-shelf closed loops are timed on the first "
-        f"{result['backend_closed_loop_steps']} steps and scaled to the trajectory.\n",
-        "## PLPE methods\n",
-        "| method | ns/iter | cold iters | µs/warm solve | warm iters | closed-loop µs/step |"
-        " ms/trajectory | batch problems/s | worst ‖x−x*‖∞ | × fastest qpsolvers | "
-        "× fastest native |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in result["solvers"]:
-        if r["family"] != "plpe":
-            continue
-        lines.append(
-            f"| {r['solver']} | {r['ns_per_iteration']:.0f} | {r['iterations_cold_mean']:.1f} | "
-            f"{_fmt(r['us_per_warm_solve'])} | {r['iterations_warm_mean']:.1f} | "
-            f"{_fmt(r['us_per_step'])} | {_fmt(r['ms_per_trajectory'])} | "
-            f"{_fmt(r['batch_problems_per_s'], digits=3)} | {r['worst_x_error_warm']:.1e} | "
-            f"{_fmt(r['speedup_vs_fastest_qpsolvers'])} | {_fmt(r['speedup_vs_fastest_native'])} |"
-        )
-    lines += [
-        "\n## Off-the-shelf solvers\n",
-        "| solver | path | µs/warm solve (wall) | solve_time µs (no wrapper) | solved | "
-        "worst ‖x−x*‖∞ | closed-loop µs/step | ms/trajectory (scaled) | × fastest qpsolvers |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in result["solvers"]:
-        if r["family"] == "plpe":
-            continue
-        lines.append(
-            f"| {r['solver']} | {r['family']} | {_fmt(r['us_per_warm_solve'])} | "
-            f"{_fmt(r['us_solve_time_median'])} | {r['solved_warm']:.3f} | "
-            f"{r['worst_x_error_warm']:.1e} | {_fmt(r['us_per_step'])} | "
-            f"{_fmt(r['ms_per_trajectory'])} | {_fmt(r['speedup_vs_fastest_qpsolvers'])} |"
-        )
-    some = result["solvers"][0]
-    lines.append(
-        f"\nFastest off-the-shelf in closed loop: `{some['fastest_qpsolvers']}` "
-        f"(qpsolvers path), `{some['fastest_native']}` (native).\n"
-    )
-    lines += [
-        "## Scaling (planar n-link arm, circle, preset high)\n",
-        "| solver | "
-        + " | ".join(f"n = {n}" for n in sorted({r["n"] for r in result["scaling"]}))
-        + " | fitted exponent |",
-    ]
-    sizes = sorted({r["n"] for r in result["scaling"]})
-    lines.append("|---|" + "---|" * (len(sizes) + 1))
-    for name in dict.fromkeys(r["solver"] for r in result["scaling"]):
-        cells = []
-        for n in sizes:
-            row = next(r for r in result["scaling"] if r["solver"] == name and r["n"] == n)
-            it = row.get("iterations_mean")
-            bad = row.get("failed_steps") or 0
-            cells.append(
-                "–"
-                if not row["us_per_step"]
-                else f"{row['us_per_step']:.3g}"
-                + ("" if it is None else f" ({it:.0f} it)")
-                + (f" **{bad} failed**" if bad else "")
+    streams = {}
+    for name in STREAMS:
+        sc = load_scenario(name, **tau)
+        progress(f"stream {name} ({sc.steps} steps)")
+        streams[name] = subproblems(sc)
+        result["streams"].append({"name": name, **sc.settings(), "problems": len(streams[name])})
+    api_sel = slice(0, 500 if quick else 2000)
+    for name, stream in streams.items():
+        for solver in compiled:
+            progress(f"{name}: {solver} (compiled, cold and warm)")
+            for warm in (False, True):
+                result["stream_rows"].append(bench_stream(stream, solver, warm=warm, tier=COMPILED))
+        for solver in peers:
+            progress(f"{name}: {solver} (python-api)")
+            row = bench_stream(stream, solver, warm=True, tier=PYTHON_API, sel=api_sel)
+            result["stream_rows"].append(row)
+    loop_steps = 500 if quick else 2000
+    for name in STREAMS:
+        sc = load_scenario(name, **tau)
+        for solver in compiled:
+            progress(f"{name}: {solver} closed loop (compiled)")
+            result["loop_rows"].append(bench_loop(sc, solver, tier=COMPILED, repeats=repeats))
+        for solver in peers:
+            progress(f"{name}: {solver} closed loop (python-api)")
+            result["loop_rows"].append(
+                bench_loop(sc, solver, tier=PYTHON_API, repeats=1, max_steps=loop_steps)
             )
-        exp = result["scaling_exponents"].get(name)
-        lines.append(
-            f"| {name} | " + " | ".join(cells) + f" | {'' if exp is None else f'{exp:.2f}'} |"
-        )
-    lines.append(
-        "\nµs per closed-loop step (mean iterations per step); **failed**: steps not solved "
-        "within max_iter (the loop then holds still, so such a time is not that of tracking "
-        "the path; the exponent is fitted over the sizes without failures); – = not run "
-        "(over the time budget at a smaller n)."
-        "\n\n![scaling](scaling.png)\n"
-    )
-    jit = result["jit"]
-    lines += [
-        "## Start-up (fresh processes)\n",
-        "| | process [s] | import [s] | first track(E47) [s] | first solve(E47) [s] |",
-        "|---|---|---|---|---|",
+    first = load_scenario(STREAMS[0], **tau)
+    progress("fixed cost of a step (null kernel)")
+    result["fixed_cost_ns"] = fixed_cost(first, repeats)
+    progress("ns per iteration, batch")
+    sample = 5 if quick else 10
+    result["ns_per_iteration"] = [
+        ns_per_iteration(streams[STREAMS[0]], m, repeats, sample) for m in METHODS
     ]
-    for label, d in jit.items():
-        lines.append(
-            f"| {label.replace('_', ' ')} | {d['process_s']:.2f} | {d['import_s']:.2f}"
-            f" | {d['first_track_E47_s']:.2f} | {d['first_solve_E47_s']:.2f} |"
-        )
-    lines.append(
-        "\nThe first run compiles the kernels it calls and stores them in numba's cache;"
-        " later runs load them. The parallel batch kernels cannot be cached by numba "
-        "and compile in every process that uses them.\n"
-    )
-    return "\n".join(lines) + "\n"
+    result["batch"] = [batch_rate(streams[STREAMS[0]], s, repeats, sample) for s in compiled]
+    progress("scaling")
+    sizes = (4, 8, 16, 32) if quick else (4, 8, 16, 32, 64)
+    scaling_solvers = [*compiled, *(s for s in ("daqp", "osqp", "quadprog") if s in peers)]
+    result["scaling"] = bench_scaling(sizes, scaling_solvers, 100 if quick else 500, budget=20.0)
+    result["scaling_exponents"] = fit_exponents(result["scaling"])
+    progress("JIT start-up")
+    result["jit"] = bench_jit()
+    (out / "bench.json").write_text(json.dumps(result, indent=2, default=float))
+    return write_bench(result, out)
+
+
+__all__ = [
+    "COMPILED",
+    "PYTHON_API",
+    "SOLVER_INTERNAL",
+    "bench_loop",
+    "bench_stream",
+    "fit_exponents",
+    "fixed_cost",
+    "ns_per_iteration",
+    "planar_scenario",
+    "run_bench",
+]

@@ -8,6 +8,7 @@ gives ``state(n, m, settings)`` for the compiled loop. :func:`register` adds one
 
 from __future__ import annotations
 
+import importlib
 import time
 from typing import Any, Protocol
 
@@ -16,6 +17,7 @@ from rmpbench.backends.cvxpy_backend import CvxpyBackend, installed_cvxpy_solver
 from rmpbench.backends.native import NATIVE
 from rmpbench.backends.qpsolvers_backend import QpsolversBackend, installed_backends
 from rmpbench.checks import checked_status
+from rmpbench.compiled.solver import Unavailable
 from rmpbench.plpe.methods import METHODS
 from rmpbench.plpe.solver import plpe_solver
 from rmpbench.presets import load_preset
@@ -34,11 +36,33 @@ class Solver(Protocol):
 
 
 _REGISTRY: dict[str, Solver] = {}
+#: name → why a known solver is not registered here (`rmpbench list solvers` shows it).
+UNAVAILABLE: dict[str, str] = {}
+
+#: Modules of the compiled-tier adapters; each has make_solver() (or raises Unavailable).
+COMPILED_ADAPTERS = {
+    "daqp-compiled": "rmpbench.backends.daqp_compiled",
+    "osqp-compiled": "rmpbench.backends.osqp_compiled",
+    "quadprog-compiled": "rmpbench.backends.quadprog_compiled",
+}
+
+
+def _compiled_adapters() -> None:
+    for name, module in COMPILED_ADAPTERS.items():
+        try:
+            solver = importlib.import_module(module).make_solver()
+        except ModuleNotFoundError as exc:
+            UNAVAILABLE[name] = f"{exc}"
+        except Unavailable as exc:
+            UNAVAILABLE[name] = str(exc)
+        else:
+            _REGISTRY[name] = solver
 
 
 def _populate() -> None:
     for method in METHODS:
         _REGISTRY[method] = plpe_solver(method)
+    _compiled_adapters()
     for name in installed_backends():
         _REGISTRY[name] = QpsolversBackend(name)
     for adapter in NATIVE:
@@ -65,14 +89,15 @@ def unregister(name: str) -> None:
 def available_solvers(family: str | None = None) -> list[str]:
     """Registered solver names (the six methods first), optionally of one family.
 
-    Families: "plpe" (the paper's methods), "qpsolvers", "native" (adapters that keep a
-    workspace between calls), "cvxpy"; "qp" means the last three.
+    Families: "plpe" (the paper's methods), "compiled" (off-the-shelf solvers called from
+    compiled code), "qpsolvers", "native" (Python-API adapters that keep a workspace between
+    calls), "cvxpy"; "qp" means every off-the-shelf one (all but "plpe").
     """
     names = list(_REGISTRY)
     if family is None:
         return names
     if family == "qp":
-        return [n for n in names if _REGISTRY[n].family in ("qpsolvers", "native", "cvxpy")]
+        return [n for n in names if _REGISTRY[n].family != "plpe"]
     return [n for n in names if _REGISTRY[n].family == family]
 
 

@@ -3,7 +3,10 @@
 A run is a list of independent cases:
 
 - ``stream``: the subproblem stream of a scenario with its verified optima (needed by xval);
-- ``track``: one closed-loop run of a scenario with a solver (repeated for timing);
+- ``track``: one closed-loop run of a scenario with a solver in one timing tier (repeated
+  for timing): "compiled" for solvers with a kernel (no Python per step), "python-api" for
+  every solver (one solve_qp call per step; the solver's own clock is recorded beside it,
+  the "solver-internal" tier);
 - ``xval``: a solver on the identical subproblem stream, every answer compared with x*.
 
 Each finished case is written at once as one JSON file under ``cases/`` (written to a
@@ -28,12 +31,11 @@ import numpy as np
 
 from rmpbench.data import data_dir
 from rmpbench.metrics import percentiles, shifted_geometric_mean
-from rmpbench.plpe.methods import METHODS
-from rmpbench.presets import load_preset
-from rmpbench.reference import compare_to_optimum
-from rmpbench.registry import get_solver, solve_qp
+from rmpbench.registry import get_solver
 from rmpbench.scenario import load_scenario, with_changes
-from rmpbench.simulate import SubproblemStream, subproblems, track
+from rmpbench.status import Status
+from rmpbench.stream import SubproblemStream, solve_along, subproblems
+from rmpbench.tracking import COMPILED, PYTHON_API, track
 
 _RUN_KEYS = {
     "repeats": int,
@@ -65,6 +67,7 @@ class Case:
     kind: str
     scenario: str
     solver: str = ""
+    tier: str = ""
     repeat: int = 0
 
     @property
@@ -73,7 +76,7 @@ class Case:
             return f"stream__{self.scenario}"
         if self.kind == "xval":
             return f"xval__{self.scenario}__{self.solver}"
-        return f"track__{self.scenario}__{self.solver}__r{self.repeat}"
+        return f"track__{self.scenario}__{self.solver}__{self.tier}__r{self.repeat}"
 
 
 @dataclass
@@ -96,12 +99,19 @@ class RunConfig:
     quick: bool = False
 
     def cases(self) -> list[Case]:
-        """The case matrix: streams first, then closed loops, then cross-validation."""
+        """The case matrix: streams first, then closed loops, then cross-validation.
+
+        A solver with a compiled kernel runs ``repeats`` closed loops in the compiled tier
+        and ``backend_repeats`` in the python-api tier; any other solver runs
+        ``backend_repeats`` in the python-api tier.
+        """
         out = [Case("stream", s) for s in self.scenarios]
         for s in self.scenarios:
             for solver in self.track_solvers:
-                reps = self.repeats if solver in METHODS else self.backend_repeats
-                out += [Case("track", s, solver, r) for r in range(reps)]
+                if getattr(get_solver(solver), "has_kernel", False):
+                    out += [Case("track", s, solver, COMPILED, r) for r in range(self.repeats)]
+                reps = self.backend_repeats
+                out += [Case("track", s, solver, PYTHON_API, r) for r in range(reps)]
         out += [Case("xval", s, solver) for s in self.scenarios for solver in self.solvers]
         return out
 
@@ -143,20 +153,27 @@ def _run_stream(config: RunConfig, case: Case, out: Path) -> dict:
 
 def _run_track(config: RunConfig, case: Case, out: Path) -> dict:
     sc = _scenario(config, case.scenario)
-    if case.solver in METHODS:
+    compiled = case.tier == COMPILED
+    if compiled:
         # compile (or load from numba's cache) outside the timed loop
         short = with_changes(sc, T=20 * sc.tau)
-        track(short, case.solver, preset=config.preset, max_iter=1)
-        track(short, case.solver, preset=config.preset, max_iter=1, record_times=True)
-    tr = track(sc, case.solver, preset=config.preset, time_limit=config.case_time_limit)
+        track(short, case.solver, preset=config.preset, tier=COMPILED)
+        track(short, case.solver, preset=config.preset, tier=COMPILED, record_times=True)
+    tr = track(
+        sc, case.solver, preset=config.preset, tier=case.tier, time_limit=config.case_time_limit
+    )
     row = {k: v for k, v in tr.metrics().items() if k != "drift"}
-    if case.solver in METHODS and case.repeat == 0:
-        # per-step latency from a second, timed pass (the timed pass carries a small timer
-        # overhead, so the trajectory's total time above comes from the untimed pass)
-        timed = track(sc, case.solver, preset=config.preset, record_times=True)
+    if compiled and case.repeat == 0:
+        # per-step latency from a second, timed pass (the clock costs some 40 ns a step, so
+        # the trajectory's total time above comes from the untimed pass)
+        timed = track(sc, case.solver, preset=config.preset, tier=COMPILED, record_times=True)
         tr.step_time = timed.step_time
-    lat = percentiles(tr.step_time)
-    row.update({f"latency_{k}": v for k, v in lat.items()})
+    row.update({f"latency_{k}": v for k, v in percentiles(tr.step_time).items()})
+    internal = tr.internal_time
+    known = np.isfinite(internal)
+    # the solver's own clock summed over the steps it timed (NaN where it has no clock)
+    row["internal_total"] = float(np.sum(internal[known])) if known.all() else np.nan
+    row.update({f"internal_{k}": v for k, v in percentiles(internal).items()})
     row["status"] = (
         "time_limit" if "time limit" in tr.message else ("failed" if tr.failed else "ok")
     )
@@ -164,7 +181,7 @@ def _run_track(config: RunConfig, case: Case, out: Path) -> dict:
     row["steps"] = sc.steps
     if case.repeat == 0:
         _save_npz_atomic(
-            out / "steps" / f"{case.scenario}__{case.solver}.npz",
+            out / "steps" / f"{case.scenario}__{case.solver}__{case.tier}.npz",
             t=tr.t,
             theta=tr.theta,
             theta_dot=tr.theta_dot,
@@ -173,6 +190,7 @@ def _run_track(config: RunConfig, case: Case, out: Path) -> dict:
             status=tr.status,
             iterations=tr.iterations,
             step_time=tr.step_time,
+            internal_time=tr.internal_time,
             q_min=tr.q_min,
             q_max=tr.q_max,
             qd_min=tr.qd_min,
@@ -183,61 +201,32 @@ def _run_track(config: RunConfig, case: Case, out: Path) -> dict:
 
 def _run_xval(config: RunConfig, case: Case, out: Path) -> dict:
     stream = SubproblemStream.load(out / "streams" / f"{case.scenario}.npz")
-    preset = load_preset(config.preset)
-    records = []
-    previous = None
-    for k in range(len(stream)):
-        qp = stream.qp(k)
-        t0 = time.perf_counter()
-        sol = solve_qp(case.solver, qp, preset=config.preset, warm_start=previous)
-        wall = time.perf_counter() - t0
-        previous = sol if sol.solved else None
-        cmp = compare_to_optimum(sol, qp, stream.x_ref[k], tol=preset.success_tol)
-        solve_time = sol.solve_time if sol.solve_time is not None else wall
-        records.append(
-            (
-                k,
-                sol.status,
-                cmp.passed,
-                cmp.x_error,
-                cmp.objective_gap,
-                max(cmp.equality_residual, cmp.bound_violation),
-                wall,
-                solve_time,
-                -1 if sol.iterations is None else sol.iterations,
-            )
-        )
-    cols = (
-        "k",
-        "status",
-        "passed",
-        "x_error",
-        "objective_gap",
-        "violation",
-        "wall_time",
-        "solve_time",
-        "iterations",
-    )
-    arr = {c: np.array([r[i] for r in records]) for i, c in enumerate(cols)}
+    along = solve_along(stream, case.solver, config.preset, warm=True)
+    arr = {
+        "k": np.arange(len(stream)),
+        "status": np.array([Status(s).label for s in along.status]),
+        "passed": along.passed,
+        "x_error": along.x_error,
+        "objective_gap": along.objective_gap,
+        "violation": along.violation,
+        "time_s": along.time_s,
+        "internal_s": along.internal_s,
+        "iterations": along.iterations,
+    }
     _save_npz_atomic(out / "steps" / f"xval__{case.scenario}__{case.solver}.npz", **arr)
-    passed = arr["passed"].astype(bool)
-    with_x = np.isfinite(arr["x_error"])
-    charged = np.where(passed, arr["solve_time"], config.sgm_fail_time)
+    summary = along.summary()
+    charged = np.where(along.passed, along.time_s, config.sgm_fail_time)
+    internal = np.where(along.passed, along.internal_s, config.sgm_fail_time)
     return {
         "status": "ok",
-        "problems": len(records),
-        "success_rate": float(np.mean(passed)),
-        "solved_rate": float(np.mean(arr["status"] == "solved")),
-        "x_error_median": float(np.median(arr["x_error"][with_x])) if with_x.any() else np.inf,
-        "x_error_worst": float(np.max(arr["x_error"][with_x])) if with_x.any() else np.inf,
-        "objective_gap_worst": float(np.max(np.abs(arr["objective_gap"][with_x])))
-        if with_x.any()
-        else np.inf,
-        "violation_worst": float(np.max(arr["violation"][with_x])) if with_x.any() else np.inf,
-        "solve_time_median": float(np.median(arr["solve_time"])),
-        "wall_time_median": float(np.median(arr["wall_time"])),
-        "solve_time_sgm": shifted_geometric_mean(charged, config.sgm_shift),
-        "success_tol": preset.success_tol,
+        "tier": along.tier,
+        **summary,
+        "time_sgm": shifted_geometric_mean(charged, config.sgm_shift),
+        "internal_sgm": shifted_geometric_mean(internal, config.sgm_shift)
+        if np.isfinite(along.internal_s).any()
+        else np.nan,
+        "success_tol": along.success_tol,
+        "message": along.message,
     }
 
 

@@ -74,7 +74,6 @@ def check_settings(
     if unknown:
         valid = ", ".join(sorted(spec)) or "none"
         raise ValueError(
-            f"{solver}: unknown setting(s) {', '.join(map(repr, unknown))}; valid settings: "
-            f"{valid}"
+            f"{solver}: unknown setting(s) {', '.join(map(repr, unknown))}; valid settings: {valid}"
         )
     return {k: spec[k].check(solver, k, v) for k, v in settings.items()}

@@ -224,6 +224,10 @@ def solve_along(
     gap = np.full(K, np.inf)
     violation = np.full(K, np.inf)
     for k in range(K):
+        if tier == COMPILED and status[k] == Status.INFEASIBLE:
+            qp = QP(*(a[k] for a in arrays))
+            status[k], note = checked_status(qp, None, Status(status[k]), spec)
+            message = message or note
         if np.all(np.isfinite(x[k])):
             qp = QP(*(a[k] for a in arrays))
             x_error[k] = float(np.max(np.abs(x[k] - x_ref[k])))

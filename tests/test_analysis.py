@@ -8,13 +8,11 @@ import pytest
 from rmpbench.analysis import convergence, linear_rate, representative, theorem3
 from rmpbench.bench import fit_exponents, planar_scenario
 from rmpbench.cli import main
-from rmpbench.plpe.batch import solve_stream
 from rmpbench.plpe.form import dense_rule, plpe_form
-from rmpbench.plpe.methods import METHOD_CODES, METHODS
-from rmpbench.presets import load_preset
-from rmpbench.registry import solve_qp
+from rmpbench.plpe.methods import METHODS
 from rmpbench.scenario import load_scenario
-from rmpbench.simulate import subproblems, track
+from rmpbench.stream import subproblems
+from rmpbench.tracking import track
 
 
 @pytest.fixture(scope="module")
@@ -57,22 +55,6 @@ def test_representative_steps_prefer_active_bounds(stream):
     assert all(stream.active[k].any() for k in steps)
 
 
-def test_batch_solves_equal_one_by_one_solves(stream):
-    cfg = load_preset("high").plpe
-    fields = (stream.P, stream.q, stream.A, stream.b, stream.lb, stream.ub)
-    U, status, _ = solve_stream(METHOD_CODES["E47"], *fields, cfg, warm=True)
-    previous = None
-    for k in range(0, len(stream), 37):
-        sol = solve_qp("E47", stream.qp(k), preset="high", warm_start=None if k == 0 else U[k - 1])
-        assert sol.status == "solved" and status[k] == 0
-        assert np.allclose(sol.x, U[k, : stream.q.shape[1]], atol=1e-12)
-        previous = sol
-    assert previous is not None
-    Uc, sc, _ = solve_stream(METHOD_CODES["E47"], *fields, cfg, warm=False)
-    assert np.all(sc == 0)
-    assert np.max(np.abs(Uc[:, :6] - stream.x_ref)) <= 1e-8
-
-
 def test_fit_exponents_recovers_a_power_law():
     rows = [{"n": n, "solver": "x", "us_per_step": 3.0 * n**1.5} for n in (4, 8, 16, 32)]
     assert fit_exponents(rows)["x"] == pytest.approx(1.5)
@@ -110,18 +92,3 @@ def test_analyze_cli_writes_the_section_into_a_run_report(tmp_path):
     assert "Analysis: the paper's claims against the data" in report
     assert "Theorem 3" in report
     assert (tmp_path / "analysis" / "convergence_five_star_joint5_limit.png").is_file()
-
-
-def test_bench_markdown_renders_the_committed_benchmark():
-    import json
-    from pathlib import Path
-
-    from rmpbench.bench import render_markdown
-
-    path = Path(__file__).resolve().parent.parent / "reports/reference/bench/bench.json"
-    result = json.loads(path.read_text())
-    md = render_markdown(result)
-    for section in ("## PLPE methods", "## Off-the-shelf solvers", "## Scaling", "## Start-up"):
-        assert section in md
-    e47 = next(r for r in result["solvers"] if r["solver"] == "E47")
-    assert f"| E47 | {e47['ns_per_iteration']:.0f} |" in md

@@ -14,7 +14,7 @@ import rmpbench
 from rmpbench.cli import main
 from rmpbench.runner import RunConfig, execute, load_run_settings
 from rmpbench.scenario import load_scenario
-from rmpbench.simulate import track
+from rmpbench.tracking import track
 
 QUICK_TAU = load_run_settings("quick")["tau"]
 

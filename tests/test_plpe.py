@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rmpbench.compiled.bundles import StepQP
+from rmpbench.compiled.loop import solve_one
 from rmpbench.families import random_family
 from rmpbench.plpe.blocks import (
     FACTOR_OK,
@@ -17,10 +19,10 @@ from rmpbench.plpe.blocks import (
     workspace,
 )
 from rmpbench.plpe.core import residual
-from rmpbench.plpe.entries import ENTRIES
 from rmpbench.plpe.form import dense_rule, plpe_form
+from rmpbench.plpe.kernel import plpe_state
 from rmpbench.plpe.linalg import cholesky_inplace, cholesky_solve, invert_inplace
-from rmpbench.plpe.methods import METHOD_CODES, METHODS, step_rule
+from rmpbench.plpe.methods import METHODS, RULES
 from rmpbench.problem import make_qp
 
 
@@ -106,9 +108,7 @@ def test_step_rule_matches_the_paper_literally(method):
         ee = residual(qp.H, qp.J, qp.c, qp.rdot, qp.lb, qp.ub, 1e10, U, w, e, h_identity)
         assert np.allclose(e, f.error(U), atol=1e-12)
         d = np.zeros(n + m)
-        rho = step_rule(
-            METHOD_CODES[method], qp.H, qp.J, n, m, F, e, ee, d, w, np.zeros(n + m), h_identity
-        )
+        rho = RULES[method](qp.H, qp.J, n, m, F, e, ee, d, w, np.zeros(n + m), h_identity)
         d_ref, rho_ref = dense_rule(method, f, f.error(U))
         assert rho == pytest.approx(rho_ref, rel=1e-8)
         assert np.allclose(d, d_ref, rtol=1e-7, atol=1e-9)
@@ -118,11 +118,11 @@ def test_one_iteration_is_eq_21():
     qp = random_family(1, seed=11)[0]
     n, m = qp.n, qp.m
     f = plpe_form(qp)
+    settings = {"tol": 1e-300, "max_iter": 1, "omega": 1e10, "rcond": 1e-14}
     for method in METHODS:
         U = np.zeros(n + m)
-        F, V = workspace(n, m)
-        args = (qp.H, qp.J, qp.c, qp.rdot, qp.lb, qp.ub, U, 0.0, 1, 1e10, 1e-14, F, V)
-        _status, iters, _ = ENTRIES[METHOD_CODES[method]](*args, np.zeros(0), False)
+        state = plpe_state(method, n, m, settings, h_identity=False)
+        _status, iters = solve_one(state, StepQP(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub), U)
         d, rho = dense_rule(method, f, f.error(np.zeros(n + m)))
         assert iters == 1
         assert np.allclose(U, -rho * d, atol=1e-10)

@@ -38,7 +38,7 @@ def test_every_solved_answer_matches_the_reference_at_high(solver, family, reque
     solved = 0
     for qp, ref in zip(problems, refs, strict=True):
         sol = solve_qp(solver, qp, preset="high", **settings)
-        assert sol.status in rmpbench.STATUSES
+        assert isinstance(sol.status, rmpbench.Status)
         if sol.solved:
             solved += 1
             cmp = compare(sol, ref, tol=1e-6)
@@ -104,7 +104,7 @@ def test_infeasible_problem_is_never_solved(solver):
     sol = rmpbench.solve(
         solver, *args, preset="paper", **({"max_iter": 2000} if solver in METHODS else {})
     )
-    assert sol.status != "solved"
+    assert sol.status != rmpbench.Status.SOLVED
     with pytest.raises(ReferenceFailure) as info:
         rmpbench.reference(*args)
     assert info.value.infeasible
@@ -114,7 +114,7 @@ def test_infeasible_problem_is_never_solved(solver):
 def test_rank_deficient_J_gives_singular(method):
     J = np.array([[1.0, 0.0, 1.0], [2.0, 0.0, 2.0]])
     sol = rmpbench.solve(method, np.eye(3), np.zeros(3), J, [1.0, 2.0], -np.ones(3), np.ones(3))
-    assert sol.status == "singular"
+    assert sol.status == rmpbench.Status.SINGULAR
     assert sol.x is None
 
 
@@ -131,7 +131,7 @@ def test_raising_backend_gives_failed_status():
         sol = rmpbench.solve(
             "broken", np.eye(2), np.zeros(2), np.ones((1, 2)), [1.0], -np.ones(2), np.ones(2)
         )
-        assert sol.status == "failed" and "boom" in sol.message
+        assert sol.status == rmpbench.Status.FAILED and "boom" in sol.message
     finally:
         rmpbench.registry.unregister("broken")
 

@@ -26,9 +26,15 @@ The kernel contract:
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
+import numpy as np
 from numba import njit, types
 from numba.extending import overload
+
+from rmpbench.status import Status
+
+_SOLVED = int(Status.SOLVED)
 
 #: state class → its kernel.
 _KERNELS: dict[type, Callable] = {}
@@ -81,3 +87,25 @@ def with_kernel(factory: Callable[[Callable], Callable]) -> Callable:
     run.__name__ = factory.__name__
     run.__doc__ = factory.__doc__
     return run
+
+
+class NullState(NamedTuple):
+    """The state of the null kernel: no solver at all (for the fixed cost of a step)."""
+
+    info: np.ndarray
+
+
+@njit(inline="always")
+def null_kernel(state, qp, U):
+    """Answer θ̇ = 0 without solving: the closed loop's FK, Jacobian, QP data and
+    integration then cost what they cost with any solver, and nothing else runs."""
+    U[:] = 0.0
+    return _SOLVED, 0
+
+
+def null_state() -> NullState:
+    """A state for :func:`null_kernel`."""
+    return NullState(info=np.full(INFO_SIZE, np.nan))
+
+
+register_kernel(NullState, null_kernel)

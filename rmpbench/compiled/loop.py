@@ -62,13 +62,6 @@ def _closed_loop(kernel):
     return body
 
 
-def _solve_one(kernel):
-    def body(state, qp, U):
-        return kernel(state, qp, U)
-
-    return body
-
-
 def _solve_sequence(kernel):
     def body(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, warm, clock):
         K, n = c.shape
@@ -113,7 +106,6 @@ def _solve_chunks(kernel):
 
 
 _closed_loop_for = with_kernel(_closed_loop)
-_solve_one_for = with_kernel(_solve_one)
 _solve_sequence_for = with_kernel(_solve_sequence)
 _solve_chunks_for = with_kernel(_solve_chunks)
 
@@ -133,12 +125,6 @@ def closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock):
         clock: address of clock_gettime to time each solve into out.step_ns, or 0 (untimed).
     """
     _closed_loop_for(state, robot, scheme, r_d, rdot_d, out, work, clock)
-
-
-@njit(cache=True)
-def solve_one(state, qp, U):
-    """One solve of a StepQP into U (the kernel behind ``rmpbench.solve``)."""
-    return _solve_one_for(state, qp, U)
 
 
 @njit(cache=True)
@@ -163,3 +149,17 @@ def solve_parallel(states, H, c, J, rdot, lb, ub, U, status, iterations):
 def thread_count() -> int:
     """numba's thread count (the number of states :func:`solve_parallel` wants)."""
     return get_num_threads()
+
+
+def solve_one(state, qp, U) -> tuple[int, int]:
+    """One solve of a StepQP into U from Python (through :func:`solve_sequence`, so that a
+    state class has one compiled stream entry and no second one for single solves)."""
+    one = tuple(a[np.newaxis] for a in qp)
+    U1 = U[np.newaxis]
+    status = np.zeros(1, dtype=np.int64)
+    iterations = np.zeros(1, dtype=np.int64)
+    solve_sequence(state, *one, U1, status, iterations, _NO_TIMES, False, 0)
+    return int(status[0]), int(iterations[0])
+
+
+_NO_TIMES = np.zeros(1, dtype=np.int64)

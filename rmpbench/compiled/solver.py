@@ -82,9 +82,9 @@ class CompiledSolver:
         code, iterations = solve_one(state, step, U)
         elapsed = time.perf_counter() - start
         status = Status(code)
-        usable = status == Status.SOLVED or (
-            status in (Status.MAX_ITER, Status.INFEASIBLE) and np.all(np.isfinite(U))
-        )
+        # an answer (x, ς) only where the kernel produced one: solved, or the last iterate
+        # of an iterative method that ran out of iterations
+        usable = status in (Status.SOLVED, Status.MAX_ITER) and bool(np.all(np.isfinite(U)))
         info = state.info
         internal = float(info[INFO_SOLVE_TIME])
         return Solution(

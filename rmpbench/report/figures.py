@@ -4,29 +4,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
 from rmpbench.plpe.methods import METHODS
+from rmpbench.report.plotting import plt, save
 
 
 def _steps(out: Path, scenario: str, solver: str):
-    path = out / "steps" / f"{scenario}__{solver}.npz"
-    if not path.is_file():
-        return None
-    with np.load(path) as data:
-        return {k: data[k] for k in data.files}
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    """The stored per-step data of a closed loop: the compiled run where there is one."""
+    for tier in ("compiled", "python-api"):
+        path = out / "steps" / f"{scenario}__{solver}__{tier}.npz"
+        if path.is_file():
+            with np.load(path) as data:
+                return {k: data[k] for k in data.files}
+    return None
 
 
 def _first(out: Path, scenario: str, solvers: list[str]):
@@ -54,7 +46,7 @@ def fig_paths(out: Path, scenarios: list[str], solvers: list[str]) -> Path | Non
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
         ax.legend(fontsize=7)
-    return _save(fig, out / "figures" / "paths.png")
+    return save(fig, out / "figures" / "paths.png")
 
 
 def fig_drift_criterion(out: Path, pairs: list[tuple[str, str]], solver: str) -> Path | None:
@@ -73,7 +65,7 @@ def fig_drift_criterion(out: Path, pairs: list[tuple[str, str]], solver: str) ->
             ax.set_xlabel("t [s]")
             ax.set_ylabel("θ [rad]")
         axes[i, 0].legend([f"θ{k + 1}" for k in range(off["theta"].shape[1])], fontsize=7, ncol=2)
-    return _save(fig, out / "figures" / f"drift_criterion_{solver}.png")
+    return save(fig, out / "figures" / f"drift_criterion_{solver}.png")
 
 
 def fig_joints(out: Path, scenario: str, solver: str) -> Path | None:
@@ -100,7 +92,7 @@ def fig_joints(out: Path, scenario: str, solver: str) -> Path | None:
         ax.set_xlabel("t [s]")
         ax.set_ylabel(lab)
         ax.legend(fontsize=7, ncol=2)
-    return _save(fig, out / "figures" / f"joints_{scenario}_{solver}.png")
+    return save(fig, out / "figures" / f"joints_{scenario}_{solver}.png")
 
 
 def fig_errors(out: Path, scenario: str, solvers: list[str]) -> Path | None:
@@ -124,23 +116,32 @@ def fig_errors(out: Path, scenario: str, solvers: list[str]) -> Path | None:
     axes.flat[0].legend(fontsize=7)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    return _save(fig, out / "figures" / f"errors_{scenario}.png")
+    return save(fig, out / "figures" / f"errors_{scenario}.png")
 
 
 def fig_solve_time(out: Path, scenario: str, tracking: pd.DataFrame) -> Path | None:
-    """Per-step solve latency per solver in closed loop: p50 bar, p99 and max markers."""
+    """Per-step solve latency in closed loop, one panel per timing tier (a time is compared
+    only with times of its own tier): p50 bar, p99 and max markers."""
     t = tracking[tracking.scenario == scenario].dropna(subset=["us_p50"])
     if t.empty:
         return None
-    fig, ax = plt.subplots(figsize=(max(5, 0.55 * len(t) + 2), 3.4))
-    x = np.arange(len(t))
-    colors = ["tab:blue" if s in METHODS else "tab:gray" for s in t.solver]
-    ax.bar(x, t.us_p50, color=colors, label="p50")
-    ax.plot(x, t.us_p99, "k_", ms=14, label="p99")
-    ax.plot(x, t.us_max, "rv", ms=4, label="max")
-    ax.set_yscale("log")
-    ax.set_xticks(x, t.solver, rotation=45, ha="right")
-    ax.set_ylabel("solve time per step [µs]")
-    ax.set_title(f"{scenario}: per-step solve time in closed loop (blue: PLPE methods)", fontsize=9)
-    ax.legend(fontsize=7)
-    return _save(fig, out / "figures" / f"solve_time_{scenario}.png")
+    tiers = [tier for tier in ("compiled", "solver-internal", "python-api") if tier in set(t.tier)]
+    widths = [max(2.5, 0.5 * int((t.tier == tier).sum()) + 1.5) for tier in tiers]
+    fig, axes = plt.subplots(
+        1, len(tiers), figsize=(sum(widths) + 1, 3.6), squeeze=False,
+        gridspec_kw={"width_ratios": widths},
+    )  # fmt: skip
+    for ax, tier in zip(axes[0], tiers, strict=True):
+        sub = t[t.tier == tier]
+        x = np.arange(len(sub))
+        colors = ["tab:blue" if s in METHODS else "tab:gray" for s in sub.solver]
+        ax.bar(x, sub.us_p50, color=colors, label="p50")
+        ax.plot(x, sub.us_p99, "k_", ms=14, label="p99")
+        ax.plot(x, sub.us_max, "rv", ms=4, label="max")
+        ax.set_yscale("log")
+        ax.set_xticks(x, sub.solver, rotation=45, ha="right")
+        ax.set_title(f"tier: {tier}", fontsize=9)
+    axes[0, 0].set_ylabel("solve time per step [µs]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{scenario}: per-step solve time in closed loop (blue: PLPE methods)", fontsize=9)
+    return save(fig, out / "figures" / f"solve_time_{scenario}.png")

@@ -15,6 +15,7 @@ from rmpbench.report.tables import (
     cases_frame,
     drift_table,
     paper_comparison,
+    solver_internal_latency,
     stream_table,
     timing_table,
     tracking_table,
@@ -40,24 +41,26 @@ def _img(path: Path | None, out: Path, alt: str) -> str:
 
 
 def summary_table(out: Path) -> pd.DataFrame:
-    """One line per scenario × solver: time, drift, error, cross-validation success."""
+    """One line per scenario × solver × timing tier: time, drift, error, cross-validation
+    success. Times compare only within a tier (see the legend)."""
     df = cases_frame(load_cases(out))
     timing, tracking, xval = timing_table(df), tracking_table(df), xval_table(df)
-    keys = ["scenario", "solver"]
-    parts = []
-    if not timing.empty:
-        parts.append(timing[[*keys, "median_s"]].rename(columns={"median_s": "time [s]"}))
-    if not tracking.empty:
-        parts.append(
-            tracking[[*keys, "status", "drift_norm", "max_position_error", "iterations_mean"]]
-        )
-    if not xval.empty:
-        parts.append(xval[[*keys, "success_rate", "sgm_ratio"]])
-    if not parts:
+    if timing.empty:
         return pd.DataFrame()
-    table = parts[0]
-    for p in parts[1:]:
-        table = table.merge(p, on=keys, how="outer")
+    table = timing[["scenario", "solver", "tier", "median_s", "us_per_step"]].rename(
+        columns={"median_s": "time [s]"}
+    )
+    if not tracking.empty:
+        quality = tracking.drop_duplicates(["scenario", "solver"])[
+            ["scenario", "solver", "drift_norm", "max_position_error", "iterations_mean"]
+        ]
+        status = tracking[["scenario", "solver", "tier", "status"]]
+        table = table.merge(status, on=["scenario", "solver", "tier"], how="left")
+        table = table.merge(quality, on=["scenario", "solver"], how="left")
+    if not xval.empty:
+        table = table.merge(
+            xval[["scenario", "solver", "success_rate"]], on=["scenario", "solver"], how="left"
+        )
     return table
 
 
@@ -72,10 +75,12 @@ def write_report(out: str | Path) -> Path:
     df = cases_frame(rows)
     (out / "results").mkdir(exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
+    tracking = tracking_table(df)
+    internal = solver_internal_latency(df)
     tables = {
         "cases": df.drop(columns=[c for c in ("traceback",) if c in df.columns]),
         "timing": timing_table(df),
-        "tracking": tracking_table(df),
+        "tracking": tracking,
         "drift": drift_table(df),
         "xval": xval_table(df),
         "streams": stream_table(df),
@@ -154,7 +159,8 @@ def write_report(out: str | Path) -> Path:
                 "errors",
             )
         )
-        lines.append(_img(figures.fig_solve_time(out, sc, tables["tracking"]), out, "time"))
+        latency = pd.concat([tracking, internal], ignore_index=True)
+        lines.append(_img(figures.fig_solve_time(out, sc, latency), out, "time"))
         failures = (
             sel["tracking"][sel["tracking"].status != "ok"]
             if not sel["tracking"].empty
@@ -201,20 +207,28 @@ def _write_xval_steps(out: Path) -> None:
 
 
 _LEGEND = """\
-- **time [s]**: wall time of one whole closed-loop trajectory (median over the repeats):
-  scheme, solve and integration of every step, as in the paper's Tables II and V. PLPE methods
-  run the whole loop in compiled code; off-the-shelf solvers are called from a Python loop
-  through qpsolvers, so their time includes that wrapper.
+- **tier**: how a time was measured, and the only times it may be compared with.
+  `compiled`: the whole closed loop (FK, Jacobian, scheme, solve, integration) in compiled
+  code with no Python per step: the six PLPE methods and the compiled-tier adapters that call
+  an off-the-shelf solver's C interface (`daqp-compiled`, `osqp-compiled`, `quadprog-compiled`).
+  `python-api`: one `solve_qp` call per step from a Python loop (qpsolvers, cvxpy, the native
+  adapters, and the six methods through `rmpbench.solve`), so the time includes Python.
+  `solver-internal`: the sum of the solver's own solve-time clock over the steps of the
+  python-api run, where the solver keeps one. A ranking never mixes tiers.
+- **time [s]**: time of one whole closed-loop trajectory in its tier (median over the
+  repeats), as in the paper's Tables II and V; **us_per_step**: the same per control step.
 - **drift_norm**: ‖θ(T) − θ(0)‖₂ [rad] (Tables III, IV). **max_position_error**: max over t of
   ‖r_d(t) − f(θ(t))‖₂ [m] (Figs. 4, 6). **iterations_mean/max**: per control step, warm-started
-  from the previous step. **us_p50/us_p99/us_max**: per-step solve latency [µs].
+  from the previous step. **us_p50/us_p99/us_max**: per-step solve latency [µs] in the tier.
 - **status** `ok`: every step solved; `failed`: some step was not solved (it then holds still,
   θ̇ = 0, and the count is in failed_steps); `time_limit`: stopped at the case time limit.
 - **Cross-validation**: each solver on the identical QPs along the reference trajectory (the
   loop driven by the verified optimum), warm-started from its previous answer. success_rate:
   share with status solved and ‖x − x*‖∞ ≤ the preset's success_tol; x_error: ‖x − x*‖∞
-  [rad/s]; violation: worst ‖Jx − ṙ‖∞ or bound violation; solve_us: the solver's own solve
-  time where qpsolvers reports it (else the call's wall time), wall_us: the whole call.
+  [rad/s]; violation: worst ‖Jx − ṙ‖∞ or bound violation; time_us_median: per-QP solve time
+  in the row's tier (compiled: the kernel alone; python-api: the whole call);
+  internal_us_median: the solver's own clock; sgm_ratio: shifted geometric mean of the time
+  relative to the best solver of the same scenario and tier.
 """
 
 _PAPER_NOTE = """\

@@ -26,26 +26,51 @@ def _kind(df: pd.DataFrame, kind: str) -> pd.DataFrame:
 
 
 def timing_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Compute time per trajectory over the repeats: median, min, max [s] (Tables II, V)."""
+    """Compute time per trajectory over the repeats: median, min, max [s] (Tables II, V),
+    one row per scenario, solver and timing tier.
+
+    Tiers: "compiled" (the whole loop compiled, no Python per step), "python-api" (one
+    solve_qp call per step from Python; the loop's wall time), and "solver-internal" (the
+    sum of the solver's own per-step solve times in the python-api runs, where it keeps a
+    clock). Times are comparable only within a tier.
+    """
     tr = _kind(df, "track")
     if tr.empty:
         return pd.DataFrame()
-    tr = tr[tr["status"] != "error"]
-    g = tr.groupby(["scenario", "solver"])["total_time"]
+    tr = tr[tr["status"] != "error"].copy()
+    internal = tr[(tr["tier"] == "python-api") & tr["internal_total"].notna()].copy()
+    internal["total_time"] = internal["internal_total"]
+    internal["tier"] = "solver-internal"
+    both = pd.concat([tr, internal], ignore_index=True)
+    g = both.groupby(["scenario", "solver", "tier"])
     out = pd.DataFrame(
-        {"repeats": g.size(), "median_s": g.median(), "min_s": g.min(), "max_s": g.max()}
+        {
+            "repeats": g.size(),
+            "median_s": g["total_time"].median(),
+            "min_s": g["total_time"].min(),
+            "max_s": g["total_time"].max(),
+            "steps": g["steps"].first(),
+        }
     ).reset_index()
-    out["us_per_step"] = (
-        1e6 * out["median_s"] / tr.groupby(["scenario", "solver"])["steps"].first().values
-    )
+    out["us_per_step"] = 1e6 * out["median_s"] / out.pop("steps")
     return _sorted(out)
+
+
+_TIER_ORDER = {"compiled": 0, "solver-internal": 1, "python-api": 2}
 
 
 def _sorted(out: pd.DataFrame) -> pd.DataFrame:
     order = {s: i for i, s in enumerate(_order(out["solver"]))}
-    return out.sort_values(
-        ["scenario", "solver"], key=lambda c: c.map(order) if c.name == "solver" else c
-    ).reset_index(drop=True)
+
+    def key(col):
+        if col.name == "solver":
+            return col.map(order)
+        if col.name == "tier":
+            return col.map(_TIER_ORDER)
+        return col
+
+    by = [c for c in ("scenario", "tier", "solver") if c in out.columns]
+    return out.sort_values(by, key=key).reset_index(drop=True)
 
 
 def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -57,6 +82,7 @@ def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
     cols = [
         "scenario",
         "solver",
+        "tier",
         "status",
         "drift_norm",
         "max_position_error",
@@ -76,12 +102,33 @@ def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
     return _sorted(out)
 
 
+def solver_internal_latency(df: pd.DataFrame) -> pd.DataFrame:
+    """Per-step solve latency by the solver's own clock (python-api runs, repeat 0) [µs]."""
+    tr = _kind(df, "track")
+    if tr.empty or "internal_p50" not in tr:
+        return pd.DataFrame()
+    tr = tr[(tr["repeat"] == 0) & (tr["tier"] == "python-api") & tr["internal_p50"].notna()]
+    out = tr[["scenario", "solver"]].copy()
+    out["tier"] = "solver-internal"
+    for q in ("p50", "p99", "max"):
+        out[f"us_{q}"] = 1e6 * tr[f"internal_{q}"]
+    return _sorted(out)
+
+
+def _one_tier(tr: pd.DataFrame) -> pd.DataFrame:
+    """One row per scenario and solver: the compiled run where there is one (the trajectory
+    does not depend on the tier, up to the solver's accuracy)."""
+    rank = tr["tier"].map({"compiled": 0}).fillna(1)
+    first = tr.assign(_rank=rank).sort_values("_rank")
+    return first.drop_duplicates(["scenario", "solver"]).drop(columns="_rank")
+
+
 def drift_table(df: pd.DataFrame) -> pd.DataFrame:
     """Joint drift θ(T) − θ(0) per joint and its 2-norm [rad] (Tables III, IV), repeat 0."""
     tr = _kind(df, "track")
     if tr.empty:
         return pd.DataFrame()
-    tr = tr[tr["repeat"] == 0]
+    tr = _one_tier(tr[tr["repeat"] == 0])
     joints = sorted(
         (c for c in tr.columns if c.startswith("drift_") and c[6:].isdigit()),
         key=lambda c: int(c[6:]),
@@ -92,13 +139,15 @@ def drift_table(df: pd.DataFrame) -> pd.DataFrame:
 
 def xval_table(df: pd.DataFrame) -> pd.DataFrame:
     """Cross-validation on the subproblem stream, with the shifted geometric mean of solve
-    time relative to the best solver of the scenario."""
+    time relative to the best solver of the scenario *in the same timing tier* (``tier``:
+    how ``time_us_median`` was measured; ``internal_us_median`` is the solver's own clock)."""
     xv = _kind(df, "xval")
     if xv.empty:
         return pd.DataFrame()
     cols = [
         "scenario",
         "solver",
+        "tier",
         "status",
         "problems",
         "success_rate",
@@ -106,16 +155,17 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
         "x_error_worst",
         "objective_gap_worst",
         "violation_worst",
-        "solve_time_median",
-        "wall_time_median",
-        "solve_time_sgm",
+        "iterations_mean",
+        "time_median",
+        "internal_median",
+        "time_sgm",
         "message",
     ]
     out = xv.reindex(columns=cols).copy()
-    best = out.groupby("scenario")["solve_time_sgm"].transform("min")
-    out["sgm_ratio"] = out["solve_time_sgm"] / best
-    out["solve_us_median"] = 1e6 * out.pop("solve_time_median")
-    out["wall_us_median"] = 1e6 * out.pop("wall_time_median")
+    best = out.groupby(["scenario", "tier"])["time_sgm"].transform("min")
+    out["sgm_ratio"] = out["time_sgm"] / best
+    out["time_us_median"] = 1e6 * out.pop("time_median")
+    out["internal_us_median"] = 1e6 * out.pop("internal_median")
     return _sorted(out)
 
 
@@ -132,7 +182,9 @@ def stream_table(df: pd.DataFrame) -> pd.DataFrame:
 def paper_comparison(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
     """The paper's Tables II-V beside this run, per paper scenario, with time rankings."""
     timing = timing_table(df)
+    timing = timing[timing.tier == "compiled"] if not timing.empty else timing
     drift = tracking_table(df)
+    drift = drift[drift.tier == "compiled"] if not drift.empty else drift
     out = {}
     for scenario, (times, drifts, t_no, d_no) in PAPER.items():
         rows = []
@@ -143,7 +195,7 @@ def paper_comparison(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
                 {
                     "method": method,
                     f"paper time median [s] (Table {t_no})": float(np.median(times[method])),
-                    "rmpbench time median [s]": float(ours_t.median_s.iloc[0])
+                    "rmpbench time median [s] (compiled)": float(ours_t.median_s.iloc[0])
                     if len(ours_t)
                     else np.nan,
                     f"paper drift norm [rad] (Table {d_no})": drifts[method][-1],
@@ -157,6 +209,6 @@ def paper_comparison(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
             )
         table = pd.DataFrame(rows)
         table["paper rank"] = table.iloc[:, 1].rank(method="min").astype(int)
-        table["rmpbench rank"] = table["rmpbench time median [s]"].rank(method="min")
+        table["rmpbench rank"] = table["rmpbench time median [s] (compiled)"].rank(method="min")
         out[scenario] = table
     return out

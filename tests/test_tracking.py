@@ -1,14 +1,15 @@
-"""The scheme, scenarios, closed-loop tracking and the subproblem stream."""
+"""The scheme, scenarios and closed-loop tracking in both tiers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from rmpbench.reference import reference_qp
 from rmpbench.scenario import available_scenarios, load_scenario, with_changes
 from rmpbench.scheme import remark1_nu
-from rmpbench.simulate import SubproblemStream, subproblems, track
+from rmpbench.status import Status
+from rmpbench.stream import subproblems
+from rmpbench.tracking import track
 
 QUICK = {"tau": 0.01}
 
@@ -25,12 +26,24 @@ def test_catalogue_has_the_paper_scenarios_and_stress_scenarios():
     } <= names
 
 
+def _widest_band(robot, nu, joint):
+    """max over θ in the joint's range of ζ⁺ − ζ⁻ (eq. (10)), on a fine grid."""
+    theta = np.linspace(robot.q_min[joint], robot.q_max[joint], 200001)
+    lo = np.maximum(robot.qd_min[joint], nu * (robot.q_min[joint] - theta))
+    hi = np.minimum(robot.qd_max[joint], nu * (robot.q_max[joint] - theta))
+    return float(np.max(hi - lo))
+
+
 def test_default_nu_is_remark_1():
     sc = load_scenario("four_petals")
     rb = sc.robot
-    assert sc.nu == pytest.approx(max((rb.qd_max - rb.qd_min) / (rb.q_max - rb.q_min)))
+    # joint 5 of Table I has the narrowest range: [−1.7453, 0.0349] rad, θ̇ within ±1.5 rad/s
     assert sc.nu == pytest.approx(3.0 / (0.0349 + 1.7453))
     assert remark1_nu(rb) == sc.nu
+    # what the bound means: at ν = bound the full velocity range [θ̇⁻, θ̇⁺] is reached
+    # somewhere in the joint's range, below it never (for the joint that sets the bound)
+    assert _widest_band(rb, sc.nu, 4) == pytest.approx(3.0, abs=1e-4)
+    assert _widest_band(rb, 0.95 * sc.nu, 4) < 3.0 - 0.05
 
 
 def test_scenario_file_errors_name_file_key_and_problem(tmp_path):
@@ -57,10 +70,10 @@ def test_step_qp_is_eqs_9_to_13():
     rb = sc.robot
     for k, j in enumerate(range(0, sc.steps, 50)):
         theta = stream.theta[j]
-        assert np.allclose(stream.q[k], sc.lam * (theta - rb.q0))
-        assert np.allclose(stream.A[k], rb.jacobian(theta))
+        assert np.allclose(stream.c[k], sc.lam * (theta - rb.q0))
+        assert np.allclose(stream.J[k], rb.jacobian(theta))
         _, rdot = sc.path.evaluate([j * sc.tau])
-        assert np.allclose(stream.b[k], rdot[0])
+        assert np.allclose(stream.rdot[k], rdot[0])
         assert np.allclose(stream.lb[k], np.maximum(rb.qd_min, sc.nu * (rb.q_min - theta)))
         assert np.allclose(stream.ub[k], np.minimum(rb.qd_max, sc.nu * (rb.q_max - theta)))
 
@@ -82,8 +95,26 @@ def test_backend_tracking_agrees_with_plpe_tracking():
     sc = load_scenario("four_petals", **QUICK)
     a = track(sc, "daqp", preset="high")
     b = track(sc, "M6", preset="high")
+    assert a.tier == "python-api" and b.tier == "compiled"
     assert np.max(np.abs(a.theta - b.theta)) <= 1e-7
     assert np.all(np.isfinite(a.step_time))
+
+
+def test_a_method_tracks_alike_in_both_tiers():
+    sc = load_scenario("five_star", **QUICK)
+    compiled = track(sc, "E47", preset="high")
+    python = track(sc, "E47", preset="high", tier="python-api")
+    assert compiled.tier == "compiled" and python.tier == "python-api"
+    # the same iteration from the same warm starts: the same trajectory to rounding
+    assert np.max(np.abs(compiled.theta - python.theta)) <= 1e-12
+    assert np.array_equal(compiled.iterations, python.iterations)
+    timed = track(sc, "E47", preset="high", record_times=True)
+    assert np.all(timed.step_time > 0) and np.all(np.isnan(compiled.step_time))
+
+
+def test_a_solver_without_a_kernel_has_no_compiled_tier():
+    with pytest.raises(ValueError, match="has no compiled kernel"):
+        track(load_scenario("four_petals", **QUICK), "osqp", tier="compiled")
 
 
 def test_drift_free_criterion_reduces_drift():
@@ -98,7 +129,7 @@ def test_failed_steps_hold_still_and_are_marked():
     sc = load_scenario("four_petals", **QUICK)
     tr = track(sc, "M3", preset="high", max_iter=1)
     assert tr.failed and tr.n_failed_steps > 0
-    bad = tr.status != 0
+    bad = tr.status != Status.SOLVED
     assert np.all(tr.theta_dot[bad] == 0.0)
     assert "max_iter" in tr.message
 
@@ -111,14 +142,3 @@ def test_stress_scenarios_keep_a_bound_active_on_ten_percent_of_steps(name):
     tr = track(sc, "E47", preset="high")
     assert tr.metrics()["joint_limit_violation"] == 0.0
     assert tr.metrics()["velocity_limit_violation"] <= 1e-9
-
-
-def test_stream_round_trips_through_npz(tmp_path):
-    stream = subproblems(load_scenario("five_star", **QUICK), stride=10)
-    stream.save(tmp_path / "s.npz")
-    back = SubproblemStream.load(tmp_path / "s.npz")
-    assert len(back) == len(stream)
-    for field in ("P", "q", "A", "b", "lb", "ub", "x_ref", "dual_ref", "active", "theta"):
-        assert np.array_equal(getattr(back, field), getattr(stream, field))
-    ref = reference_qp(back.qp(3))
-    assert np.allclose(ref.x, back.x_ref[3], atol=1e-12)

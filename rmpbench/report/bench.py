@@ -1,0 +1,280 @@
+"""bench.md and the bench figures, rendered from :func:`rmpbench.bench.run_bench`'s result.
+
+Every time says its tier, and every ranking ("× fastest") is within one tier and one
+stream or scenario.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from rmpbench.report.plotting import plt, save
+
+_TIERS = ("compiled", "solver-internal", "python-api")
+
+
+def _g(value, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and value != value):
+        return "–"
+    return f"{value:.{digits}g}"
+
+
+def _md(df: pd.DataFrame) -> str:
+    return df.to_markdown(index=False) + "\n" if not df.empty else "_(none)_\n"
+
+
+def stream_table(rows: list[dict], stream: str) -> pd.DataFrame:
+    """One row per solver, tier and start on ``stream``: ns per QP and accuracy, with the
+    ratio to the fastest of the same tier and start."""
+    out = []
+    for r in rows:
+        if r["stream"] != stream:
+            continue
+        times = [(r["tier"], r["ns_per_qp"])]
+        if "ns_per_qp_solver_internal" in r:
+            times.append(("solver-internal", r["ns_per_qp_solver_internal"]))
+        for tier, t in times:
+            out.append(
+                {
+                    "tier": tier,
+                    "start": r["start"],
+                    "solver": r["solver"],
+                    "ns/QP median": t["median"],
+                    "p99": t["p99"],
+                    "max": t["max"],
+                    "iterations": r["iterations_mean"],
+                    "solved": r["solved"],
+                    "worst ‖x−x*‖∞": r["worst_x_error"],
+                    "QPs": r["problems"],
+                }
+            )
+    df = pd.DataFrame(out)
+    if df.empty:
+        return df
+    ok = df["solved"] >= 1.0
+    best = df[ok].groupby(["tier", "start"])["ns/QP median"].min()
+    df["× fastest in tier"] = [
+        row["ns/QP median"] / best.get((row["tier"], row["start"]), float("nan"))
+        for _, row in df.iterrows()
+    ]
+    df["tier"] = pd.Categorical(df["tier"], _TIERS, ordered=True)
+    return _formatted(df.sort_values(["tier", "start", "ns/QP median"]))
+
+
+def loop_table(rows: list[dict], scenario: str) -> pd.DataFrame:
+    """Closed loops of ``scenario``: ns per step, per-step solve latency, iterations, with
+    the ratio to the fastest loop of the same tier (loops with failed steps not ranked)."""
+    out = []
+    for r in rows:
+        if r["scenario"] != scenario:
+            continue
+        lat = r["solve_latency_ns"]
+        out.append(
+            {
+                "tier": r["tier"],
+                "solver": r["solver"],
+                "ns/step": r["ns_per_step"]["median"],
+                "solve p50 ns": lat["p50"],
+                "p99": lat["p99"],
+                "max": lat["max"],
+                "iterations": r["iterations_mean"],
+                "failed steps": r["failed_steps"],
+                "steps": r["steps"],
+            }
+        )
+    df = pd.DataFrame(out)
+    if df.empty:
+        return df
+    best = df[df["failed steps"] == 0].groupby("tier")["ns/step"].min()
+    df["× fastest in tier"] = df["ns/step"] / df["tier"].map(best)
+    df["tier"] = pd.Categorical(df["tier"], _TIERS, ordered=True)
+    return _formatted(df.sort_values(["tier", "ns/step"]))
+
+
+def _formatted(df: pd.DataFrame) -> pd.DataFrame:
+    out = df.copy()
+    for col in out.columns:
+        if out[col].dtype.kind == "f":
+            out[col] = [_g(v) for v in out[col]]
+    return out
+
+
+def targets(result: dict[str, Any]) -> pd.DataFrame:
+    """The project's speed targets, checked against this run's figures (same run, same
+    machine, compiled tier unless stated)."""
+    stream = result["streams"][0]["name"]
+    rows = []
+
+    def stream_ns(solver, tier="compiled", start="warm"):
+        for r in result["stream_rows"]:
+            if (r["stream"], r["solver"], r["tier"], r["start"]) == (stream, solver, tier, start):
+                return r["ns_per_qp"]["median"]
+        return None
+
+    def loop_ns(solver, tier="compiled"):
+        for r in result["loop_rows"]:
+            if (r["scenario"], r["solver"], r["tier"]) == (stream, solver, tier):
+                return r["ns_per_step"]["median"]
+        return None
+
+    def add(target, measured, limit, met):
+        rows.append(
+            {"target": target, "measured": measured, "limit": limit, "met": "yes" if met else "no"}
+        )
+
+    loop, qp = loop_ns("daqp-compiled"), stream_ns("daqp-compiled")
+    if loop is not None and qp is not None:
+        add(
+            "daqp-compiled closed loop ≤ its warm ns/QP + 200 ns",
+            f"{loop:.0f} ns/step",
+            f"{qp + 200:.0f} ns",
+            loop <= qp + 200,
+        )
+    fixed = result["fixed_cost_ns"]["median"]
+    add("fixed cost of a step (no solver) ≤ 200 ns", f"{fixed:.0f} ns", "200 ns", fixed <= 200)
+    e47 = next((r for r in result["ns_per_iteration"] if r["method"] == "E47"), None)
+    if e47:
+        v = e47["ns_per_iteration"]
+        add("E47 ≤ 60 ns per iteration (n = 6)", f"{v:.0f} ns", "60 ns", v <= 60)
+    for solver, peer in (("osqp-compiled", "osqp"), ("quadprog-compiled", "quadprog")):
+        fast, slow = loop_ns(solver), loop_ns(peer, "python-api")
+        if fast and slow:
+            add(
+                f"{solver} ≥ 10× faster per step than {peer} (python-api)",
+                f"{slow / fast:.1f}×",
+                "10×",
+                slow / fast >= 10,
+            )
+    return pd.DataFrame(rows)
+
+
+def plot_scaling(rows: list[dict], path: Path) -> Path:
+    """µs per closed-loop step against n, one panel per tier."""
+    tiers = [t for t in _TIERS if any(r["tier"] == t for r in rows)]
+    fig, axes = plt.subplots(1, len(tiers), figsize=(5.5 * len(tiers), 4), squeeze=False)
+    for ax, tier in zip(axes[0], tiers, strict=True):
+        for name in dict.fromkeys(r["solver"] for r in rows if r["tier"] == tier):
+            pts = [
+                (r["n"], r["us_per_step"])
+                for r in rows
+                if r["solver"] == name and r["us_per_step"] and not r.get("failed_steps")
+            ]
+            if pts:
+                ax.loglog(*zip(*pts, strict=True), "-o", ms=3, label=name)
+        ax.set_xlabel("joints n (planar arm)")
+        ax.set_ylabel("closed-loop µs per step")
+        ax.set_title(f"tier: {tier} (preset high; steps with failures left out)", fontsize=9)
+        ax.legend(fontsize=7, ncol=2)
+    return save(fig, path)
+
+
+def scaling_table(result: dict[str, Any]) -> pd.DataFrame:
+    """µs per step per n (mean iterations; failed steps flagged) and the fitted exponent."""
+    rows = result["scaling"]
+    sizes = sorted({r["n"] for r in rows})
+    out = []
+    for name in dict.fromkeys(r["solver"] for r in rows):
+        mine = {r["n"]: r for r in rows if r["solver"] == name}
+        line = {"solver": name, "tier": next(iter(mine.values()))["tier"]}
+        for n in sizes:
+            r = mine.get(n, {})
+            cell = "–" if not r.get("us_per_step") else _g(r["us_per_step"])
+            if r.get("iterations_mean") is not None:
+                cell += f" ({r['iterations_mean']:.0f} it)"
+            if r.get("failed_steps"):
+                cell += f" **{r['failed_steps']} failed**"
+            line[f"n = {n}"] = cell
+        line["exponent"] = _g(result["scaling_exponents"].get(name))
+        out.append(line)
+    return pd.DataFrame(out)
+
+
+def render_bench(result: dict[str, Any]) -> str:
+    """bench.md as a string."""
+    env = result["environment"]
+    streams = ", ".join(
+        f"{s['name']} ({s['problems']} QPs, τ = {s['tau']:g} s)" for s in result["streams"]
+    )
+    parts = [
+        "# rmpbench bench\n",
+        f"{env['date']}; {env['cpu']} ({env['cores']} cores); Python {env['python']}; numba "
+        f"{env['packages'].get('numba')}; qpsolvers {env['packages'].get('qpsolvers')}. "
+        f"Preset `{result['preset']}`; streams: {streams}. Medians after a warm-up pass; "
+        f"{result['repeats']} repeats of each closed loop.\n",
+        "Every time is labelled with its tier: **compiled** (no Python per solve: each QP timed "
+        "inside the compiled pass, each loop run whole in compiled code), **python-api** (one "
+        "call per QP or step through qpsolvers or `rmpbench.solve`), **solver-internal** (the "
+        "solver's own clock in the python-api runs). Ratios (× fastest in tier) never cross "
+        "tiers.\n",
+        "## Targets\n",
+        _md(targets(result)),
+    ]
+    for s in result["streams"]:
+        parts += [
+            f"## Stream `{s['name']}`: per-QP solve\n",
+            _md(stream_table(result["stream_rows"], s["name"])),
+        ]
+        parts += [
+            f"### `{s['name']}`: closed loop\n",
+            _md(loop_table(result["loop_rows"], s["name"])),
+        ]
+    fc = result["fixed_cost_ns"]
+    parts += [
+        "## Fixed cost of a step\n",
+        f"Closed loop with the null kernel (FK, Jacobian, QP data and integration, no solver; "
+        f"compiled tier): {fc['median']:.0f} ns per step [{fc['min']:.0f}, {fc['max']:.0f}] "
+        f"over {fc['steps']} steps.\n",
+        "## PLPE methods: ns per iteration (compiled tier)\n",
+        _md(_formatted(pd.DataFrame(result["ns_per_iteration"]))),
+        "Cold solves one after another on one thread, minus a pass that stops after the "
+        "first residual (factorisation and set-up), divided by the iterations done.\n",
+        "## Batch: cold solves on every thread (compiled tier)\n",
+        _md(
+            pd.DataFrame(
+                [
+                    {
+                        "solver": b["solver"],
+                        "threads": b["threads"],
+                        "problems/s": _g(b["problems_per_s"]["median"]),
+                        "solved": _g(b["solved"]),
+                    }
+                    for b in result["batch"]
+                ]
+            )
+        ),
+        "## Scaling (planar n-link arm, circle)\n",
+        _md(scaling_table(result)),
+        "µs per closed-loop step (mean iterations per step), each solver in its own tier; "
+        "**failed**: steps not solved (the loop then holds still; the exponent is fitted "
+        "over the sizes without failures); – = not run.\n\n![scaling](scaling.png)\n",
+    ]
+    jit = result["jit"]
+    lines = ["## Start-up (fresh processes)\n", "| | process [s] | import [s] | "]
+    lines[1] += " | ".join(f"first track({s}) [s]" for s in jit["solvers"])
+    lines[1] += " | first solve(E47) [s] |"
+    lines.append("|---" * (4 + len(jit["solvers"])) + "|")
+    for label in ("first_run", "cached_run"):
+        d = jit[label]
+        cells = [f"{d['first_track_s'][s]:.2f}" for s in jit["solvers"]]
+        lines.append(
+            f"| {label.replace('_', ' ')} | {d['process_s']:.2f} | {d['import_s']:.2f} | "
+            + " | ".join(cells)
+            + f" | {d['first_solve_E47_s']:.2f} |"
+        )
+    lines.append(
+        "\nThe first run compiles the kernels it calls and stores them in numba's cache; the "
+        "second process loads them. The parallel batch compiles in every process (numba "
+        "cannot cache parallel functions).\n"
+    )
+    return "\n".join(parts + lines) + "\n"
+
+
+def write_bench(result: dict[str, Any], out: Path) -> Path:
+    """Write bench.md and scaling.png under ``out``; return bench.md."""
+    plot_scaling(result["scaling"], out / "scaling.png")
+    path = out / "bench.md"
+    path.write_text(render_bench(result))
+    return path
