@@ -436,15 +436,16 @@ class DaqpState(NamedTuple):
     info: np.ndarray
 
 
-def _free(work_buf: np.ndarray, problem_buf: np.ndarray) -> None:
-    """Free DAQP's allocations of a workspace (its settings are the state's, not freed)."""
+def _free(work_buf: np.ndarray, keep: tuple) -> None:
+    """Free DAQP's allocations of a workspace (its settings are the state's, not freed);
+    ``keep``: the buffers the workspace points to, alive until now."""
     lib = _LIB.get("cdll")
     if lib is None:
         return
     work_buf.view(np.int64)[WORKSPACE["settings"] // 8] = 0
     lib.free_daqp_workspace(work_buf.ctypes.data)
     lib.free_daqp_ldp(work_buf.ctypes.data)
-    del problem_buf  # kept alive until now: the workspace points to it
+    del keep
 
 
 def make_state(
