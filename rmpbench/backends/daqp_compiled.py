@@ -216,7 +216,7 @@ _INACCURATE = int(Status.INACCURATE)
 
 _PROBLEM_SENSE_SLOT = PROBLEM["sense"] // 8
 _WS_SENSE = WORKSPACE["sense"]
-_RES_EXITFLAG = RESULT["exitflag"]
+_RES_EXITFLAG = RESULT["exitflag"]  # (an 8-byte slot shared with iter)
 _RES_ITER = RESULT["iter"]
 _RES_SOLVE_TIME = RESULT["solve_time"]
 
@@ -637,6 +637,9 @@ def daqp_kernel(state, qp, U):
     if flag < 0:
         state.info[INFO_EXITFLAG] = flag
         return np.int64(exit_status(flag)), np.int64(0)
+    # exit flag and iterations 0 (FAILED) unless daqp_solve writes them: an early return
+    # inside it can never leave the previous solve's OPTIMAL in the result
+    state.result_buf[_RES_EXITFLAG // 8] = 0
     _solve(state.solve_fn, (state.result, state.work))
     exitflag = load_int32(state.result + _RES_EXITFLAG)
     iterations = load_int32(state.result + _RES_ITER)
