@@ -58,33 +58,42 @@ class CompiledSolver:
         self.spec = spec
         self.make_state = make_state
         self.describe = describe or (lambda status, iterations, info: f"{status.label}")
-        self._last: tuple[tuple, Any] | None = None
+        self._states: dict[tuple, Any] = {}
 
     def state(self, n: int, m: int, settings: dict[str, Any], *, H=None, warm: bool = True):
         """A state for problems with n variables and m equality rows (H None: H = I)."""
         check_settings(self.name, self.spec, settings)
         return self.make_state(n, m, settings, H=H, warm=warm)
 
-    def _state_for(self, qp: QP, settings: dict[str, Any]):
+    def _state_for(self, qp: QP, settings: dict[str, Any], warm: bool):
         identity = bool(np.array_equal(qp.H, np.eye(qp.n)))
         key = (qp.n, qp.m, repr(sorted(settings.items())), None if identity else qp.H.tobytes())
-        if self._last is None or self._last[0] != key:
-            state = self.state(qp.n, qp.m, settings, H=None if identity else qp.H)
-            self._last = (key, state)
-        return self._last[1]
+        key = (*key, warm)
+        if key not in self._states:
+            if len(self._states) >= 4:  # a few sizes and modes at a time, not a leak
+                self._states.pop(next(iter(self._states)))
+            self._states[key] = self.state(
+                qp.n, qp.m, settings, H=None if identity else qp.H, warm=warm
+            )
+        return self._states[key]
 
     def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
-        """Solve ``qp`` once from ``warm_start`` (a Solution, U (n+m,) or x (n,))."""
+        """Solve ``qp`` once from ``warm_start`` (a Solution, U (n+m,) or x (n,)).
+
+        Without a warm start the solve is cold (a state in cold mode: nothing carried over
+        from an earlier call); with one, the state is in warm mode and keeps what the
+        solver keeps between calls (DAQP its working set, OSQP its iterates).
+        """
         U = initial_vector(qp, warm_start)
-        state = self._state_for(qp, settings)
+        state = self._state_for(qp, settings, warm=warm_start is not None)
         step = StepQP(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)
         start = time.perf_counter()
         code, iterations = solve_one(state, step, U)
         elapsed = time.perf_counter() - start
         status = Status(code)
-        # an answer (x, ς) only where the kernel produced one: solved, or the last iterate
-        # of an iterative method that ran out of iterations
-        usable = status in (Status.SOLVED, Status.MAX_ITER) and bool(np.all(np.isfinite(U)))
+        # an answer (x, ς) only where the kernel produced one (a kernel leaves U as it was
+        # when it has none, so anything else would hand back the warm start)
+        usable = status == Status.SOLVED and bool(np.all(np.isfinite(U)))
         info = state.info
         internal = float(info[INFO_SOLVE_TIME])
         return Solution(
