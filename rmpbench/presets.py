@@ -23,6 +23,8 @@ class Preset:
         success_tol: ‖x − x*‖∞ [rad/s] under which an answer passes cross-validation.
         feasibility_tol: worst violation of Jx = rdot or the bounds tolerated in an answer
             labelled "solved" (else it is relabelled "failed").
+        kkt_tol: the largest scaled KKT residual (rmpbench.checks.kkt_residuals) of an
+            answer labelled "solved" (else it is relabelled "inaccurate").
         plpe: tol, max_iter, omega, rcond for the six PLPE methods.
         backends: per-solver keyword settings, keyed by registry name.
     """
@@ -31,6 +33,7 @@ class Preset:
     description: str
     success_tol: float
     feasibility_tol: float
+    kkt_tol: float
     plpe: dict[str, Any]
     backends: dict[str, dict[str, Any]]
 
@@ -88,6 +91,7 @@ def load_preset(name: str) -> Preset:
         description=str(head.get("description", "")),
         success_tol=float(head["success_tol"]),
         feasibility_tol=float(head.get("feasibility_tol", 10 * float(head["success_tol"]))),
+        kkt_tol=float(head.get("kkt_tol", float(head["success_tol"]))),
         plpe=parsed,
         backends={k: dict(v) for k, v in backends.items()},
     )

@@ -144,7 +144,9 @@ def solve_qp(
             message=f"{type(exc).__name__}: {exc}",
             wall_time=time.perf_counter() - start,
         )
-    status, note = checked_status(qp, sol.x, sol.status, spec)
+    status, note, residuals = checked_status(qp, sol.x, sol.status, spec, sol.dual)
+    if residuals:
+        sol.extras["kkt"] = residuals
     if note:
         sol.status, sol.message = status, f"{note}; {sol.message}"
     return sol

@@ -41,6 +41,8 @@ class SettingSpec:
             if not isinstance(value, str):
                 raise ValueError(f"{where} must be a string, got {value!r}")
             return value
+        if isinstance(value, bool) and self.kind is int:
+            value = int(value)  # a C int flag (OSQP's polishing) given as true/false
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"{where} must be a number, got {value!r}")
         if self.kind is int and float(value) != int(value):

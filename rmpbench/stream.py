@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any
@@ -134,8 +133,10 @@ class AlongResult:
         status: Status value per QP; iterations: −1 where unknown.
         x: answers (K, n), NaN where there is none.
         time_s: solve time per QP [s] in ``tier`` (compiled: the kernel alone; python-api:
-            the whole solve_qp call); internal_s: the solver's own solve time [s] (NaN
-            where it has none).
+            the solver's call through its Python API, rmpbench's checks not included);
+            internal_s: the solver's own solve time [s] (NaN where it has none).
+        kkt: the worst scaled KKT residual of each answer labelled solved by the solver
+            (rmpbench.checks.kkt_residuals; NaN where there is none).
         x_error: ‖x − x*‖∞ [rad/s] (inf without x); objective_gap: f(x) − f(x*);
         violation: worst of ‖Jx − rdot‖∞ and the bound violation.
         passed: status SOLVED and x_error ≤ success_tol (the preset's).
@@ -152,6 +153,7 @@ class AlongResult:
     x: np.ndarray
     time_s: np.ndarray
     internal_s: np.ndarray
+    kkt: np.ndarray
     x_error: np.ndarray
     objective_gap: np.ndarray
     violation: np.ndarray
@@ -177,6 +179,7 @@ class AlongResult:
             "internal_median": float(np.nanmedian(self.internal_s))
             if np.isfinite(self.internal_s).any()
             else float("nan"),
+            "kkt_worst": float(np.nanmax(self.kkt)) if np.isfinite(self.kkt).any() else np.nan,
             "iterations_mean": float(np.mean(self.iterations[self.iterations >= 0]))
             if np.any(self.iterations >= 0)
             else float("nan"),
@@ -205,54 +208,60 @@ def solve_along(
     tier = tier or (COMPILED if compiled else PYTHON_API)
     spec = load_preset(preset)
     arrays = stream.arrays(sel)
-    K = arrays[1].shape[0]
-    x_ref = stream.x_ref[sel]
     if tier == COMPILED:
         if not compiled:
             raise ValueError(f"tier: {solver} has no compiled kernel; use tier {PYTHON_API!r}")
-        status, iterations, x, time_s, internal = _along_compiled(
-            entry, spec, arrays, warm, settings
-        )
-        message = ""
+        raw = _along_compiled(entry, spec, arrays, warm, settings)
     elif tier == PYTHON_API:
-        status, iterations, x, time_s, internal, message = _along_python(
-            solver, preset, stream, sel, warm, settings
-        )
+        raw = _along_python(solver, preset, stream, sel, warm, settings)
     else:
         raise ValueError(f"tier: must be {COMPILED!r} or {PYTHON_API!r}, got {tier!r}")
-    x_error = np.full(K, np.inf)
-    gap = np.full(K, np.inf)
-    violation = np.full(K, np.inf)
-    for k in range(K):
-        if tier == COMPILED and status[k] == Status.INFEASIBLE:
-            qp = QP(*(a[k] for a in arrays))
-            status[k], note = checked_status(qp, None, Status(status[k]), spec)
-            message = message or note
-        if np.all(np.isfinite(x[k])):
-            qp = QP(*(a[k] for a in arrays))
-            x_error[k] = float(np.max(np.abs(x[k] - x_ref[k])))
-            gap[k] = qp.objective(x[k]) - qp.objective(x_ref[k])
-            violation[k] = max(qp.equality_residual(x[k]), qp.bound_violation(x[k]))
-            if tier == COMPILED:
-                status[k], note = checked_status(qp, x[k], Status(status[k]), spec)
-                message = message or note
-    passed = (status == Status.SOLVED) & (x_error <= spec.success_tol)
+    if tier == COMPILED:
+        _check_compiled(raw, arrays, spec)
+    return _scored(raw, arrays, stream.x_ref[sel], solver, preset, tier, warm, spec)
+
+
+def _check_compiled(raw: dict, arrays, spec) -> None:
+    """The checks solve_qp applies to each answer, applied to a compiled pass's answers."""
+    for k in np.flatnonzero(np.isin(raw["status"], (Status.SOLVED, Status.INFEASIBLE))):
+        qp = QP(*(a[k] for a in arrays))
+        x = raw["x"][k] if raw["status"][k] == Status.SOLVED else None
+        status, note, residuals = checked_status(
+            qp, x, Status(raw["status"][k]), spec, raw["dual"][k]
+        )
+        raw["status"][k] = status
+        raw["kkt"][k] = residuals.get("kkt", np.nan)
+        raw["message"] = raw["message"] or (f"QP {k}: {note}" if note else "")
+    raw["x"][raw["status"] != Status.SOLVED] = np.nan
+
+
+def _scored(raw, arrays, x_ref, solver, preset, tier, warm, spec) -> AlongResult:
+    K = raw["status"].shape[0]
+    x = raw["x"]
+    x_error, gap, violation = np.full(K, np.inf), np.full(K, np.inf), np.full(K, np.inf)
+    for k in np.flatnonzero(np.all(np.isfinite(x), axis=1)):
+        qp = QP(*(a[k] for a in arrays))
+        x_error[k] = float(np.max(np.abs(x[k] - x_ref[k])))
+        gap[k] = qp.objective(x[k]) - qp.objective(x_ref[k])
+        violation[k] = max(qp.equality_residual(x[k]), qp.bound_violation(x[k]))
+    passed = (raw["status"] == Status.SOLVED) & (x_error <= spec.success_tol)
     return AlongResult(
         solver=solver,
         preset=preset,
         tier=tier,
         warm=warm,
         success_tol=spec.success_tol,
-        status=status,
-        iterations=iterations,
+        status=raw["status"],
+        iterations=raw["iterations"],
         x=x,
-        time_s=time_s,
-        internal_s=internal,
+        time_s=raw["time_s"],
+        internal_s=raw["internal_s"],
+        kkt=raw["kkt"],
         x_error=x_error,
         objective_gap=gap,
         violation=violation,
         passed=passed,
-        message=message,
+        message=raw["message"],
     )
 
 
@@ -270,9 +279,16 @@ def _along_compiled(entry, spec, arrays, warm, settings):
     iterations = np.zeros(K, dtype=np.int64)
     step_ns = np.full(K, -1, dtype=np.int64)
     solve_sequence(state, *arrays, U, status, iterations, step_ns, warm, CLOCK_ADDRESS)
-    x = U[:, :n].copy()
-    x[status != Status.SOLVED] = np.nan
-    return status, iterations, x, step_ns * 1e-9, np.full(K, np.nan)
+    return {
+        "status": status,
+        "iterations": iterations,
+        "x": U[:, :n].copy(),
+        "dual": U[:, n:].copy(),
+        "time_s": step_ns * 1e-9,
+        "internal_s": np.full(K, np.nan),
+        "kkt": np.full(K, np.nan),
+        "message": "",
+    }
 
 
 def _along_python(solver, preset, stream, sel, warm, settings):
@@ -283,14 +299,15 @@ def _along_python(solver, preset, stream, sel, warm, settings):
     x = np.full((K, n), np.nan)
     time_s = np.zeros(K)
     internal = np.full(K, np.nan)
+    kkt = np.full(K, np.nan)
     previous: Solution | None = None
     message = ""
     for j, k in enumerate(idx):
         qp = stream.qp(int(k))
-        t0 = time.perf_counter()
         sol = solve_qp(solver, qp, preset=preset, warm_start=previous, **settings)
-        time_s[j] = time.perf_counter() - t0
+        time_s[j] = sol.wall_time
         status[j] = sol.status
+        kkt[j] = sol.extras.get("kkt", {}).get("kkt", np.nan)
         iterations[j] = -1 if sol.iterations is None else sol.iterations
         if sol.solve_time is not None:
             internal[j] = sol.solve_time
@@ -299,4 +316,12 @@ def _along_python(solver, preset, stream, sel, warm, settings):
         previous = sol if (warm and sol.solved) else None
         if not sol.solved:
             message = message or f"QP {k}: {sol.status.label}: {sol.message}"
-    return status, iterations, x, time_s, internal, message
+    return {
+        "status": status,
+        "iterations": iterations,
+        "x": x,
+        "time_s": time_s,
+        "internal_s": internal,
+        "kkt": kkt,
+        "message": message,
+    }

@@ -8,7 +8,9 @@ from typing import Any
 import numpy as np
 
 from rmpbench.backends._common import not_found, raised
+from rmpbench.backends.settings_specs import library_spec
 from rmpbench.problem import QP, Solution
+from rmpbench.settings import SettingSpec
 from rmpbench.status import Status
 
 #: cvxpy solvers registered as "cvxpy-<name>" when installed.
@@ -23,6 +25,12 @@ class CvxpyBackend:
     def __init__(self, solver: str) -> None:
         self.solver = solver
         self.name = f"cvxpy-{solver.lower()}"
+
+    @property
+    def spec(self):
+        """cvxpy's verbose and the solver's own settings (cvxpy passes them through)."""
+        spec = library_spec(self.solver.lower())
+        return None if spec is None else {"verbose": SettingSpec(bool), **spec}
 
     def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
         """Build and solve the cvxpy problem (``warm_start`` is not used by cvxpy here)."""

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from rmpbench.backends._common import not_found, paper_dual, primal_start, raised
+from rmpbench.backends.settings_specs import library_spec
 from rmpbench.problem import QP, Solution
 from rmpbench.status import Status
 
@@ -23,6 +24,11 @@ class DaqpNative:
 
     family = "native"
     name = "daqp-native"
+
+    @property
+    def spec(self):
+        """daqp.solve's settings."""
+        return library_spec("daqp")
 
     def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
         import daqp
@@ -63,6 +69,11 @@ class OsqpNative:
 
     family = "native"
     name = "osqp-native"
+
+    @property
+    def spec(self):
+        """OSQP's settings."""
+        return library_spec("osqp")
 
     def __init__(self) -> None:
         self._solver = None
@@ -165,6 +176,11 @@ class ProxqpNative:
 
     family = "native"
     name = "proxqp-native"
+
+    @property
+    def spec(self):
+        """ProxQP's settings."""
+        return library_spec("proxqp")
 
     def __init__(self) -> None:
         self._qp = None

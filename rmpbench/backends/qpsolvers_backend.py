@@ -10,6 +10,7 @@ import numpy as np
 import qpsolvers
 
 from rmpbench.backends._common import not_found, paper_dual, primal_start, raised
+from rmpbench.backends.settings_specs import qpsolvers_spec
 from rmpbench.problem import QP, Solution
 from rmpbench.status import Status
 
@@ -35,6 +36,11 @@ class QpsolversBackend:
 
     def __init__(self, name: str) -> None:
         self.name = name
+
+    @property
+    def spec(self):
+        """The settings this backend takes (None: unknown, not checked)."""
+        return qpsolvers_spec(self.name)
 
     def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
         """Solve ``qp``; ``warm_start`` (a Solution or an (n,) x) becomes qpsolvers' initvals."""
