@@ -511,7 +511,19 @@ class OsqpState(NamedTuple):
     info: np.ndarray
 
 
+#: Addresses of the OSQP workspaces set up and not yet cleaned up.
+_LIVE: set[int] = set()
+
+
+def live_workspaces() -> int:
+    """How many OSQP workspaces are set up and not yet freed (states still alive)."""
+    return len(_LIVE)
+
+
 def _cleanup(cleanup_address: int, solver: int) -> None:
+    """osqp_cleanup(solver): run once by the finalizer of a state's memory (or by a failed
+    setup)."""
+    _LIVE.discard(solver)
     fn = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p)(cleanup_address)
     fn(ctypes.c_void_p(solver))
 
@@ -596,6 +608,7 @@ def _setup(
         if solver:
             _cleanup(lib.address["osqp_cleanup"], solver)
         raise ValueError(f"{NAME}: osqp_setup failed: {_error_message(lib, rc)}")
+    _LIVE.add(solver)
     weakref.finalize(memory, _cleanup, lib.address["osqp_cleanup"], solver)
     head = _at(solver, _SOLVER)
     info = _get(head, _SOLVER, "info")
