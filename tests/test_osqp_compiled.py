@@ -35,13 +35,18 @@ DUAL_TOL = 1e-6  # ‖ς − ς*‖∞
 
 @pytest.fixture(scope="module", autouse=True)
 def registered():
+    """This module's own registration of osqp-compiled; whatever was registered under the
+    name before is put back afterwards."""
     if REASON is not None:
         yield None
         return
+    previous = rmpbench.registry._REGISTRY.get(NAME)
     solver = oc.make_solver()
     rmpbench.register(solver, replace=True)
     yield solver
     rmpbench.registry.unregister(NAME)
+    if previous is not None:
+        rmpbench.register(previous)
 
 
 def high() -> dict:
@@ -333,10 +338,12 @@ def test_size_change_sets_up_a_new_workspace_and_frees_the_old(rmp_problems, ran
         assert sol.status == Status.SOLVED, sol.message
         assert_matches(sol.x, sol.dual, ref, f"n = {qp.n}, m = {qp.m}")
     gc.collect()
-    # the solver keeps the last state only; every replaced one was cleaned up
-    assert oc.live_workspaces() <= before + 1
+    # the registry entry keeps a few recent states (CompiledSolver's cache), not one per call
+    assert oc.live_workspaces() <= before + 4
+    # a state's OSQP workspace is freed with the state
+    during = oc.live_workspaces()
     state = rmpbench.registry.get_solver(NAME).state(4, 2, high())
-    assert oc.live_workspaces() <= before + 2
+    assert oc.live_workspaces() == during + 1
     del state
     gc.collect()
-    assert oc.live_workspaces() <= before + 1
+    assert oc.live_workspaces() == during

@@ -31,7 +31,26 @@ the loaded library before the adapter is registered.
 Warm start: U = [x; ς] gives x, the equality multipliers y_eq = −ς (OSQP writes
 stationarity as Px + q + Aᵀy = 0, the paper as Hx + c = Jᵀς + ℘⁻ − ℘⁺) and the bound
 multipliers from stationarity of the current problem, y_b = Jᵀς − Hx − c (= ℘⁺ − ℘⁻ at the
-optimum); U = 0 is a cold start.
+optimum; warm from a neighbouring optimum this needs a quarter to a third fewer iterations
+than y_b = 0 on the rmp and random families). U = 0, or a state made with ``warm=False``,
+is a cold start (osqp_cold_start: x = z = y = 0; ρ as adapted by the previous solves stays,
+as in OSQP's own interface).
+
+Status: OSQP's status_val is mapped explicitly (:func:`status_of`), and a failing return
+code of any call is FAILED. U is written only for solved, solved inaccurate and maximum
+iterations, and only when the solution is finite: for the infeasible statuses OSQP's
+solution is its OSQP_NAN, which in v1.0.0 is the finite 2143289344.0
+(``(OSQPFloat)0x7fc00000UL``), so it is never read.
+
+``state.info``: [0] OSQP's primal residual, [1] its solve time [s] (info->solve_time, the
+ADMM iterations; what osqp-native reports), [2] its polish time [s], [3] its status_val, or
+−(error code) when a call returned an error.
+
+Caveats of the wheel's build: osqp_solve saves and restores the process's SIGINT handler in
+one global, so solves on several threads at once may leave OSQP's handler installed; OSQP
+prints errors (and, with polishing on and m = 0, "Polishing not needed") through Python's
+stdout with PyGILState_Ensure, which from a worker thread of a parallel region waits for the
+GIL the main thread holds. Polishing allocates (PyMem_RawMalloc) on every solve.
 """
 
 from __future__ import annotations
