@@ -347,3 +347,18 @@ def test_size_change_sets_up_a_new_workspace_and_frees_the_old(rmp_problems, ran
     del state
     gc.collect()
     assert oc.live_workspaces() == during
+
+
+def test_a_problem_of_another_size_fails_without_a_crash(rmp_problems, random_problems):
+    state = rmpbench.registry.get_solver(NAME).state(6, 3, high())
+    small = next(qp for qp in random_problems[0] if (qp.n, qp.m) != (6, 3))
+    U = np.zeros(small.n + small.m)
+    status, iterations = solve_one(state, step(small), U)
+    assert status == Status.FAILED and iterations == -1
+    assert np.array_equal(U, np.zeros(small.n + small.m))
+    # the state still solves its own size
+    qp, ref = rmp_problems[0][0], rmp_problems[1][0]
+    U = np.zeros(qp.n + qp.m)
+    status, _ = solve_one(state, step(qp), U)
+    assert status == Status.SOLVED
+    assert_matches(U[: qp.n], U[qp.n :], ref, "after a wrong-size call")

@@ -294,9 +294,6 @@ _SOLVER = LAYOUTS["OSQPSolver"]
 
 # -- the settings the adapter takes --------------------------------------------------------
 
-_NONNEG = SettingSpec(float, 0.0)
-_POS = SettingSpec(float, 0.0, strict=True)
-
 #: Settings of osqp-compiled (OSQPSettings fields; verbose is always off, warm starting is
 #: the state's ``warm``). Bounds follow OSQP's validate_settings.
 OSQP_SPEC: dict[str, SettingSpec] = {
@@ -376,10 +373,10 @@ def _load() -> Library:
 
 
 def _error_message(lib: Library, code: int) -> str:
-    try:
-        return lib.cdll.osqp_error_message(int(code)).decode()
-    except Exception:  # an out-of-range code
+    """OSQP's message for an error code ≥ 1 (osqp_error_message clamps codes past the last)."""
+    if code < 1:
         return f"error {code}"
+    return f"{lib.cdll.osqp_error_message(int(code)).decode()} (error {code})"
 
 
 _LIBRARY: Library | None = None
@@ -709,12 +706,15 @@ def _error(state, code):
 @njit(inline="always")
 def osqp_kernel(state, qp, U):
     """Send the step's q, l, u (and A's values when J changed), warm- or cold-start, solve,
-    and write [x; −y_eq] into U when OSQP has an answer (see the module docstring)."""
+    and write [x; −y_eq] (x [rad/s]) into U when OSQP has an answer (see the module
+    docstring). A problem whose size is not the state's is FAILED without any OSQP call."""
     info = state.info
     for k in range(info.shape[0]):
         info[k] = np.nan
     n = qp.c.shape[0]
     m = qp.rdot.shape[0]
+    if n != state.q.shape[0] or n + m != state.lo.shape[0] or U.shape[0] != n + m:
+        return np.int64(_FAILED), np.int64(-1)
     q, lo, up = state.q, state.lo, state.up
     for i in range(n):
         q[i] = qp.c[i]
@@ -900,9 +900,11 @@ _STATUS_NAMES = {v: k for k, v in OSQP_STATUS.items()}
 
 def _describe(status: Status, iterations: int, info: np.ndarray) -> str:
     code = info[3]
-    if np.isfinite(code) and code < 0:
+    if not np.isfinite(code):
+        return f"{status.label}: no OSQP call made (the problem is not of the state's size)"
+    if code < 0:
         return f"{status.label}: an OSQP call returned error {int(-code)}"
-    said = _STATUS_NAMES.get(int(code), "no status") if np.isfinite(code) else "no status"
+    said = _STATUS_NAMES.get(int(code), f"status_val {int(code)}")
     return (
         f"{status.label}: osqp status {said!r} ({iterations} iterations, "
         f"prim_res {info[INFO_RESIDUAL]:.3g})"
