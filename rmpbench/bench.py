@@ -163,7 +163,8 @@ def ns_per_iteration(stream: SubproblemStream, method: str, repeats: int, sample
             U = np.zeros((K, n + m))
             st, it = np.zeros(K, dtype=np.int64), np.zeros(K, dtype=np.int64)
             t0 = time.perf_counter()
-            solve_sequence(state, *arrays, U, st, it, np.zeros(K, dtype=np.int64), False, 0)
+            ns, internal = np.zeros(K, dtype=np.int64), np.zeros(K)
+            solve_sequence(state, *arrays, U, st, it, ns, internal, False, 0)
             out.append(time.perf_counter() - t0)
         return statistics.median(out[1:]), it
 
@@ -370,7 +371,9 @@ def run_bench(out: str | Path, *, quick: bool = False, progress=print) -> Path:
     result["ns_per_iteration"] = [
         ns_per_iteration(streams[STREAMS[0]], m, repeats, sample) for m in METHODS
     ]
-    result["batch"] = [batch_rate(streams[STREAMS[0]], s, repeats, sample) for s in compiled]
+    # OSQP's wheel keeps one global SIGINT handler per solve: not for several threads at once
+    parallel = [s for s in compiled if s != "osqp-compiled"]
+    result["batch"] = [batch_rate(streams[STREAMS[0]], s, repeats, sample) for s in parallel]
     progress("scaling")
     sizes = (4, 8, 16, 32) if quick else (4, 8, 16, 32, 64)
     scaling_solvers = [*compiled, *(s for s in ("daqp", "osqp", "quadprog") if s in peers)]

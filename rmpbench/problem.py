@@ -120,6 +120,11 @@ def make_qp(H, c, J, rdot, lb, ub) -> QP:
     return QP(H=H, c=c, J=J, rdot=rdot, lb=lb, ub=ub)
 
 
+class SolverContractError(TypeError):
+    """A solver broke the solver interface (e.g. returned an unknown status): an error of
+    the solver's code, raised to its author rather than recorded as a failed solve."""
+
+
 @dataclass
 class Solution:
     """What one solver returned for one problem.
@@ -153,7 +158,10 @@ class Solution:
     extras: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.status = Status.parse(self.status)
+        try:
+            self.status = Status.parse(self.status)
+        except ValueError as exc:
+            raise SolverContractError(f"solver {self.solver!r} returned {exc}") from None
 
     @property
     def solved(self) -> bool:

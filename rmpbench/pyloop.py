@@ -57,9 +57,8 @@ def python_loop(
             out.r_actual[k + 1 :] = pos
             break
         qp = QP(*(a.copy() for a in qp_arrays))
-        t0 = time.perf_counter_ns()
-        sol = solve_qp(solver, qp, preset=preset, warm_start=previous, **settings)
-        out.step_ns[k] = time.perf_counter_ns() - t0
+        sol = solve_qp(solver, qp, preset=preset, warm_start=previous, verify=False, **settings)
+        out.step_ns[k] = round(sol.wall_time * 1e9)  # the solver's call, not rmpbench's checks
         internal_s[k] = np.nan if sol.solve_time is None else sol.solve_time
         out.status[k] = sol.status
         out.iterations[k] = -1 if sol.iterations is None else sol.iterations

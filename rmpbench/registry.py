@@ -21,7 +21,7 @@ from rmpbench.compiled.solver import Unavailable
 from rmpbench.plpe.methods import METHODS
 from rmpbench.plpe.solver import plpe_solver
 from rmpbench.presets import load_preset
-from rmpbench.problem import QP, Solution, make_qp
+from rmpbench.problem import QP, Solution, SolverContractError, make_qp
 from rmpbench.settings import check_settings
 from rmpbench.status import Status
 
@@ -75,7 +75,25 @@ def _populate() -> None:
 
 
 def register(solver: Solver, *, replace: bool = False) -> None:
-    """Add ``solver`` under ``solver.name``."""
+    """Add ``solver`` under ``solver.name``.
+
+    Raises:
+        TypeError: ``solver`` lacks a string ``name`` or ``family`` or a callable ``solve``.
+        ValueError: the name is taken (pass ``replace=True``).
+    """
+    missing = [
+        what
+        for what, ok in (
+            ("a string 'name'", isinstance(getattr(solver, "name", None), str)),
+            ("a string 'family'", isinstance(getattr(solver, "family", None), str)),
+            ("a method 'solve(qp, settings, warm_start)'", callable(getattr(solver, "solve", None))),
+        )
+        if not ok
+    ]
+    if missing:
+        raise TypeError(f"solver: {solver!r} is not a solver: it needs {', '.join(missing)}")
+    if not solver.name:
+        raise ValueError("solver: the name must not be empty")
     if solver.name in _REGISTRY and not replace:
         raise ValueError(f"solver: {solver.name!r} is already registered")
     _REGISTRY[solver.name] = solver
@@ -117,9 +135,16 @@ def solve_qp(
     *,
     preset: str = "paper",
     warm_start: Any = None,
+    verify: bool = True,
     **settings: Any,
 ) -> Solution:
     """Solve a validated QP with solver ``name``; never raises on a solver's failure.
+
+    With ``verify`` (the default) the answer goes through rmpbench.checks: an answer
+    labelled solved that is infeasible becomes FAILED, one that is not optimal by scaled KKT
+    residuals becomes INACCURATE (the residuals are in ``extras["kkt"]``), an "infeasible"
+    that an LP disproves becomes FAILED. A closed loop passes ``verify=False``: it acts on
+    the solver's own verdict, as the compiled loop does.
 
     Settings given here override those of the preset. An answer the solver labels "solved"
     that violates Jx = rdot or the bounds by more than the preset's feasibility_tol is
@@ -137,6 +162,8 @@ def solve_qp(
     start = time.perf_counter()
     try:
         sol = solver.solve(qp, merged, warm_start)
+    except SolverContractError:
+        raise
     except Exception as exc:
         return Solution(
             solver=name,
@@ -144,6 +171,12 @@ def solve_qp(
             message=f"{type(exc).__name__}: {exc}",
             wall_time=time.perf_counter() - start,
         )
+    if not isinstance(sol, Solution):
+        raise SolverContractError(
+            f"solver {name!r} returned {type(sol).__name__}, not a rmpbench Solution"
+        )
+    if not verify:
+        return sol
     status, note, residuals = checked_status(qp, sol.x, sol.status, spec, sol.dual)
     if residuals:
         sol.extras["kkt"] = residuals

@@ -278,14 +278,15 @@ def _along_compiled(entry, spec, arrays, warm, settings):
     status = np.zeros(K, dtype=np.int64)
     iterations = np.zeros(K, dtype=np.int64)
     step_ns = np.full(K, -1, dtype=np.int64)
-    solve_sequence(state, *arrays, U, status, iterations, step_ns, warm, CLOCK_ADDRESS)
+    internal = np.full(K, np.nan)
+    solve_sequence(state, *arrays, U, status, iterations, step_ns, internal, warm, CLOCK_ADDRESS)
     return {
         "status": status,
         "iterations": iterations,
         "x": U[:, :n].copy(),
         "dual": U[:, n:].copy(),
         "time_s": step_ns * 1e-9,
-        "internal_s": np.full(K, np.nan),
+        "internal_s": internal,
         "kkt": np.full(K, np.nan),
         "message": "",
     }

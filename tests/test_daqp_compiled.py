@@ -70,7 +70,8 @@ def _sequence(problems, *, warm: bool):
     status = np.zeros(K, dtype=np.int64)
     iterations = np.zeros(K, dtype=np.int64)
     step_ns = np.full(K, -1, dtype=np.int64)
-    solve_sequence(state, *_stack(problems), U, status, iterations, step_ns, warm, 0)
+    internal = np.zeros(K)
+    solve_sequence(state, *_stack(problems), U, status, iterations, step_ns, internal, warm, 0)
     return U, status, iterations
 
 

@@ -220,7 +220,8 @@ def run_sequence(problems, warm):
     status = np.zeros(K, dtype=np.int64)
     iterations = np.zeros(K, dtype=np.int64)
     step_ns = np.full(K, -1, dtype=np.int64)
-    solve_sequence(state, *stacked(problems), U, status, iterations, step_ns, warm, 0)
+    internal = np.zeros(len(problems))
+    solve_sequence(state, *stacked(problems), U, status, iterations, step_ns, internal, warm, 0)
     return U, status, iterations
 
 

@@ -185,6 +185,7 @@ class ProxqpNative:
     def __init__(self) -> None:
         self._qp = None
         self._key: tuple | None = None
+        self._has_result = False
 
     def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
         from proxsuite import proxqp
@@ -197,18 +198,21 @@ class ProxqpNative:
                 for name, value in settings.items():
                     setattr(solver.settings, name, value)
                 solver.init(qp.H, qp.c, qp.J, qp.rdot, None, None, None, qp.lb, qp.ub)
-                self._qp, self._key = solver, key
+                self._qp, self._key, self._has_result = solver, key, False
             else:
                 self._qp.update(H=qp.H, g=qp.c, A=qp.J, b=qp.rdot, l_box=qp.lb, u_box=qp.ub)
             # warm start from the workspace's previous result only when the caller passes a
-            # warm start (the previous step of a loop); from an unrelated problem ProxQP may
-            # report the next one primal infeasible.
+            # warm start (the previous step of a loop) and the workspace holds a result of a
+            # problem of this size: on a fresh workspace ProxQP 0.8 dereferences the empty
+            # previous result and the process dies (SIGSEGV); from an unrelated problem it
+            # may report the next one primal infeasible.
             self._qp.settings.initial_guess = (
                 proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-                if warm_start is not None
+                if warm_start is not None and self._has_result
                 else proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
             )
             self._qp.solve()
+            self._has_result = True
         except Exception as exc:
             self._key = None
             return raised(self.name, exc, start)

@@ -20,7 +20,8 @@ The kernel contract:
 - it returns (Status value, iterations) as two int64, iterations −1 where unknown;
 - ``state.info`` (float64, length ≥ 2) receives the solver's own residual in info[0] and its
   own solve time [s] in info[1] (NaN where it has none);
-- it allocates nothing: everything it needs lives in ``state``.
+- it allocates nothing: everything it needs lives in ``state``;
+- it answers FAILED, touching nothing, for a problem of another size than its state's.
 """
 
 from __future__ import annotations
@@ -59,12 +60,13 @@ def kernel_of(state_class: type) -> Callable:
     return _KERNELS[state_class]
 
 
-def with_kernel(factory: Callable[[Callable], Callable]) -> Callable:
+def with_kernel(factory: Callable[[Callable], Callable], *, parallel: bool = False) -> Callable:
     """``f(state, *args)`` running ``factory(kernel_of(type(state)))(state, *args)``.
 
     In compiled code the kernel is resolved from the state's NamedTuple class when the
-    caller is compiled, and the body is compiled for it (the kernel inlined); from Python
-    (or with NUMBA_DISABLE_JIT=1) the body runs as plain Python.
+    caller is compiled, and the body is compiled for it (the kernel inlined; with
+    ``parallel`` its ``prange`` loops run on every thread); from Python (or with
+    NUMBA_DISABLE_JIT=1) the body runs as plain Python.
     """
 
     def run(state, *args):
@@ -77,7 +79,7 @@ def with_kernel(factory: Callable[[Callable], Callable]) -> Callable:
         kernel = _KERNELS.get(state.instance_class)
         if kernel is None:
             return None
-        body = njit(factory(kernel))
+        body = njit(parallel=parallel)(factory(kernel))
 
         def impl(state, *args):
             return body(state, *args)

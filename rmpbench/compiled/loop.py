@@ -13,7 +13,7 @@ from numba import get_num_threads, njit, prange
 
 from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.ffi import now_ns
-from rmpbench.compiled.kernels import with_kernel
+from rmpbench.compiled.kernels import INFO_SOLVE_TIME, with_kernel
 from rmpbench.scheme import build_step
 from rmpbench.status import Status
 
@@ -63,7 +63,7 @@ def _closed_loop(kernel):
 
 
 def _solve_sequence(kernel):
-    def body(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, warm, clock):
+    def body(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock):
         K, n = c.shape
         m = rdot.shape[1]
         Uk = np.zeros(n + m)
@@ -79,6 +79,7 @@ def _solve_sequence(kernel):
                 step_ns[k] = now_ns(clock, ts) - t0
             status[k] = st
             iterations[k] = it
+            internal[k] = state.info[INFO_SOLVE_TIME]
             for i in range(n + m):
                 U[k, i] = Uk[i]
 
@@ -107,7 +108,7 @@ def _solve_chunks(kernel):
 
 _closed_loop_for = with_kernel(_closed_loop)
 _solve_sequence_for = with_kernel(_solve_sequence)
-_solve_chunks_for = with_kernel(_solve_chunks)
+_solve_chunks_for = with_kernel(_solve_chunks, parallel=True)
 
 
 @njit(cache=True)
@@ -128,14 +129,19 @@ def closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock):
 
 
 @njit(cache=True)
-def solve_sequence(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, warm, clock):
+def solve_sequence(
+    state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
+):
     """Solve the stacked QPs k = 0..K−1 in order (arrays (K, …) in StepQP's field names).
 
     ``warm``: problem k starts from problem k−1's answer when that one was solved, else
     (and always without ``warm``) from U[k] as given. U[k] receives answer k; status,
-    iterations and (with a clock address) step_ns [ns] are written per problem.
+    iterations, the solver's own solve time [s] (internal, NaN where it has none) and,
+    with a clock address, the kernel's time [ns] (step_ns) are written per problem.
     """
-    _solve_sequence_for(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, warm, clock)
+    _solve_sequence_for(
+        state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
+    )
 
 
 # numba cannot cache parallel (parfor) functions: this one compiles in each process.
@@ -158,8 +164,6 @@ def solve_one(state, qp, U) -> tuple[int, int]:
     U1 = U[np.newaxis]
     status = np.zeros(1, dtype=np.int64)
     iterations = np.zeros(1, dtype=np.int64)
-    solve_sequence(state, *one, U1, status, iterations, _NO_TIMES, False, 0)
+    times = np.zeros(1, dtype=np.int64)
+    solve_sequence(state, *one, U1, status, iterations, times, np.zeros(1), False, 0)
     return int(status[0]), int(iterations[0])
-
-
-_NO_TIMES = np.zeros(1, dtype=np.int64)

@@ -21,6 +21,7 @@ from rmpbench.plpe.methods import NEEDS_INVERSE, NEEDS_IPM_INVERSE, RULES
 from rmpbench.status import Status
 
 _SOLVED = int(Status.SOLVED)
+_FAILED = int(Status.FAILED)
 
 
 class PLPEState(NamedTuple):
@@ -61,6 +62,8 @@ def plpe_kernel(rule, need_minv: bool, need_ipm_inv: bool, h_identity: bool):
 
     @njit(inline="always")
     def kernel(state, qp, U):
+        if state.F.shape[1] != U.shape[0] or qp.c.shape[0] + qp.rdot.shape[0] != U.shape[0]:
+            return _FAILED, 0
         if not state.warm:
             U[:] = 0.0
         status = factor_status(
