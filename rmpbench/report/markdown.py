@@ -10,6 +10,7 @@ import pandas as pd
 
 from rmpbench.plpe.methods import METHODS
 from rmpbench.report import figures
+from rmpbench.report.html import write_html
 from rmpbench.report.paper import PAPER_ERROR_BOUND
 from rmpbench.report.tables import (
     cases_frame,
@@ -65,7 +66,8 @@ def summary_table(out: Path) -> pd.DataFrame:
 
 
 def write_report(out: str | Path) -> Path:
-    """Write results/*.csv, figures/*.png and report.md under ``out``; return report.md."""
+    """Write results/*.csv, figures/*.png, report.md and report.html under ``out``; return
+    report.md."""
     out = Path(out)
     rows = load_cases(out)
     if not rows:
@@ -190,6 +192,7 @@ def write_report(out: str | Path) -> Path:
         lines += [f"- `{r.key}`: {r.message}" for _, r in errors.iterrows()]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
+    write_html(path)
     return path
 
 
