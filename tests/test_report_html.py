@@ -219,18 +219,16 @@ def test_report_html_in_headless_chromium(quick_run, tmp_path):
         assert driver.find_element(By.TAG_NAME, "h1").text == first_heading
         assert driver.title == first_heading
 
-        # a full-page screenshot: the window as tall as the page (which reflows at 1280 px)
-        height = 0
-        for _ in range(3):
-            new = driver.execute_script(
-                "return Math.ceil(Math.max(document.documentElement.scrollHeight,"
-                " document.body.scrollHeight))"
-            )
-            new = min(int(new), SCREENSHOT_MAX_HEIGHT)
-            if new == height:
-                break
-            height = new
-            driver.set_window_size(1280, height)
+        # a full-page screenshot: the viewport as tall as the page. The window's outer size
+        # includes a frame even when headless, so the window is grown by that frame.
+        page_height = driver.execute_script(
+            "return Math.ceil(document.documentElement.getBoundingClientRect().height)"
+        )
+        frame = driver.execute_script("return window.outerHeight - window.innerHeight")
+        viewport = min(int(page_height), SCREENSHOT_MAX_HEIGHT)
+        driver.set_window_size(1280, viewport + int(frame))
+        inner = driver.execute_script("return [window.innerWidth, window.innerHeight]")
+        assert inner == [1280, viewport], (inner, viewport)
         shot = quick_run / "report.png"
         assert driver.save_screenshot(str(shot))
     finally:
