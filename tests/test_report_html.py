@@ -129,6 +129,14 @@ def test_render_html_is_self_contained(tiny_report):
     assert all(i["src"].startswith("data:") for i in page.find("img"))
 
 
+def test_render_html_percent_encoded_path(tmp_path):
+    """markdown-it percent-encodes a path with a space; the file is still found."""
+    imsave(tmp_path / "two words.png", np.zeros((3, 3, 3)))
+    page = _parse(render_html("![spaced](<two words.png>)\n", tmp_path, title="t"))
+    assert not page.missing
+    assert _decode(page.find("img")[0]["src"]) == (tmp_path / "two words.png").read_bytes()
+
+
 def test_template_ships_with_the_package():
     assert (files("rmpbench.report") / "templates" / "report.html.j2").is_file()
 
