@@ -59,10 +59,14 @@ def _render_image(self, tokens: list[Token], idx: int, options, env: dict) -> st
     if src.startswith("data:"):
         return self.image(tokens, idx, options, env)
     path = _resolve(src, env["base_dir"])
-    if path is None:
+    try:
+        uri = None if path is None else _data_uri(path)
+    except OSError:  # unreadable: shown like a missing file
+        uri = None
+    if uri is None:
         name = unquote(src) or "(empty path)"
         return f'<span class="missing-figure">[missing figure: {escapeHtml(name)}]</span>'
-    token.attrSet("src", _data_uri(path))
+    token.attrSet("src", uri)
     return self.image(tokens, idx, options, env)
 
 
