@@ -13,11 +13,15 @@ The scaled residuals (:func:`kkt_residuals`) are relative to the data, so that s
 problem's H, c, J and rdot by any factor (which leaves x* where it is) leaves them as they
 are, from 1e-8 to 1e8:
 
-    primal   ‖Jx − rdot‖∞ / max(‖Jx‖∞, ‖rdot‖∞)
-    bounds   worst violation of lb ≤ x ≤ ub / max(‖lb‖∞, ‖ub‖∞, ‖x‖∞)
+    primal   ‖Jx − rdot‖∞ / max(‖Jx‖∞, ‖rdot‖∞, ‖J‖·x_ref)
+    bounds   worst violation of lb ≤ x ≤ ub / x_ref
     dual     maxᵢ min(|gᵢ| / g_ref, dᵢ / x_ref),  g = Hx + c − Jᵀς (eq. (15)),
-             g_ref = max(‖Hx‖∞, ‖c‖∞, ‖Jᵀς‖∞), x_ref = max(‖lb‖∞, ‖ub‖∞, ‖x‖∞),
+             g_ref = max(‖Hx‖∞, ‖c‖∞, ‖Jᵀς‖∞, ‖H‖·x_ref), x_ref = max(‖lb‖∞, ‖ub‖∞, ‖x‖∞),
              dᵢ the distance from xᵢ to the bound the sign of gᵢ needs (gᵢ > 0: the lower)
+
+with ‖·‖ of a matrix its largest entry: the terms ‖J‖·x_ref and ‖H‖·x_ref are the size
+the products could have in the box, so that data at rest (rdot and c near 0 at the ends
+of a path) do not turn rounding into a relative residual of 1.
 
 "dual" is zero exactly when stationarity, dual feasibility and complementarity hold (for
 each i, either the multiplier gᵢ vanishes or xᵢ sits on the bound its sign calls for), and
@@ -61,12 +65,18 @@ def kkt_residuals(qp: QP, x: np.ndarray, dual: np.ndarray | None) -> dict[str, f
     Jx = qp.J @ x
     primal = _ratio(
         float(np.max(np.abs(Jx - qp.rdot), initial=0.0)),
-        max(float(np.max(np.abs(Jx), initial=0.0)), float(np.max(np.abs(qp.rdot), initial=0.0))),
+        max(
+            float(np.max(np.abs(Jx), initial=0.0)),
+            float(np.max(np.abs(qp.rdot), initial=0.0)),
+            float(np.max(np.abs(qp.J), initial=0.0)) * x_ref,
+        ),
     )
     bounds = _ratio(qp.bound_violation(x), x_ref)
     Hx, Jts = qp.H @ x, qp.J.T @ dual
     g = Hx + qp.c - Jts
-    g_ref = max(np.max(np.abs(Hx)), np.max(np.abs(qp.c)), np.max(np.abs(Jts)))
+    g_ref = max(
+        np.max(np.abs(Hx)), np.max(np.abs(qp.c)), np.max(np.abs(Jts)), np.max(np.abs(qp.H)) * x_ref
+    )
     distance = np.where(g > 0.0, x - qp.lb, qp.ub - x)
     per = np.minimum(
         np.array([_ratio(abs(v), g_ref) for v in g]), np.maximum(distance, 0.0) / max(x_ref, 1e-300)

@@ -86,7 +86,10 @@ def register(solver: Solver, *, replace: bool = False) -> None:
         for what, ok in (
             ("a string 'name'", isinstance(getattr(solver, "name", None), str)),
             ("a string 'family'", isinstance(getattr(solver, "family", None), str)),
-            ("a method 'solve(qp, settings, warm_start)'", callable(getattr(solver, "solve", None))),
+            (
+                "a method 'solve(qp, settings, warm_start)'",
+                callable(getattr(solver, "solve", None)),
+            ),
         )
         if not ok
     ]

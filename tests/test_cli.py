@@ -60,7 +60,8 @@ def test_cross_validation_counts_match_the_stored_steps(quick_run):
         mine = steps[(steps.scenario == row.scenario) & (steps.solver == row.solver)]
         assert len(mine) == row.problems
         assert row.success_rate == pytest.approx(mine.passed.mean())
-        assert row.x_error_worst == pytest.approx(mine.x_error.max())
+        answered = mine.x_error[np.isfinite(mine.x_error)]
+        assert row.x_error_worst == pytest.approx(answered.max())
 
 
 class _Stop(Exception):

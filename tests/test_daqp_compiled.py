@@ -38,9 +38,13 @@ DUAL_TOL = 1e-6
 
 @pytest.fixture(scope="module", autouse=True)
 def registered():
+    """This module's own registration of daqp-compiled; the registry's entry is put back."""
+    previous = rmpbench.registry._REGISTRY.get(NAME)
     rmpbench.register(dc.make_solver(), replace=True)
     yield
     unregister(NAME)
+    if previous is not None:
+        rmpbench.register(previous)
 
 
 def _step(qp) -> StepQP:
