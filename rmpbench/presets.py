@@ -51,9 +51,22 @@ def available_presets() -> list[str]:
     return sorted(p.stem for p in data_dir("solvers").glob("*.toml"))
 
 
-@cache
 def load_preset(name: str) -> Preset:
-    """Read and validate solvers/<name>.toml (or a path to such a file)."""
+    """Read and validate solvers/<name>.toml (or a path to such a file).
+
+    Raises:
+        ValueError: not a string, an unknown preset, or a malformed file.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(
+            f"preset: expected a preset name ({', '.join(available_presets())}) or a .toml "
+            f"path, got {name!r}"
+        )
+    return _load_preset(name)
+
+
+@cache
+def _load_preset(name: str) -> Preset:
     path = Path(name)
     if path.suffix != ".toml":
         path = data_dir("solvers") / f"{name}.toml"

@@ -9,6 +9,7 @@ A scenario file (scenarios/<name>.toml)::
     lambda = 4.0      # drift-free coefficient λ (eq. (4)); 0 turns the criterion off
     kappa = 0.0       # position feedback gain κ [1/s] (0 in the paper)
     # nu = 1.7        # ν of eq. (9) [1/s]; default: the bound of Remark 1
+    # allow_small_nu = true   # accept a ν below Remark 1's bound (an error otherwise)
 
     [robot]
     name = "puma560"  # see rmpbench.robots.available_robots()
@@ -37,7 +38,7 @@ from rmpbench.paths import Path, make_path
 from rmpbench.robots.chain import Robot
 from rmpbench.scheme import remark1_nu
 
-_SCENARIO_KEYS = {"description", "T", "tau", "lambda", "kappa", "nu"}
+_SCENARIO_KEYS = {"description", "T", "tau", "lambda", "kappa", "nu", "allow_small_nu"}
 _ROBOT_KEYS = {"name", "params", "q0", "q_min", "q_max", "qd_min", "qd_max"}
 _PATH_KEYS = {"kind", "size", "plane", "tilt_deg"}
 
@@ -160,6 +161,14 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
     kappa = _number(where, "scenario", "kappa", head.get("kappa", 0.0), nonneg=True)
     nu_min = remark1_nu(robot)
     nu = _number(where, "scenario", "nu", head.get("nu", nu_min), positive=True)
+    allow_small = head.get("allow_small_nu", False)
+    if not isinstance(allow_small, bool):
+        raise ValueError(f"{where}: [scenario] allow_small_nu must be true or false")
+    if nu < nu_min * (1.0 - 1e-12) and not allow_small:
+        raise ValueError(
+            f"{where}: [scenario] nu = {nu:g} is below Remark 1's bound {nu_min:.6g} "
+            "(max_i (θ̇ᵢ⁺ − θ̇ᵢ⁻)/(θᵢ⁺ − θᵢ⁻)); set allow_small_nu = true to run it anyway"
+        )
     if "kind" not in pth:
         raise ValueError(f"{where}: [path] is missing key 'kind'")
     try:
@@ -190,13 +199,14 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
     )
 
 
-_OVERRIDES = {"T", "tau", "lam", "lambda", "kappa", "nu", "q0"}
+_OVERRIDES = {"T", "tau", "lam", "lambda", "kappa", "nu", "q0", "allow_small_nu"}
 
 
 def load_scenario(name_or_path: str | FilePath, **overrides: Any) -> Scenario:
     """Load a packaged scenario by name, or a .toml file by path, and validate it.
 
-    ``overrides`` replace scenario values: T, tau, lam (or "lambda"), kappa, nu, q0.
+    ``overrides`` replace scenario values: T, tau, lam (or "lambda"), kappa, nu, q0,
+    allow_small_nu.
     """
     unknown = set(overrides) - _OVERRIDES
     if unknown:
@@ -218,12 +228,19 @@ def load_scenario(name_or_path: str | FilePath, **overrides: Any) -> Scenario:
     return parse_scenario(raw, str(path), path.stem)
 
 
-def with_changes(scenario: Scenario, **changes: Any) -> Scenario:
-    """A copy of ``scenario`` with T, tau, lam, kappa or nu changed (path rebuilt for T)."""
+def with_changes(scenario: Scenario, *, allow_small_nu: bool = False, **changes: Any) -> Scenario:
+    """A copy of ``scenario`` with T, tau, lam, kappa or nu changed (path rebuilt for T); a
+    ν below Remark 1's bound is an error unless ``allow_small_nu``."""
     allowed = {"T", "tau", "lam", "kappa", "nu"}
     unknown = set(changes) - allowed
     if unknown:
         raise ValueError(f"changes: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+    bound = remark1_nu(scenario.robot)
+    if "nu" in changes and float(changes["nu"]) < bound * (1.0 - 1e-12) and not allow_small_nu:
+        raise ValueError(
+            f"nu: {changes['nu']!r} is below Remark 1's bound {bound:.6g}; pass "
+            "allow_small_nu=True to run it anyway"
+        )
     out = replace(scenario, **{k: float(v) for k, v in changes.items()})
     if "T" in changes:
         out = replace(out, path=replace(out.path, T=float(changes["T"])))

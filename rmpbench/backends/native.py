@@ -3,7 +3,9 @@
 qpsolvers builds each solver's problem from scratch on every call. In a control loop the
 problem's structure does not change from step to step, so a solver can keep its workspace
 and be updated and warm-started instead; these adapters measure what each solver can do
-then. Registered as "daqp-native", "osqp-native" and "proxqp-native".
+then. Registered as "daqp-native", "osqp-native" and "proxqp-native". A call with a warm
+start updates the kept workspace; a call without one sets up a new workspace (a cold solve
+is cold: nothing is carried over from an unrelated earlier problem).
 """
 
 from __future__ import annotations
@@ -131,7 +133,9 @@ class OsqpNative:
         key = (qp.n, qp.m, tuple(sorted(settings.items())))
         start = time.perf_counter()
         try:
-            if self._key != key:
+            # a cold call (no warm start) sets up afresh: nothing carries over from an
+            # unrelated earlier problem; a warm one updates the kept workspace
+            if self._key != key or warm_start is None:
                 self._setup(qp, settings)
                 self._key = key
             else:
@@ -193,7 +197,9 @@ class ProxqpNative:
         key = (qp.n, qp.m, tuple(sorted(settings.items())))
         start = time.perf_counter()
         try:
-            if self._key != key:
+            # a cold call (no warm start) sets up afresh: nothing carries over from an
+            # unrelated earlier problem; a warm one updates the kept workspace
+            if self._key != key or warm_start is None:
                 solver = proxqp.dense.QP(qp.n, qp.m, 0, True)
                 for name, value in settings.items():
                     setattr(solver.settings, name, value)
