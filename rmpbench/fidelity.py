@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import sys
 import time
 from fractions import Fraction
 from functools import cache
@@ -52,13 +53,14 @@ from rmpbench.compiled.bundles import loop_output, loop_work, robot_bundle, sche
 from rmpbench.compiled.loop import closed_loop
 from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.plpe.blocks import apply_M, apply_Minv
-from rmpbench.plpe.form import dense_rule, plpe_form
 from rmpbench.plpe.kernel import plpe_state, register_method
 from rmpbench.plpe.linalg import dot
-from rmpbench.plpe.solver import PLPE_SPEC, _describe, plpe_solver
+from rmpbench.plpe.methods import rule_m3
+from rmpbench.plpe.solver import PLPE_SPEC, _describe
 from rmpbench.presets import load_preset
 from rmpbench.problem import make_qp
 from rmpbench.reference import ReferenceFailure, reference_qp
+from rmpbench.report.paper import PAPER
 from rmpbench.scenario import Scenario, load_scenario
 from rmpbench.status import Status
 from rmpbench.tracking import COMPILED, Trajectory, reference_arrays, track
@@ -240,15 +242,12 @@ def exact_optimum(data: dict) -> dict:
         and all(lb[i] <= x[i] <= ub[i] for i in range(n)),
         "dual": all(v >= 0 for v in z_lower + z_upper),
         "complementarity": all(
-            z_lower[i] * (x[i] - lb[i]) == 0 and z_upper[i] * (ub[i] - x[i]) == 0
-            for i in range(n)
+            z_lower[i] * (x[i] - lb[i]) == 0 and z_upper[i] * (ub[i] - x[i]) == 0 for i in range(n)
         ),
     }
     # every bound x* touches, strongly or weakly active, enters the independence check
     touching = [i for i in range(n) if x[i] == lb[i] or x[i] == ub[i]]
-    rows = [list(row) for row in J] + [
-        [Fraction(int(j == i)) for j in range(n)] for i in touching
-    ]
+    rows = [list(row) for row in J] + [[Fraction(int(j == i)) for j in range(n)] for i in touching]
     unique = _rank(rows) == len(rows)
     return {
         "x": x,
@@ -406,7 +405,11 @@ def first_failure(data: dict, iterations: int = SEARCH_ITERATIONS) -> dict | Non
 
 
 def search_class(
-    n: int, m: int, *, max_entry: int = SEARCH_MAX_ENTRY, iterations: int = SEARCH_ITERATIONS,
+    n: int,
+    m: int,
+    *,
+    max_entry: int = SEARCH_MAX_ENTRY,
+    iterations: int = SEARCH_ITERATIONS,
     before: tuple | None = None,
 ) -> tuple[dict | None, int]:
     """The first problem of class (n, m) (in the order of :func:`candidates` with entries up
@@ -468,7 +471,15 @@ def theorem3_counterexample(
         r["float"] = {
             key: float(r[key])
             for key in (
-                "ee", "rho", "before", "after", "decrease", "bound", "vGw", "wGv", "rho_wGw",
+                "ee",
+                "rho",
+                "before",
+                "after",
+                "decrease",
+                "bound",
+                "vGw",
+                "wGv",
+                "rho_wGw",
                 "paper30",
             )
         }
@@ -567,3 +578,345 @@ def counterexample_markdown(result: dict) -> str:
         f"{_fmt(last['bound'])}.\n",
     ]
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
+# Part 2: M3's readings (eq. (24))
+# ---------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def rule_m3_e47den(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """(24) with E47's denominator (23): Q = I + M⁻¹, ρ = ee / eᵀ(I+M⁻¹)e."""
+    N = n + m
+    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
+    for i in range(N):
+        d[i] = e[i] + t1[i]
+    return ee / (ee + dot(e, t1, N))
+
+
+@njit(cache=True, inline="always")
+def rule_m3_mnorm(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """(24) in the M-"norm": Q = I + M⁻¹, ρ = ee / vᵀMv, v = (I+M⁻¹)e (vᵀMv = v₁ᵀHv₁)."""
+    N = n + m
+    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
+    for i in range(N):
+        d[i] = e[i] + t1[i]
+    apply_M(H, J, n, m, d, t1, h_identity)
+    return ee / dot(d, t1, N)
+
+
+@njit(cache=True, inline="always")
+def rule_m3_2norm(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
+    """(24) in the 2-norm: Q = I + M⁻¹, ρ = ee / vᵀv, v = (I+M⁻¹)e."""
+    N = n + m
+    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
+    for i in range(N):
+        d[i] = e[i] + t1[i]
+    return ee / dot(d, d, N)
+
+
+#: reading name → its (Q, ρ) rule; "M3-literal" is rmpbench's M3 rule itself.
+M3_READINGS = {
+    "M3-literal": rule_m3,
+    "M3-E47den": rule_m3_e47den,
+    "M3-Mnorm": rule_m3_mnorm,
+    "M3-2norm": rule_m3_2norm,
+}
+
+#: What each reading's denominator is, for the tables.
+M3_DENOMINATORS = {
+    "M3-literal": "vᵀ(I+M⁻¹)v",
+    "M3-E47den": "eᵀ(I+M⁻¹)e",
+    "M3-Mnorm": "vᵀMv",
+    "M3-2norm": "vᵀv",
+}
+
+if __name__ != "__main__":  # run as a script, the module re-imports itself (see the end)
+    for _name, _rule in M3_READINGS.items():
+        register_method(_name, _rule, module="rmpbench.fidelity", need_minv=True)
+
+
+def reading_solver(name: str) -> CompiledSolver:
+    """The CompiledSolver of M3 reading ``name`` (not registered: analysis only)."""
+    if name not in M3_READINGS:
+        raise ValueError(f"reading: unknown M3 reading {name!r}; valid: {', '.join(M3_READINGS)}")
+
+    def make_state(n, m, settings, H=None, warm=True):
+        return plpe_state(
+            name, n, m, settings, h_identity=H is None, trace=settings.get("trace"), warm=warm
+        )
+
+    return CompiledSolver(name, "plpe", PLPE_SPEC, make_state, _describe)
+
+
+def track_compiled(
+    scenario: Scenario,
+    solver: CompiledSolver,
+    *,
+    preset: str = "paper",
+    max_steps: int | None = None,
+    warm: bool = True,
+) -> Trajectory:
+    """Closed-loop tracking of ``scenario`` with an unregistered CompiledSolver of the PLPE
+    family in the compiled tier: what :func:`rmpbench.tracking.track` does for a registered
+    one (the preset's [plpe] settings; the loop untimed per step)."""
+    settings = dict(load_preset(preset).plpe)
+    t, r_d, rdot_d = reference_arrays(scenario, max_steps)
+    rb = scenario.robot
+    N = t.shape[0] - 1
+    out = loop_output(N, rb.n, rb.m)
+    robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
+    state = solver.state(rb.n, rb.m, settings, warm=warm)
+    work = loop_work(rb.n, rb.m)
+    start = time.perf_counter()
+    closed_loop(robot, scheme, state, r_d, rdot_d, out, work, 0)
+    total = time.perf_counter() - start
+    status = out.status
+    failed = bool(np.any(status != Status.SOLVED))
+    message = ""
+    if failed:
+        k = int(np.flatnonzero(status != Status.SOLVED)[0])
+        message = f"step {k} (t = {t[k]:.4f} s): {Status(status[k]).label}"
+    return Trajectory(
+        scenario=scenario.name,
+        solver=solver.name,
+        preset=preset,
+        tier=COMPILED,
+        t=t,
+        theta=out.theta,
+        theta_dot=out.theta_dot,
+        r_desired=r_d,
+        r_actual=out.r_actual,
+        status=status,
+        iterations=out.iterations,
+        step_time=np.full(N, np.nan),
+        internal_time=np.full(N, np.nan),
+        total_time=total,
+        q_min=rb.q_min,
+        q_max=rb.q_max,
+        qd_min=rb.qd_min,
+        qd_max=rb.qd_max,
+        failed=failed,
+        message=message,
+    )
+
+
+#: The methods timed for the ranking besides the readings (the paper's other five).
+OTHERS = ("94LVI", "E47", "M4", "M5", "M6")
+PAPER_PATHS = ("four_petals", "five_star")
+PRESETS = ("paper", "high")
+
+
+def _track(sc: Scenario, method: str, preset: str, max_steps: int | None) -> Trajectory:
+    if method in M3_READINGS:
+        return track_compiled(sc, reading_solver(method), preset=preset, max_steps=max_steps)
+    return track(sc, method, preset=preset, max_steps=max_steps)
+
+
+def _timed(sc: Scenario, method: str, preset: str, repeats: int) -> tuple[Trajectory, float]:
+    """Warm up with a 20-step run (compiles, or loads from numba's cache), then ``repeats``
+    full runs; the last trajectory and the median time [s]."""
+    _track(sc, method, preset, 20)
+    times, traj = [], None
+    for _ in range(repeats):
+        traj = _track(sc, method, preset, None)
+        times.append(traj.total_time)
+    return traj, float(np.median(times))
+
+
+def m3_readings(quick: bool = False, *, repeats: int = 3, progress=None) -> pd.DataFrame:
+    """Closed-loop tracking of four_petals and five_star (τ = 1 ms; quick: 10 ms) at presets
+    "paper" and "high" with each M3 reading, E47 and the paper's other methods.
+
+    One row per (scenario, preset, method): kind ("reading" or "method"), denominator (of
+    ρ, for a reading), total_iterations, iterations_mean, failed_steps, time_s (median of
+    ``repeats`` runs after a warm-up), time_vs_E47 (time over E47's on the same path and
+    preset), drift_norm ‖θ(T) − θ(0)‖ [rad] and max_position_error [m].
+    """
+    rows = []
+    for name in PAPER_PATHS:
+        sc = load_scenario(name, **({"tau": 0.01} if quick else {}))
+        for preset in PRESETS:
+            block = []
+            for method in (*M3_READINGS, *OTHERS):
+                if progress:
+                    progress(f"{name} {preset} {method}")
+                traj, seconds = _timed(sc, method, preset, repeats)
+                m = traj.metrics()
+                block.append(
+                    {
+                        "scenario": name,
+                        "tau_ms": 1e3 * sc.tau,
+                        "preset": preset,
+                        "method": method,
+                        "kind": "reading" if method in M3_READINGS else "method",
+                        "denominator": M3_DENOMINATORS.get(method, ""),
+                        "total_iterations": int(np.sum(traj.iterations[traj.iterations >= 0])),
+                        "iterations_mean": m["iterations_mean"],
+                        "failed_steps": m["failed_steps"],
+                        "time_s": seconds,
+                        "drift_norm": m["drift_norm"],
+                        "max_position_error": m["max_position_error"],
+                    }
+                )
+            e47 = next(r["time_s"] for r in block if r["method"] == "E47")
+            for r in block:
+                r["time_vs_E47"] = r["time_s"] / e47
+            rows += block
+    return pd.DataFrame(rows)
+
+
+def paper_times() -> dict[str, dict[str, float]]:
+    """The paper's mean compute time [s] per method: Table II (four_petals), Table V
+    (five_star)."""
+    return {
+        name: {method: float(np.mean(runs)) for method, runs in PAPER[name][0].items()}
+        for name in PAPER_PATHS
+    }
+
+
+def _order(times: dict[str, float]) -> list[str]:
+    return sorted(times, key=lambda k: times[k])
+
+
+def m3_ranking(df: pd.DataFrame) -> pd.DataFrame:
+    """Per (scenario, preset, reading): the six methods' order by time with that reading in
+    M3's place, M3's rank in it (1 = fastest), M3's time over E47's, and the paper's."""
+    paper = paper_times()
+    rows = []
+    for (name, preset), block in df.groupby(["scenario", "preset"], sort=False):
+        t = dict(zip(block.method, block.time_s, strict=True))
+        ref = paper[name]
+        ref_order = _order(ref)
+        for reading in M3_READINGS:
+            if reading not in t:
+                continue
+            times = {m: t[m] for m in OTHERS if m in t} | {"M3": t[reading]}
+            order = _order(times)
+            rows.append(
+                {
+                    "scenario": name,
+                    "preset": preset,
+                    "reading": reading,
+                    "M3_rank": order.index("M3") + 1,
+                    "paper_M3_rank": ref_order.index("M3") + 1,
+                    "M3_vs_E47": times["M3"] / times["E47"],
+                    "paper_M3_vs_E47": ref["M3"] / ref["E47"],
+                    "order": " < ".join(order),
+                    "paper_order": " < ".join(ref_order),
+                    "same_order": order == ref_order,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+#: A reading reproduces the paper when M3 takes the paper's place in the ranking on both
+#: paths and its time over E47's is within this factor of the paper's on both.
+RATIO_FACTOR = 2.0
+
+
+def m3_conclusion(df: pd.DataFrame) -> dict[str, dict[str, Any]]:
+    """Per preset: the readings that reproduce the paper (see :data:`RATIO_FACTOR`), and
+    the one whose M3/E47 ratios are closest to the paper's (mean |log ratio|)."""
+    rank = m3_ranking(df)
+    out = {}
+    for preset, block in rank.groupby("preset", sort=False):
+        ok, distance = [], {}
+        for reading, sub in block.groupby("reading", sort=False):
+            log_err = np.abs(np.log(sub.M3_vs_E47 / sub.paper_M3_vs_E47))
+            distance[reading] = float(np.mean(log_err))
+            if (sub.M3_rank == sub.paper_M3_rank).all() and (log_err <= np.log(RATIO_FACTOR)).all():
+                ok.append(reading)
+        out[preset] = {
+            "reproduces": ok,
+            "closest": min(distance, key=lambda k: distance[k]),
+            "distance": distance,
+        }
+    return out
+
+
+def m3_markdown(df: pd.DataFrame) -> str:
+    """M3's readings as a Markdown section: the measurements, the ranking against Tables II
+    and V, and the conclusion, all computed from ``df`` (see :func:`m3_readings`)."""
+    rank = m3_ranking(df)
+    concl = m3_conclusion(df)
+    tau = ", ".join(f"{v:g}" for v in sorted(df.tau_ms.unique()))
+    shown = df[
+        [
+            "scenario",
+            "preset",
+            "method",
+            "denominator",
+            "total_iterations",
+            "iterations_mean",
+            "failed_steps",
+            "time_s",
+            "time_vs_E47",
+            "drift_norm",
+            "max_position_error",
+        ]
+    ]
+    parts = [
+        "## M3's step length (eq. (24)): four readings against Tables II and V\n",
+        "Eq. (24): Q = I + M⁻¹, ρ = ‖e‖² / ‖(I+M⁻¹)e‖²_{I+M⁻¹}. Readings of the denominator "
+        "(v = (I+M⁻¹)e): "
+        + "; ".join(f"{k}: {v}" for k, v in M3_DENOMINATORS.items())
+        + f". Closed loop in the compiled tier, τ = {tau} ms, warm-started; time_s is the "
+        "median of the timed runs after a warm-up; time_vs_E47 is the time over E47's on "
+        "the same path and preset. Preset paper stops at ‖e‖₂ ≤ 1e-3 (Algorithm 1), high "
+        "at 1e-10.\n",
+        shown.to_markdown(index=False, floatfmt=".4g") + "\n",
+        "Ranking by time (M3 = the reading; paper: mean of Tables II and V's five runs):\n",
+        rank.to_markdown(index=False, floatfmt=".3g") + "\n",
+    ]
+    sentences = []
+    for preset, c in concl.items():
+        sub = rank[rank.preset == preset]
+        closest = c["closest"]
+        ratios = ", ".join(
+            f"{r.scenario} {r.M3_vs_E47:.3g}× (paper {r.paper_M3_vs_E47:.3g}×, rank "
+            f"{r.M3_rank} of 6)"
+            for r in sub[sub.reading == closest].itertuples()
+        )
+        if c["reproduces"]:
+            head = f"At preset {preset}, {', '.join(c['reproduces'])} reproduce(s) the paper"
+        else:
+            head = f"At preset {preset}, no reading reproduces the paper"
+        same = sub[sub.same_order]
+        order_note = (
+            "the full order of the six matches the paper's for "
+            + ", ".join(f"{r.reading} on {r.scenario}" for r in same.itertuples())
+            if len(same)
+            else "the full order of the six matches the paper's for no reading and path"
+        )
+        sentences.append(
+            f"{head} (M3 in the paper's place, {sub.paper_M3_rank.iloc[0]} of 6, on both "
+            f"paths and M3/E47 within {RATIO_FACTOR:g}× of the paper's on both); the "
+            f"closest in M3/E47 is {closest}: {ratios}; {order_note}."
+        )
+    parts.append("**Conclusion.** " + " ".join(sentences) + "\n")
+    return "\n".join(parts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m rmpbench.fidelity [--quick]``: print both sections."""
+    parser = argparse.ArgumentParser(prog="python -m rmpbench.fidelity", description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="τ = 10 ms for the M3 study")
+    parser.add_argument("--csv", help="also write the M3 table to this CSV file")
+    args = parser.parse_args(argv)
+    print(counterexample_markdown(theorem3_counterexample()))
+    start = time.perf_counter()
+    df = m3_readings(args.quick, progress=lambda s: print(f"  … {s}", file=sys.stderr))
+    elapsed = time.perf_counter() - start
+    if args.csv:
+        df.to_csv(args.csv, index=False)
+    print(m3_markdown(df))
+    print(f"(M3 study: {elapsed:.0f} s wall{', quick' if args.quick else ''})")
+    return 0
+
+
+if __name__ == "__main__":
+    from rmpbench.fidelity import main as _main  # the importable module registers the kernels
+
+    raise SystemExit(_main())
