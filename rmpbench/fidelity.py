@@ -463,12 +463,13 @@ def theorem3_counterexample(
         raise RuntimeError(f"no failure of (28) found up to n = {max_n}, |entries| ≤ {max_entry}")
     data = hit["data"]
     opt = hit["optimum"]
-    rows = hit["rows"]
+    rows = [dict(r) for r in hit["rows"]]  # the search's result is cached: copy
     form = exact_form(data)
     G = form["G"]
     Gf = np.array([[float(v) for v in row] for row in G])
     for r in rows:
-        r["float"] = {
+        r["float"] = {"U": [float(v) for v in r["U"]], "U_next": [float(v) for v in r["U_next"]]}
+        r["float"] |= {
             key: float(r[key])
             for key in (
                 "ee",
@@ -508,7 +509,7 @@ def theorem3_counterexample(
 
 def _fmt(x: Fraction, width: int = 24) -> str:
     s = str(x)
-    return f"{s} (≈ {float(x):.6g})" if len(s) <= width else f"≈ {float(x):.10g}"
+    return f"{s} (≈ {float(x):.6g})" if len(s) <= width else f"{float(x):.10g}"
 
 
 def _num(x: Fraction, width: int = 24) -> str:
@@ -518,6 +519,10 @@ def _num(x: Fraction, width: int = 24) -> str:
 
 def _vec(v) -> str:
     return "[" + ", ".join(_num(x) for x in v) + "]"
+
+
+def _mat(A) -> str:
+    return "[" + ", ".join(_vec(row) for row in A) + "]"
 
 
 def counterexample_markdown(result: dict) -> str:
@@ -543,7 +548,7 @@ def counterexample_markdown(result: dict) -> str:
         f"Problem (n = {result['n']}, m = {result['m']}): H = {d['H']}, J = {d['J']}, "
         f"c = {d['c']}, rdot = {d['rdot']}, lb = {d['lb']}, ub = {d['ub']}. "
         f"Exact optimum U* = [x*; ς*] = {_vec(result['U_star'])} (KKT verified exactly, "
-        f"unique). G = I + (Mᵀ)⁻¹ = {[[str(v) for v in row] for row in result['G']]}; the "
+        f"unique). G = I + (Mᵀ)⁻¹ = {_mat(result['G'])}; the "
         f"smallest eigenvalue of its symmetric part is {result['G_sym_min_eigenvalue']:.6g} "
         "(so ‖·‖_G is a norm here: the failure is not that of an indefinite G).\n",
         "| k | ‖U_k − U*‖²_G | ρ‖e(U_k)‖² | left of (28): ‖U_{k+1} − U*‖²_G "
@@ -566,9 +571,11 @@ def counterexample_markdown(result: dict) -> str:
         "**Where the proof needs a symmetric G.** With v = U_k − U* and w = Qe(U_k) = Mᵀe, "
         "‖v − ρw‖²_G = ‖v‖²_G − ρ(vᵀGw + wᵀGv) + ρ²wᵀGw. Expansion (30) writes the cross "
         "term as −2ρvᵀGw, which takes vᵀGw = wᵀGv, i.e. G = Gᵀ; but G − Gᵀ = "
-        f"{[[str(v) for v in row] for row in result['G_asym']]} ≠ 0. The proof then bounds "
+        f"{_mat(result['G_asym'])} ≠ 0. The proof then bounds "
         "vᵀGw = vᵀ(I + Mᵀ)e ≥ ‖e‖² (GQ = I + Mᵀ and (32)-(36)) and uses ρwᵀGw = ‖e‖², so "
-        "(28) holds exactly when vᵀGw + wᵀGv ≥ 2‖e‖²; nothing bounds wᵀGv = "
+        "(28) holds exactly when vᵀGw + wᵀGv ≥ 2‖e‖² (ρwᵀGw = ‖e‖² is right: a quadratic "
+        "form sees only G's symmetric part, so the cross term is the one step that needs "
+        "G = Gᵀ); nothing bounds wᵀGv = "
         f"vᵀ(I + M⁻¹)Mᵀe. At k = {k}: ‖e‖² = {_fmt(ee)}, vᵀGw = {_fmt(last['vGw'])} "
         f"(≥ ‖e‖², as (36) says), wᵀGv = {_fmt(last['wGv'])}, so vᵀGw + wᵀGv = "
         f"{_fmt(last['vGw'] + last['wGv'])} < 2‖e‖² = {_fmt(2 * ee)}. The paper's right-hand "
