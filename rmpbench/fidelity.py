@@ -721,15 +721,22 @@ def _track(sc: Scenario, method: str, preset: str, max_steps: int | None) -> Tra
     return track(sc, method, preset=preset, max_steps=max_steps)
 
 
-def _timed(sc: Scenario, method: str, preset: str, repeats: int) -> tuple[Trajectory, float]:
+#: Short runs are repeated beyond ``repeats`` until this much time [s] has been timed (or
+#: :data:`MAX_RUNS` runs): a millisecond run is at the mercy of whatever else runs.
+MIN_TIMED = 1.0
+MAX_RUNS = 41
+
+
+def _timed(sc: Scenario, method: str, preset: str, repeats: int) -> tuple[Trajectory, float, int]:
     """Warm up with a 20-step run (compiles, or loads from numba's cache), then ``repeats``
-    full runs; the last trajectory and the median time [s]."""
+    full runs, more while they add up to under :data:`MIN_TIMED`; the last trajectory, the
+    median time [s] and the number of timed runs."""
     _track(sc, method, preset, 20)
     times, traj = [], None
-    for _ in range(repeats):
+    while len(times) < repeats or (sum(times) < MIN_TIMED and len(times) < MAX_RUNS):
         traj = _track(sc, method, preset, None)
         times.append(traj.total_time)
-    return traj, float(np.median(times))
+    return traj, float(np.median(times)), len(times)
 
 
 def m3_readings(quick: bool = False, *, repeats: int = 3, progress=None) -> pd.DataFrame:
@@ -738,7 +745,8 @@ def m3_readings(quick: bool = False, *, repeats: int = 3, progress=None) -> pd.D
 
     One row per (scenario, preset, method): kind ("reading" or "method"), denominator (of
     ρ, for a reading), total_iterations, iterations_mean, failed_steps, time_s (median of
-    ``repeats`` runs after a warm-up), time_vs_E47 (time over E47's on the same path and
+    ``repeats`` runs after a warm-up, more for short runs: see :data:`MIN_TIMED`), runs (how
+    many were timed), time_vs_E47 (time over E47's on the same path and
     preset), drift_norm ‖θ(T) − θ(0)‖ [rad] and max_position_error [m].
     """
     rows = []
@@ -749,7 +757,7 @@ def m3_readings(quick: bool = False, *, repeats: int = 3, progress=None) -> pd.D
             for method in (*M3_READINGS, *OTHERS):
                 if progress:
                     progress(f"{name} {preset} {method}")
-                traj, seconds = _timed(sc, method, preset, repeats)
+                traj, seconds, runs = _timed(sc, method, preset, repeats)
                 m = traj.metrics()
                 block.append(
                     {
@@ -763,6 +771,7 @@ def m3_readings(quick: bool = False, *, repeats: int = 3, progress=None) -> pd.D
                         "iterations_mean": m["iterations_mean"],
                         "failed_steps": m["failed_steps"],
                         "time_s": seconds,
+                        "runs": runs,
                         "drift_norm": m["drift_norm"],
                         "max_position_error": m["max_position_error"],
                     }
@@ -824,8 +833,9 @@ RATIO_FACTOR = 2.0
 
 
 def m3_conclusion(df: pd.DataFrame) -> dict[str, dict[str, Any]]:
-    """Per preset: the readings that reproduce the paper (see :data:`RATIO_FACTOR`), and
-    the one whose M3/E47 ratios are closest to the paper's (mean |log ratio|)."""
+    """Per preset: the readings that reproduce the paper (see :data:`RATIO_FACTOR`), those
+    that put M3 in the paper's place on both paths, and the one whose M3/E47 ratios are
+    closest to the paper's (mean |log ratio| over the paths)."""
     rank = m3_ranking(df)
     out = {}
     for preset, block in rank.groupby("preset", sort=False):
@@ -835,8 +845,14 @@ def m3_conclusion(df: pd.DataFrame) -> dict[str, dict[str, Any]]:
             distance[reading] = float(np.mean(log_err))
             if (sub.M3_rank == sub.paper_M3_rank).all() and (log_err <= np.log(RATIO_FACTOR)).all():
                 ok.append(reading)
+        last = [
+            r
+            for r, sub in block.groupby("reading", sort=False)
+            if (sub.M3_rank == sub.paper_M3_rank).all()
+        ]
         out[preset] = {
             "reproduces": ok,
+            "rank_as_paper": last,
             "closest": min(distance, key=lambda k: distance[k]),
             "distance": distance,
         }
@@ -859,6 +875,7 @@ def m3_markdown(df: pd.DataFrame) -> str:
             "iterations_mean",
             "failed_steps",
             "time_s",
+            "runs",
             "time_vs_E47",
             "drift_norm",
             "max_position_error",
@@ -870,8 +887,9 @@ def m3_markdown(df: pd.DataFrame) -> str:
         "(v = (I+M⁻¹)e): "
         + "; ".join(f"{k}: {v}" for k, v in M3_DENOMINATORS.items())
         + f". Closed loop in the compiled tier, τ = {tau} ms, warm-started; time_s is the "
-        "median of the timed runs after a warm-up; time_vs_E47 is the time over E47's on "
-        "the same path and preset. Preset paper stops at ‖e‖₂ ≤ 1e-3 (Algorithm 1), high "
+        f"median of `runs` timed runs after a warm-up (at least 3; short runs are repeated "
+        f"until {MIN_TIMED:g} s is timed, at most {MAX_RUNS}); time_vs_E47 is the time over "
+        "E47's on the same path and preset. Preset paper stops at ‖e‖₂ ≤ 1e-3 (Algorithm 1), high "
         "at 1e-10.\n",
         shown.to_markdown(index=False, floatfmt=".4g") + "\n",
         "Ranking by time (M3 = the reading; paper: mean of Tables II and V's five runs):\n",
@@ -897,10 +915,12 @@ def m3_markdown(df: pd.DataFrame) -> str:
             if len(same)
             else "the full order of the six matches the paper's for no reading and path"
         )
+        place = ", ".join(c["rank_as_paper"]) or "no reading"
         sentences.append(
             f"{head} (M3 in the paper's place, {sub.paper_M3_rank.iloc[0]} of 6, on both "
-            f"paths and M3/E47 within {RATIO_FACTOR:g}× of the paper's on both); the "
-            f"closest in M3/E47 is {closest}: {ratios}; {order_note}."
+            f"paths and M3/E47 within {RATIO_FACTOR:g}× of the paper's on both). M3 takes "
+            f"the paper's place on both paths with {place}; the closest in M3/E47 is "
+            f"{closest}: {ratios}; {order_note}."
         )
     parts.append("**Conclusion.** " + " ".join(sentences) + "\n")
     return "\n".join(parts)

@@ -291,7 +291,7 @@ def _synthetic(m3_ratio):
     df = pd.DataFrame(rows, columns=["scenario", "preset", "method", "kind", "time_s"])
     df["tau_ms"] = 1.0
     df["denominator"] = df.method.map(fidelity.M3_DENOMINATORS).fillna("")
-    for col in ("total_iterations", "iterations_mean", "failed_steps", "drift_norm"):
+    for col in ("total_iterations", "iterations_mean", "failed_steps", "drift_norm", "runs"):
         df[col] = 0
     df["max_position_error"] = 0.0
     df["time_vs_E47"] = 1.0
@@ -305,6 +305,7 @@ def test_conclusion_is_computed_from_the_data():
     assert (e47den.M3_rank == 6).all() and e47den.same_order.all()
     concl = fidelity.m3_conclusion(df)
     assert concl["paper"]["reproduces"] == ["M3-E47den"]
+    assert concl["paper"]["rank_as_paper"] == ["M3-E47den", "M3-2norm"]
     assert concl["high"]["closest"] == "M3-E47den"
     md = fidelity.m3_markdown(df)
     assert "M3-E47den reproduce(s) the paper" in md
