@@ -16,7 +16,10 @@ rational arithmetic. The step of the proof that fails is the expansion (30):
 which (30) writes with the cross term −2ρvᵀGw, i.e. as if vᵀGw = wᵀGv (G symmetric). With
 GQ = I + Mᵀ, (32)-(36) bound vᵀGw = vᵀ(I+Mᵀ)e ≥ ‖e‖²; nothing bounds the other half,
 wᵀGv = vᵀGᵀMᵀe = vᵀ(I + M⁻¹)Mᵀe. Since ρwᵀGw = ‖e‖² for M5, (28) holds exactly when
-vᵀGw + wᵀGv ≥ 2‖e‖², and fails when wᵀGv is small enough.
+vᵀGw + wᵀGv ≥ 2‖e‖², and fails when wᵀGv is small enough. The search finds the smallest
+counterexample at n = m = 1 (H = 1, J = 2, c = 1, rdot = 1, 0 ≤ x ≤ 1, U* = [1/2; 3/4]),
+where (28) holds for k = 0 … 4 and fails at k = 5; G's symmetric part is positive definite
+there (‖·‖_G is a norm), so the failure is the cross term's alone.
 
 Part 2, M3's step length. The paper writes M3 (eq. (24)) as Q = I + M⁻¹ with
 ρ = ‖e‖² / ‖(I+M⁻¹)e‖²_{I+M⁻¹}. rmpbench implements the literal reading (``rule_m3`` in

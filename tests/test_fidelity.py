@@ -198,6 +198,12 @@ def test_expansion_30_cross_term_is_what_breaks(example):
     assert any(example["G_asym"][i][j] != 0 for i in range(N) for j in range(N))
 
 
+def test_counterexample_is_the_one_the_module_docstring_names(example):
+    assert example["data"] == {"H": [[1]], "J": [[2]], "c": [1], "rdot": [1], "lb": [0], "ub": [1]}
+    assert example["U_star"] == [Fraction(1, 2), Fraction(3, 4)]
+    assert example["failing_iteration"] == 5
+
+
 def test_counterexample_markdown_has_the_table(example):
     md = fidelity.counterexample_markdown(example)
     assert "**fails**" in md
