@@ -11,7 +11,8 @@ from rmpbench.cli import main
 from rmpbench.plpe.form import dense_rule, plpe_form
 from rmpbench.plpe.methods import METHODS
 from rmpbench.scenario import load_scenario
-from rmpbench.stream import subproblems
+from rmpbench.problem import make_qp
+from rmpbench.stream import SubproblemStream, subproblems
 from rmpbench.tracking import track
 
 
@@ -42,12 +43,36 @@ def test_linear_rate_of_a_geometric_sequence():
     assert linear_rate(np.array([1.0])) is None
 
 
-def test_theorem3_holds_where_its_proof_applies_and_reports_shares(stream):
-    table = theorem3(stream, representative(stream, 1), 200)
-    assert set(table.method) == set(METHODS)
-    assert table.share_holding.between(0.0, 1.0).all()
-    # M is monotone, so G = I + M⁻ᵀ has a positive definite symmetric part here
-    assert table.G_norm_is_a_norm.all()
+def test_theorem3_check_finds_the_exact_counterexample():
+    """On the one-variable problem where (28) fails for M5 at iteration 5 in exact rational
+    arithmetic (rmpbench.fidelity), the float check of the analysis must see it fail, and
+    must see it hold on the iterations before."""
+    from rmpbench.fidelity import theorem3_counterexample
+
+    ex = theorem3_counterexample()
+    fields = ("H", "c", "J", "rdot", "lb", "ub")
+    qp = make_qp(*(np.array(ex["data"][k], dtype=float) for k in fields))
+    stream = SubproblemStream(
+        scenario="counterexample",
+        **{f: getattr(qp, f)[np.newaxis] for f in fields},
+        x_ref=np.zeros((1, 1)),
+        dual_ref=np.zeros((1, 1)),
+        active=np.zeros((1, 1), dtype=bool),
+        step=np.zeros(1, dtype=int),
+        theta=np.zeros((2, 1)),
+    )
+    table = theorem3(stream, [0], ex["failing_iteration"])
+    m5 = table[table.method == "M5"].iloc[0]
+    assert m5.iterations_checked == ex["failing_iteration"]
+    assert m5.share_holding == 1.0  # k = 0 … failing − 1 hold
+    table = theorem3(stream, [0], ex["failing_iteration"] + 1)
+    m5 = table[table.method == "M5"].iloc[0]
+    assert m5.share_holding == pytest.approx(5 / 6)
+    # the analysis scales the violation by max(1, ‖U_k − U*‖²_G) = 1 here: the exact excess
+    last = ex["rows"][-1]
+    assert m5.worst_relative_violation == pytest.approx(
+        float(last["after"] - last["bound"]), rel=1e-6
+    )
 
 
 def test_representative_steps_prefer_active_bounds(stream):

@@ -7,8 +7,16 @@ import pytest
 
 from rmpbench import robots
 
-rtb = pytest.importorskip("roboticstoolbox")
-SE3 = pytest.importorskip("spatialmath").SE3
+
+@pytest.fixture(scope="module")
+def rtb():
+    """roboticstoolbox-python (the peer library); only the tests that use it skip without it."""
+    return pytest.importorskip("roboticstoolbox")
+
+
+@pytest.fixture(scope="module")
+def SE3():
+    return pytest.importorskip("spatialmath").SE3
 
 
 @pytest.mark.parametrize("robot", [robots.puma560(), robots.panda(), robots.planar(7)])
@@ -24,7 +32,7 @@ def test_jacobian_matches_central_differences(robot):
         assert np.max(np.abs(J - fd)) <= 1e-7
 
 
-def test_puma560_matches_robotics_toolbox():
+def test_puma560_matches_robotics_toolbox(rtb, SE3):
     ours = robots.puma560()
     theirs = rtb.models.DH.Puma560()
     theirs.tool = SE3(0, 0, 0.05625)
@@ -37,7 +45,7 @@ def test_puma560_matches_robotics_toolbox():
         assert np.max(np.abs(J - theirs.jacob0(q)[:3])) <= 1e-9
 
 
-def test_panda_matches_robotics_toolbox():
+def test_panda_matches_robotics_toolbox(rtb, SE3):
     ours = robots.panda()
     theirs = rtb.models.DH.Panda()
     theirs.tool = SE3()  # the flange, no gripper
