@@ -28,8 +28,7 @@ from rmpbench.plpe.form import dense_rule, plpe_form
 from rmpbench.plpe.methods import METHODS
 from rmpbench.presets import load_preset
 from rmpbench.reference import reference_qp
-from rmpbench.registry import solve_qp
-from rmpbench.report.plotting import plt, save
+from rmpbench.registry import available_solvers, solve_qp
 from rmpbench.scenario import load_scenario
 from rmpbench.stream import SubproblemStream, solve_along, subproblems
 from rmpbench.tracking import track
@@ -133,7 +132,6 @@ def theorem3(stream: SubproblemStream, steps: list[int], iterations: int) -> pd.
                     "share_holding": held / total if total else float("nan"),
                     "worst_relative_violation": worst,
                     "G_sym_min_eigenvalue": sym_min,
-                    "G_norm_is_a_norm": sym_min > 0,
                 }
             )
     return pd.DataFrame(rows)
@@ -213,47 +211,57 @@ def stress(names, solvers, preset: str, tau: float | None, stride: int) -> pd.Da
     return pd.DataFrame(rows)
 
 
-def _plot_convergence(conv: pd.DataFrame, scenario: str, path: Path) -> Path:
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharey=True)
-    for ax, method in zip(axes.flat, METHODS, strict=True):
-        sub = conv[conv.method == method]
-        for _, r in sub.iterrows():
-            style = "-" if r.start == "cold" else "--"
-            ax.semilogy(np.maximum(r.trace, 1e-16), style, lw=0.9, label=f"step {r.step} {r.start}")
-        for level in LEVELS:
-            ax.axhline(level, color="grey", lw=0.4)
-        ax.set_title(method, fontsize=9)
-        ax.set_xscale("symlog", linthresh=10)
-        ax.set_xlabel("iteration k")
-    axes[0, 0].set_ylabel("‖e(U_k)‖₂")
-    axes[1, 0].set_ylabel("‖e(U_k)‖₂")
-    axes[0, 0].legend(fontsize=6)
-    fig.suptitle(f"{scenario}: convergence (solid cold, dashed warm)", fontsize=10)
-    return save(fig, path)
+def efficiency(name: str = "four_petals", tau: float | None = None, repeats: int = 3):
+    """The paper's efficiency claim (E47 the fastest of its methods) set against DAQP called
+    from compiled code, like for like (compiled tier, preset high, one process), and where
+    E47's time per step goes: the fixed cost of a step (the null kernel), E47's set-up per
+    QP (factorisation and the first residual), and iterations × ns per iteration.
 
+    Returns one row per quantity with a column per solver (NaN where it does not apply).
+    """
+    from rmpbench.bench import bench_loop, bench_stream, fixed_cost, ns_per_iteration
+    from rmpbench.tracking import COMPILED
 
-def _plot_lambda(df: pd.DataFrame, path: Path) -> Path:
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
-    for (name, preset), sub in df.groupby(["scenario", "preset"]):
-        x = sub["lambda"].replace(0.0, 0.25)
-        a.loglog(x, sub.drift_norm, "-o", ms=3, label=f"{name} ({preset})")
-        b.loglog(x, sub.max_position_error, "-o", ms=3, label=f"{name} ({preset})")
-    a.set_xlabel("λ (λ = 0 drawn at 0.25)")
-    a.set_ylabel("‖θ(T) − θ(0)‖ [rad]")
-    b.set_xlabel("λ (λ = 0 drawn at 0.25)")
-    b.set_ylabel("max ‖ε‖ [m]")
-    a.legend(fontsize=7)
-    return save(fig, path)
+    sc = load_scenario(name, **({} if tau is None else {"tau": tau}))
+    stream = subproblems(sc)
+    solvers = [s for s in ("E47", "daqp-compiled") if s in available_solvers()]
+    fixed = fixed_cost(sc, repeats)["median"]
+    per = ns_per_iteration(stream, "E47", repeats, sample=10)
+    rows = {
+        "closed-loop ns per step": {},
+        "ns per QP along the stream (warm)": {},
+        "iterations per QP (warm)": {},
+        "fixed cost of a step, no solver [ns]": {},
+    }
+    for solver in solvers:
+        loop = bench_loop(sc, solver, tier=COMPILED, repeats=repeats)
+        along = bench_stream(stream, solver, warm=True, tier=COMPILED)
+        rows["closed-loop ns per step"][solver] = loop["ns_per_step"]["median"]
+        rows["ns per QP along the stream (warm)"][solver] = along["ns_per_qp"]["median"]
+        rows["iterations per QP (warm)"][solver] = along["iterations_mean"]
+        rows["fixed cost of a step, no solver [ns]"][solver] = fixed
+    rows["ns per iteration (cold solves)"] = {"E47": per["ns_per_iteration"]}
+    rows["set-up per QP: factorisation, first residual [ns]"] = {"E47": per["ns_setup_per_qp"]}
+    iters = rows["iterations per QP (warm)"].get("E47", float("nan"))
+    rows["E47: set-up + iterations × ns per iteration [ns]"] = {
+        "E47": per["ns_setup_per_qp"] + iters * per["ns_per_iteration"]
+    }
+    table = pd.DataFrame(rows).T.reindex(columns=solvers)
+    table.index.name = "quantity"
+    return table.reset_index()
 
 
 def run_analysis(
     scenarios: list[str], out: str | Path, *, quick: bool = False, progress=print
 ) -> Path:
     """Run every study on ``scenarios`` and write out/analysis/{*.csv, *.png, analysis.md}."""
+    from rmpbench.fidelity import counterexample_markdown, m3_readings, theorem3_counterexample
+    from rmpbench.report.analysis import analysis_section, plot_convergence, plot_lambda
+
     out = Path(out) / "analysis"
     out.mkdir(parents=True, exist_ok=True)
     tau = 0.01 if quick else None
-    conv_rows, thm_rows, figures = [], [], {}
+    conv_rows, thm_rows = [], []
     for name in scenarios:
         progress(f"convergence and Theorem 3: {name}")
         sc = load_scenario(name, **({} if tau is None else {"tau": tau}))
@@ -261,7 +269,7 @@ def run_analysis(
         steps = representative(stream, 2 if quick else 3)
         conv = convergence(stream, steps, 5000 if quick else 20000)
         conv.insert(0, "scenario", name)
-        figures[name] = _plot_convergence(conv, name, out / f"convergence_{name}.png")
+        plot_convergence(conv, name, out / f"convergence_{name}.png")
         conv_rows.append(conv.drop(columns="trace"))
         thm = theorem3(stream, steps, 300 if quick else 2000)
         thm.insert(0, "scenario", name)
@@ -270,7 +278,7 @@ def run_analysis(
     thm = pd.concat(thm_rows, ignore_index=True)
     progress("drift against lambda")
     lam = drift_vs_lambda(PAPER_PATHS, LAMBDAS, tau)
-    _plot_lambda(lam, out / "drift_vs_lambda.png")
+    plot_lambda(lam, out / "drift_vs_lambda.png")
     progress("accuracy against tol, tau, kappa")
     acc = accuracy_vs_settings(
         PAPER_PATHS, LEVELS, (0.01, 0.001) if quick else (0.01, 0.001, 0.0001), (0.0, 10.0)
@@ -280,7 +288,15 @@ def run_analysis(
     st = stress(
         ["four_petals", *stressed], [*METHODS, "daqp"], "paper", tau, stride=10 if quick else 5
     )
+    progress("Theorem 3's smallest counterexample (exact arithmetic)")
+    (out / "counterexample.md").write_text(counterexample_markdown(theorem3_counterexample()))
+    progress("M3's readings on the paper's paths (preset paper)")
+    m3 = m3_readings(quick, presets=("paper",))
+    progress("efficiency: E47 against DAQP, compiled tier")
+    eff = efficiency(tau=tau)
     tables = {
+        "efficiency": eff,
+        "m3_readings": m3,
         "convergence": conv,
         "theorem3": thm,
         "drift_vs_lambda": lam,
@@ -293,63 +309,3 @@ def run_analysis(
     md = out / "analysis.md"
     md.write_text("# rmpbench analysis\n\n" + analysis_section(out, heading="##"))
     return md
-
-
-def _md(df: pd.DataFrame) -> str:
-    return df.to_markdown(index=False, floatfmt=".3g") + "\n"
-
-
-def analysis_section(folder: Path, heading: str = "##") -> str:
-    """The analysis as Markdown, from the CSVs and figures in ``folder`` (image links are
-    relative to ``folder``'s parent when the section goes into a run's report.md)."""
-    folder = Path(folder)
-    meta = json.loads((folder / "meta.json").read_text())
-    conv = pd.read_csv(folder / "convergence.csv")
-    thm = pd.read_csv(folder / "theorem3.csv")
-    lam = pd.read_csv(folder / "drift_vs_lambda.csv")
-    acc = pd.read_csv(folder / "accuracy.csv")
-    st = pd.read_csv(folder / "stress.csv")
-    h, hh = heading, heading + "#"
-    prefix = "" if heading == "##" else "analysis/"
-    parts = [
-        f"{h} Analysis: the paper's claims against the data\n",
-        f"Scenarios: {', '.join(meta['scenarios'])}"
-        + (" (quick: τ = 10 ms)" if meta["quick"] else "")
-        + ".\n",
-    ]
-    parts += [
-        f"{hh} Convergence (cold: U⁰ = 0; warm: the previous step's optimum)\n",
-        "Iterations to reach ‖e‖₂ ≤ 1e-3, 1e-6, 1e-9 (empty: not reached within the "
-        "cap), and the empirical linear rate ‖e_{k+1}‖/‖e_k‖ between 1e-3 and 1e-9.\n",
-        _md(conv.drop(columns=["iterations"])),
-    ]
-    for name in meta["scenarios"]:
-        parts.append(f"![convergence {name}]({prefix}convergence_{name}.png)\n")
-    summary = thm.groupby("method").agg(
-        iterations=("iterations_checked", "sum"),
-        share_holding=("share_holding", "mean"),
-        worst=("worst_relative_violation", "max"),
-        G_norm_is_a_norm=("G_norm_is_a_norm", "all"),
-    )
-    parts += [
-        f"{hh} Theorem 3 (eq. (28)) at every iteration\n",
-        "‖U_{k+1} − U*‖²_G ≤ ‖U_k − U*‖²_G − ρ‖e‖², G = I + (Mᵀ)⁻¹, checked on the "
-        "iterates of the paper's formulas run densely with numpy. G is not symmetric; "
-        "`G_norm_is_a_norm` says whether its symmetric part is positive definite (the "
-        "smallest eigenvalue is in the CSV).\n",
-        _md(summary.reset_index()),
-        _md(thm),
-    ]
-    parts += [
-        f"{hh} The drift-free criterion: drift against λ (E47)\n",
-        _md(lam),
-        f"![drift vs lambda]({prefix}drift_vs_lambda.png)\n",
-        f"{hh} Accuracy and step size (E47, tolerance on ‖e‖₂, τ, κ)\n",
-        _md(acc),
-        f"{hh} Constraint-active scenarios (preset paper)\n",
-        "stream_match_rate: share of the subproblem stream answered within the preset's "
-        "success_tol of the verified optimum; limit violations are of the closed-loop "
-        "trajectory (0 for a good run).\n",
-        _md(st),
-    ]
-    return "\n".join(parts)

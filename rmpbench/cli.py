@@ -155,10 +155,15 @@ def _cmd_list(what: str) -> int:
         for name in available_scenarios():
             print(f"{name:34s} {load_scenario(name).description}")
     elif what == "solvers":
-        from rmpbench.registry import available_solvers, get_solver
+        from rmpbench.registry import PLUGINS, UNAVAILABLE, available_solvers, get_solver
 
         for name in available_solvers():
-            print(f"{name:16s} {get_solver(name).family}")
+            entry = get_solver(name)
+            origin = f"  (plug-in from {PLUGINS[name]})" if name in PLUGINS else ""
+            kernel = "compiled kernel" if getattr(entry, "has_kernel", False) else ""
+            print(f"{name:18s} {entry.family:10s} {kernel:16s}{origin}".rstrip())
+        for name, reason in UNAVAILABLE.items():
+            print(f"{name:18s} not available: {reason}")
     else:
         from rmpbench.presets import available_presets, load_preset
 

@@ -52,21 +52,17 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from rmpbench.compiled.bundles import loop_output, loop_work, robot_bundle, scheme_bundle
-from rmpbench.compiled.loop import closed_loop
 from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.plpe.blocks import apply_M, apply_Minv
 from rmpbench.plpe.kernel import plpe_state, register_method
 from rmpbench.plpe.linalg import dot
 from rmpbench.plpe.methods import rule_m3
 from rmpbench.plpe.solver import PLPE_SPEC, _describe
-from rmpbench.presets import load_preset
 from rmpbench.problem import make_qp
 from rmpbench.reference import ReferenceFailure, reference_qp
 from rmpbench.report.paper import PAPER
 from rmpbench.scenario import Scenario, load_scenario
-from rmpbench.status import Status
-from rmpbench.tracking import COMPILED, Trajectory, reference_arrays, track
+from rmpbench.tracking import Trajectory, track
 
 # ---------------------------------------------------------------------------------------------
 # Part 1: Theorem 3 (eq. (28)) for M5 (eq. (26)), in exact arithmetic
@@ -660,58 +656,6 @@ def reading_solver(name: str) -> CompiledSolver:
     return CompiledSolver(name, "plpe", PLPE_SPEC, make_state, _describe)
 
 
-def track_compiled(
-    scenario: Scenario,
-    solver: CompiledSolver,
-    *,
-    preset: str = "paper",
-    max_steps: int | None = None,
-    warm: bool = True,
-) -> Trajectory:
-    """Closed-loop tracking of ``scenario`` with an unregistered CompiledSolver of the PLPE
-    family in the compiled tier: what :func:`rmpbench.tracking.track` does for a registered
-    one (the preset's [plpe] settings; the loop untimed per step)."""
-    settings = dict(load_preset(preset).plpe)
-    t, r_d, rdot_d = reference_arrays(scenario, max_steps)
-    rb = scenario.robot
-    N = t.shape[0] - 1
-    out = loop_output(N, rb.n, rb.m)
-    robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
-    state = solver.state(rb.n, rb.m, settings, warm=warm)
-    work = loop_work(rb.n, rb.m)
-    start = time.perf_counter()
-    closed_loop(robot, scheme, state, r_d, rdot_d, out, work, 0)
-    total = time.perf_counter() - start
-    status = out.status
-    failed = bool(np.any(status != Status.SOLVED))
-    message = ""
-    if failed:
-        k = int(np.flatnonzero(status != Status.SOLVED)[0])
-        message = f"step {k} (t = {t[k]:.4f} s): {Status(status[k]).label}"
-    return Trajectory(
-        scenario=scenario.name,
-        solver=solver.name,
-        preset=preset,
-        tier=COMPILED,
-        t=t,
-        theta=out.theta,
-        theta_dot=out.theta_dot,
-        r_desired=r_d,
-        r_actual=out.r_actual,
-        status=status,
-        iterations=out.iterations,
-        step_time=np.full(N, np.nan),
-        internal_time=np.full(N, np.nan),
-        total_time=total,
-        q_min=rb.q_min,
-        q_max=rb.q_max,
-        qd_min=rb.qd_min,
-        qd_max=rb.qd_max,
-        failed=failed,
-        message=message,
-    )
-
-
 #: The methods timed for the ranking besides the readings (the paper's other five).
 OTHERS = ("94LVI", "E47", "M4", "M5", "M6")
 PAPER_PATHS = ("four_petals", "five_star")
@@ -719,9 +663,8 @@ PRESETS = ("paper", "high")
 
 
 def _track(sc: Scenario, method: str, preset: str, max_steps: int | None) -> Trajectory:
-    if method in M3_READINGS:
-        return track_compiled(sc, reading_solver(method), preset=preset, max_steps=max_steps)
-    return track(sc, method, preset=preset, max_steps=max_steps)
+    solver = reading_solver(method) if method in M3_READINGS else method
+    return track(sc, solver, preset=preset, max_steps=max_steps)
 
 
 #: Short runs are repeated beyond ``repeats`` until this much time [s] has been timed (or
@@ -742,7 +685,9 @@ def _timed(sc: Scenario, method: str, preset: str, repeats: int) -> tuple[Trajec
     return traj, float(np.median(times)), len(times)
 
 
-def m3_readings(quick: bool = False, *, repeats: int = 3, progress=None) -> pd.DataFrame:
+def m3_readings(
+    quick: bool = False, *, repeats: int = 3, presets=PRESETS, progress=None
+) -> pd.DataFrame:
     """Closed-loop tracking of four_petals and five_star (τ = 1 ms; quick: 10 ms) at presets
     "paper" and "high" with each M3 reading, E47 and the paper's other methods.
 
@@ -755,7 +700,7 @@ def m3_readings(quick: bool = False, *, repeats: int = 3, progress=None) -> pd.D
     rows = []
     for name in PAPER_PATHS:
         sc = load_scenario(name, **({"tau": 0.01} if quick else {}))
-        for preset in PRESETS:
+        for preset in presets:
             block = []
             for method in (*M3_READINGS, *OTHERS):
                 if progress:

@@ -37,11 +37,12 @@ class Preset:
     plpe: dict[str, Any]
     backends: dict[str, dict[str, Any]]
 
-    def settings_for(self, solver: str) -> dict[str, Any]:
-        """The settings a solver gets under this preset (PLPE methods share one table)."""
+    def settings_for(self, solver: str, family: str | None = None) -> dict[str, Any]:
+        """The settings a solver gets under this preset (PLPE methods, the six and any other
+        of ``family`` "plpe", share one table)."""
         from rmpbench.plpe.methods import METHODS
 
-        if solver in METHODS:
+        if solver in METHODS or family == "plpe":
             return dict(self.plpe)
         return dict(self.backends.get(solver, {}))
 

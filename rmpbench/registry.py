@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import time
+import warnings
 from typing import Any, Protocol
 
 from rmpbench.backends._common import initial_vector
@@ -57,6 +58,34 @@ def _compiled_adapters() -> None:
             UNAVAILABLE[name] = str(exc)
         else:
             _REGISTRY[name] = solver
+
+
+#: Entry-point group of solver plug-ins: each entry is a zero-argument callable returning a
+#: solver (see register); rmpbench's __init__ registers them once rmpbench is imported (a
+#: plug-in may import rmpbench itself).
+PLUGIN_GROUP = "rmpbench.solvers"
+#: plug-in solver name → the distribution (package) that provides it.
+PLUGINS: dict[str, str] = {}
+
+
+def load_plugins() -> None:
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=PLUGIN_GROUP):
+        package = getattr(ep.dist, "name", None) or ep.module
+        try:
+            solver = ep.load()()
+            register(solver)
+        except Exception as exc:  # a broken plug-in stops nothing; it says so
+            warnings.warn(
+                f"rmpbench: solver plug-in {ep.name!r} ({ep.value}, package {package}) was not "
+                f"loaded: {type(exc).__name__}: {exc}",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            UNAVAILABLE[ep.name] = f"plug-in from {package} failed to load: {exc}"
+            continue
+        PLUGINS[solver.name] = package
 
 
 def _populate() -> None:

@@ -139,7 +139,7 @@ def as_scenario(scenario: Scenario | str) -> Scenario:
 
 def track(
     scenario: Scenario | str,
-    solver: str,
+    solver,
     *,
     preset: str = "paper",
     tier: str | None = None,
@@ -153,7 +153,8 @@ def track(
 
     Args:
         scenario: a Scenario or the name of one.
-        solver: a registry name.
+        solver: a registry name, or a solver object with a compiled kernel (an analysis's
+            method outside the registry; compiled tier only).
         preset: accuracy preset; ``settings`` override its values for this solver.
         tier: "compiled" (solvers with a kernel; the default for them) or "python-api"
             (every solver; the default for the others).
@@ -168,14 +169,15 @@ def track(
         TypeError: ``scenario`` is neither a Scenario nor a name.
     """
     scenario = as_scenario(scenario)
-    entry = get_solver(solver)
+    entry = get_solver(solver) if isinstance(solver, str) else solver
+    solver = entry.name
     compiled = getattr(entry, "has_kernel", False)
     tier = tier or (COMPILED if compiled else PYTHON_API)
     if tier not in (COMPILED, PYTHON_API):
         raise ValueError(f"tier: must be {COMPILED!r} or {PYTHON_API!r}, got {tier!r}")
     if tier == COMPILED and not compiled:
         raise ValueError(f"tier: {solver} has no compiled kernel; use tier {PYTHON_API!r}")
-    merged = load_preset(preset).settings_for(solver)
+    merged = load_preset(preset).settings_for(solver, entry.family)
     merged.update(settings)
     t, r_d, rdot_d = reference_arrays(scenario, max_steps)
     rb = scenario.robot

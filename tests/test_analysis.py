@@ -10,8 +10,8 @@ from rmpbench.bench import fit_exponents, planar_scenario
 from rmpbench.cli import main
 from rmpbench.plpe.form import dense_rule, plpe_form
 from rmpbench.plpe.methods import METHODS
-from rmpbench.scenario import load_scenario
 from rmpbench.problem import make_qp
+from rmpbench.scenario import load_scenario
 from rmpbench.stream import SubproblemStream, subproblems
 from rmpbench.tracking import track
 

@@ -275,9 +275,9 @@ def test_each_reading_solves_an_rmp_step_to_the_reference():
         assert np.allclose(sol.x, ref.x, atol=1e-6), name
 
 
-def test_compiled_helper_tracks_like_track():
+def test_the_literal_reading_tracks_like_the_registered_M3():
     sc = load_scenario("four_petals", tau=0.01)
-    mine = fidelity.track_compiled(sc, fidelity.reading_solver("M3-literal"), max_steps=30)
+    mine = track(sc, fidelity.reading_solver("M3-literal"), preset="paper", max_steps=30)
     theirs = track(sc, "M3", preset="paper", max_steps=30)
     assert mine.tier == theirs.tier == "compiled"
     assert np.array_equal(mine.iterations, theirs.iterations)

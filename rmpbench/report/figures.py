@@ -145,3 +145,44 @@ def fig_solve_time(out: Path, scenario: str, tracking: pd.DataFrame) -> Path | N
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(f"{scenario}: per-step solve time in closed loop (blue: PLPE methods)", fontsize=9)
     return save(fig, out / "figures" / f"solve_time_{scenario}.png")
+
+
+def fig_overview(out: Path, tables: dict[str, pd.DataFrame], rankings: dict) -> Path | None:
+    """Heat map per timing tier: µs per step of each solver (rows, best first) on each
+    scenario (columns), coloured by the ratio to the best solver of the scenario in that
+    tier (a cell not tracked cleanly is hatched)."""
+    tiers = [t for t, r in rankings.items() if not r.empty]
+    if not tiers:
+        return None
+    heights = [max(1.5, 0.32 * len(rankings[t]) + 1.0) for t in tiers]
+    fig, axes = plt.subplots(
+        len(tiers), 1, figsize=(9, sum(heights) + 0.6), squeeze=False,
+        gridspec_kw={"height_ratios": heights},
+    )  # fmt: skip
+    for ax, tier in zip(axes[:, 0], tiers, strict=True):
+        table = tables[tier]
+        summary = ("solver", "SGM µs/step", "× best", "xval success")
+        cols = [c for c in table.columns if c not in summary]
+        values = np.full((len(table), len(cols)), np.nan)
+        failed = np.zeros_like(values, dtype=bool)
+        for i in range(len(table)):
+            for j, c in enumerate(cols):
+                cell = str(table.iloc[i][c])
+                failed[i, j] = cell.endswith("✗")
+                try:
+                    values[i, j] = float(cell.rstrip(" ✗"))
+                except ValueError:
+                    pass
+        ratio = values / np.nanmin(np.where(failed, np.nan, values), axis=0, keepdims=True)
+        im = ax.imshow(np.log10(ratio), cmap="viridis_r", vmin=0, vmax=3, aspect="auto")
+        for i in range(values.shape[0]):
+            for j in range(values.shape[1]):
+                if np.isfinite(values[i, j]):
+                    ax.text(j, i, f"{values[i, j]:.3g}" + (" ✗" if failed[i, j] else ""),
+                            ha="center", va="center", fontsize=6.5,
+                            color="white" if np.log10(ratio[i, j]) > 1.5 else "black")  # fmt: skip
+        ax.set_xticks(range(len(cols)), cols, fontsize=7)
+        ax.set_yticks(range(len(table)), table.solver, fontsize=7)
+        ax.set_title(f"tier: {tier} — µs per step (colour: × the scenario's best)", fontsize=8)
+        fig.colorbar(im, ax=ax, label="log10(× best)", shrink=0.8)
+    return save(fig, out / "figures" / "overview.png")

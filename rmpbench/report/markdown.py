@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ import pandas as pd
 from rmpbench.plpe.methods import METHODS
 from rmpbench.report import figures
 from rmpbench.report.html import write_html
+from rmpbench.report.overview import FAIL_US, TIERS, headline, tier_overview
 from rmpbench.report.paper import PAPER_ERROR_BOUND
 from rmpbench.report.tables import (
     cases_frame,
@@ -65,20 +67,37 @@ def summary_table(out: Path) -> pd.DataFrame:
     return table
 
 
-def write_report(out: str | Path) -> Path:
-    """Write results/*.csv, figures/*.png, report.md and report.html under ``out``; return
-    report.md."""
-    out = Path(out)
+@dataclass
+class RunData:
+    """What the report is made of: the run's settings, environment and tables."""
+
+    out: Path
+    config: dict
+    env: dict
+    df: pd.DataFrame
+    tables: dict[str, pd.DataFrame]
+    latency: pd.DataFrame
+
+    @property
+    def scenarios(self) -> list[str]:
+        return list(dict.fromkeys(self.config["scenarios"]))
+
+    @property
+    def tracked(self) -> list[str]:
+        return list(self.config["track_solvers"])
+
+    @property
+    def methods(self) -> list[str]:
+        return [s for s in METHODS if s in self.tracked]
+
+
+def load_run(out: Path) -> RunData:
+    """The stored cases of a run folder as tables (ValueError when it holds none)."""
     rows = load_cases(out)
     if not rows:
         raise ValueError(f"out: no finished cases under {out}/cases")
-    config = json.loads((out / "config.json").read_text())
-    env = json.loads((out / "environment.json").read_text())
     df = cases_frame(rows)
-    (out / "results").mkdir(exist_ok=True)
-    (out / "figures").mkdir(exist_ok=True)
     tracking = tracking_table(df)
-    internal = solver_internal_latency(df)
     tables = {
         "cases": df.drop(columns=[c for c in ("traceback",) if c in df.columns]),
         "timing": timing_table(df),
@@ -87,113 +106,194 @@ def write_report(out: str | Path) -> Path:
         "xval": xval_table(df),
         "streams": stream_table(df),
     }
+    latency = pd.concat([tracking, solver_internal_latency(df)], ignore_index=True)
+    return RunData(
+        out=out,
+        config=json.loads((out / "config.json").read_text()),
+        env=json.loads((out / "environment.json").read_text()),
+        df=df,
+        tables=tables,
+        latency=latency,
+    )
+
+
+def write_report(out: str | Path) -> Path:
+    """Write results/*.csv, figures/*.png, report.md and report.html under ``out``; return
+    report.md. The report opens with the overview (per tier: who wins where), then the
+    settings, the legend, the streams, the paper's figures and tables beside this run's,
+    the analysis when there is one, and an appendix with the per-scenario tables."""
+    out = Path(out)
+    run = load_run(out)
+    (out / "results").mkdir(exist_ok=True)
+    (out / "figures").mkdir(exist_ok=True)
+    _write_tables(out, run.tables)
+    sections = [
+        _header(run),
+        _overview(run),
+        _settings(run),
+        "## What the tables mean\n\n" + _LEGEND,
+        _streams(run),
+        _paper(run),
+        _analysis(run),
+        _appendix(run),
+        _errors(run),
+    ]
+    path = out / "report.md"
+    path.write_text("\n".join(s for s in sections if s) + "\n")
+    write_html(path)
+    return path
+
+
+def _write_tables(out: Path, tables: dict[str, pd.DataFrame]) -> None:
     for name, table in tables.items():
         table.to_csv(out / "results" / f"{name}.csv", index=False)
     _write_xval_steps(out)
-    scenarios = list(dict.fromkeys(config["scenarios"]))
-    methods = [s for s in METHODS if s in config["track_solvers"]]
-    tracked = config["track_solvers"]
+
+
+def _header(run: RunData) -> str:
+    return (
+        "# rmpbench report\n\n"
+        "Repetitive motion planning QPs (paper eqs. (11)-(13)) solved along closed paths by "
+        "the six PLPE methods of Zhang et al. and by off-the-shelf QP solvers; every answer on "
+        "the subproblem stream is checked against a KKT-verified reference optimum. "
+        f"Preset `{run.config['preset']}`; {run.env['cpu']} ({run.env['cores']} cores), "
+        f"{run.env['date'][:10]}.\n"
+    )
+
+
+def _overview(run: RunData) -> str:
+    """Per tier: a solver × scenario table of µs per step and the ranking over all."""
+    timing, tracking, xval = (run.tables[k] for k in ("timing", "tracking", "xval"))
+    if timing.empty:
+        return "## Overview\n\n_(no closed-loop results)_\n"
+    tables, rankings = {}, {}
+    for tier in TIERS:
+        tables[tier], rankings[tier] = tier_overview(timing, tracking, xval, tier)
     lines = [
-        "# rmpbench report\n",
-        "Repetitive motion planning QPs (paper eqs. (11)-(13)) solved along closed paths by the "
-        "six PLPE methods of Zhang et al. and by off-the-shelf QP solvers; every answer on the "
-        "subproblem stream is checked against a KKT-verified reference optimum.\n",
+        "## Overview\n",
+        "Closed-loop µs per control step of each solver on each scenario, one table per "
+        "timing tier (a time is compared only within its tier; ✗: the closed loop had "
+        "unsolved steps, charged "
+        f"{FAIL_US:g} µs in the ranking), solvers in the order of the shifted geometric mean "
+        "over all scenarios; xval success: the share of the stream's QPs answered within the "
+        "preset's success_tol of the verified optimum, mean over the scenarios.\n",
+        *headline(rankings),
+        "",
+    ]
+    for tier in TIERS:
+        if not tables[tier].empty:
+            lines += [f"### Tier `{tier}`\n", _md(tables[tier], drop=())]
+    lines.append(_img(figures.fig_overview(run.out, tables, rankings), run.out, "overview"))
+    return "\n".join(lines)
+
+
+def _settings(run: RunData) -> str:
+    config, env = run.config, run.env
+    lines = [
         "## Environment and settings\n",
         f"- date: {env['date']}; CPU: {env['cpu']} ({env['cores']} cores); Python "
         f"{env['python']}; {env['platform']}",
         "- packages: " + ", ".join(f"{k} {v}" for k, v in env["packages"].items() if v),
-        f"- preset: `{config['preset']}`; repeats: {config['repeats']} per PLPE method, "
-        f"{config['backend_repeats']} per off-the-shelf solver; cross-validation on every "
-        f"{config['xval_stride']}-th QP of each stream; case time limit "
-        f"{config['case_time_limit']:g} s"
+        f"- preset: `{config['preset']}`; repeats: {config['repeats']} per solver with a "
+        f"compiled kernel (compiled tier), {config['backend_repeats']} in the python-api tier; "
+        f"cross-validation on every {config['xval_stride']}-th QP of each stream; case time "
+        f"limit {config['case_time_limit']:g} s"
         + (f"; control step τ = {config['tau']:g} s (quick)" if config.get("tau") else ""),
-        f"- solvers in closed loop: {', '.join(tracked)}; on the stream only: "
-        f"{', '.join(s for s in config['solvers'] if s not in tracked) or 'none'}",
-        "- shifted geometric mean of solve time: shift "
+        f"- solvers in closed loop: {', '.join(run.tracked)}; on the stream only: "
+        f"{', '.join(s for s in config['solvers'] if s not in run.tracked) or 'none'}",
+        "- shifted geometric mean of solve time in the cross-validation: shift "
         f"{config['sgm_shift'] * 1e6:g} µs, a problem not passed is charged "
         f"{config['sgm_fail_time']:g} s (qpbenchmark's convention); `sgm_ratio` is relative "
-        "to the best solver of the scenario.",
+        "to the best solver of the scenario in the same tier.",
     ]
     if config.get("jobs", 1) > 1:
         lines.append(
-            f"- **this run used {config['jobs']} parallel jobs: its timings are not "
-            "comparable with a sequential run's.**"
+            f"- this run used {config['jobs']} parallel jobs: timed cases ran one at a time, "
+            "untimed work beside them."
         )
-    lines += [
-        "",
-        "## Summary\n",
-        _md(summary_table(out)),
-        "## What the tables mean\n",
-        _LEGEND,
-        "## Subproblem streams\n",
-        _md(tables["streams"]),
-    ]
-    lines.append(_img(figures.fig_paths(out, scenarios, methods + tracked), out, "paths"))
-    pairs = [p for p in _DRIFT_PAIRS if p[0] in scenarios and p[1] in scenarios]
-    if pairs and methods:
+    return "\n".join(lines) + "\n"
+
+
+def _streams(run: RunData) -> str:
+    lines = ["## Subproblem streams\n", _md(run.tables["streams"])]
+    lines.append(_img(figures.fig_paths(run.out, run.scenarios, run.tracked), run.out, "paths"))
+    pairs = [p for p in _DRIFT_PAIRS if p[0] in run.scenarios and p[1] in run.scenarios]
+    if pairs and run.methods:
         lines += [
             "## The drift-free criterion (Fig. 2)\n",
-            _img(figures.fig_drift_criterion(out, pairs, methods[0]), out, "drift"),
+            _img(figures.fig_drift_criterion(run.out, pairs, run.methods[0]), run.out, "drift"),
         ]
-    for sc in scenarios:
+    return "\n".join(lines)
+
+
+def _paper(run: RunData) -> str:
+    lines = ["## Paper vs rmpbench\n", _PAPER_NOTE]
+    for sc, table in paper_comparison(run.df).items():
+        if sc in run.scenarios:
+            bound = PAPER_ERROR_BOUND[sc]
+            lines += [f"### `{sc}` (paper's error bound: {bound:g} m)\n", _md(table)]
+    return "\n".join(lines)
+
+
+def _analysis(run: RunData) -> str:
+    folder = run.out / "analysis"
+    if not (folder / "meta.json").is_file():
+        return ""
+    from rmpbench.report.analysis import analysis_section
+
+    return analysis_section(folder, heading="##", image_prefix="analysis/")
+
+
+def _appendix(run: RunData) -> str:
+    """The long tables, per scenario (also in results/*.csv and the Parquet files)."""
+    lines = ["## Appendix: per scenario\n"]
+    for sc in run.scenarios:
         sel = {
-            k: v[v.scenario == sc] if "scenario" in v else v
-            for k, v in tables.items()
+            k: v[v.scenario == sc].drop(columns="scenario") if "scenario" in v else v
+            for k, v in run.tables.items()
             if k in ("timing", "tracking", "drift", "xval")
         }
         lines += [
-            f"## Scenario `{sc}`\n",
-            "### Compute time per trajectory (Tables II, V)\n",
-            _md(sel["timing"].drop(columns="scenario")),
-            "### Tracking: drift, error, iterations, per-step latency\n",
-            _md(sel["tracking"].drop(columns="scenario")),
-            "### Joint drift θ(T) − θ(0) [rad] (Tables III, IV)\n",
-            _md(sel["drift"].drop(columns="scenario")),
-            "### Cross-validation against the verified optimum\n",
-            _md(sel["xval"].drop(columns="scenario")),
+            f"### Scenario `{sc}`\n",
+            "#### Compute time per trajectory (Tables II, V)\n",
+            _md(sel["timing"]),
+            "#### Tracking: drift, error, iterations, per-step latency\n",
+            _md(sel["tracking"]),
+            "#### Joint drift θ(T) − θ(0) [rad] (Tables III, IV)\n",
+            _md(sel["drift"]),
+            "#### Cross-validation against the verified optimum\n",
+            _md(sel["xval"]),
         ]
-        if methods:
-            lines.append(_img(figures.fig_joints(out, sc, methods[0]), out, "joints"))
-        lines.append(
-            _img(
-                figures.fig_errors(out, sc, methods + [s for s in tracked if s not in methods]),
-                out,
-                "errors",
-            )
-        )
-        latency = pd.concat([tracking, internal], ignore_index=True)
-        lines.append(_img(figures.fig_solve_time(out, sc, latency), out, "time"))
-        failures = (
-            sel["tracking"][sel["tracking"].status != "ok"]
-            if not sel["tracking"].empty
-            else sel["tracking"]
-        )
-        if not failures.empty:
-            lines.append("Closed-loop cases not clean:\n")
-            for _, r in failures.iterrows():
-                lines.append(f"- `{r.solver}`: {r.status}: {r.message}")
+        lines += _scenario_figures(run, sc)
+        bad = sel["tracking"]
+        bad = bad[bad.status != "ok"] if not bad.empty else bad
+        if not bad.empty:
+            lines += ["Closed-loop cases not clean:\n"]
+            lines += [
+                f"- `{r.solver}` ({r.tier}): {r.status}: {r.message}" for r in bad.itertuples()
+            ]
             lines.append("")
-    lines += ["## Paper vs rmpbench\n", _PAPER_NOTE]
-    for sc, table in paper_comparison(df).items():
-        if sc in scenarios:
-            bound = PAPER_ERROR_BOUND[sc]
-            lines += [f"### `{sc}` (paper's error bound: {bound:g} m)\n", _md(table)]
-    if (out / "analysis" / "meta.json").is_file():
-        from rmpbench.analysis import analysis_section
+    return "\n".join(lines)
 
-        lines += [
-            analysis_section(out / "analysis", heading="##")
-            .replace("](convergence_", "](analysis/convergence_")
-            .replace("](drift_vs_lambda", "](analysis/drift_vs_lambda")
-        ]
+
+def _scenario_figures(run: RunData, sc: str) -> list[str]:
+    out, methods = run.out, run.methods
+    others = [s for s in run.tracked if s not in methods]
+    return [
+        _img(figures.fig_joints(out, sc, methods[0]), out, "joints") if methods else "",
+        _img(figures.fig_errors(out, sc, methods + others), out, "errors"),
+        _img(figures.fig_solve_time(out, sc, run.latency), out, "time"),
+    ]
+
+
+def _errors(run: RunData) -> str:
+    df = run.df
     errors = df[df.status == "error"] if "status" in df else df.iloc[0:0]
-    if not errors.empty:
-        lines += ["## Cases that raised\n"]
-        lines += [f"- `{r.key}`: {r.message}" for _, r in errors.iterrows()]
-    path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
-    write_html(path)
-    return path
+    if errors.empty:
+        return ""
+    return "## Cases that raised\n\n" + "\n".join(
+        f"- `{r.key}`: {r.message}" for r in errors.itertuples()
+    )
 
 
 def _write_xval_steps(out: Path) -> None:

@@ -1,0 +1,98 @@
+"""Solver plug-ins: a package registers a solver through the entry-point group
+``rmpbench.solvers``, and rmpbench treats it like any other solver."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+DEMO = Path(__file__).parent / "plugin_demo"
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """A folder on sys.path that holds the demo plug-in as an installed distribution: its
+    module and a .dist-info with the entry points (what pip would write)."""
+    root = tmp_path_factory.mktemp("site")
+    (root / "rmpbench_slsqp.py").write_text((DEMO / "rmpbench_slsqp.py").read_text())
+    info = root / "rmpbench_slsqp-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rmpbench-slsqp\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(
+        "[rmpbench.solvers]\n"
+        "scipy-slsqp = rmpbench_slsqp:make_solver\n"
+        "broken-one = rmpbench_slsqp:broken\n"
+    )
+    return root
+
+
+def _python(site: Path, code: str, *args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), *sys.path]))
+    return subprocess.run(
+        [sys.executable, *args] if args else [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+    )
+
+
+def test_a_plugin_is_registered_and_solves_like_any_other(site):
+    code = """
+import json, warnings
+import numpy as np
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    import rmpbench
+from rmpbench.families import rmp_family
+from rmpbench.registry import PLUGINS
+errors = []
+for qp in rmp_family(10):
+    ref = rmpbench.reference(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)
+    sol = rmpbench.solve_qp("scipy-slsqp", qp, preset="high")
+    errors.append(float(np.max(np.abs(sol.x - ref.x))) if sol.x is not None else None)
+print(json.dumps({"plugins": PLUGINS, "errors": errors,
+                  "warnings": [str(w.message) for w in caught],
+                  "solvers": rmpbench.available_solvers()}))
+"""
+    res = _python(site, code)
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["plugins"] == {"scipy-slsqp": "rmpbench-slsqp"}
+    assert "scipy-slsqp" in out["solvers"]
+    # SLSQP, a second solver, lands on the verified optimum of every problem
+    assert all(e is not None and e <= 1e-6 for e in out["errors"]), out["errors"]
+    # the broken entry point warns with its name, and stops nothing
+    assert any("'broken-one'" in w and "not loaded" in w for w in out["warnings"])
+
+
+def test_list_and_run_treat_the_plugin_like_any_other_solver(site, tmp_path):
+    listing = _python(site, "", "-m", "rmpbench.cli", "list", "solvers")
+    assert listing.returncode == 0, listing.stderr[-2000:]
+    line = next(x for x in listing.stdout.splitlines() if x.startswith("scipy-slsqp"))
+    assert "plug-in from rmpbench-slsqp" in line
+    assert any(
+        x.startswith("broken-one") and "not available" in x for x in listing.stdout.splitlines()
+    )
+    run = _python(
+        site,
+        "",
+        "-m",
+        "rmpbench.cli",
+        "run",
+        "--scenarios",
+        "four_petals",
+        "--solvers",
+        "scipy-slsqp",
+        "--quick",
+        "--out",
+        str(tmp_path / "run"),
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    xval = (tmp_path / "run" / "results" / "xval.csv").read_text()
+    assert "scipy-slsqp" in xval
