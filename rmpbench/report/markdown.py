@@ -194,6 +194,7 @@ def _settings(run: RunData) -> str:
         f"- date: {env['date']}; CPU: {env['cpu']} ({env['cores']} cores); Python "
         f"{env['python']}; {env['platform']}",
         "- packages: " + ", ".join(f"{k} {v}" for k, v in env["packages"].items() if v),
+        *_machine(env),
         f"- preset: `{config['preset']}`; repeats: {config['repeats']} per solver with a "
         f"compiled kernel (compiled tier), {config['backend_repeats']} in the python-api tier; "
         f"cross-validation on every {config['xval_stride']}-th QP of each stream; case time "
@@ -212,6 +213,30 @@ def _settings(run: RunData) -> str:
             "untimed work beside them."
         )
     return "\n".join(lines) + "\n"
+
+
+def _machine(env: dict) -> list[str]:
+    """Lines on the commit, BLAS, numba's threads and the CPU (environments of older runs
+    may lack them)."""
+    lines = []
+    if env.get("git_commit"):
+        lines.append(f"- rmpbench commit: `{env['git_commit']}`")
+    if env.get("blas"):
+        libs = "; ".join(
+            f"{b.get('internal_api')} {b.get('version') or ''} ({b.get('num_threads')} threads)"
+            for b in env["blas"]
+        )
+        lines.append(f"- BLAS/OpenMP libraries loaded: {libs}")
+    if env.get("numba"):
+        nb = env["numba"]
+        lines.append(f"- numba: {nb['threads']} threads, threading layer {nb['threading_layer']}")
+    cpu = env.get("cpu_details") or {}
+    if cpu:
+        lines.append(
+            f"- CPU SIMD: {' '.join(cpu.get('simd_flags', [])) or 'unknown'}; frequency "
+            f"governor: {cpu.get('governor') or 'not readable'}"
+        )
+    return lines
 
 
 def _streams(run: RunData) -> str:
