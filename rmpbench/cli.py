@@ -1,4 +1,12 @@
-"""Command line: ``rmpbench run | list | report``."""
+"""Command line: ``rmpbench run | list | report | bench | analyze | export``.
+
+- ``run``: the benchmark (closed loops per timing tier, cross-validation, report);
+- ``list``: scenarios, solvers (with their family, kernel, plug-in origin), presets;
+- ``report``: rebuild report.md, report.html and the tables of a run folder;
+- ``bench``: the like-for-like performance benchmark (bench.md);
+- ``analyze``: the paper's claims checked with data (adds a section to a run's report);
+- ``export``: the verified subproblem streams as a qpbenchmark test set.
+"""
 
 from __future__ import annotations
 
@@ -126,7 +134,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--quick",
         action="store_true",
-        help="coarse control step, fewer repeats and sizes (about a minute)",
+        help="coarse control step (τ = 5 ms), fewer repeats and sizes (some minutes)",
     )
     bench.add_argument("--out", default="reports/bench", help="output folder")
     ana = sub.add_parser(

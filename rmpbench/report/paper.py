@@ -9,8 +9,6 @@ M6 value of −2.4941e-5 (a norm cannot be negative); both are reproduced as pri
 
 from __future__ import annotations
 
-METHODS = ("94LVI", "E47", "M3", "M4", "M5", "M6")
-
 #: Table II: compute time [s] of 5 runs, four-petal path.
 TABLE_II = {
     "94LVI": [12.7033, 12.9577, 12.6965, 12.7099, 12.6709],
