@@ -53,11 +53,11 @@ import pandas as pd
 from numba import njit
 
 from rmpbench.compiled.solver import CompiledSolver
-from rmpbench.plpe.blocks import apply_M, apply_Minv
+from rmpbench.plpe.blocks import apply_M
 from rmpbench.plpe.kernel import plpe_state, register_method
 from rmpbench.plpe.linalg import dot
-from rmpbench.plpe.methods import rule_m3
-from rmpbench.plpe.solver import PLPE_SPEC, _describe
+from rmpbench.plpe.methods import direction_i_plus_minv, rule_m3
+from rmpbench.plpe.solver import PLPE_SPEC, describe
 from rmpbench.problem import make_qp
 from rmpbench.reference import ReferenceFailure, reference_qp
 from rmpbench.report.paper import PAPER
@@ -594,32 +594,23 @@ def counterexample_markdown(result: dict) -> str:
 @njit(cache=True, inline="always")
 def rule_m3_e47den(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(24) with E47's denominator (23): Q = I + M⁻¹, ρ = ee / eᵀ(I+M⁻¹)e."""
-    N = n + m
-    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
-    for i in range(N):
-        d[i] = e[i] + t1[i]
-    return ee / (ee + dot(e, t1, N))
+    direction_i_plus_minv(J, n, m, F, e, d, t1, t2, h_identity)
+    return ee / (ee + dot(e, t1, n + m))
 
 
 @njit(cache=True, inline="always")
 def rule_m3_mnorm(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(24) in the M-"norm": Q = I + M⁻¹, ρ = ee / vᵀMv, v = (I+M⁻¹)e (vᵀMv = v₁ᵀHv₁)."""
-    N = n + m
-    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
-    for i in range(N):
-        d[i] = e[i] + t1[i]
+    direction_i_plus_minv(J, n, m, F, e, d, t1, t2, h_identity)
     apply_M(H, J, n, m, d, t1, h_identity)
-    return ee / dot(d, t1, N)
+    return ee / dot(d, t1, n + m)
 
 
 @njit(cache=True, inline="always")
 def rule_m3_2norm(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(24) in the 2-norm: Q = I + M⁻¹, ρ = ee / vᵀv, v = (I+M⁻¹)e."""
-    N = n + m
-    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
-    for i in range(N):
-        d[i] = e[i] + t1[i]
-    return ee / dot(d, d, N)
+    direction_i_plus_minv(J, n, m, F, e, d, t1, t2, h_identity)
+    return ee / dot(d, d, n + m)
 
 
 #: reading name → its (Q, ρ) rule; "M3-literal" is rmpbench's M3 rule itself.
@@ -653,7 +644,7 @@ def reading_solver(name: str) -> CompiledSolver:
             name, n, m, settings, h_identity=H is None, trace=settings.get("trace"), warm=warm
         )
 
-    return CompiledSolver(name, "plpe", PLPE_SPEC, make_state, _describe)
+    return CompiledSolver(name, "plpe", PLPE_SPEC, make_state, describe)
 
 
 #: The methods timed for the ranking besides the readings (the paper's other five).

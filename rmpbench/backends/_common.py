@@ -39,6 +39,37 @@ def not_found(name: str, qp: QP, message: str, start: float) -> Solution:
     )
 
 
+def answer(
+    name: str,
+    qp: QP,
+    x: Any,
+    *,
+    found: bool,
+    message: str,
+    start: float,
+    wall: float,
+    dual: np.ndarray | None = None,
+    iterations: int | None = None,
+    build_time: float | None = None,
+    solve_time: float | None = None,
+) -> Solution:
+    """The Solution of a backend's call: SOLVED with x when the backend ``found`` a finite
+    x, else :func:`not_found` (which tells an infeasible problem apart by an LP)."""
+    if not found or x is None or not np.all(np.isfinite(x)):
+        return not_found(name, qp, message, start)
+    return Solution(
+        solver=name,
+        status=Status.SOLVED,
+        x=np.array(x, dtype=np.float64),
+        dual=dual,
+        message=message,
+        iterations=iterations,
+        wall_time=wall,
+        build_time=build_time,
+        solve_time=solve_time,
+    )
+
+
 def initial_vector(qp: QP, warm_start: Any) -> np.ndarray:
     """U⁰ = [x; ς] (n+m,) from a warm start; zero without one (a cold start).
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from rmpbench.backends._common import not_found, raised
+from rmpbench.backends._common import answer, raised
 from rmpbench.backends.settings_specs import library_spec
 from rmpbench.problem import QP, Solution
 from rmpbench.settings import SettingSpec
@@ -46,21 +46,24 @@ class CvxpyBackend:
         except Exception as exc:
             return raised(self.name, exc, start)
         elapsed = time.perf_counter() - start
-        if problem.status not in ("optimal", "optimal_inaccurate") or x.value is None:
-            return not_found(self.name, qp, f"cvxpy status {problem.status!r}", start)
         stats = problem.solver_stats
         dual = equality.dual_value
-        return Solution(
-            solver=self.name,
-            status=Status.SOLVED,
-            x=np.asarray(x.value, dtype=np.float64),
-            dual=None if dual is None else -np.asarray(dual, dtype=np.float64),
+        sol = answer(
+            self.name,
+            qp,
+            x.value,
+            found=problem.status in ("optimal", "optimal_inaccurate"),
             message=f"cvxpy status {problem.status!r}",
+            start=start,
+            wall=elapsed,
+            dual=None if dual is None else -np.asarray(dual, dtype=np.float64),
             iterations=None if stats.num_iters is None else int(stats.num_iters),
-            wall_time=elapsed,
+            build_time=stats.setup_time,
             solve_time=stats.solve_time,
-            build_time=None if stats.setup_time is None else stats.setup_time,
         )
+        if problem.status == "optimal_inaccurate" and sol.solved:
+            sol.status = Status.INACCURATE  # cvxpy's own verdict
+        return sol
 
 
 def installed_cvxpy_solvers() -> list[str]:

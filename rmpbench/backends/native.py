@@ -15,10 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from rmpbench.backends._common import not_found, paper_dual, primal_start, raised
+from rmpbench.backends._common import answer, paper_dual, primal_start, raised
 from rmpbench.backends.settings_specs import library_spec
 from rmpbench.problem import QP, Solution
-from rmpbench.status import Status
 
 
 class DaqpNative:
@@ -44,18 +43,16 @@ class DaqpNative:
         extra = {} if x0 is None else {"primal_start": x0}
         start = time.perf_counter()
         x, _, flag, info = daqp.solve(qp.H, qp.c, qp.J, upper, lower, sense, **settings, **extra)
-        wall = time.perf_counter() - start
-        if flag != 1 or not np.all(np.isfinite(x)):
-            return not_found(self.name, qp, f"daqp exit flag {flag}", start)
-        lam = np.asarray(info["lam"], dtype=np.float64)
-        return Solution(
-            solver=self.name,
-            status=Status.SOLVED,
-            x=np.asarray(x, dtype=np.float64),
-            dual=paper_dual(lam[n:], m),
-            message="daqp exit flag 1",
+        return answer(
+            self.name,
+            qp,
+            x,
+            found=flag == 1,
+            message=f"daqp exit flag {flag}",
+            start=start,
+            wall=time.perf_counter() - start,
+            dual=paper_dual(np.asarray(info["lam"])[n:], m),
             iterations=int(info["iterations"]),
-            wall_time=wall,
             build_time=float(info["setup_time"]),
             solve_time=float(info["solve_time"]),
         )
@@ -157,18 +154,18 @@ class OsqpNative:
             self._key = None
             return raised(self.name, exc, start)
         wall = time.perf_counter() - start
-        status = str(getattr(res.info, "status", "")).lower()
-        if status != "solved" or res.x is None or not np.all(np.isfinite(res.x)):
-            return not_found(self.name, qp, f"osqp status {status!r}", start)
         info = res.info
-        return Solution(
-            solver=self.name,
-            status=Status.SOLVED,
-            x=np.array(res.x, dtype=np.float64),
+        status = str(getattr(info, "status", "")).lower()
+        return answer(
+            self.name,
+            qp,
+            res.x,
+            found=status == "solved",
+            message=f"osqp status {status!r}",
+            start=start,
+            wall=wall,
             dual=paper_dual(res.y, qp.m),
-            message="osqp status 'solved'",
             iterations=int(info.iter),
-            wall_time=wall,
             build_time=float(getattr(info, "update_time", 0.0) or getattr(info, "setup_time", 0.0)),
             solve_time=float(info.solve_time),
         )
@@ -224,17 +221,16 @@ class ProxqpNative:
             return raised(self.name, exc, start)
         wall = time.perf_counter() - start
         res = self._qp.results
-        solved = res.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
-        if not solved or not np.all(np.isfinite(res.x)):
-            return not_found(self.name, qp, f"proxqp status {res.info.status}", start)
-        return Solution(
-            solver=self.name,
-            status=Status.SOLVED,
-            x=np.array(res.x, dtype=np.float64),
+        return answer(
+            self.name,
+            qp,
+            res.x,
+            found=res.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED,
+            message=f"proxqp status {res.info.status}",
+            start=start,
+            wall=wall,
             dual=paper_dual(res.y, qp.m),
-            message="proxqp solved",
             iterations=int(res.info.iter),
-            wall_time=wall,
             # ProxQP times itself only with settings.compute_timings, which slows every call;
             # without it it reports 0, which is recorded as unknown
             build_time=float(res.info.setup_time) * 1e-6 or None,

@@ -9,10 +9,9 @@ from typing import Any
 import numpy as np
 import qpsolvers
 
-from rmpbench.backends._common import not_found, paper_dual, primal_start, raised
+from rmpbench.backends._common import answer, paper_dual, primal_start, raised
 from rmpbench.backends.settings_specs import qpsolvers_spec
 from rmpbench.problem import QP, Solution
-from rmpbench.status import Status
 
 
 def _iterations(extras: dict) -> int | None:
@@ -57,16 +56,16 @@ class QpsolversBackend:
             return raised(self.name, exc, start)
         elapsed = time.perf_counter() - start
         extras = sol.extras if isinstance(sol.extras, dict) else {}
-        if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
-            return not_found(self.name, qp, "backend found no solution", start)
-        return Solution(
-            solver=self.name,
-            status=Status.SOLVED,
-            x=np.asarray(sol.x, dtype=np.float64),
+        return answer(
+            self.name,
+            qp,
+            sol.x,
+            found=bool(sol.found),
+            message="backend reports success" if sol.found else "backend found no solution",
+            start=start,
+            wall=elapsed,
             dual=paper_dual(sol.y, qp.m),
-            message="backend reports success",
             iterations=_iterations(extras),
-            wall_time=elapsed,
             build_time=getattr(sol, "build_time", None),
             solve_time=getattr(sol, "solve_time", None),
         )

@@ -44,8 +44,8 @@ def workspace(n: int, m: int) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
 
 
 @njit(cache=True, inline="always")
-def apply_M(H, J, n, m, u, out, h_identity):
-    """out = M u = [H u₁ − Jᵀ u₂; J u₁] (eq. (19))."""
+def _apply_signed(H, J, n, m, u, out, h_identity, sign):
+    """out = [H u₁ − sign·Jᵀ u₂; sign·J u₁]: M u for sign = 1, Mᵀ u for sign = −1."""
     for i in range(n):
         if h_identity:
             s = u[i]
@@ -54,33 +54,25 @@ def apply_M(H, J, n, m, u, out, h_identity):
             for j in range(n):
                 s += H[i, j] * u[j]
         for r in range(m):
-            s -= J[r, i] * u[n + r]
+            s -= sign * J[r, i] * u[n + r]
         out[i] = s
     for r in range(m):
         s = 0.0
         for j in range(n):
             s += J[r, j] * u[j]
-        out[n + r] = s
+        out[n + r] = sign * s
+
+
+@njit(cache=True, inline="always")
+def apply_M(H, J, n, m, u, out, h_identity):
+    """out = M u = [H u₁ − Jᵀ u₂; J u₁] (eq. (19))."""
+    _apply_signed(H, J, n, m, u, out, h_identity, 1.0)
 
 
 @njit(cache=True, inline="always")
 def apply_MT(H, J, n, m, u, out, h_identity):
     """out = Mᵀ u = [H u₁ + Jᵀ u₂; −J u₁] (H symmetric)."""
-    for i in range(n):
-        if h_identity:
-            s = u[i]
-        else:
-            s = 0.0
-            for j in range(n):
-                s += H[i, j] * u[j]
-        for r in range(m):
-            s += J[r, i] * u[n + r]
-        out[i] = s
-    for r in range(m):
-        s = 0.0
-        for j in range(n):
-            s += J[r, j] * u[j]
-        out[n + r] = -s
+    _apply_signed(H, J, n, m, u, out, h_identity, -1.0)
 
 
 @njit(cache=True)

@@ -50,12 +50,19 @@ def rule_e47(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
 
 
 @njit(cache=True, inline="always")
+def direction_i_plus_minv(J, n, m, F, e, d, t1, t2, h_identity):
+    """d = (I + M⁻¹) e, the direction of M3 (24) and M6 (27); t1, t2 are scratch (t1 holds
+    M⁻¹e on return)."""
+    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
+    for i in range(n + m):
+        d[i] = e[i] + t1[i]
+
+
+@njit(cache=True, inline="always")
 def rule_m3(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(24): Q = I + M⁻¹, ρ = ee / vᵀ(I+M⁻¹)v with v = (I+M⁻¹)e (the literal reading)."""
     N = n + m
-    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
-    for i in range(N):
-        d[i] = e[i] + t1[i]
+    direction_i_plus_minv(J, n, m, F, e, d, t1, t2, h_identity)
     apply_Minv(J, n, m, F, d, t1, t2, h_identity)
     return ee / (dot(d, d, N) + dot(d, t1, N))
 
@@ -83,9 +90,7 @@ def rule_m6(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     apply_M(H, J, n, m, e, t1, h_identity)
     apply_MT(H, J, n, m, e, t2, h_identity)
     rho = ee / (dot(e, t1, N) + dot(t2, t2, N))
-    apply_Minv(J, n, m, F, e, t1, t2, h_identity)
-    for i in range(N):
-        d[i] = e[i] + t1[i]
+    direction_i_plus_minv(J, n, m, F, e, d, t1, t2, h_identity)
     return rho
 
 

@@ -28,7 +28,8 @@ _MESSAGES = {
 }
 
 
-def _describe(status: Status, iterations: int, info: np.ndarray) -> str:
+def describe(status: Status, iterations: int, info: np.ndarray) -> str:
+    """The message of a PLPE answer: what its status means, ‖e‖₂ and the iterations."""
     return f"{_MESSAGES[status]} (‖e‖₂ = {info[INFO_RESIDUAL]:.3g}, {iterations} iterations)"
 
 
@@ -46,4 +47,4 @@ def plpe_solver(method: str) -> CompiledSolver:
             warm=warm,
         )
 
-    return CompiledSolver(method, "plpe", PLPE_SPEC, make_state, _describe)
+    return CompiledSolver(method, "plpe", PLPE_SPEC, make_state, describe)
