@@ -1,0 +1,443 @@
+"""The verified subproblem streams exported as a qpbenchmark test set.
+
+:func:`export_streams` writes, into one folder::
+
+    problems/<scenario>_<step:06d>.npz   one QP per file (qpsolvers.Problem.save)
+    rmp_streams.py                       a qpbenchmark.TestSet over those files
+    optima.parquet                       the verified optimum of every problem, in sequence
+    README.md                            what the files are and how to run qpbenchmark on them
+
+Every problem is ``min ½xᵀHx + cᵀx  s.t.  Jx = rdot,  lb ≤ x ≤ ub`` in qpsolvers' form
+(P = H, q = c, A = J, b = rdot, no G, h). qpbenchmark itself is not needed to export; it is
+needed to run the test set (``pip install rmpbench[export]``).
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import re
+import textwrap
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import qpsolvers
+
+from rmpbench.presets import available_presets, load_preset
+from rmpbench.reference import reference_qp
+from rmpbench.scenario import Scenario, load_scenario, with_changes
+from rmpbench.stream import SubproblemStream, subproblems
+
+#: Name of the generated test-set module; qpbenchmark's command line derives the class
+#: name from the file name ("rmp_streams" -> "RmpStreams").
+TEST_SET_MODULE = "rmp_streams"
+TEST_SET_CLASS = "RmpStreams"
+
+#: Time limit [s] of every qpbenchmark settings: these QPs are 6×6 with 3 equalities and
+#: are solved in micro- to milliseconds, so qpbenchmark's 10 s default only slows failures.
+RUNTIME_LIMIT = 1.0
+
+#: The relative KKT tolerance to which the reference optima are verified.
+REFERENCE_TOL: float = inspect.signature(reference_qp).parameters["tol"].default
+
+#: Column order of optima.parquet.
+OPTIMA_COLUMNS = (
+    "name",
+    "optimal_cost",
+    "x_opt",
+    "dual_opt",
+    "active",
+    "scenario",
+    "step",
+    "previous",
+    "n",
+    "m",
+)
+
+_STEM = re.compile(r"^(?P<scenario>[A-Za-z0-9_]+)_(?P<step>\d{6,})\.npz$")
+
+
+def safe_name(name: str) -> str:
+    """``name`` with every character outside [A-Za-z0-9_] replaced by "_"."""
+    out = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    if not out:
+        raise ValueError(f"scenario: name {name!r} has no usable character")
+    return out
+
+
+def problem_name(scenario: str, step: int) -> str:
+    """The name (and file stem) of the QP of control step ``step`` of ``scenario``."""
+    return f"{safe_name(scenario)}_{int(step):06d}"
+
+
+def _load(name: str, quick: bool) -> Scenario:
+    scenario = load_scenario(name)
+    if quick:
+        from rmpbench.runner import load_run_settings
+
+        tau = load_run_settings("quick").get("tau")
+        if tau is not None:
+            scenario = with_changes(scenario, tau=tau)
+    return scenario
+
+
+def export_streams(
+    scenarios: list[str], out: Path, *, stride: int = 1, quick: bool = False
+) -> Path:
+    """Write the verified streams of ``scenarios`` as a qpbenchmark test set into ``out``.
+
+    Args:
+        scenarios: packaged scenario names or paths to .toml files (a path's stem names it).
+        out: the output folder (created; a previous export's problem files in it are
+            replaced).
+        stride: keep every ``stride``-th control step of each stream.
+        quick: use the control step of ``rmpbench run --quick`` (solvers/run/quick.toml).
+
+    Returns:
+        The path of the generated test-set file, ``out/rmp_streams.py``.
+
+    Raises:
+        ValueError: no scenario, an unknown scenario, stride < 1, or two scenarios whose
+            sanitised names collide.
+        rmpbench.reference.ReferenceFailure: a step whose optimum cannot be verified.
+    """
+    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
+        raise ValueError(f"stride: must be an integer ≥ 1, got {stride!r}")
+    if not scenarios:
+        raise ValueError("scenarios: at least one scenario is needed")
+    loaded = [_load(str(s), quick) for s in scenarios]
+    names = [safe_name(sc.name) for sc in loaded]
+    seen: dict[str, str] = {}
+    for given, safe in zip(scenarios, names, strict=True):
+        if safe in seen:
+            raise ValueError(
+                f"scenarios: {seen[safe]!r} and {given!r} are both exported as {safe!r}"
+            )
+        seen[safe] = str(given)
+
+    out = Path(out)
+    problems_dir = out / "problems"
+    problems_dir.mkdir(parents=True, exist_ok=True)
+    _clear_previous(out)
+
+    rows: list[dict[str, Any]] = []
+    taus: dict[str, float] = {}
+    for scenario, safe in zip(loaded, names, strict=True):
+        stream = subproblems(scenario, stride=stride)
+        taus[safe] = scenario.tau
+        rows.extend(_write_stream(stream, safe, problems_dir))
+
+    meta = {
+        "scenarios": names,
+        "stride": stride,
+        "quick": quick,
+        "tau": taus,
+        "dual_convention": "qpsolvers: P x + q + A^T y + z_box = 0 (y = -ς of the paper)",
+        "reference_tol": REFERENCE_TOL,
+    }
+    optima = _write_optima(rows, out, meta)
+    test_set = out / f"{TEST_SET_MODULE}.py"
+    test_set.write_text(_test_set_source(names, stride, quick, taus), encoding="utf-8")
+    (out / "README.md").write_text(
+        _readme(names, stride, quick, taus, len(rows), optima.name), encoding="utf-8"
+    )
+    return test_set
+
+
+def _clear_previous(out: Path) -> None:
+    """Remove the files a previous export wrote into ``out`` (never anything else)."""
+    for path in (out / "problems").glob("*.npz"):
+        if _STEM.match(path.name):
+            path.unlink()
+    for name in ("optima.parquet", "optima.csv"):
+        (out / name).unlink(missing_ok=True)
+    results = out / "results"
+    if results.is_dir() and any(results.iterdir()):
+        warnings.warn(
+            f"{results} holds results of an earlier qpbenchmark run; qpbenchmark reuses the "
+            "results of problems with the same names, so delete them before running again",
+            stacklevel=3,
+        )
+
+
+def _write_stream(stream: SubproblemStream, safe: str, problems_dir: Path) -> list[dict]:
+    """Save every QP of ``stream`` and return its rows of optima."""
+    rows = []
+    previous: str | None = None
+    n, m = stream.c.shape[1], stream.rdot.shape[1]
+    for k in range(len(stream)):
+        name = problem_name(safe, int(stream.step[k]))
+        qp = stream.qp(k)
+        problem = qpsolvers.Problem(
+            P=qp.H, q=qp.c, G=None, h=None, A=qp.J, b=qp.rdot, lb=qp.lb, ub=qp.ub
+        )
+        problem.save(str(problems_dir / f"{name}.npz"))
+        x = stream.x_ref[k]
+        rows.append(
+            {
+                "name": name,
+                "optimal_cost": qp.objective(x),
+                "x_opt": [float(v) for v in x],
+                # qpsolvers' sign: P x + q + Aᵀy + z_box = 0, i.e. y = −ς (paper eq. (15))
+                "dual_opt": [float(-v) for v in stream.dual_ref[k]],
+                "active": [bool(v) for v in stream.active[k]],
+                "scenario": safe,
+                "step": int(stream.step[k]),
+                "previous": previous,
+                "n": int(n),
+                "m": int(m),
+            }
+        )
+        previous = name
+    return rows
+
+
+def _write_optima(rows: Sequence[dict[str, Any]], out: Path, meta: dict[str, Any]) -> Path:
+    """optima.parquet (pyarrow), or optima.csv with JSON lists when pyarrow is missing."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        import pandas as pd
+
+        df = pd.DataFrame(list(rows), columns=list(OPTIMA_COLUMNS))
+        for col in ("x_opt", "dual_opt", "active"):
+            df[col] = df[col].map(json.dumps)
+        path = out / "optima.csv"
+        df.to_csv(path, index=False)
+        return path
+    schema = pa.schema(
+        [
+            ("name", pa.string()),
+            ("optimal_cost", pa.float64()),
+            ("x_opt", pa.list_(pa.float64())),
+            ("dual_opt", pa.list_(pa.float64())),
+            ("active", pa.list_(pa.bool_())),
+            ("scenario", pa.string()),
+            ("step", pa.int64()),
+            ("previous", pa.string()),
+            ("n", pa.int64()),
+            ("m", pa.int64()),
+        ],
+        metadata={"rmpbench": json.dumps(meta)},
+    )
+    table = pa.Table.from_pylist(list(rows), schema=schema)
+    path = out / "optima.parquet"
+    pq.write_table(table, path)
+    return path
+
+
+def _accuracy_note() -> str:
+    """What accuracy the optima have and what rmpbench's presets ask of an answer."""
+    presets = ", ".join(f"{p} {load_preset(p).success_tol:g}" for p in available_presets())
+    return (
+        f"Every optimum was verified by rmpbench's KKT check to {REFERENCE_TOL:g} relative to "
+        "the data, so all four qpbenchmark settings, high_accuracy (1e-9) included, can be "
+        "met; rmpbench's presets count an answer correct when ||x - x*||_inf <= success_tol "
+        f"[rad/s] ({presets})."
+    )
+
+
+def _kept(stride: int) -> str:
+    """ "every control step", or "one control step in K"."""
+    return "every control step" if stride == 1 else f"one control step in {stride}"
+
+
+def _wrapped(text: str, width: int = 88) -> str:
+    """``text`` as a parenthesised concatenation of string literals, for generated code."""
+    lines = textwrap.wrap(text, width, break_on_hyphens=False, break_long_words=False)
+    pieces = [json.dumps(line + " ") for line in lines[:-1]] + [json.dumps(lines[-1])]
+    return "(\n" + "".join(f"    {piece}\n" for piece in pieces) + ")"
+
+
+def _describe(names: Sequence[str], stride: int, quick: bool, taus: dict[str, float]) -> str:
+    steps = ", ".join(f"{s} (tau = {taus[s]:g} s)" for s in names)
+    return (
+        "Redundancy-resolution QPs of repetitive motion planning (Zhang et al.) exported by "
+        "rmpbench: min 1/2 x^T H x + c^T x s.t. J x = rdot, lb <= x <= ub, one problem per "
+        "control step along each scenario's reference trajectory (the closed loop driven by "
+        f"the verified optima). Scenarios: {steps}; {_kept(stride)} kept"
+        f"{' (rmpbench --quick control step)' if quick else ''}. {_accuracy_note()} "
+        "The problems are yielded in sequence (scenario, then step) and optima.parquet "
+        "links each one to its predecessor, for warm starts."
+    )
+
+
+_TEST_SET_TEMPLATE = '''\
+"""rmpbench's RMP subproblem streams as a qpbenchmark test set.
+
+Generated by `rmpbench export`; do not edit (export again instead). Run with::
+
+    python {module}.py run --author NAME
+    qpbenchmark {module}.py --results-path results/{module}.csv run --author NAME
+"""
+
+import os
+import re
+from collections.abc import Iterator
+
+import qpbenchmark
+
+#: Scenarios in export order (sanitised names, the prefix of each problem file).
+SCENARIOS = {scenarios}
+#: Every STRIDE-th control step of each stream was kept.
+STRIDE = {stride!r}
+#: Whether the control step of `rmpbench run --quick` was used.
+QUICK = {quick!r}
+#: Control step tau [s] of each scenario.
+TAU = {taus}
+#: Time limit [s] of every settings.
+RUNTIME = {runtime!r}
+
+DESCRIPTION = {description}
+
+
+class {cls}(qpbenchmark.TestSet):
+    """QPs along rmpbench's reference trajectories, with verified optima in optima.parquet."""
+
+    @property
+    def title(self) -> str:
+        """Report title."""
+        return "rmpbench RMP subproblem streams"
+
+    @property
+    def description(self) -> str:
+        """Test set description."""
+        return DESCRIPTION
+
+    @property
+    def sparse_only(self) -> bool:
+        """Small dense problems: every solver is run."""
+        return False
+
+    def define_tolerances(self, runtime: float = RUNTIME) -> None:
+        """qpbenchmark's default tolerances, with this set's time limit."""
+        super().define_tolerances(runtime=runtime)
+
+    def __init__(self):
+        """Initialize test set."""
+        self.data_dir = os.path.join(os.path.dirname(os.path.abspath(__file__)), "problems")
+        super().__init__()
+
+    def problem_files(self) -> list[str]:
+        """Paths of the problem files: scenario by scenario, each in step order."""
+        files = []
+        names = os.listdir(self.data_dir)
+        for scenario in SCENARIOS:
+            pattern = re.compile(re.escape(scenario) + r"_(\\d+)\\.npz$")
+            steps = sorted(
+                (int(match.group(1)), name)
+                for name in names
+                for match in [pattern.match(name)]
+                if match
+            )
+            files.extend(os.path.join(self.data_dir, name) for _, name in steps)
+        return files
+
+    def __iter__(self) -> Iterator[qpbenchmark.Problem]:
+        """Yield the problems in sequence."""
+        for path in self.problem_files():
+            yield qpbenchmark.Problem.load(path)
+
+
+if __name__ == "__main__":
+    from qpbenchmark.benchmark import main
+
+    test_set_path = os.path.abspath(__file__)
+    results_dir = os.path.join(os.path.dirname(test_set_path), "results")
+    os.makedirs(results_dir, exist_ok=True)
+    main(
+        test_set_path=test_set_path,
+        results_path=os.path.join(results_dir, "{module}.csv"),
+    )
+'''
+
+
+def _test_set_source(names: Sequence[str], stride: int, quick: bool, taus: dict[str, float]) -> str:
+    return _TEST_SET_TEMPLATE.format(
+        module=TEST_SET_MODULE,
+        cls=TEST_SET_CLASS,
+        scenarios="(" + ", ".join(map(json.dumps, names)) + ("," if len(names) == 1 else "") + ")",
+        stride=stride,
+        quick=quick,
+        taus="{" + ", ".join(f"{json.dumps(k)}: {v!r}" for k, v in taus.items()) + "}",
+        runtime=RUNTIME_LIMIT,
+        description=_wrapped(_describe(names, stride, quick, taus)),
+    )
+
+
+def _readme(
+    names: Sequence[str],
+    stride: int,
+    quick: bool,
+    taus: dict[str, float],
+    count: int,
+    optima: str,
+) -> str:
+    scenarios = "\n".join(f"- `{s}`: control step τ = {taus[s]:g} s" for s in names)
+    fmt = (
+        "Parquet"
+        if optima.endswith(".parquet")
+        else "CSV (pyarrow was missing; list columns as JSON)"
+    )
+    quick_note = ", `--quick` control step" if quick else ""
+    return f"""# rmpbench subproblem streams: a qpbenchmark test set
+
+Written by `rmpbench export`. {count} QPs of repetitive motion planning for redundant
+manipulators, one per kept control step ({_kept(stride)}{quick_note}) along the reference
+trajectory of:
+
+{scenarios}
+
+Each problem is
+
+    min ½ xᵀHx + cᵀx   s.t.   J x = rdot,   lb ≤ x ≤ ub
+
+in qpsolvers' form: P = H, q = c, A = J, b = rdot, lb, ub (no G, h).
+
+{_accuracy_note()}
+
+## Files
+
+- `problems/<scenario>_<step>.npz`: one problem each, written by `qpsolvers.Problem.save`
+  (read with `qpbenchmark.Problem.load` or `qpsolvers.Problem.load`); `<step>` is the
+  control-step index, zero-padded to six digits.
+- `{TEST_SET_MODULE}.py`: the test set, class `{TEST_SET_CLASS}` (a `qpbenchmark.TestSet`).
+  It yields the problems in sequence: scenario by scenario (in the order above), each in step
+  order. Its settings are qpbenchmark's (default, low, mid and high accuracy) with a time
+  limit of {RUNTIME_LIMIT:g} s.
+- `{optima}` ({fmt}): one row per problem, in the same order, columns
+  - `name`: the problem's name (its file stem);
+  - `optimal_cost`: ½ x*ᵀHx* + cᵀx*;
+  - `x_opt`: the verified optimum x* [rad/s];
+  - `dual_opt`: the equality multipliers y* in qpsolvers' sign (P x + q + Aᵀy + z_box = 0;
+    rmpbench's `dual_ref` is −y*);
+  - `active`: which bounds are active at x* (lower or upper);
+  - `scenario`, `step`: where the problem comes from;
+  - `previous`: the name of the problem before it in the same scenario (empty for the first),
+    to replay warm starts in sequence;
+  - `n`, `m`: numbers of variables and of equalities.
+
+## Running qpbenchmark
+
+    pip install "rmpbench[export]"        # or: pip install qpbenchmark
+    python {TEST_SET_MODULE}.py run --author NAME                # all solvers, all settings
+    python {TEST_SET_MODULE}.py run --solver daqp --author NAME  # one solver
+    python {TEST_SET_MODULE}.py report --author NAME             # rewrite the report
+
+These write `results/{TEST_SET_MODULE}.csv` and the report `results/{TEST_SET_MODULE}.md`
+next to this file. With qpbenchmark's own command, give the results file (it has no
+default):
+
+    qpbenchmark {TEST_SET_MODULE}.py --results-path results/{TEST_SET_MODULE}.csv run --author NAME
+
+qpbenchmark keeps the results of problems it has already solved: after exporting again into
+this folder, delete `results/` first. qpbenchmark solves every problem cold; the
+`previous` links of `{optima}` are there for a sequence-aware benchmark (rmpbench's
+`rmpbench run` times warm-started solves in closed loop).
+"""
+
+
+__all__ = ["OPTIMA_COLUMNS", "export_streams", "problem_name", "safe_name"]
