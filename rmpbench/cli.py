@@ -145,7 +145,50 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("--out", default="reports/analysis", help="output folder")
     rep = sub.add_parser("report", help="rebuild report.md and the tables of a run folder")
     rep.add_argument("dir", help="a folder written by `rmpbench run`")
+    _add_export_parser(sub)
     return p
+
+
+def _add_export_parser(sub) -> None:
+    """The `export` subcommand's options."""
+    exp = sub.add_parser(
+        "export",
+        help="write the verified subproblem streams as a qpbenchmark test set",
+        description="Write every QP along the scenarios' reference trajectories (one .npz "
+        "per QP), a qpbenchmark TestSet over them (rmp_streams.py), their verified optima "
+        "(optima.parquet) and a README into --out.",
+    )
+    exp.add_argument(
+        "--scenarios",
+        required=True,
+        help="'all', NAME[,NAME...] from `rmpbench list scenarios`, or FILE.toml",
+    )
+    exp.add_argument(
+        "--stride", type=int, default=1, help="keep every K-th control step (default: 1)"
+    )
+    exp.add_argument(
+        "--quick", action="store_true", help="the coarse control step of `run --quick`"
+    )
+    exp.add_argument("--out", required=True, help="output folder")
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    """`rmpbench export`: validate the arguments, write the test set, print where it is."""
+    scenarios = resolve_scenarios(args.scenarios)
+    if args.stride < 1:
+        raise UsageError(f"--stride: must be ≥ 1, got {args.stride}")
+    from rmpbench.export import export_streams
+    from rmpbench.reference import ReferenceFailure
+
+    try:
+        path = export_streams(scenarios, Path(args.out), stride=args.stride, quick=args.quick)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    except ReferenceFailure as exc:
+        print(f"rmpbench: export failed: {exc}", file=sys.stderr)
+        return 1
+    print(path)
+    return 0
 
 
 def _cmd_list(what: str) -> int:
@@ -264,6 +307,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(write_report(args.out))
             print(md)
             return 0
+        if args.command == "export":
+            return _cmd_export(args)
         if args.command == "report":
             from rmpbench.report import write_report
 

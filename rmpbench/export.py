@@ -121,6 +121,7 @@ def export_streams(
     problems_dir = out / "problems"
     problems_dir.mkdir(parents=True, exist_ok=True)
     _clear_previous(out)
+    (out / "results").mkdir(exist_ok=True)
 
     rows: list[dict[str, Any]] = []
     taus: dict[str, float] = {}
@@ -376,18 +377,20 @@ def _readme(
     count: int,
     optima: str,
 ) -> str:
+    """The README.md of an export."""
     scenarios = "\n".join(f"- `{s}`: control step τ = {taus[s]:g} s" for s in names)
-    fmt = (
-        "Parquet"
-        if optima.endswith(".parquet")
-        else "CSV (pyarrow was missing; list columns as JSON)"
+    fmt = "Parquet" if optima.endswith(".parquet") else "CSV; list columns as JSON"
+    quick_note = ", the control step of `rmpbench run --quick`" if quick else ""
+    intro = textwrap.fill(
+        f"Written by `rmpbench export`: {count} QPs of repetitive motion planning for redundant "
+        f"manipulators, one per kept control step ({_kept(stride)}{quick_note}) along the "
+        "reference trajectory (the closed loop driven by the verified optima) of:",
+        92,
     )
-    quick_note = ", `--quick` control step" if quick else ""
+    accuracy = textwrap.fill(_accuracy_note(), 92)
     return f"""# rmpbench subproblem streams: a qpbenchmark test set
 
-Written by `rmpbench export`. {count} QPs of repetitive motion planning for redundant
-manipulators, one per kept control step ({_kept(stride)}{quick_note}) along the reference
-trajectory of:
+{intro}
 
 {scenarios}
 
@@ -397,7 +400,7 @@ Each problem is
 
 in qpsolvers' form: P = H, q = c, A = J, b = rdot, lb, ub (no G, h).
 
-{_accuracy_note()}
+{accuracy}
 
 ## Files
 
@@ -407,36 +410,38 @@ in qpsolvers' form: P = H, q = c, A = J, b = rdot, lb, ub (no G, h).
 - `{TEST_SET_MODULE}.py`: the test set, class `{TEST_SET_CLASS}` (a `qpbenchmark.TestSet`).
   It yields the problems in sequence: scenario by scenario (in the order above), each in step
   order. Its settings are qpbenchmark's (default, low, mid and high accuracy) with a time
-  limit of {RUNTIME_LIMIT:g} s.
-- `{optima}` ({fmt}): one row per problem, in the same order, columns
+  limit of {RUNTIME_LIMIT:g} s per solve.
+- `{optima}` ({fmt}): one row per problem, in the same order, with the columns
   - `name`: the problem's name (its file stem);
   - `optimal_cost`: ½ x*ᵀHx* + cᵀx*;
   - `x_opt`: the verified optimum x* [rad/s];
   - `dual_opt`: the equality multipliers y* in qpsolvers' sign (P x + q + Aᵀy + z_box = 0;
-    rmpbench's `dual_ref` is −y*);
+    rmpbench's `dual_ref`, in the paper's sign, is −y*);
   - `active`: which bounds are active at x* (lower or upper);
-  - `scenario`, `step`: where the problem comes from;
-  - `previous`: the name of the problem before it in the same scenario (empty for the first),
-    to replay warm starts in sequence;
-  - `n`, `m`: numbers of variables and of equalities.
+  - `scenario`, `step`: where the problem comes from (`step` is the control-step index);
+  - `previous`: the name of the problem before it in the same scenario (null for the
+    first), to replay warm starts in sequence;
+  - `n`, `m`: the numbers of variables and of equalities.
+- `results/`: where qpbenchmark writes its results and report.
 
 ## Running qpbenchmark
 
-    pip install "rmpbench[export]"        # or: pip install qpbenchmark
-    python {TEST_SET_MODULE}.py run --author NAME                # all solvers, all settings
-    python {TEST_SET_MODULE}.py run --solver daqp --author NAME  # one solver
-    python {TEST_SET_MODULE}.py report --author NAME             # rewrite the report
+From this folder:
 
-These write `results/{TEST_SET_MODULE}.csv` and the report `results/{TEST_SET_MODULE}.md`
-next to this file. With qpbenchmark's own command, give the results file (it has no
-default):
+    pip install "rmpbench[export]"                  # or: pip install qpbenchmark
+    python {TEST_SET_MODULE}.py run --author NAME                # every solver, every settings
+    python {TEST_SET_MODULE}.py run --solver daqp --author NAME  # one solver
+    python {TEST_SET_MODULE}.py report --author NAME             # write the report again
+
+These write `results/{TEST_SET_MODULE}.csv` and the report `results/{TEST_SET_MODULE}.md`.
+qpbenchmark's own command has no default results file; give it one:
 
     qpbenchmark {TEST_SET_MODULE}.py --results-path results/{TEST_SET_MODULE}.csv run --author NAME
 
-qpbenchmark keeps the results of problems it has already solved: after exporting again into
-this folder, delete `results/` first. qpbenchmark solves every problem cold; the
-`previous` links of `{optima}` are there for a sequence-aware benchmark (rmpbench's
-`rmpbench run` times warm-started solves in closed loop).
+qpbenchmark does not solve again the problems it already has results for: after exporting
+again into this folder, delete `results/` first. qpbenchmark solves every problem cold; the
+`previous` links of `{optima}` are there for a sequence-aware benchmark to replay the
+stream with warm starts (as `rmpbench.stream.solve_along` does).
 """
 
 
