@@ -434,6 +434,8 @@ From this folder:
     python {TEST_SET_MODULE}.py report --author NAME             # write the report again
 
 These write `results/{TEST_SET_MODULE}.csv` and the report `results/{TEST_SET_MODULE}.md`.
+The report needs results for every settings: `run --settings NAME` alone makes qpbenchmark's
+report step fail (its results are saved all the same).
 qpbenchmark's own command has no default results file; give it one:
 
     qpbenchmark {TEST_SET_MODULE}.py --results-path results/{TEST_SET_MODULE}.csv run --author NAME
