@@ -67,6 +67,11 @@ def with_kernel(factory: Callable[[Callable], Callable], *, parallel: bool = Fal
     caller is compiled, and the body is compiled for it (the kernel inlined; with
     ``parallel`` its ``prange`` loops run on every thread); from Python (or with
     NUMBA_DISABLE_JIT=1) the body runs as plain Python.
+
+    A serial body is compiled without numba's reference counting (``_nrt=False``): it
+    allocates nothing (its scratch comes in as arguments), and the increments and
+    decrements numba otherwise does on every array an inlined call passes on cost some 35
+    ns per PLPE iteration (measured: E47 73 ns per iteration without them, 108 with).
     """
 
     def run(state, *args):
@@ -79,7 +84,9 @@ def with_kernel(factory: Callable[[Callable], Callable], *, parallel: bool = Fal
         kernel = _KERNELS.get(state.instance_class)
         if kernel is None:
             return None
-        body = njit(parallel=parallel)(factory(kernel))
+        body = (
+            njit(parallel=True)(factory(kernel)) if parallel else njit(_nrt=False)(factory(kernel))
+        )
 
         def impl(state, *args):
             return body(state, *args)

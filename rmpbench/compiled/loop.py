@@ -29,9 +29,11 @@ def _closed_loop(kernel):
         th = work.theta
         U = work.U
         U_good = work.U_good
-        U[:] = 0.0
-        U_good[:] = 0.0
-        out.theta[0, :] = robot.q0
+        for i in range(n + m):
+            U[i] = 0.0
+            U_good[i] = 0.0
+        for i in range(n):
+            out.theta[0, i] = robot.q0[i]
         for k in range(N + 1):
             for i in range(n):
                 th[i] = out.theta[k, i]
@@ -63,11 +65,10 @@ def _closed_loop(kernel):
 
 
 def _solve_sequence(kernel):
-    def body(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock):
+    def body(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
+             Uk, ts):  # fmt: skip
         K, n = c.shape
         m = rdot.shape[1]
-        Uk = np.zeros(n + m)
-        ts = np.zeros(2, dtype=np.int64)
         for k in range(K):
             if k == 0 or not (warm and status[k - 1] == _SOLVED):
                 for i in range(n + m):
@@ -139,9 +140,13 @@ def solve_sequence(
     iterations, the solver's own solve time [s] (internal, NaN where it has none) and,
     with a clock address, the kernel's time [ns] (step_ns) are written per problem.
     """
+    # the scratch is allocated here: the body runs without reference counting
+    Uk = np.zeros(c.shape[1] + rdot.shape[1])
+    ts = np.zeros(2, dtype=np.int64)
     _solve_sequence_for(
-        state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
-    )
+        state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
+        Uk, ts,
+    )  # fmt: skip
 
 
 # numba cannot cache parallel (parfor) functions: this one compiles in each process.
