@@ -170,56 +170,78 @@ def track(
     """
     scenario = as_scenario(scenario)
     entry = get_solver(solver) if isinstance(solver, str) else solver
-    solver = entry.name
+    tier = _tier(entry, tier)
+    merged = load_preset(preset).settings_for(entry.name, entry.family)
+    merged.update(settings)
+    t, r_d, rdot_d = reference_arrays(scenario, max_steps)
+    N = t.shape[0] - 1
+    out = loop_output(N, scenario.robot.n, scenario.robot.m)
+    internal = np.full(N, np.nan)
+    message = ""
+    if tier == COMPILED:
+        total = _run_compiled(entry.state, scenario, merged, r_d, rdot_d, out, warm, record_times)
+    else:
+        if not warm:
+            raise ValueError("warm: a python-api loop is always warm-started")
+        loop_settings = {"preset": preset, "settings": settings, "time_limit": time_limit}
+        total, message = _run_python_api(
+            entry.name, scenario, r_d, rdot_d, out, internal, **loop_settings
+        )
+    run = {"scenario": scenario.name, "solver": entry.name, "preset": preset, "tier": tier}
+    return _trajectory(run, scenario.robot, t, r_d, out, internal, total, message)
+
+
+def _tier(entry, tier: str | None) -> str:
+    """The tier of a run of ``entry``: ``tier``, by default "compiled" for a solver with a
+    kernel and "python-api" for the others; ValueError for another tier, or "compiled" for
+    a solver without a kernel."""
     compiled = getattr(entry, "has_kernel", False)
     tier = tier or (COMPILED if compiled else PYTHON_API)
     if tier not in (COMPILED, PYTHON_API):
         raise ValueError(f"tier: must be {COMPILED!r} or {PYTHON_API!r}, got {tier!r}")
     if tier == COMPILED and not compiled:
-        raise ValueError(f"tier: {solver} has no compiled kernel; use tier {PYTHON_API!r}")
-    merged = load_preset(preset).settings_for(solver, entry.family)
-    merged.update(settings)
-    t, r_d, rdot_d = reference_arrays(scenario, max_steps)
+        raise ValueError(f"tier: {entry.name} has no compiled kernel; use tier {PYTHON_API!r}")
+    return tier
+
+
+def _run_compiled(
+    make_state, scenario: Scenario, settings: dict, r_d, rdot_d, out, warm: bool, record_times: bool
+) -> float:
+    """The compiled-tier loop (no Python per step) into the records ``out``, with the state
+    ``make_state(n, m, settings, warm=warm)``, each step timed by the compiled clock when
+    ``record_times``; the loop's wall time [s]."""
     rb = scenario.robot
-    N = t.shape[0] - 1
-    out = loop_output(N, rb.n, rb.m)
+    state = make_state(rb.n, rb.m, settings, warm=warm)
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
-    internal = np.full(N, np.nan)
-    message = ""
-    if tier == COMPILED:
-        state = entry.state(rb.n, rb.m, merged, warm=warm)
-        clock = CLOCK_ADDRESS if record_times else 0
-        start = time.perf_counter()
-        closed_loop(robot, scheme, state, r_d, rdot_d, out, loop_work(rb.n, rb.m), clock)
-        total = time.perf_counter() - start
-    else:
-        if not warm:
-            raise ValueError("warm: a python-api loop is always warm-started")
-        start = time.perf_counter()
-        message = python_loop(
-            robot,
-            scheme,
-            solver,
-            r_d,
-            rdot_d,
-            out,
-            internal,
-            preset=preset,
-            settings=settings,
-            time_limit=time_limit,
-        )
-        total = time.perf_counter() - start
+    clock = CLOCK_ADDRESS if record_times else 0
+    start = time.perf_counter()
+    closed_loop(robot, scheme, state, r_d, rdot_d, out, loop_work(rb.n, rb.m), clock)
+    return time.perf_counter() - start
+
+
+def _run_python_api(
+    solver: str, scenario: Scenario, r_d, rdot_d, out, internal, **loop_settings: Any
+) -> tuple[float, str]:
+    """The python-api loop (one ``solve_qp`` call per step) of ``solver`` into the records
+    ``out`` and ``internal`` (see :func:`rmpbench.pyloop.python_loop`; ``loop_settings``:
+    preset, settings, time_limit); (the loop's wall time [s], its message)."""
+    robot, scheme = robot_bundle(scenario.robot), scheme_bundle(scenario)
+    start = time.perf_counter()
+    message = python_loop(robot, scheme, solver, r_d, rdot_d, out, internal, **loop_settings)
+    return time.perf_counter() - start, message
+
+
+def _trajectory(run: dict, rb, t, r_d, out, internal, total: float, message: str) -> Trajectory:
+    """The Trajectory of a loop's records ``out`` and ``internal`` on the robot ``rb``;
+    ``run``: the names of scenario, solver, preset and tier; ``total``: the loop's wall time
+    [s]; ``message``: the loop's own (else the first failed step's, if any)."""
     status = out.status
     failed = bool(np.any(status != Status.SOLVED))
     if failed and not message:
         k = int(np.flatnonzero(status != Status.SOLVED)[0])
         message = f"step {k} (t = {t[k]:.4f} s): {Status(status[k]).label}"
-    step_time = np.where(out.step_ns >= 0, out.step_ns * 1e-9, np.nan)
     return Trajectory(
-        scenario=scenario.name,
-        solver=solver,
-        preset=preset,
-        tier=tier,
+        **run,
         t=t,
         theta=out.theta,
         theta_dot=out.theta_dot,
@@ -227,7 +249,7 @@ def track(
         r_actual=out.r_actual,
         status=status,
         iterations=out.iterations,
-        step_time=step_time,
+        step_time=np.where(out.step_ns >= 0, out.step_ns * 1e-9, np.nan),
         internal_time=internal,
         total_time=total,
         q_min=rb.q_min,
