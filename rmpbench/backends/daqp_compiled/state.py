@@ -13,19 +13,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from rmpbench.backends.c_library import Workspaces, settings_buffer, write_field
-from rmpbench.backends.daqp_compiled.layout import (
-    EXIT_NAMES,
-    NAME,
-    PROBLEM,
-    PROBLEM_SIZE,
-    RESULT,
-    RESULT_SIZE,
-    SENSE_EQUALITY,
-    SETTINGS_SIZE,
-    WORKSPACE,
-    WORKSPACE_SIZE,
-    write_setting,
-)
+from rmpbench.backends.daqp_compiled import layout
+from rmpbench.backends.daqp_compiled.layout import NAME
 from rmpbench.backends.daqp_compiled.library import cdll, free_workspace, kernel_functions
 from rmpbench.compiled.kernels import INFO_SIZE
 from rmpbench.settings import POSITIVE, SettingSpec
@@ -124,7 +113,7 @@ def make_state(
     lib = cdll()
     data = _problem_data(n, m, H)
     settings_buf = settings_buffer(
-        SETTINGS_SIZE, lib.daqp_default_settings, write_setting, settings
+        layout.SETTINGS_SIZE, lib.daqp_default_settings, layout.write_setting, settings
     )
     problem_buf = _problem_buffer(n, m, data)
     result_buf = _result_buffer(data)
@@ -170,7 +159,9 @@ def _problem_data(n: int, m: int, H: np.ndarray | None) -> dict[str, np.ndarray]
         "A": A,
         "bupper": np.concatenate([np.ones(n), np.zeros(m)]),
         "blower": np.concatenate([-np.ones(n), np.zeros(m)]),
-        "sense": np.concatenate([np.zeros(n, np.int32), np.full(m, SENSE_EQUALITY, np.int32)]),
+        "sense": np.concatenate(
+            [np.zeros(n, np.int32), np.full(m, layout.SENSE_EQUALITY, np.int32)]
+        ),
         "x": np.zeros(n),
         "lam": np.zeros(n + m),
     }
@@ -179,21 +170,21 @@ def _problem_data(n: int, m: int, H: np.ndarray | None) -> dict[str, np.ndarray]
 def _problem_buffer(n: int, m: int, data: dict[str, np.ndarray]) -> np.ndarray:
     """The DAQPProblem struct: n + m constraints of which the first ms = n are the simple
     bounds, no hierarchy, pointers to ``data`` (A's is NULL when m = 0)."""
-    buf = np.zeros(PROBLEM_SIZE // 8, dtype=np.int64)
+    buf = np.zeros(layout.PROBLEM_SIZE // 8, dtype=np.int64)
     for field, value in (("n", n), ("m", n + m), ("ms", n), ("nh", 0), ("problem_type", 0)):
-        write_field(buf, PROBLEM[field], np.int32, value)
+        write_field(buf, layout.PROBLEM[field], np.int32, value)
     for field in ("H", "f", "A", "bupper", "blower", "sense"):
         address = data[field].ctypes.data if field != "A" or m > 0 else 0
-        write_field(buf, PROBLEM[field], np.int64, address)
-    write_field(buf, PROBLEM["break_points"], np.int64, 0)
+        write_field(buf, layout.PROBLEM[field], np.int64, address)
+    write_field(buf, layout.PROBLEM["break_points"], np.int64, 0)
     return buf
 
 
 def _result_buffer(data: dict[str, np.ndarray]) -> np.ndarray:
     """The DAQPResult struct, pointing at the answer arrays x and lam."""
-    buf = np.zeros(RESULT_SIZE // 8, dtype=np.int64)
+    buf = np.zeros(layout.RESULT_SIZE // 8, dtype=np.int64)
     for field in ("x", "lam"):
-        write_field(buf, RESULT[field], np.int64, data[field].ctypes.data)
+        write_field(buf, layout.RESULT[field], np.int64, data[field].ctypes.data)
     return buf
 
 
@@ -204,13 +195,13 @@ def _setup_workspace(problem_buf: np.ndarray, settings_buf: np.ndarray) -> np.nd
     Raises:
         ValueError: setup_daqp_main failed (it has freed its allocations then).
     """
-    work_buf = np.zeros(WORKSPACE_SIZE // 8, dtype=np.int64)
-    write_field(work_buf, WORKSPACE["settings"], np.int64, settings_buf.ctypes.data)
+    work_buf = np.zeros(layout.WORKSPACE_SIZE // 8, dtype=np.int64)
+    write_field(work_buf, layout.WORKSPACE["settings"], np.int64, settings_buf.ctypes.data)
     setup_time = np.zeros(1)
     flag = cdll().setup_daqp_main(
         problem_buf.ctypes.data, work_buf.ctypes.data, setup_time.ctypes.data, 0
     )
     if flag < 0:
-        name = EXIT_NAMES.get(flag, "unknown")
+        name = layout.EXIT_NAMES.get(flag, "unknown")
         raise ValueError(f"{NAME}: setup_daqp_main failed with exit flag {flag} ({name})")
     return work_buf

@@ -52,26 +52,12 @@ from rmpbench.backends.quadprog_compiled.qpgen2 import (
     raw_solve,
     work_length,
 )
-from rmpbench.backends.quadprog_compiled.state import (
-    CODE_NOT_CALLED,
-    CODE_NOT_FINITE,
-    CODE_SIZE_MISMATCH,
-    INFO_CODE,
-    INFO_DROPS,
-    QuadprogState,
-    quadprog_state,
-)
+from rmpbench.backends.quadprog_compiled.state import QuadprogState, describe, quadprog_state
 from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.settings import SettingSpec
-from rmpbench.status import Status
 
 __all__ = [
-    "CODE_NOT_CALLED",
-    "CODE_NOT_FINITE",
-    "CODE_SIZE_MISMATCH",
     "FAMILY",
-    "INFO_CODE",
-    "INFO_DROPS",
     "NAME",
     "SPEC",
     "SUPPORTED_VERSIONS",
@@ -166,25 +152,6 @@ def check_library() -> str | None:
 
 
 # -- the registry entry -------------------------------------------------------------------
-
-_MESSAGES = {
-    0: "qpgen2_ returned 0: solution found",
-    1: "qpgen2_ returned 1: constraints inconsistent, no solution",
-    2: "qpgen2_ returned 2: matrix G not positive definite",
-    CODE_NOT_CALLED: "qpgen2_ was not called",
-    CODE_SIZE_MISMATCH: "the problem's size differs from the state's",
-    CODE_NOT_FINITE: "qpgen2_ returned 0 with a non-finite x or λ",
-}
-
-
-def describe(status: Status, iterations: int, info: np.ndarray) -> str:
-    """The message of an answer: qpgen2_'s return value, iterations and active-set drops."""
-    code = int(info[INFO_CODE]) if np.isfinite(info[INFO_CODE]) else CODE_NOT_CALLED
-    text = _MESSAGES.get(code, f"qpgen2_ returned {code}: unknown code")
-    if iterations >= 0:
-        drops = int(info[INFO_DROPS]) if np.isfinite(info[INFO_DROPS]) else -1
-        text += f" ({iterations} iterations, {drops} drops)"
-    return text
 
 
 def make_solver() -> CompiledSolver:

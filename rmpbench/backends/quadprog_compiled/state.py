@@ -1,5 +1,5 @@
 """The state of quadprog-compiled: qpgen2_'s workspace for one problem size, the factor R⁻¹
-of the state's fixed H, and the codes the kernel leaves in ``info``."""
+of the state's fixed H, and the codes the kernel leaves in ``info`` (and their messages)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 
 from rmpbench.backends.quadprog_compiled.qpgen2 import inverse_factor, workspace
 from rmpbench.compiled.kernels import INFO_SIZE
+from rmpbench.status import Status
 
 #: info[INFO_CODE]: qpgen2_'s return value, or one of the codes below.
 INFO_CODE = 2
@@ -91,3 +92,23 @@ def quadprog_state(
         info=np.full(INFO_SIZE, np.nan),
         **workspace(n, q),
     )
+
+
+_MESSAGES = {
+    0: "qpgen2_ returned 0: solution found",
+    1: "qpgen2_ returned 1: constraints inconsistent, no solution",
+    2: "qpgen2_ returned 2: matrix G not positive definite",
+    CODE_NOT_CALLED: "qpgen2_ was not called",
+    CODE_SIZE_MISMATCH: "the problem's size differs from the state's",
+    CODE_NOT_FINITE: "qpgen2_ returned 0 with a non-finite x or λ",
+}
+
+
+def describe(status: Status, iterations: int, info: np.ndarray) -> str:
+    """The message of an answer: qpgen2_'s return value, iterations and active-set drops."""
+    code = int(info[INFO_CODE]) if np.isfinite(info[INFO_CODE]) else CODE_NOT_CALLED
+    text = _MESSAGES.get(code, f"qpgen2_ returned {code}: unknown code")
+    if iterations >= 0:
+        drops = int(info[INFO_DROPS]) if np.isfinite(info[INFO_DROPS]) else -1
+        text += f" ({iterations} iterations, {drops} drops)"
+    return text
