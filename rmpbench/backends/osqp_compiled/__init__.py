@@ -59,6 +59,7 @@ import importlib.metadata
 
 import numpy as np
 
+from rmpbench.backends.c_library import require
 from rmpbench.backends.osqp_compiled.checks import check_defaults, check_sizes, check_solve
 from rmpbench.backends.osqp_compiled.kernel import osqp_kernel, status_of
 from rmpbench.backends.osqp_compiled.layout import (
@@ -153,9 +154,7 @@ def library() -> Library:
     """The checked library (loaded and verified once); Unavailable when it does not fit."""
     global _LIBRARY
     if _LIBRARY is None:
-        reason = check_library()
-        if reason is not None:
-            raise Unavailable(reason)
+        require(check_library())
         _LIBRARY = _load()
     return _LIBRARY
 
