@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import shlex
+import signal
 import sys
 import time
 from pathlib import Path
@@ -14,18 +16,21 @@ class UsageError(Exception):
     """A bad name on the command line (exit status 2)."""
 
 
-def _split(value: str) -> list[str]:
-    return [v.strip() for v in value.split(",") if v.strip()]
+def _split(value: str, what: str) -> list[str]:
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if not names:
+        raise UsageError(f"{what}: no {what} given ({value!r}); name at least one, or 'all'")
+    return names
 
 
 def resolve_scenarios(value: str) -> list[str]:
-    """'all', a comma list of names, or .toml paths."""
+    """'all', a comma list of names, or .toml paths (absolute or relative)."""
     from rmpbench.scenario import available_scenarios, load_scenario
 
     valid = available_scenarios()
     if value == "all":
         return valid
-    names = _split(value)
+    names = _split(value, "scenarios")
     for name in names:
         try:
             load_scenario(name)
@@ -40,7 +45,7 @@ def resolve_solvers(value: str) -> list[str]:
 
     if value in ("all", "plpe", "qp"):
         return available_solvers(None if value == "all" else value)
-    names = _split(value)
+    names = _split(value, "solvers")
     valid = available_solvers()
     bad = [n for n in names if n not in valid]
     if bad:
@@ -59,6 +64,23 @@ def resolve_preset(value: str) -> str:
             f"preset: unknown preset {value!r}; valid presets: {', '.join(available_presets())}"
         )
     return value
+
+
+def _engine_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="worker processes of a local dask cluster (default 1): the first runs the timed "
+        "cases one at a time, the others the untimed work (streams, JIT warm-up)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:8786",
+        help="run on an existing dask cluster instead (timed cases need workers started with "
+        "`--nthreads 1 --resources timing=1`, one per host; see README)",
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -98,12 +120,7 @@ def _parser() -> argparse.ArgumentParser:
         help="closed-loop repeats of every solver for the timing tables "
         "(default: 5 for PLPE methods, 1 for off-the-shelf solvers)",
     )
-    run.add_argument(
-        "--jobs",
-        type=int,
-        default=1,
-        help="cases in parallel (default 1; parallel timings are not comparable)",
-    )
+    _engine_options(run)
     run.add_argument(
         "--out", default=None, help="output folder (default: reports/run-<date>-<time>)"
     )
@@ -167,13 +184,26 @@ def _cmd_list(what: str) -> int:
     return 0
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
+def _resume_hint(argv: list[str] | None, out: str) -> str:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if "--out" not in args:
+        args += ["--out", out]
+    if "--resume" not in args:
+        args.append("--resume")
+    return "rmpbench " + " ".join(shlex.quote(a) for a in args)
+
+
+def _on_sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
     from tqdm import tqdm
 
     from rmpbench.registry import get_solver
     from rmpbench.report import write_report
     from rmpbench.report.markdown import summary_table
-    from rmpbench.runner import RunConfig, execute, load_run_settings
+    from rmpbench.runner import RunConfig, execute, finished_keys, load_run_settings
 
     scenarios = resolve_scenarios(args.scenarios)
     solvers = resolve_solvers(args.solvers)
@@ -187,41 +217,54 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.repeats is not None:
         settings["repeats"] = settings["backend_repeats"] = args.repeats
     out = args.out or f"reports/run-{time.strftime('%Y%m%d-%H%M%S')}"
-    config = RunConfig(
-        scenarios=scenarios,
-        solvers=solvers,
-        preset=preset,
-        out=out,
-        jobs=args.jobs,
-        quick=args.quick,
-        track_solvers=[s for s in solvers if get_solver(s).family in families],
-        **settings,
-    )
+    try:
+        config = RunConfig(
+            scenarios=scenarios,
+            solvers=solvers,
+            preset=preset,
+            out=out,
+            jobs=args.jobs,
+            scheduler=args.scheduler,
+            quick=args.quick,
+            track_solvers=[s for s in solvers if get_solver(s).family in families],
+            **settings,
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     cases = config.cases()
-    bar = tqdm(total=len(cases), unit="case", dynamic_ncols=True)
-    if args.resume:
-        from rmpbench.runner import finished_keys
+    done = finished_keys(Path(out)) if args.resume and Path(out, "cases").is_dir() else set()
+    bars = []
 
-        bar.update(sum(c.key in finished_keys(Path(out)) for c in cases))
+    def announce(line: str) -> None:
+        print(f"running on {line}", file=sys.stderr)
+        bar = tqdm(total=len(cases), unit="case", dynamic_ncols=True)
+        bar.update(sum(c.key in done for c in cases))
+        bars.append(bar)
 
     def progress(case, row):
+        bar = bars[0]
         bar.set_description(f"{case.scenario} · {case.solver or 'stream'}")
         if row.get("status") == "error":
             tqdm.write(f"{case.key}: error: {row.get('message')}")
         bar.update(1)
 
     start = time.perf_counter()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        execute(config, resume=args.resume, progress=progress)
+        execute(config, resume=args.resume, progress=progress, announce=announce)
     except KeyboardInterrupt:
-        bar.close()
+        for bar in bars:
+            bar.close()
         print(
-            f"\ninterrupted: finished cases are kept; continue with "
-            f"`rmpbench run ... --out {out} --resume`",
+            f"\ninterrupted: the finished cases are stored in {out}; continue with\n  "
+            + _resume_hint(argv, out),
             file=sys.stderr,
         )
         return 130
-    bar.close()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        for bar in bars:
+            bar.close()
     report = write_report(out)
     table = summary_table(Path(out))
     print(table.to_markdown(index=False, floatfmt=".3g"))
@@ -231,9 +274,35 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _show_store_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"rmpbench: warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``rmpbench`` console script."""
+    import warnings
+
+    from rmpbench.store import StoreWarning
+
     args = _parser().parse_args(argv)
+    default_show = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, StoreWarning):
+            return _show_store_warning(message, category, filename, lineno, file, line)
+        return default_show(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+    try:
+        return _main(args, argv)
+    finally:
+        warnings.showwarning = default_show
+
+
+def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
+    from rmpbench.engine import EngineError
+    from rmpbench.store import StoreError
+
     try:
         if args.command == "list":
             return _cmd_list(args.what)
@@ -265,16 +334,23 @@ def main(argv: list[str] | None = None) -> int:
             print(md)
             return 0
         if args.command == "report":
-            from rmpbench.report import write_report
-
-            if not Path(args.dir, "cases").is_dir():
-                raise UsageError(f"dir: {args.dir} holds no run (no cases/ folder)")
-            print(write_report(args.dir))
-            return 0
-        return _cmd_run(args)
-    except UsageError as exc:
+            return _cmd_report(args.dir)
+        return _cmd_run(args, argv)
+    except (UsageError, StoreError, EngineError) as exc:
         print(f"rmpbench: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+
+
+def _cmd_report(folder: str) -> int:
+    from rmpbench.report import write_report
+    from rmpbench.runner import load_cases
+
+    if not Path(folder, "cases").is_dir():
+        raise UsageError(f"dir: {folder} holds no run (no cases/ folder)")
+    if not load_cases(Path(folder)):
+        raise UsageError(f"dir: {folder} holds no finished case (cases/ has no readable record)")
+    print(write_report(folder))
+    return 0
 
 
 __all__ = ["main"]

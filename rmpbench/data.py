@@ -18,3 +18,28 @@ def data_dir(name: str) -> Path:
         if candidate.is_dir():
             return candidate
     raise FileNotFoundError(f"{name}: packaged data folder not found next to {_PACKAGE}")
+
+
+def read_toml(path: str | Path) -> dict:
+    """Parse the TOML file at ``path``; a ValueError names the file and what is wrong with it
+    (not UTF-8 text, or not valid TOML)."""
+    path = Path(path)
+    data = path.read_bytes()
+    return parse_toml(data, str(path))
+
+
+def parse_toml(data: bytes, where: str) -> dict:
+    """Parse TOML ``data`` read from ``where``; a ValueError names ``where`` on any error."""
+    import tomllib
+
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{where}: not UTF-8 text (byte {exc.start} is 0x{data[exc.start]:02x}); "
+            "a TOML file must be UTF-8"
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{where}: not valid TOML ({exc})") from None

@@ -1,39 +1,45 @@
-"""The case matrix of a run, its isolation of failures, the results store and resume.
+"""The case matrix of a run, the cases themselves, and their execution into the results store.
 
 A run is a list of independent cases:
 
 - ``stream``: the subproblem stream of a scenario with its verified optima (needed by xval);
+  untimed;
 - ``track``: one closed-loop run of a scenario with a solver in one timing tier (repeated
   for timing): "compiled" for solvers with a kernel (no Python per step), "python-api" for
   every solver (one solve_qp call per step; the solver's own clock is recorded beside it,
-  the "solver-internal" tier);
-- ``xval``: a solver on the identical subproblem stream, every answer compared with x*.
+  the "solver-internal" tier); timed;
+- ``xval``: a solver on the identical subproblem stream, every answer compared with x*;
+  timed (its per-QP solve times are reported).
 
-Each finished case is written at once as one JSON file under ``cases/`` (written to a
-temporary name, then renamed: a killed run never leaves a half-written case), its per-step
-data as an .npz under ``steps/``. ``resume`` skips cases whose JSON exists. A case that raises
-is recorded with status "error" and its message; the run goes on.
+The cases run on dask workers (:mod:`rmpbench.engine`): timed ones one at a time per host on
+the worker with the ``timing`` resource, untimed ones (streams, and the JIT warm-up of each
+compiled solver, so that the timing worker loads kernels from numba's cache instead of
+compiling them) on the others. Workers return their results; the client writes each finished
+case at once into the store (:mod:`rmpbench.store`: atomic writes, a settings fingerprint on
+every record). ``resume`` runs only the cases not finished: missing, unreadable, or ended in
+"error". A case that raises is recorded with status "error" and its message; a case whose
+worker dies is retried once, then recorded as "error"; the run goes on.
 """
 
 from __future__ import annotations
 
-import json
-import os
+import platform
 import time
-import tomllib
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rmpbench.data import data_dir
+from rmpbench.data import data_dir, read_toml
 from rmpbench.metrics import percentiles, shifted_geometric_mean
 from rmpbench.registry import get_solver
-from rmpbench.scenario import load_scenario, with_changes
+from rmpbench.scenario import Scenario, ScenarioSource, scenario_source, with_changes
 from rmpbench.status import Status
+from rmpbench.store import Store
 from rmpbench.stream import SubproblemStream, solve_along, subproblems
 from rmpbench.tracking import COMPILED, PYTHON_API, track
 
@@ -46,14 +52,27 @@ _RUN_KEYS = {
     "sgm_shift": float,
     "sgm_fail_time": float,
     "tau": float,
+    "min_steps": int,
 }
+
+#: RunConfig fields that determine results (part of the settings fingerprint).
+_FINGERPRINTED = (
+    "repeats",
+    "backend_repeats",
+    "xval_stride",
+    "case_time_limit",
+    "sgm_shift",
+    "sgm_fail_time",
+    "tau",
+    "min_steps",
+    "quick",
+)
 
 
 def load_run_settings(name: str = "default") -> dict[str, Any]:
     """Read solvers/run/<name>.toml (the run's own settings)."""
     path = data_dir("solvers") / "run" / f"{name}.toml"
-    with path.open("rb") as fh:
-        raw = tomllib.load(fh).get("run", {})
+    raw = read_toml(path).get("run", {})
     unknown = set(raw) - set(_RUN_KEYS)
     if unknown:
         raise ValueError(f"{path}: [run] has unknown keys {sorted(unknown)}")
@@ -62,7 +81,7 @@ def load_run_settings(name: str = "default") -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class Case:
-    """One unit of work; ``key`` names its result file."""
+    """One unit of work; ``key`` names its record (scenario names only, never paths)."""
 
     kind: str
     scenario: str
@@ -78,10 +97,21 @@ class Case:
             return f"xval__{self.scenario}__{self.solver}"
         return f"track__{self.scenario}__{self.solver}__{self.tier}__r{self.repeat}"
 
+    @property
+    def timed(self) -> bool:
+        """Whether the case measures times (then it runs alone on its host's timing worker)."""
+        return self.kind != "stream"
+
 
 @dataclass
 class RunConfig:
-    """Everything a run needs, stored with its results."""
+    """Everything a run needs, stored with its results.
+
+    ``scenarios`` are names from the catalogue or paths of .toml files; a path is replaced
+    by the file's stem (the scenario's name in keys and tables) and kept in
+    ``scenario_files``. ``jobs`` and ``scheduler`` say where the cases run (a local cluster
+    of ``jobs`` workers, or an existing dask scheduler); they do not change the results.
+    """
 
     scenarios: list[str]
     solvers: list[str]
@@ -95,8 +125,41 @@ class RunConfig:
     sgm_shift: float = 1e-5
     sgm_fail_time: float = 1e-1
     tau: float | None = None
+    min_steps: int = 20
     jobs: int = 1
     quick: bool = False
+    scheduler: str | None = None
+    scenario_files: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        names: list[str] = []
+        files = dict(self.scenario_files)
+        for spec in self.scenarios:
+            path = Path(spec)
+            if path.suffix == ".toml":
+                name, where = path.stem, str(path.resolve())
+            else:
+                name, where = str(spec), files.get(str(spec), "")
+            if name in names:
+                if files.get(name, "") != where:
+                    raise ValueError(
+                        f"scenarios: two scenarios named {name!r} "
+                        f"({files.get(name) or 'the catalogue'} and {where or 'the catalogue'})"
+                    )
+                continue
+            names.append(name)
+            if where:
+                files[name] = where
+        self.scenarios = names
+        self.scenario_files = files
+
+    def sources(self) -> dict[str, ScenarioSource]:
+        """Every scenario's file as read now (name → source)."""
+        out = {}
+        for name in self.scenarios:
+            src = scenario_source(self.scenario_files.get(name, name))
+            out[name] = ScenarioSource(name=name, where=src.where, data=src.data)
+        return out
 
     def cases(self) -> list[Case]:
         """The case matrix: streams first, then closed loops, then cross-validation.
@@ -108,7 +171,7 @@ class RunConfig:
         out = [Case("stream", s) for s in self.scenarios]
         for s in self.scenarios:
             for solver in self.track_solvers:
-                if getattr(get_solver(solver), "has_kernel", False):
+                if _has_kernel(solver):
                     out += [Case("track", s, solver, COMPILED, r) for r in range(self.repeats)]
                 reps = self.backend_repeats
                 out += [Case("track", s, solver, PYTHON_API, r) for r in range(reps)]
@@ -116,49 +179,107 @@ class RunConfig:
         return out
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+def _has_kernel(solver: str) -> bool:
+    return bool(getattr(get_solver(solver), "has_kernel", False))
 
 
-def _save_npz_atomic(path: Path, **arrays) -> None:
-    tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
+# --------------------------------------------------------------------- scenario settings
 
 
-def _scenario(config: RunConfig, name: str):
-    sc = load_scenario(name)
+def quick_tau(scenario: Scenario, tau: float, min_steps: int) -> float:
+    """The control step of a ``--quick`` run: ``tau``, but never so coarse that the scenario
+    has fewer than ``min_steps`` steps, and never finer than the scenario's own τ."""
+    return max(scenario.tau, min(tau, scenario.T / max(1, min_steps)))
+
+
+def run_scenario(config: RunConfig, source: ScenarioSource) -> Scenario:
+    """The scenario as the run uses it (with the quick control step, when set)."""
+    sc = source.load()
     if config.tau is not None:
-        sc = with_changes(sc, tau=config.tau)
+        sc = with_changes(sc, tau=quick_tau(sc, config.tau, config.min_steps))
+    if sc.steps < 1:
+        raise ValueError(f"{source.where}: T = {sc.T} s at τ = {sc.tau} s gives no control step")
     return sc
 
 
-def _run_stream(config: RunConfig, case: Case, out: Path) -> dict:
-    sc = _scenario(config, case.scenario)
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for k in sorted(value):
+            _flatten(f"{prefix}.{k}" if prefix else str(k), value[k], out)
+    else:
+        out[prefix] = value
+
+
+def run_settings(config: RunConfig, sources: dict[str, ScenarioSource]) -> dict[str, Any]:
+    """Every value that determines a run's results, flat (name → value): each scenario file's
+    SHA-256 with its T, τ, λ, κ, ν as run; the preset's values; the run's repeats and other
+    settings; the solver lists; package versions and rmpbench's version. Its
+    :func:`rmpbench.store.fingerprint` is the run's settings fingerprint."""
+    from rmpbench.environment import package_versions
+    from rmpbench.presets import load_preset
+
+    s: dict[str, Any] = {}
+    for name in config.scenarios:
+        sc = run_scenario(config, sources[name])
+        head = f"scenario {name}"
+        s[f"{head}: file sha256"] = sources[name].sha256
+        for key, value in (("T", sc.T), ("tau", sc.tau), ("lambda", sc.lam)):
+            s[f"{head}: {key}"] = value
+        s[f"{head}: kappa"] = sc.kappa
+        s[f"{head}: nu"] = sc.nu
+    preset = asdict(load_preset(config.preset))
+    s["preset"] = config.preset
+    flat: dict[str, Any] = {}
+    _flatten("", {k: v for k, v in preset.items() if k not in ("name", "description")}, flat)
+    s.update({f"preset {k}": v for k, v in flat.items()})
+    for key in _FINGERPRINTED:
+        s[f"run {key}"] = getattr(config, key)
+    s["solvers"] = list(config.solvers)
+    s["solvers in closed loop"] = list(config.track_solvers)
+    s.update({f"version {k}": v for k, v in package_versions().items()})
+    s["version python"] = platform.python_version()
+    return s
+
+
+# ----------------------------------------------------------------- the cases (worker side)
+
+
+def _run_stream(config: RunConfig, case: Case, source: ScenarioSource, _stream: Any) -> dict:
+    sc = run_scenario(config, source)
     start = time.perf_counter()
     stream = subproblems(sc, stride=config.xval_stride)
-    path = out / "streams" / f"{case.scenario}.npz"
-    tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
-    stream.save(tmp)
-    os.replace(tmp, path)
-    return {
+    arrays = {"scenario": np.array(case.scenario)}
+    arrays.update({k: v for k, v in stream.__dict__.items() if k != "scenario"})
+    row = {
         "status": "ok",
         "problems": len(stream),
         "active_fraction": stream.active_fraction,
         "seconds": time.perf_counter() - start,
     }
+    return {"row": row, "files": {stream_file(case.scenario): arrays}}
 
 
-def _run_track(config: RunConfig, case: Case, out: Path) -> dict:
-    sc = _scenario(config, case.scenario)
+def stream_file(scenario: str) -> str:
+    """The stream's file, relative to the run folder."""
+    return f"streams/{scenario}.npz"
+
+
+#: Steps of the untimed passes that compile a solver's kernels before its timed runs.
+WARM_STEPS = 20
+
+
+def _warm(sc: Scenario, solver: str, preset: str) -> None:
+    """Compile (or load from numba's cache) a solver's closed loop, with and without the
+    per-step clock, on the first steps of ``sc``; untimed."""
+    track(sc, solver, preset=preset, tier=COMPILED, max_steps=WARM_STEPS)
+    track(sc, solver, preset=preset, tier=COMPILED, record_times=True, max_steps=WARM_STEPS)
+
+
+def _run_track(config: RunConfig, case: Case, source: ScenarioSource, _stream: Any) -> dict:
+    sc = run_scenario(config, source)
     compiled = case.tier == COMPILED
     if compiled:
-        # compile (or load from numba's cache) outside the timed loop
-        short = with_changes(sc, T=20 * sc.tau)
-        track(short, case.solver, preset=config.preset, tier=COMPILED)
-        track(short, case.solver, preset=config.preset, tier=COMPILED, record_times=True)
+        _warm(sc, case.solver, config.preset)  # outside the timed loop
     tr = track(
         sc, case.solver, preset=config.preset, tier=case.tier, time_limit=config.case_time_limit
     )
@@ -179,28 +300,41 @@ def _run_track(config: RunConfig, case: Case, out: Path) -> dict:
     )
     row["message"] = tr.message
     row["steps"] = sc.steps
+    row["tau"] = sc.tau
+    files = {}
     if case.repeat == 0:
-        _save_npz_atomic(
-            out / "steps" / f"{case.scenario}__{case.solver}__{case.tier}.npz",
-            t=tr.t,
-            theta=tr.theta,
-            theta_dot=tr.theta_dot,
-            r_desired=tr.r_desired,
-            r_actual=tr.r_actual,
-            status=tr.status,
-            iterations=tr.iterations,
-            step_time=tr.step_time,
-            internal_time=tr.internal_time,
-            q_min=tr.q_min,
-            q_max=tr.q_max,
-            qd_min=tr.qd_min,
-            qd_max=tr.qd_max,
-        )
-    return row
+        files[f"steps/{case.scenario}__{case.solver}__{case.tier}.npz"] = {
+            "t": tr.t,
+            "theta": tr.theta,
+            "theta_dot": tr.theta_dot,
+            "r_desired": tr.r_desired,
+            "r_actual": tr.r_actual,
+            "status": tr.status,
+            "iterations": tr.iterations,
+            "step_time": tr.step_time,
+            "internal_time": tr.internal_time,
+            "q_min": tr.q_min,
+            "q_max": tr.q_max,
+            "qd_min": tr.qd_min,
+            "qd_max": tr.qd_max,
+        }
+    return {"row": row, "files": files}
 
 
-def _run_xval(config: RunConfig, case: Case, out: Path) -> dict:
-    stream = SubproblemStream.load(out / "streams" / f"{case.scenario}.npz")
+def _stream_of(result: Any, scenario: str) -> SubproblemStream:
+    arrays = (
+        None if not isinstance(result, dict) else result.get("files", {}).get(stream_file(scenario))
+    )
+    if arrays is None:
+        message = (result or {}).get("row", {}).get("message", "") if result else ""
+        raise RuntimeError(f"the subproblem stream of {scenario} is missing ({message})")
+    fields = dict(arrays)
+    fields["scenario"] = str(fields["scenario"])
+    return SubproblemStream(**fields)
+
+
+def _run_xval(config: RunConfig, case: Case, source: ScenarioSource, stream_result: Any) -> dict:
+    stream = _stream_of(stream_result, case.scenario)
     along = solve_along(stream, case.solver, config.preset, warm=True)
     arr = {
         "k": np.arange(len(stream)),
@@ -213,11 +347,10 @@ def _run_xval(config: RunConfig, case: Case, out: Path) -> dict:
         "internal_s": along.internal_s,
         "iterations": along.iterations,
     }
-    _save_npz_atomic(out / "steps" / f"xval__{case.scenario}__{case.solver}.npz", **arr)
     summary = along.summary()
     charged = np.where(along.passed, along.time_s, config.sgm_fail_time)
     internal = np.where(along.passed, along.internal_s, config.sgm_fail_time)
-    return {
+    row = {
         "status": "ok",
         "tier": along.tier,
         **summary,
@@ -228,89 +361,229 @@ def _run_xval(config: RunConfig, case: Case, out: Path) -> dict:
         "success_tol": along.success_tol,
         "message": along.message,
     }
+    return {"row": row, "files": {f"steps/xval__{case.scenario}__{case.solver}.npz": arr}}
 
 
-_RUNNERS = {"stream": _run_stream, "track": _run_track, "xval": _run_xval}
+_RUNNERS: dict[str, Callable[..., dict]] = {
+    "stream": _run_stream,
+    "track": _run_track,
+    "xval": _run_xval,
+}
 
 
-def run_case(config: RunConfig, case: Case) -> dict:
-    """Run one case; never raises (an exception becomes status "error")."""
-    out = Path(config.out)
+def run_case(
+    config: RunConfig, case: Case, source: ScenarioSource, stream: Any = None
+) -> dict[str, Any]:
+    """Run one case (on a worker); never raises: an exception becomes status "error".
+
+    Returns {"row": the case's record, "files": {path in the run folder: arrays}}; the
+    client stores both. ``stream`` is the stream case's result (xval cases only).
+    """
     start = time.perf_counter()
     try:
-        row = _RUNNERS[case.kind](config, case, out)
+        out = _RUNNERS[case.kind](config, case, source, stream)
     except Exception as exc:
-        row = {
-            "status": "error",
-            "message": f"{type(exc).__name__}: {exc}",
-            "traceback": traceback.format_exc(limit=5),
+        out = {
+            "row": {
+                "status": "error",
+                "message": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(limit=5),
+            },
+            "files": {},
         }
+    row = out["row"]
     row.update(asdict(case))
     row["key"] = case.key
+    if case.kind != "xval" or "tier" not in row:
+        row["tier"] = case.tier
     row["elapsed"] = time.perf_counter() - start
-    _write_atomic(out / "cases" / f"{case.key}.json", json.dumps(row, default=_json_default))
-    return row
-
-
-def _json_default(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
-
-
-def finished_keys(out: Path) -> set[str]:
-    """Keys of the cases already written under ``out``."""
-    return {p.stem for p in (out / "cases").glob("*.json")}
-
-
-def load_cases(out: Path) -> list[dict]:
-    """Every finished case's row."""
-    return [json.loads(p.read_text()) for p in sorted((out / "cases").glob("*.json"))]
-
-
-def prepare(config: RunConfig) -> Path:
-    """Create the output folders and write the run's configuration."""
-    for solver in config.solvers:
-        get_solver(solver)
-    out = Path(config.out)
-    for sub in ("cases", "steps", "streams", "results", "figures"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
     return out
 
 
-def execute(config: RunConfig, *, resume: bool = False, progress=None) -> list[dict]:
-    """Run every case not yet finished (all of them unless ``resume``), in order.
+def warm_up(config: RunConfig, solver: str, source: ScenarioSource) -> dict[str, Any]:
+    """Compile what ``solver``'s cases run (closed loop, per-step clock, python-api solve and
+    stream kernel) on a short piece of ``source``, so that numba's cache holds it when the
+    timed cases start. Untimed; never raises."""
+    start = time.perf_counter()
+    row: dict[str, Any] = {"status": "ok", "message": ""}
+    try:
+        sc = run_scenario(config, source)
+        _warm(sc, solver, config.preset)
+        track(sc, solver, preset=config.preset, tier=PYTHON_API, max_steps=WARM_STEPS)
+        stream = subproblems(sc, max_steps=WARM_STEPS)
+        solve_along(stream, solver, config.preset, warm=True)
+    except Exception as exc:
+        row = {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
+    row.update(kind="warmup", scenario=source.name, solver=solver, tier="", repeat=0)
+    row["key"] = f"warmup__{solver}"
+    row["elapsed"] = time.perf_counter() - start
+    return {"row": row, "files": {}}
 
-    ``progress`` is called with (case, row) after each case. With ``config.jobs`` > 1 cases of
-    one kind run in parallel processes (streams first, then tracking and cross-validation).
+
+# --------------------------------------------------------------- execution (client side)
+
+
+def finished_keys(out: str | Path, fingerprint: str | None = None) -> set[str]:
+    """Keys of the cases finished under ``out``: readable, complete and not ended in
+    "error" (of ``fingerprint``, when given)."""
+    return Store(out).done_keys(fingerprint)
+
+
+def load_cases(out: str | Path) -> list[dict]:
+    """Every readable case record under ``out`` (an unreadable one is skipped with a warning
+    naming its file)."""
+    return Store(out).records()
+
+
+def _custom_solvers(names: list[str]) -> dict[str, Any]:
+    """Solvers registered from outside rmpbench: sent to the workers with the cases."""
+    out = {}
+    for name in names:
+        entry = get_solver(name)
+        if not type(entry).__module__.startswith("rmpbench"):
+            out[name] = entry
+    return out
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+def _version_mismatch(worker: dict, settings: dict[str, Any]) -> str:
+    theirs = worker.get("versions") or {}
+    bad = [
+        f"{pkg} {theirs.get(pkg)} (worker) vs {settings.get(f'version {pkg}')} (client)"
+        for pkg in theirs
+        if f"version {pkg}" in settings and theirs.get(pkg) != settings[f"version {pkg}"]
+    ]
+    if not bad:
+        return ""
+    return (
+        f"worker {worker.get('worker')} on {worker.get('host')} runs other versions than the "
+        f"run's settings: {', '.join(bad)}; install the same versions on every worker"
+    )
+
+
+def _plan(
+    config: RunConfig,
+    todo: list[Case],
+    sources: dict[str, ScenarioSource],
+    store: Store,
+    done: set[str],
+    engine: Any,
+) -> list[Any]:
+    """The engine's tasks for ``todo``: JIT warm-ups (when there are workers for untimed
+    work), streams, closed loops, cross-validation (after its stream)."""
+    from rmpbench.engine import Ref, Task
+
+    _, untimed = engine.workers()
+    tasks: list[Task] = []
+    kernel = {s for s in config.solvers if _has_kernel(s)}
+    warm: dict[str, tuple[str, ...]] = {}
+    if untimed and todo:
+        first = sources[todo[0].scenario]
+        for solver in sorted({c.solver for c in todo if c.solver in kernel}):
+            key = f"warmup__{solver}"
+            tasks.append(Task(key, warm_up, (config, solver, first), timed=False))
+            warm[solver] = (key,)
+    for kind in ("stream", "track", "xval"):
+        for c in todo:
+            if c.kind != kind:
+                continue
+            args: tuple = (config, c, sources[c.scenario])
+            if kind == "xval":
+                ref = Ref(Case("stream", c.scenario).key)
+                if ref.key in done:
+                    stored = store.load_stream(c.scenario)
+                    engine.provide(ref.key, {"files": {stream_file(c.scenario): stored}})
+                args = (*args, ref)
+            tasks.append(
+                Task(c.key, run_case, args, timed=c.timed, after=warm.get(c.solver, ()), info=c)
+            )
+    return tasks
+
+
+class _Recorder:
+    """The client's side of each finished task: the record with its metadata, into the store."""
+
+    def __init__(
+        self,
+        store: Store,
+        settings: dict[str, Any],
+        meta: dict[str, Any],
+        progress: Callable[[Case, dict], None] | None,
+    ) -> None:
+        self.store, self.settings, self.meta, self.progress = store, settings, meta, progress
+        self.rows: list[dict] = []
+
+    def __call__(self, task: Any, result: Any) -> None:
+        from rmpbench.engine import TaskFailed
+
+        case: Case | None = task.info
+        if isinstance(result, TaskFailed):
+            if case is None:  # a warm-up: the timed cases compile for themselves
+                return
+            row = {"status": "error", "message": str(result), **asdict(case), "key": case.key}
+            files: dict = {}
+        else:
+            row, files = dict(result["row"]), result.get("files", {})
+            worker = result.get("worker", {})
+            mismatch = _version_mismatch(worker, self.settings)
+            if mismatch:
+                row.update(status="error", message=mismatch)
+                files = {}
+            row.update({k: v for k, v in worker.items() if k != "versions"})
+        row.update(self.meta)
+        row["finished"] = _now()
+        self.store.write_case(row, files)
+        if case is not None:
+            self.rows.append(row)
+            if self.progress:
+                self.progress(case, row)
+
+
+def execute(
+    config: RunConfig,
+    *,
+    resume: bool = False,
+    progress: Callable[[Case, dict], None] | None = None,
+    announce: Callable[[str], None] | None = None,
+) -> list[dict]:
+    """Run every case not yet finished (all of them unless ``resume``) and store each one.
+
+    ``progress`` is called with (case, row) after each case is stored; ``announce`` with a
+    line saying where the cases run. Cases run on a local cluster of ``config.jobs``
+    workers, or on ``config.scheduler``. Returns the rows of the cases run.
+
+    Raises:
+        rmpbench.store.StoreError: the folder holds results of other settings, cannot be
+            written, or is in use (nothing is run).
+        rmpbench.engine.EngineError: no scheduler, or no worker with the timing resource.
     """
+    from rmpbench.engine import Engine
     from rmpbench.environment import environment
 
-    out = prepare(config)
-    _write_atomic(out / "config.json", json.dumps(asdict(config), indent=2))
-    env_path = out / "environment.json"
-    if not (resume and env_path.exists()):
-        _write_atomic(env_path, json.dumps(environment(), indent=2))
-    done = finished_keys(out) if resume else set()
-    todo = [c for c in config.cases() if c.key not in done]
-    rows = []
-    if config.jobs <= 1:
-        for case in todo:
-            row = run_case(config, case)
-            rows.append(row)
-            if progress:
-                progress(case, row)
-        return rows
-    streams = [c for c in todo if c.kind == "stream"]
-    rest = [c for c in todo if c.kind != "stream"]
-    with ProcessPoolExecutor(max_workers=config.jobs) as pool:
-        for batch in (streams, rest):
-            futures = {pool.submit(run_case, config, c): c for c in batch}
-            for fut in as_completed(futures):
-                row = fut.result()
-                rows.append(row)
-                if progress:
-                    progress(futures[fut], row)
-    return rows
+    for solver in config.solvers:
+        get_solver(solver)
+    sources = config.sources()
+    settings = run_settings(config, sources)
+    store = Store(config.out)
+    env = environment()
+    fp = store.open(settings, config=asdict(config), environment=env, keep_environment=resume)
+    meta = {
+        "fingerprint": fp,
+        "rmpbench_version": settings.get("version rmpbench"),
+        "git_commit": env.get("git_commit"),
+    }
+    recorder = _Recorder(store, settings, meta, progress)
+    try:
+        done = store.done_keys(fp) if resume else set()
+        todo = [c for c in config.cases() if c.key not in done]
+        with Engine(jobs=config.jobs, scheduler=config.scheduler) as engine:
+            if announce:
+                announce(engine.describe())
+            tasks = _plan(config, todo, sources, store, done, engine)
+            engine.run(tasks, recorder, custom_solvers=_custom_solvers(config.solvers))
+    finally:
+        store.close()
+    return recorder.rows

@@ -24,7 +24,7 @@ A scenario file (scenarios/<name>.toml)::
 
 from __future__ import annotations
 
-import tomllib
+import hashlib
 from dataclasses import dataclass, replace
 from pathlib import Path as FilePath
 from typing import Any
@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from rmpbench import robots as robot_catalogue
-from rmpbench.data import data_dir
+from rmpbench.data import data_dir, parse_toml
 from rmpbench.paths import Path, make_path
 from rmpbench.robots.chain import Robot
 from rmpbench.scheme import remark1_nu
@@ -124,12 +124,53 @@ def _resolve(name_or_path: str | FilePath) -> FilePath:
             raise ValueError(f"scenario: file {str(path)!r} does not exist")
         return path
     candidate = data_dir("scenarios") / f"{name_or_path}.toml"
-    if not candidate.is_file():
+    if not str(name_or_path) or not candidate.is_file():
         raise ValueError(
             f"scenario: unknown scenario {str(name_or_path)!r}; valid scenarios: "
             f"{', '.join(available_scenarios())} (or a path to a .toml file)"
         )
     return candidate
+
+
+@dataclass(frozen=True)
+class ScenarioSource:
+    """A scenario file as read: its name (the file's stem), where it was found and its bytes.
+
+    A run sends the bytes to its workers (no shared file system is needed) and hashes them
+    into its settings fingerprint; case keys use ``name`` only, never the path.
+    """
+
+    name: str
+    where: str
+    data: bytes
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 of the file's bytes (hex)."""
+        return hashlib.sha256(self.data).hexdigest()
+
+    @property
+    def packaged(self) -> bool:
+        """True for a scenario of the catalogue (scenarios/), False for a file given by path."""
+        return FilePath(self.where).parent == data_dir("scenarios")
+
+    def raw(self) -> dict:
+        """The parsed TOML document (a fresh copy on every call)."""
+        return parse_toml(self.data, self.where)
+
+    def load(self, **overrides: Any) -> Scenario:
+        """The validated scenario, with ``overrides`` as in :func:`load_scenario`."""
+        return _from_raw(self.raw(), self.where, self.name, overrides)
+
+
+def scenario_source(name_or_path: str | FilePath) -> ScenarioSource:
+    """Read a packaged scenario by name, or a .toml file by (absolute or relative) path.
+
+    Raises:
+        ValueError: unknown name, missing file.
+    """
+    path = _resolve(name_or_path)
+    return ScenarioSource(name=path.stem, where=str(path), data=path.read_bytes())
 
 
 def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
@@ -197,25 +238,34 @@ def load_scenario(name_or_path: str | FilePath, **overrides: Any) -> Scenario:
     """Load a packaged scenario by name, or a .toml file by path, and validate it.
 
     ``overrides`` replace scenario values: T, tau, lam (or "lambda"), kappa, nu, q0.
+
+    Raises:
+        ValueError: unknown name or override, a missing file, a file that is not UTF-8 or not
+            valid TOML, or an invalid value (the message names the file and the key).
     """
     unknown = set(overrides) - _OVERRIDES
     if unknown:
         raise ValueError(
             f"overrides: unknown key(s) {sorted(unknown)}; allowed: {sorted(_OVERRIDES)}"
         )
-    path = _resolve(name_or_path)
-    with path.open("rb") as fh:
-        try:
-            raw = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    return scenario_source(name_or_path).load(**overrides)
+
+
+def _from_raw(raw: dict, where: str, name: str, overrides: dict[str, Any]) -> Scenario:
+    unknown = set(overrides) - _OVERRIDES
+    if unknown:
+        raise ValueError(
+            f"overrides: unknown key(s) {sorted(unknown)}; allowed: {sorted(_OVERRIDES)}"
+        )
     head = raw.setdefault("scenario", {})
+    if not isinstance(head, dict):
+        raise ValueError(f"{where}: [scenario] must be a table")
     for key, value in overrides.items():
         if key == "q0":
             raw.setdefault("robot", {})["q0"] = list(np.asarray(value, dtype=float))
         else:
             head["lambda" if key == "lam" else key] = value
-    return parse_scenario(raw, str(path), path.stem)
+    return parse_scenario(raw, where, name)
 
 
 def with_changes(scenario: Scenario, **changes: Any) -> Scenario:

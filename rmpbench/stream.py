@@ -85,8 +85,11 @@ class SubproblemStream:
         return cls(**fields)
 
 
-def subproblems(scenario: Scenario | str, *, stride: int = 1) -> SubproblemStream:
-    """The QP of every step along the reference trajectory (every ``stride``-th kept).
+def subproblems(
+    scenario: Scenario | str, *, stride: int = 1, max_steps: int | None = None
+) -> SubproblemStream:
+    """The QP of every step along the reference trajectory (every ``stride``-th kept), of
+    the first ``max_steps`` steps only when that is given.
 
     Raises:
         ValueError: stride < 1.
@@ -96,8 +99,8 @@ def subproblems(scenario: Scenario | str, *, stride: int = 1) -> SubproblemStrea
         raise ValueError(f"stride: must be an integer ≥ 1, got {stride!r}")
     scenario = as_scenario(scenario)
     rb = scenario.robot
-    t, r_d, rdot_d = reference_arrays(scenario)
-    n, m, N = rb.n, rb.m, scenario.steps
+    t, r_d, rdot_d = reference_arrays(scenario, max_steps)
+    n, m, N = rb.n, rb.m, t.shape[0] - 1
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
     qp, pos, work = step_qp(n, m), np.zeros(m), np.zeros((n + 4, 6))
     theta = np.zeros((N + 1, n))

@@ -33,8 +33,11 @@ def test_quick_run_writes_report_tables_and_figures(quick_run):
     assert code == 0
     report = (out / "report.md").read_text()
     assert "## Paper vs rmpbench" in report and "Cross-validation" in report
-    for name in ("timing", "tracking", "drift", "xval", "cases", "xval_steps"):
+    for name in ("timing", "tracking", "drift", "xval", "cases"):
         assert (out / "results" / f"{name}.csv").is_file(), name
+        assert (out / "results" / f"{name}.parquet").is_file(), name
+    assert (out / "results" / "xval_steps.parquet").is_file()
+    assert not (out / "results" / "xval_steps.csv").exists()
     for fig in ("paths.png", "errors_four_petals.png", "solve_time_four_petals.png"):
         assert (out / "figures" / fig).stat().st_size > 1000, fig
     env = json.loads((out / "environment.json").read_text())
@@ -55,7 +58,7 @@ def test_reported_drift_and_error_equal_a_direct_track_call(quick_run):
 def test_cross_validation_counts_match_the_stored_steps(quick_run):
     _, out = quick_run
     xval = pd.read_csv(out / "results" / "xval.csv")
-    steps = pd.read_csv(out / "results" / "xval_steps.csv")
+    steps = pd.read_parquet(out / "results" / "xval_steps.parquet")
     for _, row in xval.iterrows():
         mine = steps[(steps.scenario == row.scenario) & (steps.solver == row.solver)]
         assert len(mine) == row.problems

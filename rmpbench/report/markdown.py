@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from rmpbench.plpe.methods import METHODS
@@ -21,6 +20,7 @@ from rmpbench.report.tables import (
     tracking_table,
     xval_table,
 )
+from rmpbench.results import write_results, xval_steps_table
 from rmpbench.runner import load_cases
 
 _DRIFT_PAIRS = [
@@ -85,9 +85,7 @@ def write_report(out: str | Path) -> Path:
         "xval": xval_table(df),
         "streams": stream_table(df),
     }
-    for name, table in tables.items():
-        table.to_csv(out / "results" / f"{name}.csv", index=False)
-    _write_xval_steps(out)
+    write_results(out, {**tables, "xval_steps": xval_steps_table(out)})
     scenarios = list(dict.fromkeys(config["scenarios"]))
     methods = [s for s in METHODS if s in config["track_solvers"]]
     tracked = config["track_solvers"]
@@ -191,19 +189,6 @@ def write_report(out: str | Path) -> Path:
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
-
-
-def _write_xval_steps(out: Path) -> None:
-    frames = []
-    for p in sorted((out / "steps").glob("xval__*.npz")):
-        _, scenario, solver = p.stem.split("__")
-        with np.load(p) as d:
-            frame = pd.DataFrame({k: d[k] for k in d.files})
-        frame.insert(0, "solver", solver)
-        frame.insert(0, "scenario", scenario)
-        frames.append(frame)
-    if frames:
-        pd.concat(frames).to_csv(out / "results" / "xval_steps.csv", index=False)
 
 
 _LEGEND = """\

@@ -42,7 +42,9 @@ def timing_table(df: pd.DataFrame) -> pd.DataFrame:
     internal["total_time"] = internal["internal_total"]
     internal["tier"] = "solver-internal"
     both = pd.concat([tr, internal], ignore_index=True)
-    g = both.groupby(["scenario", "solver", "tier"])
+    # times measured on different hosts are never pooled (nor ranked together)
+    by = ["scenario", "solver", "tier", *(["host"] if "host" in both else [])]
+    g = both.groupby(by, dropna=False)
     out = pd.DataFrame(
         {
             "repeats": g.size(),
@@ -53,7 +55,14 @@ def timing_table(df: pd.DataFrame) -> pd.DataFrame:
         }
     ).reset_index()
     out["us_per_step"] = 1e6 * out["median_s"] / out.pop("steps")
-    return _sorted(out)
+    return _sorted(_host_last(out))
+
+
+def _host_last(out: pd.DataFrame) -> pd.DataFrame:
+    """The ``host`` column (where the row was computed) moved to the end."""
+    if "host" in out.columns:
+        out = out[[c for c in out.columns if c != "host"] + ["host"]]
+    return out
 
 
 _TIER_ORDER = {"compiled": 0, "solver-internal": 1, "python-api": 2}
@@ -99,7 +108,8 @@ def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
     out = tr.reindex(columns=cols).copy()
     for c in ("latency_p50", "latency_p99", "latency_max"):
         out[c.replace("latency", "us")] = 1e6 * out.pop(c)
-    return _sorted(out)
+    out["host"] = tr["host"] if "host" in tr else None
+    return _sorted(_host_last(out))
 
 
 def solver_internal_latency(df: pd.DataFrame) -> pd.DataFrame:
@@ -112,6 +122,7 @@ def solver_internal_latency(df: pd.DataFrame) -> pd.DataFrame:
     out["tier"] = "solver-internal"
     for q in ("p50", "p99", "max"):
         out[f"us_{q}"] = 1e6 * tr[f"internal_{q}"]
+    out["host"] = tr["host"] if "host" in tr else None
     return _sorted(out)
 
 
@@ -133,7 +144,7 @@ def drift_table(df: pd.DataFrame) -> pd.DataFrame:
         (c for c in tr.columns if c.startswith("drift_") and c[6:].isdigit()),
         key=lambda c: int(c[6:]),
     )
-    out = tr.reindex(columns=["scenario", "solver", *joints, "drift_norm"]).copy()
+    out = tr.reindex(columns=["scenario", "solver", *joints, "drift_norm", "host"]).copy()
     return _sorted(out)
 
 
@@ -160,13 +171,16 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
         "internal_median",
         "time_sgm",
         "message",
+        "host",
     ]
     out = xv.reindex(columns=cols).copy()
-    best = out.groupby(["scenario", "tier"])["time_sgm"].transform("min")
+    # relative to the best of the same scenario, tier and host (times of two hosts are
+    # never ranked together)
+    best = out.groupby(["scenario", "tier", "host"], dropna=False)["time_sgm"].transform("min")
     out["sgm_ratio"] = out["time_sgm"] / best
     out["time_us_median"] = 1e6 * out.pop("time_median")
     out["internal_us_median"] = 1e6 * out.pop("internal_median")
-    return _sorted(out)
+    return _sorted(_host_last(out))
 
 
 def stream_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -175,7 +189,7 @@ def stream_table(df: pd.DataFrame) -> pd.DataFrame:
     if st.empty:
         return pd.DataFrame()
     return st.reindex(
-        columns=["scenario", "status", "problems", "active_fraction", "message"]
+        columns=["scenario", "status", "problems", "active_fraction", "message", "host"]
     ).reset_index(drop=True)
 
 
@@ -183,6 +197,9 @@ def paper_comparison(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
     """The paper's Tables II-V beside this run, per paper scenario, with time rankings."""
     timing = timing_table(df)
     timing = timing[timing.tier == "compiled"] if not timing.empty else timing
+    if not timing.empty and "host" in timing and timing["host"].nunique() > 1:
+        # rank times of one host only: the one that timed the most compiled runs
+        timing = timing[timing["host"] == timing["host"].value_counts().index[0]]
     drift = tracking_table(df)
     drift = drift[drift.tier == "compiled"] if not drift.empty else drift
     out = {}
