@@ -38,9 +38,12 @@ DUAL_TOL = 1e-6
 
 @pytest.fixture(scope="module", autouse=True)
 def registered():
+    before = rmpbench.registry._REGISTRY.get(NAME)
     rmpbench.register(dc.make_solver(), replace=True)
     yield
     unregister(NAME)
+    if before is not None:  # leave the registry as the other test modules found it
+        rmpbench.register(before)
 
 
 def _step(qp) -> StepQP:

@@ -28,10 +28,13 @@ needs_quadprog = pytest.mark.skipif(REASON is not None, reason=f"{NAME}: {REASON
 def solver():
     if REASON is not None:
         pytest.skip(f"{NAME}: {REASON}")
+    before = rmpbench.registry._REGISTRY.get(NAME)
     entry = qc.make_solver()
     rmpbench.register(entry, replace=True)
     yield entry
     unregister(NAME)
+    if before is not None:  # leave the registry as the other test modules found it
+        rmpbench.register(before)
 
 
 def _step(qp) -> StepQP:
