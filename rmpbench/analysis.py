@@ -32,6 +32,7 @@ from rmpbench.registry import solve_qp
 from rmpbench.report.plotting import plt, save
 from rmpbench.scenario import load_scenario
 from rmpbench.stream import SubproblemStream, solve_along, subproblems
+from rmpbench.sweep import SweepSpec, sweep_frame
 from rmpbench.tracking import track
 
 LEVELS = (1e-3, 1e-6, 1e-9)
@@ -139,51 +140,52 @@ def theorem3(stream: SubproblemStream, steps: list[int], iterations: int) -> pd.
     return pd.DataFrame(rows)
 
 
+def _swept(spec: SweepSpec) -> pd.DataFrame:
+    """The sweep's table, run in this process; a case that raised is an error here."""
+    table = sweep_frame(spec)
+    bad = table[table.status == "error"]
+    if not bad.empty:
+        raise RuntimeError(f"sweep case {bad.key.iloc[0]}: {bad.message.iloc[0]}")
+    return table
+
+
 def drift_vs_lambda(paths, lambdas, tau: float | None) -> pd.DataFrame:
-    """Drift, max position error and solve effort against λ (E47, presets paper and high)."""
-    rows = []
-    for name in paths:
-        for lam in lambdas:
-            for preset in ("paper", "high"):
-                sc = load_scenario(name, lam=lam, **({} if tau is None else {"tau": tau}))
-                m = track(sc, "E47", preset=preset).metrics()
-                rows.append(
-                    {
-                        "scenario": name,
-                        "lambda": lam,
-                        "preset": preset,
-                        "drift_norm": m["drift_norm"],
-                        "max_position_error": m["max_position_error"],
-                        "iterations_mean": m["iterations_mean"],
-                        "time_s": m["total_time"],
-                        "failed_steps": m["failed_steps"],
-                    }
-                )
-    return pd.DataFrame(rows)
+    """Drift, max position error and solve effort against λ (E47, presets paper and high):
+    a sweep (:mod:`rmpbench.sweep`) over λ and the preset."""
+    grid: dict[str, list] = {} if tau is None else {"tau": [tau]}
+    grid.update({"lam": list(lambdas), "preset": ["paper", "high"]})
+    t = _swept(SweepSpec(scenarios=list(paths), solvers=["E47"], grid=grid))
+    return pd.DataFrame(
+        {
+            "scenario": t.scenario,
+            "lambda": t.lam,
+            "preset": t.preset,
+            "drift_norm": t.drift_norm,
+            "max_position_error": t.max_position_error,
+            "iterations_mean": t.iterations_mean,
+            "time_s": t.total_time,
+            "failed_steps": t.failed_steps,
+        }
+    )
 
 
 def accuracy_vs_settings(paths, tols, taus, kappas) -> pd.DataFrame:
-    """Drift and max position error of E47 against its tolerance, τ and κ."""
-    rows = []
-    for name in paths:
-        for tol in tols:
-            for tau in taus:
-                for kappa in kappas:
-                    sc = load_scenario(name, tau=tau, kappa=kappa)
-                    m = track(sc, "E47", preset="high", tol=tol).metrics()
-                    rows.append(
-                        {
-                            "scenario": name,
-                            "tol": tol,
-                            "tau_ms": 1e3 * tau,
-                            "kappa": kappa,
-                            "drift_norm": m["drift_norm"],
-                            "max_position_error": m["max_position_error"],
-                            "iterations_mean": m["iterations_mean"],
-                            "failed_steps": m["failed_steps"],
-                        }
-                    )
-    return pd.DataFrame(rows)
+    """Drift and max position error of E47 against its tolerance, τ and κ: a sweep
+    (:mod:`rmpbench.sweep`) over tol, τ and κ at preset high."""
+    grid = {"tol": list(tols), "tau": list(taus), "kappa": list(kappas)}
+    t = _swept(SweepSpec(scenarios=list(paths), solvers=["E47"], grid=grid, preset="high"))
+    return pd.DataFrame(
+        {
+            "scenario": t.scenario,
+            "tol": t.tol,
+            "tau_ms": 1e3 * t.tau,
+            "kappa": t.kappa,
+            "drift_norm": t.drift_norm,
+            "max_position_error": t.max_position_error,
+            "iterations_mean": t.iterations_mean,
+            "failed_steps": t.failed_steps,
+        }
+    )
 
 
 def stress(names, solvers, preset: str, tau: float | None, stride: int) -> pd.DataFrame:

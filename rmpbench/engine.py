@@ -305,7 +305,7 @@ class Engine:
                 needed[k] = needed.get(k, 0) + 1
         futures: dict[str, Any] = {}  # key -> future of a finished or running task
         finished: dict[str, bool] = {k: True for k in self._values}  # key -> succeeded
-        inflight: dict[Any, Task] = {}
+        inflight: dict[Any, tuple[Task, bool]] = {}  # future -> (task, on a timing slot)
         refreshed = 0.0
         timed_workers: list[str] = []
         other_workers: list[str] = []
@@ -314,26 +314,47 @@ class Engine:
                 if time.monotonic() - refreshed > 2.0 or not (timed_workers or other_workers):
                     timed_workers, other_workers = self.workers()
                     refreshed = time.monotonic()
-                slots = {True: max(1, len(timed_workers)), False: len(other_workers)}
-                busy = {True: 0, False: 0}
-                for t in inflight.values():
-                    busy[t.timed or not other_workers] += 1
-                still = []
+                free = {True: max(1, len(timed_workers)), False: len(other_workers)}
+                for _, on_timing in inflight.values():
+                    free[on_timing] -= 1
+                ready, still = [], []
                 for t in pending:
                     deps = (*t.refs, *t.after)
                     if any(d in finished and not finished[d] for d in deps):
                         on_done(t, TaskFailed(f"{t.key}: a task it needs failed"))
                         finished[t.key] = False
                         self._release(t, needed, futures)
-                        continue
-                    klass = t.timed or not other_workers
-                    if busy[klass] >= slots[klass] or not all(d in finished for d in deps):
+                    elif all(d in finished for d in deps):
+                        ready.append(t)
+                    else:
                         still.append(t)
-                        continue
-                    fut = self._submit(t, futures, other_workers, custom_solvers)
-                    inflight[fut] = t
-                    busy[klass] += 1
-                pending = still
+                # timed tasks on timing slots, untimed ones on the other workers; untimed
+                # tasks fill timing slots that no ready timed task wants
+                placed: list[tuple[Task, bool]] = []
+                waiting_timed = False
+                for t in ready:
+                    if t.timed and free[True] > 0:
+                        placed.append((t, True))
+                        free[True] -= 1
+                    elif not t.timed and free[False] > 0:
+                        placed.append((t, False))
+                        free[False] -= 1
+                    else:
+                        waiting_timed |= t.timed
+                if not waiting_timed:
+                    chosen = {id(t) for t, _ in placed}
+                    for t in ready:
+                        if free[True] <= 0:
+                            break
+                        if not t.timed and id(t) not in chosen:
+                            placed.append((t, True))
+                            free[True] -= 1
+                keep = {id(t) for t in (*ready, *still)} - {id(t) for t, _ in placed}
+                pending = [t for t in pending if id(t) in keep]  # in their order
+                for t, on_timing in placed:
+                    where = timed_workers if on_timing else other_workers
+                    fut = self._submit(t, futures, where, custom_solvers)
+                    inflight[fut] = (t, on_timing)
                 if not inflight:
                     if pending:  # waiting on nothing: dependencies that never ran
                         for t in pending:
@@ -345,7 +366,7 @@ class Engine:
                 except TimeoutError:
                     continue
                 for fut in done:
-                    t = inflight.pop(fut)
+                    t, _ = inflight.pop(fut)
                     try:
                         result: dict | TaskFailed = fut.result()
                         ok = True
@@ -362,7 +383,7 @@ class Engine:
                 self.client.cancel(list(inflight) + list(futures.values()), force=True)
             raise
 
-    def _submit(self, t: Task, futures: dict, other_workers: list[str], custom: dict | None):
+    def _submit(self, t: Task, futures: dict, where: list[str], custom: dict | None):
         args = []
         for a in t.args:
             if isinstance(a, Ref):
@@ -374,8 +395,8 @@ class Engine:
         opts: dict[str, Any] = {"pure": False, "key": f"{t.key}-{os.urandom(4).hex()}"}
         if t.timed:
             opts["resources"] = {TIMING: 1}
-        elif other_workers:
-            opts["workers"] = other_workers
+        elif where:
+            opts["workers"] = where
             opts["allow_other_workers"] = True
         return self.client.submit(run_task, t.fn, tuple(args), custom, **opts)
 

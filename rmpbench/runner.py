@@ -102,6 +102,10 @@ class Case:
         """Whether the case measures times (then it runs alone on its host's timing worker)."""
         return self.kind != "stream"
 
+    def fields(self) -> dict[str, Any]:
+        """The record fields that name this case."""
+        return {**asdict(self), "key": self.key}
+
 
 @dataclass
 class RunConfig:
@@ -400,24 +404,36 @@ def run_case(
     return out
 
 
-def warm_up(config: RunConfig, solver: str, source: ScenarioSource) -> dict[str, Any]:
-    """Compile what ``solver``'s cases run (closed loop, per-step clock, python-api solve and
-    stream kernel) on a short piece of ``source``, so that numba's cache holds it when the
-    timed cases start. Untimed; never raises."""
+def warm_up(scenario: Scenario, solver: str, preset: str) -> dict[str, Any]:
+    """Compile what ``solver``'s cases run (closed loop with and without the per-step clock,
+    python-api solve, stream kernel) on the first steps of ``scenario``, so that numba's
+    cache holds it when the timed cases start. Untimed; never raises."""
     start = time.perf_counter()
     row: dict[str, Any] = {"status": "ok", "message": ""}
     try:
-        sc = run_scenario(config, source)
-        _warm(sc, solver, config.preset)
-        track(sc, solver, preset=config.preset, tier=PYTHON_API, max_steps=WARM_STEPS)
-        stream = subproblems(sc, max_steps=WARM_STEPS)
-        solve_along(stream, solver, config.preset, warm=True)
+        _warm(scenario, solver, preset)
+        track(scenario, solver, preset=preset, tier=PYTHON_API, max_steps=WARM_STEPS)
+        stream = subproblems(scenario, max_steps=WARM_STEPS)
+        solve_along(stream, solver, preset, warm=True)
     except Exception as exc:
         row = {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
-    row.update(kind="warmup", scenario=source.name, solver=solver, tier="", repeat=0)
+    row.update(kind="warmup", scenario=scenario.name, solver=solver, tier="", repeat=0)
     row["key"] = f"warmup__{solver}"
     row["elapsed"] = time.perf_counter() - start
     return {"row": row, "files": {}}
+
+
+def warm_up_tasks(scenario: Scenario, solvers: list[str], preset: str) -> tuple[list, dict]:
+    """Untimed warm-up tasks for the solvers with a compiled kernel, and solver → the keys a
+    timed task of that solver waits for."""
+    from rmpbench.engine import Task
+
+    tasks, after = [], {}
+    for solver in sorted({s for s in solvers if _has_kernel(s)}):
+        key = f"warmup__{solver}"
+        tasks.append(Task(key, warm_up, (scenario, solver, preset), timed=False))
+        after[solver] = (key,)
+    return tasks, after
 
 
 # --------------------------------------------------------------- execution (client side)
@@ -478,14 +494,10 @@ def _plan(
 
     _, untimed = engine.workers()
     tasks: list[Task] = []
-    kernel = {s for s in config.solvers if _has_kernel(s)}
     warm: dict[str, tuple[str, ...]] = {}
     if untimed and todo:
-        first = sources[todo[0].scenario]
-        for solver in sorted({c.solver for c in todo if c.solver in kernel}):
-            key = f"warmup__{solver}"
-            tasks.append(Task(key, warm_up, (config, solver, first), timed=False))
-            warm[solver] = (key,)
+        first = run_scenario(config, sources[todo[0].scenario])
+        tasks, warm = warm_up_tasks(first, [c.solver for c in todo if c.timed], config.preset)
     for kind in ("stream", "track", "xval"):
         for c in todo:
             if c.kind != kind:
@@ -523,7 +535,7 @@ class _Recorder:
         if isinstance(result, TaskFailed):
             if case is None:  # a warm-up: the timed cases compile for themselves
                 return
-            row = {"status": "error", "message": str(result), **asdict(case), "key": case.key}
+            row = {"status": "error", "message": str(result), **case.fields()}
             files: dict = {}
         else:
             row, files = dict(result["row"]), result.get("files", {})
