@@ -162,6 +162,67 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("--out", default="reports/analysis", help="output folder")
     rep = sub.add_parser("report", help="rebuild report.md and the tables of a run folder")
     rep.add_argument("dir", help="a folder written by `rmpbench run`")
+    sw = sub.add_parser(
+        "sweep",
+        help="closed loops over a grid of scenario, solver and robot parameters",
+        description="Track scenarios with solvers at every point of a grid (lam, tau, T, kappa, "
+        "nu; tol, max_iter, preset; robot.NAME such as robot.n of the planar arm); writes "
+        "results/sweep.parquet (one row per case, every parameter a column), results/sweep.csv "
+        "and one figure per swept parameter. Resumable like a run.",
+    )
+    sw.add_argument("--file", default=None, help="a sweep TOML file ([sweep] and [grid])")
+    sw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="NAME=V1,V2,...",
+        help="one axis of the grid (repeatable; adds to or replaces the file's)",
+    )
+    sw.add_argument(
+        "--scenarios", default=None, help="NAME[,NAME...] or FILE.toml (default: four_petals)"
+    )
+    sw.add_argument("--solvers", default=None, help="NAME[,NAME...] (default: E47)")
+    sw.add_argument("--preset", default=None, help="accuracy preset (default: paper)")
+    sw.add_argument("--repeats", type=int, default=None, help="closed loops per grid point")
+    sw.add_argument(
+        "--untimed",
+        action="store_true",
+        help="do not time: cases run on every worker and no time is reported",
+    )
+    sw.add_argument("--out", default=None, help="output folder (default: reports/sweep-<date>)")
+    sw.add_argument("--resume", action="store_true", help="skip the cases already finished")
+    _engine_options(sw)
+    mg = sub.add_parser(
+        "merge",
+        help="combine run folders made on several machines into one folder and report",
+        description="Copy the case records of run folders of one settings fingerprint into "
+        "OUT (records of one case from different hosts are all kept) and write its report.",
+    )
+    mg.add_argument("out", help="the merged folder (new, or of the same settings)")
+    mg.add_argument("dirs", nargs="+", help="run folders to merge")
+    cp = sub.add_parser(
+        "compare",
+        help="B against A: time ratios, drift, error and success rate per scenario and solver",
+        description="Compare run B with run A per (scenario, solver, tier): time ratio (same "
+        "tier and CPU model only), drift, max error, success rate and status; flag changes "
+        "past the thresholds; print and write a Markdown table.",
+    )
+    cp.add_argument("a", help="the baseline run folder")
+    cp.add_argument("b", help="the run folder to check")
+    cp.add_argument(
+        "--threshold",
+        action="append",
+        default=None,
+        metavar="[METRIC=]VALUE",
+        help="flag changes past VALUE: relative for time, drift, error (default 0.1), "
+        "absolute for success (default 0.01); METRIC= sets one (repeatable)",
+    )
+    cp.add_argument(
+        "--fail-on-regression",
+        action="store_true",
+        help="exit 1 when a regression is past its threshold (for CI)",
+    )
+    cp.add_argument("--out", default=None, help="Markdown file to write (default: B/compare.md)")
     return p
 
 
@@ -184,8 +245,10 @@ def _cmd_list(what: str) -> int:
     return 0
 
 
-def _resume_hint(argv: list[str] | None, out: str) -> str:
+def _resume_hint(argv: list[str] | None, out: str, command: str = "run") -> str:
     args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] != command:
+        args = [command, *args]
     if "--out" not in args:
         args += ["--out", out]
     if "--resume" not in args:
@@ -335,10 +398,125 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
             return 0
         if args.command == "report":
             return _cmd_report(args.dir)
+        if args.command == "sweep":
+            return _cmd_sweep(args, argv)
+        if args.command == "merge":
+            return _cmd_merge(args.out, args.dirs)
+        if args.command == "compare":
+            return _cmd_compare(args)
         return _cmd_run(args, argv)
     except (UsageError, StoreError, EngineError) as exc:
         print(f"rmpbench: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+
+
+def _cmd_sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
+    from tqdm import tqdm
+
+    from rmpbench.runner import finished_keys
+    from rmpbench.sweep import SweepSpec, execute_sweep, load_sweep_file, parse_grid
+
+    try:
+        spec_kw = load_sweep_file(args.file) if args.file else {}
+        grid = dict(spec_kw.pop("grid", {}))
+        grid.update(parse_grid(args.grid))
+    except (ValueError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+    if args.scenarios is not None:
+        spec_kw["scenarios"] = resolve_scenarios(args.scenarios)
+    else:
+        spec_kw["scenarios"] = resolve_scenarios(
+            ",".join(spec_kw.get("scenarios", ["four_petals"]))
+        )
+    if args.solvers is not None:
+        spec_kw["solvers"] = resolve_solvers(args.solvers)
+    else:
+        spec_kw["solvers"] = resolve_solvers(",".join(spec_kw.get("solvers", ["E47"])))
+    spec_kw["preset"] = resolve_preset(args.preset or spec_kw.get("preset", "paper"))
+    for p in grid.get("preset", []):
+        resolve_preset(p)
+    if args.repeats is not None:
+        spec_kw["repeats"] = args.repeats
+    if args.untimed:
+        spec_kw["timed"] = False
+    if args.jobs < 1:
+        raise UsageError("--jobs: must be ≥ 1")
+    out = args.out or f"reports/sweep-{time.strftime('%Y%m%d-%H%M%S')}"
+    try:
+        spec = SweepSpec(grid=grid, out=out, jobs=args.jobs, scheduler=args.scheduler, **spec_kw)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    cases = spec.cases()
+    done = finished_keys(Path(out)) if args.resume and Path(out, "cases").is_dir() else set()
+    bars = []
+
+    def announce(line: str) -> None:
+        print(f"running on {line}", file=sys.stderr)
+        bar = tqdm(total=len(cases), unit="case", dynamic_ncols=True)
+        bar.update(sum(c.key in done for c in cases))
+        bars.append(bar)
+
+    def progress(case, row):
+        if row.get("status") == "error":
+            tqdm.write(f"{case.key}: error: {row.get('message')}")
+        bars[0].update(1)
+
+    from rmpbench.sweep import write_sweep_results
+
+    start = time.perf_counter()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        execute_sweep(spec, resume=args.resume, progress=progress, announce=announce)
+    except KeyboardInterrupt:
+        print(
+            f"\ninterrupted: the finished cases are stored in {out}; continue with\n  "
+            + _resume_hint(argv, out, "sweep"),
+            file=sys.stderr,
+        )
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        for bar in bars:
+            bar.close()
+    table = write_sweep_results(out)
+    print(f"{len(cases)} cases ({len(table)} stored) in {time.perf_counter() - start:.1f} s")
+    print(Path(out) / "results" / "sweep.parquet")
+    return 0
+
+
+def _cmd_merge(out: str, dirs: list[str]) -> int:
+    from rmpbench.merge import merge_runs
+    from rmpbench.report import write_report
+
+    counts = merge_runs(out, dirs)
+    print(
+        f"merged {len(dirs)} run(s) into {out}: {counts['copied']} cases, "
+        f"{counts['other_host']} more from other hosts, {counts['duplicates']} duplicates "
+        f"skipped, {counts['replaced_errors']} errors replaced"
+    )
+    print(f"report: {write_report(out)}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from rmpbench.compare import compare_runs, load_run, parse_thresholds, render
+
+    try:
+        thresholds = parse_thresholds(args.threshold)
+        a, b = load_run(args.a), load_run(args.b)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    table = compare_runs(a, b, thresholds)
+    md = render(table, a, b, thresholds)
+    target = Path(args.out) if args.out else Path(args.b) / "compare.md"
+    try:
+        target.write_text(md)
+    except OSError as exc:
+        print(f"rmpbench: warning: cannot write {target}: {exc}", file=sys.stderr)
+    print(md)
+    print(target)
+    regressions = int(table["regression"].sum()) if not table.empty else 0
+    return 1 if args.fail_on_regression and regressions else 0
 
 
 def _cmd_report(folder: str) -> int:
