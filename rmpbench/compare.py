@@ -125,6 +125,10 @@ _KEYS = ["scenario", "solver", "tier"]
 
 def _quality(run: Run) -> pd.DataFrame:
     tr = run.tracking
+    if not tr.empty and "tier" in tr and (tr["tier"] == "python-api").any():
+        # the solver-internal tier is the solver's clock in the python-api loop: same loop
+        inner = tr[tr["tier"] == "python-api"].assign(tier="solver-internal")
+        tr = pd.concat([tr, inner], ignore_index=True)
     if tr.empty:
         q = pd.DataFrame(columns=[*_KEYS, "drift_norm", "max_position_error", "status"])
     else:
