@@ -69,6 +69,7 @@ class Run:
     tracking: pd.DataFrame
     xval: pd.DataFrame
     notes: list[str] = field(default_factory=list)
+    settings: dict[str, Any] | None = None
 
 
 def _with_tier(df: pd.DataFrame, notes: list[str], what: str) -> pd.DataFrame:
@@ -117,7 +118,26 @@ def load_run(path: str | Path) -> Run:
     notes: list[str] = []
     timing = _with_cpu(_with_tier(timing, notes, str(path)), cpu)
     tracking = _with_tier(tracking, [], str(path))
-    return Run(path, timing, tracking, xval, notes)
+    settings = None
+    if (path / "settings.json").is_file():
+        try:
+            settings = json.loads((path / "settings.json").read_text())
+        except (OSError, ValueError):
+            settings = None
+    return Run(path, timing, tracking, xval, notes, settings)
+
+
+def settings_notes(a: Run, b: Run) -> list[str]:
+    """How the two runs' settings differ (or that one has no settings fingerprint)."""
+    from rmpbench.store import differences
+
+    if a.settings is None or b.settings is None:
+        which = " and ".join(str(r.path) for r in (a, b) if r.settings is None)
+        return [f"{which}: no settings fingerprint (an older rmpbench): settings not compared"]
+    if a.settings["fingerprint"] == b.settings["fingerprint"]:
+        return [f"both runs have settings fingerprint {a.settings['fingerprint']}"]
+    lines = differences(a.settings["settings"], b.settings["settings"], limit=8)
+    return ["the runs' settings differ (A there, B here): " + "; ".join(lines)]
 
 
 _KEYS = ["scenario", "solver", "tier"]
@@ -244,7 +264,7 @@ def render(table: pd.DataFrame, a: Run, b: Run, thresholds: dict[str, float]) ->
             for k, v in thresholds.items()
         ),
         "- time ratio: B/A of the median trajectory time, same tier and CPU model only",
-        *(f"- note: {n}" for n in [*a.notes, *b.notes]),
+        *(f"- note: {n}" for n in [*settings_notes(a, b), *a.notes, *b.notes]),
         "",
         f"**{len(reg)} regression(s)** in {len(table)} rows.\n",
     ]

@@ -55,15 +55,31 @@ def test_reported_drift_and_error_equal_a_direct_track_call(quick_run):
         assert row.max_position_error == pytest.approx(direct["max_position_error"], rel=1e-12)
 
 
-def test_cross_validation_counts_match_the_stored_steps(quick_run):
+def test_cross_validation_agrees_with_independent_solves_of_the_stored_stream(quick_run):
+    import qpsolvers
+
     _, out = quick_run
-    xval = pd.read_csv(out / "results" / "xval.csv")
+    xval = pd.read_parquet(out / "results" / "xval.parquet").set_index("solver")
     steps = pd.read_parquet(out / "results" / "xval_steps.parquet")
-    for _, row in xval.iterrows():
-        mine = steps[(steps.scenario == row.scenario) & (steps.solver == row.solver)]
-        assert len(mine) == row.problems
-        assert row.success_rate == pytest.approx(mine.passed.mean())
-        assert row.x_error_worst == pytest.approx(mine.x_error.max())
+    with np.load(out / "streams" / "four_petals.npz") as d:
+        H, c, J, rdot, lb, ub, x_ref = (d[k] for k in ("H", "c", "J", "rdot", "lb", "ub", "x_ref"))
+    # 15 s at τ = 20 ms is 750 steps; every 5th is cross-validated
+    assert len(c) == 150 and (xval.problems == 150).all()
+    tight = {"tol_feas": 1e-10, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10}
+    errors = []
+    for k in range(len(c)):
+        args = {"P": H[k], "q": c[k], "A": J[k], "b": rdot[k], "lb": lb[k], "ub": ub[k]}
+        x_peer = qpsolvers.solve_qp(**args, solver="clarabel", **tight)
+        x_daqp = qpsolvers.solve_qp(**args, solver="daqp")
+        # the stream's verified optimum is the optimum a peer solver finds
+        assert np.max(np.abs(x_ref[k] - x_peer)) < 1e-7, k
+        errors.append(np.max(np.abs(x_daqp - x_peer)))
+    errors = np.array(errors)
+    row = xval.loc["daqp"]
+    tol = rmpbench.load_preset("paper").success_tol
+    assert row.success_rate == pytest.approx(np.mean(errors <= tol))
+    assert row.x_error_worst == pytest.approx(errors.max(), abs=1e-7)
+    assert len(steps[steps.solver == "daqp"]) == 150
 
 
 class _Stop(Exception):

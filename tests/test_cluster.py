@@ -1,0 +1,175 @@
+"""dask.distributed: a scheduler and two workers started here with the documented commands, on
+loopback; a worker killed mid-run; a solver that kills its worker (issue 11, items 1, 2, 8)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+import rmpbench
+from rmpbench.cli import main
+
+RUN = ["--scenarios", "four_petals", "--solvers", "E47,daqp", "--quick"]
+SWEEP = ["--scenarios", "five_star", "--solvers", "E47,daqp", "--grid", "lam=0,4"]
+SWEEP += ["--grid", "tau=0.02"]
+
+
+def _sched(address: str) -> list[str]:
+    return ["--scheduler", address]
+
+
+NOT_TIMES = ["scenario", "solver", "tier", "status", "drift_norm", "max_position_error"]
+NOT_TIMES += ["iterations_mean", "failed_steps"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _dask(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "dask", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """`dask scheduler` and two `dask worker`s (one with the timing resource) on loopback."""
+    from distributed import Client
+
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [_dask("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
+    common = ["--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1"]
+    procs.append(_dask("worker", address, *common, "--resources", "timing=1", "--name", "t"))
+    procs.append(_dask("worker", address, *common, "--name", "u"))
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with Client(address, timeout="5s") as client:
+                    client.wait_for_workers(2, timeout=60)
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.5)
+        yield address
+    finally:
+        for p in procs:
+            os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory):
+    """The same run and sweep on a local cluster of one worker."""
+    root = tmp_path_factory.mktemp("local")
+    assert main(["run", *RUN, "--out", str(root / "run")]) == 0
+    assert main(["sweep", *SWEEP, "--out", str(root / "sweep")]) == 0
+    return root
+
+
+def _not_times(path: Path, name: str) -> pd.DataFrame:
+    df = pd.read_parquet(path / "results" / f"{name}.parquet")
+    cols = [c for c in NOT_TIMES if c in df.columns]
+    if name == "sweep":
+        cols = ["lam", "tau", *cols]
+    if name == "xval":
+        cols = ["scenario", "solver", "tier", "status", "success_rate", "x_error_worst"]
+    return df[cols].sort_values(cols[:4]).reset_index(drop=True)
+
+
+def test_a_run_on_the_cluster_gives_the_tables_of_a_local_run(cluster, local, tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", *RUN, "--out", str(out), "--scheduler", cluster]) == 0
+    for name in ("tracking", "xval", "drift"):
+        if name == "drift":
+            a = pd.read_parquet(local / "run" / "results" / "drift.parquet")
+            b = pd.read_parquet(out / "results" / "drift.parquet")
+            pd.testing.assert_frame_equal(a, b)
+        else:
+            pd.testing.assert_frame_equal(_not_times(local / "run", name), _not_times(out, name))
+    cases = pd.read_parquet(out / "results" / "cases.parquet")
+    timed = cases[cases.kind.isin(["track", "xval"])]
+    assert timed.worker.nunique() == 1, "timed cases all on the timing worker"
+    warm = cases[cases.kind == "warmup"]
+    assert len(warm) and set(warm.worker).isdisjoint(timed.worker), "untimed work elsewhere"
+    assert cases.host.notna().all() and cases.cpu.notna().all()
+
+
+def test_a_sweep_on_the_cluster_gives_the_table_of_a_local_sweep(cluster, local, tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["sweep", *SWEEP, "--out", str(out), "--scheduler", cluster]) == 0
+    pd.testing.assert_frame_equal(_not_times(local / "sweep", "sweep"), _not_times(out, "sweep"))
+
+
+def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
+    cluster, local, tmp_path
+):
+    from distributed import Client
+
+    with Client(cluster, timeout="10s") as client:
+        info = client.scheduler_info(n_workers=-1)["workers"]
+    timing_pid = next(w["pid"] for w in info.values() if w.get("resources", {}).get("timing"))
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rmpbench.cli", "run", *RUN, "--out", str(out), *_sched(cluster)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not list(out.glob("cases/track__*.json")):
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.02)
+    os.kill(timing_pid, signal.SIGKILL)  # its nanny starts a new one
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    cases = pd.read_parquet(out / "results" / "cases.parquet")
+    expected = pd.read_parquet(local / "run" / "results" / "cases.parquet")
+    assert set(cases.key) == set(expected.key)
+    assert (cases[cases.kind != "warmup"].status != "error").all()
+    assert set(cases.pid) - {timing_pid}, "cases ran on the restarted worker"
+    pd.testing.assert_frame_equal(
+        _not_times(local / "run", "tracking"), _not_times(out, "tracking")
+    )
+
+
+def test_a_solver_that_kills_its_worker_is_retried_then_recorded_and_the_run_goes_on(tmp_path):
+    class Suicidal:
+        name = "suicidal"
+        family = "qpsolvers"
+
+        def solve(self, qp, settings, warm_start=None):
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    rmpbench.register(Suicidal())
+    try:
+        args = ["run", "--scenarios", "four_petals", "--solvers", "suicidal,E47", "--quick"]
+        assert main([*args, "--jobs", "2", "--out", str(tmp_path)]) == 0
+    finally:
+        rmpbench.registry.unregister("suicidal")
+    cases = pd.read_parquet(tmp_path / "results" / "cases.parquet").set_index("key")
+    for key in ("track__four_petals__suicidal__python-api__r0", "xval__four_petals__suicidal"):
+        assert cases.loc[key, "status"] == "error"
+        assert "died again when the case was retried" in cases.loc[key, "message"]
+    ok = cases[cases.solver == "E47"]
+    assert len(ok) >= 3 and (ok.status == "ok").all()

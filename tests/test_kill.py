@@ -1,0 +1,164 @@
+"""A real `rmpbench run` process killed with SIGKILL at a random point, then resumed; no
+orphans; Ctrl-C (issue 10, items 4 and 9)."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from rmpbench.cli import main
+
+ARGS = ["--scenarios", "four_petals,five_star", "--solvers", "E47,daqp,osqp", "--quick"]
+SEED = 20261214
+TRACKING = ["scenario", "solver", "tier", "status", "drift_norm", "max_position_error"]
+TRACKING += ["iterations_mean", "iterations_max", "failed_steps"]
+XVAL = ["scenario", "solver", "tier", "status", "problems", "success_rate", "x_error_median"]
+XVAL += ["x_error_worst", "objective_gap_worst", "violation_worst", "iterations_mean"]
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "rmpbench.cli", *args]
+
+
+def descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` (from /proc)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        children.setdefault(ppid, []).append(int(entry))
+    out: set[int] = set()
+    todo = [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            if child not in out:
+                out.add(child)
+                todo.append(child)
+    return out
+
+
+def alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie does not)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def wait_for_first_case(out: Path, proc: subprocess.Popen, timeout: float = 180.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if (out / "cases").is_dir() and any((out / "cases").glob("*.json")):
+            return
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.02)
+    raise AssertionError("no case was stored")
+
+
+def wait_dead(pids: set[int], timeout: float = 15.0) -> set[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        left = {p for p in pids if alive(p)}
+        if not left:
+            return left
+        time.sleep(0.05)
+    return {p for p in pids if alive(p)}
+
+
+def _tables(out: Path) -> dict[str, pd.DataFrame]:
+    r = out / "results"
+    tracking = pd.read_parquet(r / "tracking.parquet")
+    xval = pd.read_parquet(r / "xval.parquet")
+    drift = pd.read_parquet(r / "drift.parquet")
+    streams = pd.read_parquet(r / "streams.parquet")
+    steps = pd.read_parquet(r / "xval_steps.parquet")
+    return {
+        "tracking": tracking[TRACKING],
+        "xval": xval[XVAL],
+        "drift": drift,
+        "streams": streams[["scenario", "status", "problems", "active_fraction"]],
+        "xval_steps": steps.drop(columns=["time_s", "internal_s"])
+        .sort_values(["scenario", "solver", "k"])
+        .reset_index(drop=True),
+    }
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("whole") / "run"
+    assert main(["run", *ARGS, "--out", str(out)]) == 0
+    return out
+
+
+def test_sigkill_at_a_random_point_then_resume_gives_the_uninterrupted_tables(
+    uninterrupted, tmp_path
+):
+    out = tmp_path / "part"
+    proc = subprocess.Popen(
+        _cli("run", *ARGS, "--jobs", "2", "--out", str(out)),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    wait_for_first_case(out, proc)
+    time.sleep(random.Random(SEED).uniform(0.0, 1.5))
+    kids = descendants(proc.pid)
+    assert len(kids) >= 2, "the run's worker processes"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    proc.stderr.close()
+    # item 4: its workers end with it, and nothing is written after its death
+    assert wait_dead(kids) == set(), "orphaned workers"
+    stored = sorted(p.name for p in out.rglob("*") if p.is_file())
+    time.sleep(1.0)
+    assert sorted(p.name for p in out.rglob("*") if p.is_file()) == stored
+    records = list((out / "cases").glob("*.json"))
+    total = len(list((uninterrupted / "cases").glob("*.json")))
+    assert 0 < len(records) < total, "killed part-way"
+    res = subprocess.run(
+        _cli("run", *ARGS, "--jobs", "2", "--out", str(out), "--resume"),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr
+    want, got = _tables(uninterrupted), _tables(out)
+    for name in want:
+        pd.testing.assert_frame_equal(
+            want[name].reset_index(drop=True), got[name].reset_index(drop=True), obj=name
+        )
+
+
+def test_ctrl_c_stops_everything_and_says_how_to_resume(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        _cli("run", *ARGS, "--jobs", "2", "--out", str(out)),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    wait_for_first_case(out, proc)
+    kids = descendants(proc.pid)
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends to its foreground group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "--resume" in err and str(out) in err
+    assert "Traceback" not in err
+    assert wait_dead(kids) == set(), "processes left after Ctrl-C"
+    hint = err.strip().splitlines()[-1].split()
+    assert hint[:2] == ["rmpbench", "run"] and hint[-1] == "--resume"
