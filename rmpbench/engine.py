@@ -309,11 +309,21 @@ class Engine:
         refreshed = 0.0
         timed_workers: list[str] = []
         other_workers: list[str] = []
+        seen_timing = time.monotonic()
         try:
             while pending or inflight:
                 if time.monotonic() - refreshed > 2.0 or not (timed_workers or other_workers):
+                    self._revive()
                     timed_workers, other_workers = self.workers()
                     refreshed = time.monotonic()
+                    if timed_workers:
+                        seen_timing = refreshed
+                    elif refreshed - seen_timing > WAIT_FOR_WORKERS:
+                        raise EngineError(
+                            f"scheduler: no worker with the '{TIMING}' resource for "
+                            f"{WAIT_FOR_WORKERS:g} s (the cluster lost its timing workers); "
+                            "the finished cases are stored: start a timing worker and resume"
+                        )
                 free = {True: max(1, len(timed_workers)), False: len(other_workers)}
                 for _, on_timing in inflight.values():
                     free[on_timing] -= 1
@@ -400,6 +410,22 @@ class Engine:
             opts["allow_other_workers"] = True
         return self.client.submit(run_task, t.fn, tuple(args), custom, **opts)
 
+    def _revive(self) -> None:
+        """Local cluster: replace a worker whose nanny gave up (a nanny closes when its worker
+        process dies while starting, e.g. at once on a case that kills it)."""
+        if self.cluster is None:
+            return
+        from distributed.core import Status
+
+        gone = (Status.closed, Status.failed, Status.closing)
+        dead = [n for n, w in self.cluster.workers.items() if w.status in gone]
+        if not dead:
+            return
+        for name in dead:
+            del self.cluster.workers[name]
+        with contextlib.suppress(Exception):
+            self.cluster.sync(self.cluster._correct_state_internal)
+
     @staticmethod
     def _release(t: Task, needed: dict[str, int], futures: dict) -> None:
         for k in t.refs:
@@ -442,7 +468,12 @@ def _local_cluster(jobs: int) -> Any:
     return SpecCluster(
         scheduler={
             "cls": Scheduler,
-            "options": {"host": "127.0.0.1", "dashboard_address": None, "port": 0},
+            "options": {
+                "host": "127.0.0.1",
+                "port": 0,
+                "dashboard": False,
+                "dashboard_address": "127.0.0.1:0",  # its HTTP server (health, metrics)
+            },
         },
         workers={f"rmpbench-{i}": worker(i == 0) for i in range(jobs)},
         silence_logs=logging.ERROR,

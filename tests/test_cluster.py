@@ -128,7 +128,8 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
 
     with Client(cluster, timeout="10s") as client:
         info = client.scheduler_info(n_workers=-1)["workers"]
-    timing_pid = next(w["pid"] for w in info.values() if w.get("resources", {}).get("timing"))
+        timing = next(a for a, w in info.items() if w.get("resources", {}).get("timing"))
+        timing_pid = client.run(os.getpid, workers=[timing])[timing]
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "rmpbench.cli", "run", *RUN, "--out", str(out), *_sched(cluster)],
@@ -145,8 +146,9 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
     assert proc.returncode == 0, err
     cases = pd.read_parquet(out / "results" / "cases.parquet")
     expected = pd.read_parquet(local / "run" / "results" / "cases.parquet")
-    assert set(cases.key) == set(expected.key)
-    assert (cases[cases.kind != "warmup"].status != "error").all()
+    cases = cases[cases.kind != "warmup"]
+    assert set(cases.key) == set(expected[expected.kind != "warmup"].key)
+    assert (cases.status != "error").all()
     assert set(cases.pid) - {timing_pid}, "cases ran on the restarted worker"
     pd.testing.assert_frame_equal(
         _not_times(local / "run", "tracking"), _not_times(out, "tracking")

@@ -22,12 +22,11 @@ from rmpbench.tracking import track
 SOLVERS = "E47,daqp"
 
 
-def short_toml(folder: Path, name: str = "short", T: float = 3.0, **head) -> Path:
-    """A copy of the packaged four-petal scenario with a shorter duration, as a file."""
+def short_toml(folder: Path, name: str = "short", T: float = 3.0) -> Path:
+    """A copy of the packaged four-petal scenario, shorter and smaller in proportion (the
+    paper's end-effector speed), as a file."""
     text = scenario_source("four_petals").data.decode()
-    text = text.replace("T = 15.0", f"T = {T}")
-    for key, value in head.items():
-        text = text.replace("[scenario]\n", f"[scenario]\n{key} = {value}\n", 1)
+    text = text.replace("T = 15.0", f"T = {T}").replace("size = 0.1 ", f"size = {0.1 * T / 15} ")
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.toml"
     path.write_text(text)
