@@ -145,10 +145,12 @@ _KEYS = ["scenario", "solver", "tier"]
 
 def _quality(run: Run) -> pd.DataFrame:
     tr = run.tracking
-    if not tr.empty and "tier" in tr and (tr["tier"] == "python-api").any():
+    t = run.timing
+    if not tr.empty and not t.empty and "tier" in tr and (t["tier"] == "solver-internal").any():
         # the solver-internal tier is the solver's clock in the python-api loop: same loop
-        inner = tr[tr["tier"] == "python-api"].assign(tier="solver-internal")
-        tr = pd.concat([tr, inner], ignore_index=True)
+        clocked = t.loc[t["tier"] == "solver-internal", ["scenario", "solver"]].drop_duplicates()
+        inner = tr[tr["tier"] == "python-api"].merge(clocked, on=["scenario", "solver"])
+        tr = pd.concat([tr, inner.assign(tier="solver-internal")], ignore_index=True)
     if tr.empty:
         q = pd.DataFrame(columns=[*_KEYS, "drift_norm", "max_position_error", "status"])
     else:

@@ -125,8 +125,8 @@ def test_compare_gives_no_time_ratio_across_cpu_models(runs, tmp_path):
     other = _as_other_host(b, tmp_path / "amd", "amd-box", cpu="AMD EPYC 9999")
     table = compare_runs(load_run(a), load_run(other), parse_thresholds(["0"]))
     assert table.time_ratio.isna().all()
-    assert table.flags.str.contains("other CPU").all()
-    assert not table.flags.str.contains("slower").any()
+    assert table["flags"].str.contains("other CPU").all()
+    assert not table["flags"].str.contains("slower").any()
 
 
 def test_compare_reads_the_committed_reference_run_of_an_older_rmpbench(runs, tmp_path):

@@ -73,7 +73,7 @@ def planar_sweep(tmp_path_factory):
     toml.write_text(PLANAR)
     out = root / "out"
     args = ["sweep", "--scenarios", str(toml), "--solvers", "E47,daqp"]
-    args += ["--grid", "robot.n=3,5", "--grid", "lam=0,4", "--out", str(out)]
+    args += ["--grid", "robot.n=4,6", "--grid", "lam=0,4", "--out", str(out)]
     assert main(args) == 0
     return toml, out, args
 
@@ -96,7 +96,7 @@ def test_the_sweep_table_has_a_row_per_case_and_the_values_of_direct_closed_loop
         assert row.steps == 200
     # λ = 0 turns the drift-free criterion off: the drift is larger without it
     e47 = table[table.solver == "E47"].set_index(["robot.n", "lam"]).drift_norm
-    for n in (3, 5):
+    for n in (4, 6):
         assert e47[(n, 0.0)] > e47[(n, 4.0)]
     for param in ("robot_n", "lam"):
         assert (out / "figures" / f"sweep_{param}.png").stat().st_size > 1000
