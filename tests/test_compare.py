@@ -112,8 +112,12 @@ def test_compare_exits_1_on_a_made_up_regression(runs, tmp_path, capsys):
     a, b = runs
     worse = _made_up_regression(b, tmp_path / "worse")
     assert main(["compare", str(a), str(worse), "--fail-on-regression"]) == 1
-    out = capsys.readouterr().out
-    assert "slower ×3" in out and "drift ×2.00" in out and "success" in out
+    assert "regression(s)" in capsys.readouterr().out
+    table = compare_runs(load_run(a), load_run(worse)).set_index(["solver", "tier"])
+    e47 = table.loc[("E47", "compiled")]
+    assert e47.regression and "slower" in e47["flags"] and "success 0.933→0.733" in e47["flags"]
+    daqp = table.loc[("daqp", "python-api")]
+    assert daqp.regression and "drift ×2.00" in daqp["flags"]
     assert main(["compare", str(a), str(worse)]) == 0  # reported, not failed
     generous = ["--threshold", "time=5", "--threshold", "drift=3", "--threshold", "success=0.5"]
     assert main(["compare", str(a), str(worse), "--fail-on-regression", *generous]) == 0
