@@ -1,4 +1,4 @@
-"""Command line: ``rmpbench run | list | report``."""
+"""Command line: ``rmpbench run | sweep | list | report | merge | compare | analyze | bench``."""
 
 from __future__ import annotations
 
@@ -350,9 +350,14 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     default_show = warnings.showwarning
 
+    shown: set[str] = set()
+
     def show(message, category, filename, lineno, file=None, line=None):
         if issubclass(category, StoreWarning):
-            return _show_store_warning(message, category, filename, lineno, file, line)
+            if str(message) not in shown:  # the store is read more than once per command
+                shown.add(str(message))
+                _show_store_warning(message, category, filename, lineno, file, line)
+            return None
         return default_show(message, category, filename, lineno, file, line)
 
     warnings.showwarning = show
