@@ -331,6 +331,7 @@ def _cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
     report = write_report(out)
     table = summary_table(Path(out))
     print(table.to_markdown(index=False, floatfmt=".3g"))
+    _print_workers(Path(out))
     print(f"\n{len(cases)} cases in {time.perf_counter() - start:.1f} s")
     print(f"report: {report}")
     print(out)
@@ -415,6 +416,19 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
         return EXIT_USAGE
 
 
+def _print_workers(out: Path) -> None:
+    """Per worker process: cases, busy and JIT seconds (results/workers)."""
+    from rmpbench.results import read_table
+
+    workers = read_table(out, "workers")
+    if not workers.empty:
+        cols = [
+            c for c in ("host", "worker", "cases", "timed_cases", "busy_s", "jit_s") if c in workers
+        ]
+        print("\nworkers (JIT: seconds numba spent compiling):")
+        print(workers[cols].to_markdown(index=False, floatfmt=".1f"))
+
+
 def _cmd_sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
     from tqdm import tqdm
 
@@ -484,6 +498,7 @@ def _cmd_sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
         for bar in bars:
             bar.close()
     table = write_sweep_results(out)
+    _print_workers(Path(out))
     print(f"{len(cases)} cases ({len(table)} stored) in {time.perf_counter() - start:.1f} s")
     print(Path(out) / "results" / "sweep.parquet")
     return 0

@@ -122,7 +122,8 @@ def _worker_address() -> str:
 def run_task(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None = None) -> dict:
     """Run ``fn(*args)`` on a worker: register ``custom_solvers`` (solvers registered in the
     client from outside rmpbench) when the worker lacks them, and add to the result a
-    ``"worker"`` entry: host, CPU, worker address, pid, JIT seconds and the task's seconds."""
+    ``"worker"`` entry: host, CPU, worker address, pid, JIT seconds, the task's seconds and
+    the worker process's CPU seconds during it."""
     JIT.install()
     if custom_solvers:
         from rmpbench.registry import available_solvers, register
@@ -132,7 +133,7 @@ def run_task(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None =
             if name not in have:
                 register(solver)
     jit0 = JIT.total
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = fn(*args)
     out["worker"] = {
         **host_info(),
@@ -140,6 +141,9 @@ def run_task(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None =
         "pid": os.getpid(),
         "jit_seconds": JIT.total - jit0,
         "task_seconds": time.perf_counter() - t0,
+        # CPU seconds of the worker process during the task: with other load on the host,
+        # task_seconds grows and this does not
+        "cpu_seconds": time.process_time() - c0,
     }
     return out
 

@@ -7,8 +7,8 @@ checkout). The per-QP cross-validation table (``xval_steps``) is Parquet only: o
 QP of every stream and solver, too large for a CSV.
 
 ``results/workers.{csv,parquet}``: one row per worker process that ran cases: its host, CPU,
-numba cache folder, cases run, busy seconds and the seconds numba spent compiling in it
-(``jit_s``).
+numba cache folder, cases run, busy seconds (wall), CPU seconds and the seconds numba spent
+compiling in it (``jit_s``).
 """
 
 from __future__ import annotations
@@ -123,6 +123,7 @@ def workers_table(cases: pd.DataFrame) -> pd.DataFrame:
             if "kind" in df
             else None,
             "busy_s": g["task_seconds"].sum() if "task_seconds" in df else np.nan,
+            "cpu_s": g["cpu_seconds"].sum() if "cpu_seconds" in df else np.nan,
             "jit_s": g["jit_seconds"].sum(),
         }
     ).reset_index()
