@@ -13,11 +13,14 @@ from rmpbench.report.plotting import plt, save
 
 def _steps(out: Path, scenario: str, solver: str):
     """The stored per-step data of a closed loop: the compiled run where there is one."""
+    from rmpbench.store import load_npz
+
     for tier in ("compiled", "python-api"):
         path = out / "steps" / f"{scenario}__{solver}__{tier}.npz"
         if path.is_file():
-            with np.load(path) as data:
-                return {k: data[k] for k in data.files}
+            data = load_npz(path)  # None, with a warning, when the file is damaged
+            if data is not None:
+                return data
     return None
 
 

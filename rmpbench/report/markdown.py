@@ -110,10 +110,11 @@ def write_report(out: str | Path) -> Path:
         f"{config['sgm_fail_time']:g} s (qpbenchmark's convention); `sgm_ratio` is relative "
         "to the best solver of the scenario.",
     ]
-    if config.get("jobs", 1) > 1:
+    if config.get("jobs", 1) > 1 or config.get("scheduler"):
+        where = config.get("scheduler") or f"{config['jobs']} local worker processes"
         lines.append(
-            f"- **this run used {config['jobs']} parallel jobs: its timings are not "
-            "comparable with a sequential run's.**"
+            f"- ran on {where}: timed cases one at a time per host (the `timing` worker), "
+            "untimed work beside them"
         )
     lines += [
         "",
