@@ -39,6 +39,8 @@ from typing import Any
 TIMING = "timing"
 #: Seconds to wait for a timing worker to join an existing cluster.
 WAIT_FOR_WORKERS = 60.0
+#: Seconds after which a local worker missing from the scheduler is replaced.
+REVIVE_AFTER = 20.0
 
 
 class EngineError(Exception):
@@ -214,6 +216,7 @@ class Engine:
         self.client: Any = None
         self.cluster: Any = None
         self._values: dict[str, Any] = {}
+        self._gone: dict[str, float] = {}  # local worker name -> when it left the scheduler
 
     # ------------------------------------------------------------------------ lifecycle
 
@@ -314,8 +317,9 @@ class Engine:
         timed_workers: list[str] = []
         other_workers: list[str] = []
         seen_timing = time.monotonic()
+        completed: list[tuple[Task, dict | TaskFailed]] = []  # finished, not yet reported
         try:
-            while pending or inflight:
+            while pending or inflight or completed:
                 if time.monotonic() - refreshed > 2.0 or not (timed_workers or other_workers):
                     self._revive()
                     timed_workers, other_workers = self.workers()
@@ -369,6 +373,11 @@ class Engine:
                     where = timed_workers if on_timing else other_workers
                     fut = self._submit(t, futures, where, custom_solvers)
                     inflight[fut] = (t, on_timing)
+                # the results are handed over (and stored) once the next tasks are on their
+                # way, so that the workers do not wait for the client's writes
+                for t, result in completed:
+                    on_done(t, result)
+                completed = []
                 if not inflight:
                     if pending:  # waiting on nothing: dependencies that never ran
                         for t in pending:
@@ -391,7 +400,7 @@ class Engine:
                     if needed.get(t.key):
                         futures[t.key] = fut
                     self._release(t, needed, futures)
-                    on_done(t, result)
+                    completed.append((t, result))
         except BaseException:
             with contextlib.suppress(Exception):
                 self.client.cancel(list(inflight) + list(futures.values()), force=True)
@@ -415,18 +424,28 @@ class Engine:
         return self.client.submit(run_task, t.fn, tuple(args), custom, **opts)
 
     def _revive(self) -> None:
-        """Local cluster: replace a worker whose nanny gave up (a nanny closes when its worker
-        process dies while starting, e.g. at once on a case that kills it)."""
+        """Local cluster: replace a worker process that has been gone from the scheduler for
+        :data:`REVIVE_AFTER` seconds. Its nanny normally starts a new one within seconds, but
+        gives up (or hangs) when the new process dies while starting, e.g. at once on a case
+        that kills it."""
         if self.cluster is None:
             return
-        from distributed.core import Status
-
-        gone = (Status.closed, Status.failed, Status.closing)
-        dead = [n for n, w in self.cluster.workers.items() if w.status in gone]
-        if not dead:
+        live = set(self.client.scheduler_info(n_workers=-1)["workers"])
+        now = time.monotonic()
+        gone = {
+            name
+            for name, nanny in self.cluster.workers.items()
+            if getattr(nanny, "worker_address", None) not in live
+        }
+        self._gone = {n: self._gone.get(n, now) for n in gone}
+        stale = [n for n, since in self._gone.items() if now - since > REVIVE_AFTER]
+        if not stale:
             return
-        for name in dead:
-            del self.cluster.workers[name]
+        for name in stale:
+            nanny = self.cluster.workers.pop(name)
+            del self._gone[name]
+            with contextlib.suppress(Exception):
+                self.cluster.sync(nanny.close, timeout=5)
         with contextlib.suppress(Exception):
             self.cluster.sync(self.cluster._correct_state_internal)
 
