@@ -119,8 +119,8 @@ def workers_table(cases: pd.DataFrame) -> pd.DataFrame:
             "cpu": g["cpu"].first() if "cpu" in df else None,
             "numba_cache_dir": g["numba_cache_dir"].first() if "numba_cache_dir" in df else None,
             "cases": g.size(),
-            "timed_cases": g["kind"].agg(lambda k: int(np.sum(k.isin(["track", "xval"]))))
-            if "kind" in df
+            "timed_cases": g["timed"].agg(lambda t: int(np.sum(t.fillna(False).astype(bool))))
+            if "timed" in df
             else None,
             "busy_s": g["task_seconds"].sum() if "task_seconds" in df else np.nan,
             "cpu_s": g["cpu_seconds"].sum() if "cpu_seconds" in df else np.nan,

@@ -546,6 +546,7 @@ class _Recorder:
                 files = {}
             row.update({k: v for k, v in worker.items() if k != "versions"})
         row.update(self.meta)
+        row["timed"] = bool(task.timed)
         row["finished"] = _now()
         self.store.write_case(row, files)
         if case is not None:

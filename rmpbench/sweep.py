@@ -401,9 +401,9 @@ def write_sweep_results(out: str | Path) -> pd.DataFrame:
     from rmpbench.store import Store
 
     out = Path(out)
-    rows = [r for r in Store(out).records() if r.get("kind") == "sweep"]
-    table = sweep_table(rows)
-    write_results(out, {"sweep": table, "cases": pd.DataFrame(rows)})
+    records = Store(out).records()
+    table = sweep_table([r for r in records if r.get("kind") == "sweep"])
+    write_results(out, {"sweep": table, "cases": pd.DataFrame(records)})
     settings = Store(out).stored_settings() or {}
     grid = settings.get("settings", {}).get("grid", {})
     plot_sweep(table, grid, out / "figures")
