@@ -23,14 +23,13 @@ Rules:
 - Every record carries the settings fingerprint. A folder never holds records of two
   fingerprints: opening it with other settings raises :class:`StoreError` naming the settings
   that differ, and leaves the folder untouched.
-- One process at a time: a run holds an exclusive lock on ``OUT/.lock``.
+- One process at a time: a run holds an exclusive lock on ``OUT/.lock`` (POSIX systems).
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
-import fcntl
 import hashlib
 import io
 import json
@@ -43,6 +42,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no folder lock
+    fcntl = None  # type: ignore[assignment]
 
 #: Sub-folders of a run folder.
 FOLDERS = ("cases", "steps", "streams", "results", "figures")
@@ -331,6 +335,8 @@ class Store:
         return fp
 
     def _acquire(self) -> None:
+        if fcntl is None:
+            return
         path = self.out / ".lock"
         try:
             fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -347,7 +353,7 @@ class Store:
 
     def close(self) -> None:
         """Release the folder's lock."""
-        if self._lock is not None:
+        if self._lock is not None and fcntl is not None:
             with contextlib.suppress(OSError):
                 fcntl.flock(self._lock, fcntl.LOCK_UN)
                 os.close(self._lock)
