@@ -7,6 +7,7 @@ import os
 import platform
 import subprocess
 from datetime import UTC, datetime
+from functools import cache
 from importlib import metadata
 from pathlib import Path
 
@@ -33,6 +34,7 @@ _PACKAGES = (
 )
 
 
+@cache
 def cpu_model() -> str:
     """The CPU's brand string (py-cpuinfo, else /proc/cpuinfo, else platform)."""
     try:
@@ -49,26 +51,6 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
-
-
-def git_commit() -> str | None:
-    """The commit of the rmpbench checkout this runs from (with "+dirty" when it has
-    uncommitted changes), or None when it does not run from a git checkout."""
-    root = Path(__file__).resolve().parent.parent
-    if not (root / ".git").exists():
-        return None
-    try:
-        head = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"],
-            capture_output=True, text=True, timeout=10, check=True,
-        ).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True, text=True, timeout=10, check=True,
-        ).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return head + ("+dirty" if dirty else "")
 
 
 def blas() -> list[dict]:
@@ -115,24 +97,59 @@ def cpu_details() -> dict:
     }
 
 
-def environment() -> dict:
-    """A JSON-ready description of this machine, the package versions, the git commit,
-    BLAS and numba threading, and the CPU's flags and governor where readable."""
-    versions = {}
+@cache
+def package_versions() -> dict[str, str | None]:
+    """Installed versions of rmpbench and every package whose version can change results."""
+    versions: dict[str, str | None] = {}
     for pkg in _PACKAGES:
         try:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             versions[pkg] = None
+    return versions
+
+
+@cache
+def git_commit() -> str | None:
+    """The git commit of the rmpbench checkout this code runs from ("+dirty" when tracked
+    files have uncommitted changes), or None when it is not run from a checkout."""
+    root = Path(__file__).resolve().parent.parent
+    if not (root / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+dirty" if dirty else "") if head else None
+
+
+def environment() -> dict:
+    """A JSON-ready description of this machine, the package versions, the git commit,
+    BLAS and numba threading, and the CPU's flags and governor where readable."""
+    import socket
+
     return {
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "python": platform.python_version(),
         "platform": platform.platform(),
+        "host": socket.gethostname(),
         "cpu": cpu_model(),
         "cores": os.cpu_count(),
-        "host": platform.node(),
-        "packages": versions,
         "git_commit": git_commit(),
+        "packages": dict(package_versions()),
         "blas": blas(),
         "numba": numba_threads(),
         "cpu_details": cpu_details(),

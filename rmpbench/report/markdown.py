@@ -6,7 +6,6 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from rmpbench.plpe.methods import METHODS
@@ -24,6 +23,7 @@ from rmpbench.report.tables import (
     tracking_table,
     xval_table,
 )
+from rmpbench.results import write_results, xval_steps_table
 from rmpbench.runner import load_cases
 
 _DRIFT_PAIRS = [
@@ -126,7 +126,7 @@ def write_report(out: str | Path) -> Path:
     run = load_run(out)
     (out / "results").mkdir(exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
-    _write_tables(out, run.tables)
+    write_results(out, {**run.tables, "xval_steps": xval_steps_table(out)})
     sections = [
         _header(run),
         _overview(run),
@@ -142,12 +142,6 @@ def write_report(out: str | Path) -> Path:
     path.write_text("\n".join(s for s in sections if s) + "\n")
     write_html(path)
     return path
-
-
-def _write_tables(out: Path, tables: dict[str, pd.DataFrame]) -> None:
-    for name, table in tables.items():
-        table.to_csv(out / "results" / f"{name}.csv", index=False)
-    _write_xval_steps(out)
 
 
 def _header(run: RunData) -> str:
@@ -207,10 +201,11 @@ def _settings(run: RunData) -> str:
         f"{config['sgm_fail_time']:g} s (qpbenchmark's convention); `sgm_ratio` is relative "
         "to the best solver of the scenario in the same tier.",
     ]
-    if config.get("jobs", 1) > 1:
+    if config.get("jobs", 1) > 1 or config.get("scheduler"):
+        where = config.get("scheduler") or f"{config['jobs']} local worker processes"
         lines.append(
-            f"- this run used {config['jobs']} parallel jobs: timed cases ran one at a time, "
-            "untimed work beside them."
+            f"- ran on {where}: timed cases one at a time per host (the `timing` worker), "
+            "untimed work beside them"
         )
     return "\n".join(lines) + "\n"
 
@@ -319,19 +314,6 @@ def _errors(run: RunData) -> str:
     return "## Cases that raised\n\n" + "\n".join(
         f"- `{r.key}`: {r.message}" for r in errors.itertuples()
     )
-
-
-def _write_xval_steps(out: Path) -> None:
-    frames = []
-    for p in sorted((out / "steps").glob("xval__*.npz")):
-        _, scenario, solver = p.stem.split("__")
-        with np.load(p) as d:
-            frame = pd.DataFrame({k: d[k] for k in d.files})
-        frame.insert(0, "solver", solver)
-        frame.insert(0, "scenario", scenario)
-        frames.append(frame)
-    if frames:
-        pd.concat(frames).to_csv(out / "results" / "xval_steps.csv", index=False)
 
 
 _LEGEND = """\
