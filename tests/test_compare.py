@@ -65,6 +65,8 @@ def test_merge_keeps_the_records_and_host_columns_of_each_host(runs, tmp_path):
     assert len(xval) == 4 and set(xval.host) == hosts
     # the ratio to the best solver is taken within a host
     assert (xval.groupby("host").sgm_ratio.min() == 1.0).all()
+    # the overview ranks one host's times and says so
+    assert "Times of 2 hosts: the overview ranks those of" in (out / "report.md").read_text()
 
 
 def test_merge_refuses_runs_of_other_settings_and_leaves_out_untouched(runs, tmp_path, capsys):

@@ -16,6 +16,7 @@ from rmpbench.report.paper import PAPER_ERROR_BOUND
 from rmpbench.report.tables import (
     cases_frame,
     drift_table,
+    one_host,
     paper_comparison,
     solver_internal_latency,
     stream_table,
@@ -174,6 +175,11 @@ def _overview(run: RunData) -> str:
         *headline(rankings),
         "",
     ]
+    if "host" in timing and timing["host"].nunique() > 1:
+        lines.append(
+            f"Times of {timing['host'].nunique()} hosts: the overview ranks those of "
+            f"`{one_host(timing)['host'].iloc[0]}` only; the appendix lists every host's.\n"
+        )
     for tier in TIERS:
         if not tables[tier].empty:
             lines += [f"### Tier `{tier}`\n", _md(tables[tier], drop=())]

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from rmpbench.metrics import shifted_geometric_mean
+from rmpbench.report.tables import one_host
 
 TIERS = ("compiled", "solver-internal", "python-api")
 #: µs per step charged to a scenario that a solver did not track cleanly.
@@ -31,12 +32,14 @@ def short_name(scenario: str) -> str:
 def tier_overview(timing: pd.DataFrame, tracking: pd.DataFrame, xval: pd.DataFrame, tier: str):
     """(table, ranking) of one tier: µs per step per scenario, the SGM ratio to the best
     solver of the tier, and the mean cross-validation success rate."""
-    t = timing[timing.tier == tier]
+    t = one_host(timing[timing.tier == tier])
     if t.empty:
         return pd.DataFrame(), pd.DataFrame()
     clean = {}
     if not tracking.empty:
         tr = tracking[tracking.tier == ("python-api" if tier == "solver-internal" else tier)]
+        if "host" in t and "host" in tr:
+            tr = tr[tr.host.isin(t.host.unique())]
         clean = {(r.scenario, r.solver): r.status == "ok" for r in tr.itertuples()}
     pivot = t.pivot(index="solver", columns="scenario", values="us_per_step")
     charged = pivot.copy()

@@ -58,6 +58,14 @@ def timing_table(df: pd.DataFrame) -> pd.DataFrame:
     return _sorted(_host_last(out))
 
 
+def one_host(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of ``table`` measured on one host, the one with the most rows, when it holds
+    several hosts' times (a merged run): times of two hosts are never ranked together."""
+    if table.empty or "host" not in table or table["host"].nunique() < 2:
+        return table
+    return table[table["host"] == table["host"].value_counts().index[0]]
+
+
 def _host_last(out: pd.DataFrame) -> pd.DataFrame:
     """The ``host`` column (where the row was computed) moved to the end."""
     if "host" in out.columns:
@@ -197,9 +205,7 @@ def paper_comparison(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
     """The paper's Tables II-V beside this run, per paper scenario, with time rankings."""
     timing = timing_table(df)
     timing = timing[timing.tier == "compiled"] if not timing.empty else timing
-    if not timing.empty and "host" in timing and timing["host"].nunique() > 1:
-        # rank times of one host only: the one that timed the most compiled runs
-        timing = timing[timing["host"] == timing["host"].value_counts().index[0]]
+    timing = one_host(timing)  # rank times of one host only
     drift = tracking_table(df)
     drift = drift[drift.tier == "compiled"] if not drift.empty else drift
     out = {}

@@ -1,0 +1,136 @@
+"""The commands that do not run cases: list, report, merge, compare, bench, analyze, export."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rmpbench.cli.names import UsageError, resolve_scenarios
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    """``rmpbench list scenarios|solvers|presets``."""
+    if args.what == "scenarios":
+        from rmpbench.scenario import available_scenarios, load_scenario
+
+        for name in available_scenarios():
+            print(f"{name:34s} {load_scenario(name).description}")
+    elif args.what == "solvers":
+        from rmpbench.registry import PLUGINS, UNAVAILABLE, available_solvers, get_solver
+
+        for name in available_solvers():
+            entry = get_solver(name)
+            origin = f"  (plug-in from {PLUGINS[name]})" if name in PLUGINS else ""
+            kernel = "compiled kernel" if getattr(entry, "has_kernel", False) else ""
+            print(f"{name:18s} {entry.family:10s} {kernel:16s}{origin}".rstrip())
+        for name, reason in UNAVAILABLE.items():
+            print(f"{name:18s} not available: {reason}")
+    else:
+        from rmpbench.presets import available_presets, load_preset
+
+        for name in available_presets():
+            print(f"{name:8s} {load_preset(name).description}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``rmpbench report DIR``: rebuild a run folder's report and tables."""
+    from rmpbench.report import write_report
+    from rmpbench.runner import load_cases
+
+    folder = args.dir
+    if not Path(folder, "cases").is_dir():
+        raise UsageError(f"dir: {folder} holds no run (no cases/ folder)")
+    if not load_cases(Path(folder)):
+        raise UsageError(f"dir: {folder} holds no finished case (cases/ has no readable record)")
+    print(write_report(folder))
+    return 0
+
+
+def cmd_merge(args: argparse.Namespace) -> int:
+    """``rmpbench merge OUT DIR...``: run folders of one fingerprint into one, and its report."""
+    from rmpbench.merge import merge_runs
+    from rmpbench.report import write_report
+
+    counts = merge_runs(args.out, args.dirs)
+    print(
+        f"merged {len(args.dirs)} run(s) into {args.out}: {counts['copied']} cases, "
+        f"{counts['other_host']} more from other hosts, {counts['duplicates']} duplicates "
+        f"skipped, {counts['replaced_errors']} errors replaced"
+    )
+    print(f"report: {write_report(args.out)}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``rmpbench compare A B``: the table, printed and written; 1 on a regression when
+    ``--fail-on-regression``."""
+    from rmpbench.compare import compare_runs, load_run, parse_thresholds, render
+
+    try:
+        thresholds = parse_thresholds(args.threshold)
+        a, b = load_run(args.a), load_run(args.b)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    table = compare_runs(a, b, thresholds)
+    md = render(table, a, b, thresholds)
+    target = Path(args.out) if args.out else Path(args.b) / "compare.md"
+    try:
+        target.write_text(md)
+    except OSError as exc:
+        print(f"rmpbench: warning: cannot write {target}: {exc}", file=sys.stderr)
+    print(md)
+    print(target)
+    regressions = int(table["regression"].sum()) if not table.empty else 0
+    return 1 if args.fail_on_regression and regressions else 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """``rmpbench bench``: bench.md, printed, and its path."""
+    from rmpbench.bench import run_bench
+
+    path = run_bench(
+        args.out, quick=args.quick, progress=lambda msg: print(f"bench: {msg}", file=sys.stderr)
+    )
+    print(path.read_text())
+    print(path)
+    return 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """``rmpbench analyze``: the analysis into --out (and its section into a run's report)."""
+    from rmpbench.analysis import run_analysis
+
+    names = resolve_scenarios(args.scenarios)
+    md = run_analysis(
+        names,
+        args.out,
+        quick=args.quick,
+        progress=lambda msg: print(f"analyze: {msg}", file=sys.stderr),
+    )
+    if Path(args.out, "cases").is_dir():
+        from rmpbench.report import write_report
+
+        print(write_report(args.out))
+    print(md)
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``rmpbench export``: validate the arguments, write the test set, print where it is."""
+    scenarios = resolve_scenarios(args.scenarios)
+    if args.stride < 1:
+        raise UsageError(f"--stride: must be ≥ 1, got {args.stride}")
+    from rmpbench.export import export_streams
+    from rmpbench.reference import ReferenceFailure
+
+    try:
+        path = export_streams(scenarios, Path(args.out), stride=args.stride, quick=args.quick)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    except ReferenceFailure as exc:
+        print(f"rmpbench: export failed: {exc}", file=sys.stderr)
+        return 1
+    print(path)
+    return 0

@@ -1,0 +1,213 @@
+"""The argument parser: one function per command, each adding that command's options."""
+
+from __future__ import annotations
+
+import argparse
+
+_SCENARIO_NAMES = "'all', NAME[,NAME...] from `rmpbench list scenarios`, or FILE.toml"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``rmpbench`` parser with every command."""
+    p = argparse.ArgumentParser(
+        prog="rmpbench",
+        description="Benchmark of QP solvers for repetitive motion planning (RMP) of redundant "
+        "manipulators: the six PLPE methods of Zhang et al. and off-the-shelf solvers.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in (_run, _sweep, _list, _report, _merge, _compare, _bench, _analyze, _export):
+        add(sub)
+    return p
+
+
+def _engine_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="worker processes of a local dask cluster (default 1): the first runs the timed "
+        "cases one at a time, the others the untimed work (streams, JIT warm-up)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:8786",
+        help="run on an existing dask cluster instead (timed cases need workers started with "
+        "`--nthreads 1 --resources timing=1`, one per host; see README)",
+    )
+
+
+def _run(sub) -> None:
+    run = sub.add_parser(
+        "run",
+        help="run the benchmark and write the report",
+        description="Track every scenario in closed loop with every solver, "
+        "cross-validate every solver on the subproblem stream against the "
+        "verified optimum, and write CSV and Parquet tables, figures, report.md and "
+        "report.html.",
+    )
+    run.add_argument("--scenarios", default="all", help=f"{_SCENARIO_NAMES} (default: all)")
+    run.add_argument(
+        "--solvers",
+        default="all",
+        help="'all', 'plpe' (the six methods), 'qp' (off-the-shelf), or "
+        "NAME[,NAME...] (default: all)",
+    )
+    run.add_argument(
+        "--preset",
+        default="paper",
+        help="accuracy preset from `rmpbench list presets` (default: paper)",
+    )
+    run.add_argument(
+        "--repeats",
+        type=int,
+        default=None,
+        help="closed-loop repeats of every solver for the timing tables "
+        "(default: 5 for PLPE methods, 1 for off-the-shelf solvers)",
+    )
+    _engine_options(run)
+    run.add_argument(
+        "--out", default=None, help="output folder (default: reports/run-<date>-<time>)"
+    )
+    run.add_argument(
+        "--quick",
+        action="store_true",
+        help="coarse control step (τ = 20 ms) and one repeat: a first look",
+    )
+    run.add_argument(
+        "--resume", action="store_true", help="skip the cases already finished in --out"
+    )
+
+
+def _sweep(sub) -> None:
+    sw = sub.add_parser(
+        "sweep",
+        help="closed loops over a grid of scenario, solver and robot parameters",
+        description="Track scenarios with solvers at every point of a grid (lam, tau, T, kappa, "
+        "nu; tol, max_iter, preset; robot.NAME such as robot.n of the planar arm); writes "
+        "results/sweep.parquet (one row per case, every parameter a column), results/sweep.csv "
+        "and one figure per swept parameter. Resumable like a run.",
+    )
+    sw.add_argument("--file", default=None, help="a sweep TOML file ([sweep] and [grid])")
+    sw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="NAME=V1,V2,...",
+        help="one axis of the grid (repeatable; adds to or replaces the file's)",
+    )
+    sw.add_argument(
+        "--scenarios", default=None, help="NAME[,NAME...] or FILE.toml (default: four_petals)"
+    )
+    sw.add_argument("--solvers", default=None, help="NAME[,NAME...] (default: E47)")
+    sw.add_argument("--preset", default=None, help="accuracy preset (default: paper)")
+    sw.add_argument("--repeats", type=int, default=None, help="closed loops per grid point")
+    sw.add_argument(
+        "--untimed",
+        action="store_true",
+        help="do not time: cases run on every worker and no time is reported",
+    )
+    sw.add_argument("--out", default=None, help="output folder (default: reports/sweep-<date>)")
+    sw.add_argument("--resume", action="store_true", help="skip the cases already finished")
+    _engine_options(sw)
+
+
+def _list(sub) -> None:
+    lst = sub.add_parser("list", help="list scenarios, solvers or presets")
+    lst.add_argument("what", choices=["scenarios", "solvers", "presets"])
+
+
+def _report(sub) -> None:
+    rep = sub.add_parser(
+        "report", help="rebuild report.md, report.html and the tables of a run folder"
+    )
+    rep.add_argument("dir", help="a folder written by `rmpbench run`")
+
+
+def _merge(sub) -> None:
+    mg = sub.add_parser(
+        "merge",
+        help="combine run folders made on several machines into one folder and report",
+        description="Copy the case records of run folders of one settings fingerprint into "
+        "OUT (records of one case from different hosts are all kept) and write its report.",
+    )
+    mg.add_argument("out", help="the merged folder (new, or of the same settings)")
+    mg.add_argument("dirs", nargs="+", help="run folders to merge")
+
+
+def _compare(sub) -> None:
+    cp = sub.add_parser(
+        "compare",
+        help="B against A: time ratios, drift, error and success rate per scenario and solver",
+        description="Compare run B with run A per (scenario, solver, tier): time ratio (same "
+        "tier and CPU model only), drift, max error, success rate and status; flag changes "
+        "past the thresholds; print and write a Markdown table.",
+    )
+    cp.add_argument("a", help="the baseline run folder")
+    cp.add_argument("b", help="the run folder to check")
+    cp.add_argument(
+        "--threshold",
+        action="append",
+        default=None,
+        metavar="[METRIC=]VALUE",
+        help="flag changes past VALUE: relative for time, drift, error (default 0.1), "
+        "absolute for success (default 0.01); METRIC= sets one (repeatable)",
+    )
+    cp.add_argument(
+        "--fail-on-regression",
+        action="store_true",
+        help="exit 1 when a regression is past its threshold (for CI)",
+    )
+    cp.add_argument("--out", default=None, help="Markdown file to write (default: B/compare.md)")
+
+
+def _bench(sub) -> None:
+    bench = sub.add_parser(
+        "bench",
+        help="like-for-like performance: ns/QP, closed-loop µs/step, latency, per tier",
+        description="Performance benchmark at preset high, like for like: every compiled-tier "
+        "solver (the six methods and the compiled adapters) cold and warm on the streams and in "
+        "closed loop, python-api peers, the fixed cost of a step, batch rate, scaling and JIT "
+        "start-up; writes bench.md, bench.json and its figures.",
+    )
+    bench.add_argument(
+        "--quick",
+        action="store_true",
+        help="coarse control step (τ = 5 ms), fewer repeats and sizes (some minutes)",
+    )
+    bench.add_argument("--out", default="reports/bench", help="output folder")
+
+
+def _analyze(sub) -> None:
+    ana = sub.add_parser(
+        "analyze",
+        help="check the paper's claims with data (convergence, Theorem 3, λ, tol/τ/κ, stress)",
+        description="Convergence, Theorem 3 and its smallest counterexample, M3's readings, "
+        "drift against λ, accuracy against tol/τ/κ and the constraint-active scenarios; writes "
+        "OUT/analysis/. Pointed at a run folder, that run's report gains the analysis section.",
+    )
+    ana.add_argument(
+        "--scenarios",
+        default="four_petals,five_star,five_star_joint5_limit,four_petals_joint5_limit",
+        help="scenarios for convergence, Theorem 3 and the stress study",
+    )
+    ana.add_argument("--quick", action="store_true", help="τ = 10 ms and shorter caps")
+    ana.add_argument("--out", default="reports/analysis", help="output folder")
+
+
+def _export(sub) -> None:
+    exp = sub.add_parser(
+        "export",
+        help="write the verified subproblem streams as a qpbenchmark test set",
+        description="Write every QP along the scenarios' reference trajectories (one .npz "
+        "per QP), a qpbenchmark TestSet over them (rmp_streams.py), their verified optima "
+        "(optima.parquet) and a README into --out.",
+    )
+    exp.add_argument("--scenarios", required=True, help=_SCENARIO_NAMES)
+    exp.add_argument(
+        "--stride", type=int, default=1, help="keep every K-th control step (default: 1)"
+    )
+    exp.add_argument(
+        "--quick", action="store_true", help="the coarse control step of `run --quick`"
+    )
+    exp.add_argument("--out", required=True, help="output folder")
