@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from rmpbench.cli import main
+from rmpbench.results import META_COLUMNS
 
 ARGS = ["--scenarios", "four_petals,five_star", "--solvers", "E47,daqp,osqp", "--quick"]
 SEED = 20261214
@@ -83,7 +84,9 @@ def _tables(out: Path) -> dict[str, pd.DataFrame]:
     r = out / "results"
     tracking = pd.read_parquet(r / "tracking.parquet")
     xval = pd.read_parquet(r / "xval.parquet")
-    drift = pd.read_parquet(r / "drift.parquet")
+    # where and from what the rows were made may differ (the resumed process may run from a
+    # checkout, the first from an installed copy); the results may not
+    drift = pd.read_parquet(r / "drift.parquet").drop(columns=list(META_COLUMNS), errors="ignore")
     streams = pd.read_parquet(r / "streams.parquet")
     steps = pd.read_parquet(r / "xval_steps.parquet")
     return {
