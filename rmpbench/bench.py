@@ -65,14 +65,25 @@ def _ns(values) -> dict[str, float]:
     return {"median": 1e9 * float(np.median(v)), **{k: 1e9 * x for k, x in p.items()}}
 
 
+#: ns per QP (median of the warm-up) above which a solver is measured on the first SLOW_CAP
+#: QPs and closed-loop steps only, once: M3 needs about 9 ms per QP, and 15 000 of them per
+#: pass, cold and warm, on three streams, would take most of an hour.
+SLOW_NS_PER_QP = 1e6
+SLOW_CAP = 2000
+
+
 def bench_stream(
     stream: SubproblemStream, solver: str, *, warm: bool, tier: str, sel=slice(None)
 ) -> dict[str, Any]:
     """Per-QP time, iterations and accuracy of ``solver`` along ``stream`` in ``tier``.
 
-    The pass runs twice; the second is measured (the first compiles and warms caches).
+    A warm-up pass over the first 50 QPs compiles and warms caches; then the pass over
+    ``sel`` is measured. A solver slower than SLOW_NS_PER_QP in the warm-up is measured on
+    the first SLOW_CAP QPs only (the row's ``problems`` says how many).
     """
-    solve_along(stream, solver, PRESET, warm=warm, tier=tier, sel=slice(0, 50))
+    warm_up = solve_along(stream, solver, PRESET, warm=warm, tier=tier, sel=slice(0, 50))
+    if sel == slice(None) and 1e9 * np.median(warm_up.time_s) > SLOW_NS_PER_QP:
+        sel = slice(0, SLOW_CAP)
     along = solve_along(stream, solver, PRESET, warm=warm, tier=tier, sel=sel)
     solved = along.status == Status.SOLVED
     row: dict[str, Any] = {
@@ -81,6 +92,7 @@ def bench_stream(
         "tier": tier,
         "start": "warm" if warm else "cold",
         "problems": int(along.status.shape[0]),
+        "capped": sel == slice(0, SLOW_CAP) and len(stream) > SLOW_CAP,
         "solved": float(np.mean(solved)),
         "passed": float(np.mean(along.passed)),
         "worst_x_error": float(np.max(along.x_error[solved], initial=0.0))
@@ -353,11 +365,20 @@ def run_bench(out: str | Path, *, quick: bool = False, progress=print) -> Path:
             row = bench_stream(stream, solver, warm=True, tier=PYTHON_API, sel=api_sel)
             result["stream_rows"].append(row)
     loop_steps = 500 if quick else 2000
+    capped = {r["solver"] for r in result["stream_rows"] if r["tier"] == COMPILED and r["capped"]}
     for name in STREAMS:
         sc = load_scenario(name, **tau)
         for solver in compiled:
             progress(f"{name}: {solver} closed loop (compiled)")
-            result["loop_rows"].append(bench_loop(sc, solver, tier=COMPILED, repeats=repeats))
+            slow = solver in capped
+            row = bench_loop(
+                sc,
+                solver,
+                tier=COMPILED,
+                repeats=1 if slow else repeats,
+                max_steps=SLOW_CAP if slow else None,
+            )
+            result["loop_rows"].append(row)
         for solver in peers:
             progress(f"{name}: {solver} closed loop (python-api)")
             result["loop_rows"].append(

@@ -84,12 +84,10 @@ def _tables(out: Path) -> dict[str, pd.DataFrame]:
     r = out / "results"
     tracking = pd.read_parquet(r / "tracking.parquet")
     xval = pd.read_parquet(r / "xval.parquet")
-    # where and from what the rows were made may differ (the resumed process may run from a
-    # checkout, the first from an installed copy); the results may not
-    drift = pd.read_parquet(r / "drift.parquet").drop(columns=list(META_COLUMNS), errors="ignore")
+    drift = pd.read_parquet(r / "drift.parquet")
     streams = pd.read_parquet(r / "streams.parquet")
     steps = pd.read_parquet(r / "xval_steps.parquet")
-    return {
+    tables = {
         "tracking": tracking[TRACKING],
         "xval": xval[XVAL],
         "drift": drift,
@@ -98,6 +96,9 @@ def _tables(out: Path) -> dict[str, pd.DataFrame]:
         .sort_values(["scenario", "solver", "k"])
         .reset_index(drop=True),
     }
+    # where and from what the rows were made may differ (the resumed process may run from a
+    # checkout, the first from an installed copy); the results may not
+    return {k: t.drop(columns=list(META_COLUMNS), errors="ignore") for k, t in tables.items()}
 
 
 @pytest.fixture(scope="module")

@@ -203,7 +203,10 @@ def render_bench(result: dict[str, Any]) -> str:
         f"{env['date']}; {env['cpu']} ({env['cores']} cores); Python {env['python']}; numba "
         f"{env['packages'].get('numba')}; qpsolvers {env['packages'].get('qpsolvers')}. "
         f"Preset `{result['preset']}`; streams: {streams}. Medians after a warm-up pass; "
-        f"{result['repeats']} repeats of each closed loop.\n",
+        f"{result['repeats']} repeats of each closed loop. The `QPs` and `steps` columns say "
+        "how much was measured: python-api solvers run on the first QPs and steps of each "
+        "stream, and a compiled solver slower than 1 ms per QP in its warm-up (M3) on the "
+        "first 2000, with one closed-loop repeat.\n",
         "Every time is labelled with its tier: **compiled** (no Python per solve: each QP timed "
         "inside the compiled pass, each loop run whole in compiled code), **python-api** (one "
         "call per QP or step through qpsolvers or `rmpbench.solve`), **solver-internal** (the "
