@@ -193,7 +193,8 @@ def ns_per_iteration(stream: SubproblemStream, method: str, repeats: int, sample
 
 
 def batch_rate(stream: SubproblemStream, solver: str, repeats: int, sample: int) -> dict:
-    """Problems per second of cold solves on every thread (numba prange, one state each)."""
+    """Problems per second of cold solves on every thread (the compiled serial pass on one
+    chunk per thread, without the GIL; one state each)."""
     arrays = stream.arrays(slice(None, None, sample))
     K, n = arrays[1].shape
     m = arrays[3].shape[1]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rmpbench.reference import reference_qp
-from rmpbench.registry import solve_qp
+from rmpbench.registry import available_solvers, solve_qp
 from rmpbench.scenario import load_scenario
 from rmpbench.status import Status
 from rmpbench.stream import SubproblemStream, solve_along, subproblems
@@ -57,3 +57,27 @@ def test_python_api_pass_scores_a_backend_alike(stream):
     assert np.all(along.passed)
     assert np.max(along.x_error) <= 1e-9
     assert np.all(along.time_s > 0) and np.all(np.isfinite(along.internal_s))
+
+
+@pytest.mark.parametrize("solver", ["E47", "daqp-compiled"])
+def test_the_batch_on_two_threads_gives_the_verified_optima(stream, solver):
+    """solve_parallel: one state and one chunk per thread; every answer is checked against
+    the stream's verified optimum (a bug in the chunk bounds leaves QPs unsolved or writes
+    one chunk's answers into another's rows)."""
+    from rmpbench.compiled.loop import solve_parallel
+    from rmpbench.presets import load_preset
+    from rmpbench.registry import get_solver
+
+    if solver not in available_solvers():
+        pytest.skip(f"{solver} is not available here")
+    arrays = stream.arrays()
+    K, n = arrays[1].shape
+    m = arrays[3].shape[1]
+    settings = load_preset("high").settings_for(solver)
+    states = tuple(get_solver(solver).state(n, m, settings, warm=False) for _ in range(2))
+    U = np.zeros((K, n + m))
+    status = np.full(K, -1, dtype=np.int64)
+    iterations = np.full(K, -1, dtype=np.int64)
+    solve_parallel(states, *arrays, U, status, iterations)
+    assert np.all(status == Status.SOLVED)
+    assert np.max(np.abs(U[:, :n] - stream.x_ref)) <= 1e-8

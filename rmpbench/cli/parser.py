@@ -24,9 +24,10 @@ def _engine_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--jobs",
         type=int,
-        default=1,
-        help="worker processes of a local dask cluster (default 1): the first runs the timed "
-        "cases one at a time, the others the untimed work (streams, JIT warm-up)",
+        default=None,
+        help="worker processes of a local dask cluster (default: 2 where the machine has two "
+        "cores or more, else 1): the first runs the timed cases one at a time, the others the "
+        "untimed work (streams, JIT warm-up)",
     )
     p.add_argument(
         "--scheduler",

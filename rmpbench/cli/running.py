@@ -5,6 +5,7 @@ with a progress bar, stop cleanly on Ctrl-C or SIGTERM (saying how to resume), p
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import signal
 import sys
@@ -95,7 +96,15 @@ def print_workers(out: Path) -> None:
         print(workers[cols].to_markdown(index=False, floatfmt=".1f"))
 
 
+def default_jobs() -> int:
+    """Local workers when ``--jobs`` is not given: one for the timed cases and, where the
+    machine has a second core, one for the untimed work beside them."""
+    return 2 if (os.cpu_count() or 1) >= 2 else 1
+
+
 def _check_engine(args: argparse.Namespace) -> None:
+    if args.jobs is None:
+        args.jobs = default_jobs()
     if args.jobs < 1:
         raise UsageError("--jobs: must be ≥ 1")
     if args.repeats is not None and args.repeats < 1:

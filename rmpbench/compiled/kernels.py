@@ -60,15 +60,14 @@ def kernel_of(state_class: type) -> Callable:
     return _KERNELS[state_class]
 
 
-def with_kernel(factory: Callable[[Callable], Callable], *, parallel: bool = False) -> Callable:
+def with_kernel(factory: Callable[[Callable], Callable]) -> Callable:
     """``f(state, *args)`` running ``factory(kernel_of(type(state)))(state, *args)``.
 
     In compiled code the kernel is resolved from the state's NamedTuple class when the
-    caller is compiled, and the body is compiled for it (the kernel inlined; with
-    ``parallel`` its ``prange`` loops run on every thread); from Python (or with
-    NUMBA_DISABLE_JIT=1) the body runs as plain Python.
+    caller is compiled, and the body is compiled for it (the kernel inlined); from Python
+    (or with NUMBA_DISABLE_JIT=1) the body runs as plain Python.
 
-    A serial body is compiled without numba's reference counting (``_nrt=False``): it
+    The body is compiled without numba's reference counting (``_nrt=False``): it
     allocates nothing (its scratch comes in as arguments), and the increments and
     decrements numba otherwise does on every array an inlined call passes on cost some 35
     ns per PLPE iteration (measured: E47 73 ns per iteration without them, 108 with).
@@ -84,9 +83,7 @@ def with_kernel(factory: Callable[[Callable], Callable], *, parallel: bool = Fal
         kernel = _KERNELS.get(state.instance_class)
         if kernel is None:
             return None
-        body = (
-            njit(parallel=True)(factory(kernel)) if parallel else njit(_nrt=False)(factory(kernel))
-        )
+        body = njit(_nrt=False)(factory(kernel))
 
         def impl(state, *args):
             return body(state, *args)

@@ -8,8 +8,10 @@ one specialisation per state class, the kernel inlined.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import get_num_threads, njit
 
 from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.ffi import now_ns
@@ -87,29 +89,8 @@ def _solve_sequence(kernel):
     return body
 
 
-def _solve_chunks(kernel):
-    def body(state, states, H, c, J, rdot, lb, ub, U, status, iterations):
-        K, n = c.shape
-        m = rdot.shape[1]
-        chunks = len(states)
-        for j in prange(chunks):
-            Uk = np.zeros(n + m)
-            for k in range(j * K // chunks, (j + 1) * K // chunks):
-                for i in range(n + m):
-                    Uk[i] = U[k, i]
-                qp = StepQP(H[k], c[k], J[k], rdot[k], lb[k], ub[k])
-                st, it = kernel(states[j], qp, Uk)
-                status[k] = st
-                iterations[k] = it
-                for i in range(n + m):
-                    U[k, i] = Uk[i]
-
-    return body
-
-
 _closed_loop_for = with_kernel(_closed_loop)
 _solve_sequence_for = with_kernel(_solve_sequence)
-_solve_chunks_for = with_kernel(_solve_chunks, parallel=True)
 
 
 @njit(cache=True)
@@ -129,7 +110,7 @@ def closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock):
     _closed_loop_for(state, robot, scheme, r_d, rdot_d, out, work, clock)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def solve_sequence(
     state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
 ):
@@ -149,12 +130,22 @@ def solve_sequence(
     )  # fmt: skip
 
 
-# numba cannot cache parallel (parfor) functions: this one compiles in each process.
-@njit(parallel=True)
-def solve_parallel(states, H, c, J, rdot, lb, ub, U, status, iterations):
-    """Solve every stacked QP from its own U[k] (cold when zero) on every thread, with one
-    state per chunk (``states``: a tuple of states of one class, one per thread)."""
-    _solve_chunks_for(states[0], states, H, c, J, rdot, lb, ub, U, status, iterations)
+def solve_parallel(states, H, c, J, rdot, lb, ub, U, status, iterations) -> None:
+    """Solve every stacked QP from its own U[k] (cold when zero) on ``len(states)`` threads:
+    thread j runs :func:`solve_sequence` (compiled, without the GIL) with ``states[j]`` on
+    the j-th contiguous chunk, so a batch is the serial pass, cached, on every core."""
+    K = c.shape[0]
+    chunks = len(states)
+    bounds = [(j * K // chunks, (j + 1) * K // chunks) for j in range(chunks)]
+
+    def chunk(j: int) -> None:
+        a, b = bounds[j]
+        step_ns, internal = np.zeros(b - a, dtype=np.int64), np.zeros(b - a)
+        parts = (x[a:b] for x in (H, c, J, rdot, lb, ub, U, status, iterations))
+        solve_sequence(states[j], *parts, step_ns, internal, False, 0)
+
+    with ThreadPoolExecutor(max_workers=chunks) as pool:
+        list(pool.map(chunk, range(chunks)))
 
 
 def thread_count() -> int:
