@@ -269,8 +269,8 @@ def render_bench(result: dict[str, Any]) -> str:
         )
     lines.append(
         "\nThe first run compiles the kernels it calls and stores them in numba's cache; the "
-        "second process loads them. The parallel batch compiles in every process (numba "
-        "cannot cache parallel functions).\n"
+        "second process loads them (the batch too: it runs the cached serial pass on one "
+        "thread per chunk).\n"
     )
     return "\n".join(parts + lines) + "\n"
 
