@@ -489,7 +489,8 @@ def _plan(
     engine: Any,
 ) -> list[Any]:
     """The engine's tasks for ``todo``: JIT warm-ups (when there are workers for untimed
-    work), streams, closed loops, cross-validation (after its stream)."""
+    work), streams, closed loops, cross-validation (after its stream). Timed tasks wait for
+    every warm-up, so that no compilation runs beside them."""
     from rmpbench.engine import Ref, Task
 
     _, untimed = engine.workers()
@@ -498,6 +499,7 @@ def _plan(
     if untimed and todo:
         first = run_scenario(config, sources[todo[0].scenario])
         tasks, warm = warm_up_tasks(first, [c.solver for c in todo if c.timed], config.preset)
+    all_warm = tuple(sorted({k for keys in warm.values() for k in keys}))
     for kind in ("stream", "track", "xval"):
         for c in todo:
             if c.kind != kind:
@@ -509,9 +511,10 @@ def _plan(
                     stored = store.load_stream(c.scenario)
                     engine.provide(ref.key, {"files": {stream_file(c.scenario): stored}})
                 args = (*args, ref)
-            tasks.append(
-                Task(c.key, run_case, args, timed=c.timed, after=warm.get(c.solver, ()), info=c)
-            )
+            # a timed case starts once every warm-up is done: numba compiling on the other
+            # core slowed a compiled loop on this one up to 1.9× (five_star_joint5_limit, E47)
+            after = all_warm if c.timed else ()
+            tasks.append(Task(c.key, run_case, args, timed=c.timed, after=after, info=c))
     return tasks
 
 

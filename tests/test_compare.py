@@ -14,7 +14,8 @@ from rmpbench.cli import main
 from rmpbench.compare import compare_runs, load_run, parse_thresholds
 
 RUN = ["run", "--scenarios", "five_star", "--solvers", "E47,daqp", "--quick"]
-REFERENCE = Path(__file__).resolve().parent.parent / "reports" / "reference"
+#: the tables of a run made before rmpbench had timing tiers (its committed reference run then)
+REFERENCE = Path(__file__).resolve().parent / "data" / "run_without_tiers"
 
 
 @pytest.fixture(scope="module")
