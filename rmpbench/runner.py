@@ -423,17 +423,16 @@ def warm_up(scenario: Scenario, solver: str, preset: str) -> dict[str, Any]:
     return {"row": row, "files": {}}
 
 
-def warm_up_tasks(scenario: Scenario, solvers: list[str], preset: str) -> tuple[list, dict]:
-    """Untimed warm-up tasks for the solvers with a compiled kernel, and solver → the keys a
-    timed task of that solver waits for."""
+def warm_up_tasks(scenario: Scenario, solvers: list[str], preset: str) -> tuple[list, tuple]:
+    """Untimed warm-up tasks for the solvers with a compiled kernel, and the keys every timed
+    task waits for (all of them: numba compiling on the other core slowed a compiled loop on
+    this one up to 1.9×, E47 on five_star_joint5_limit, while plain computing did not)."""
     from rmpbench.engine import Task
 
-    tasks, after = [], {}
+    tasks = []
     for solver in sorted({s for s in solvers if _has_kernel(s)}):
-        key = f"warmup__{solver}"
-        tasks.append(Task(key, warm_up, (scenario, solver, preset), timed=False))
-        after[solver] = (key,)
-    return tasks, after
+        tasks.append(Task(f"warmup__{solver}", warm_up, (scenario, solver, preset), timed=False))
+    return tasks, tuple(t.key for t in tasks)
 
 
 # --------------------------------------------------------------- execution (client side)
@@ -495,11 +494,10 @@ def _plan(
 
     _, untimed = engine.workers()
     tasks: list[Task] = []
-    warm: dict[str, tuple[str, ...]] = {}
+    all_warm: tuple[str, ...] = ()
     if untimed and todo:
         first = run_scenario(config, sources[todo[0].scenario])
-        tasks, warm = warm_up_tasks(first, [c.solver for c in todo if c.timed], config.preset)
-    all_warm = tuple(sorted({k for keys in warm.values() for k in keys}))
+        tasks, all_warm = warm_up_tasks(first, [c.solver for c in todo if c.timed], config.preset)
     for kind in ("stream", "track", "xval"):
         for c in todo:
             if c.kind != kind:
@@ -511,9 +509,7 @@ def _plan(
                     stored = store.load_stream(c.scenario)
                     engine.provide(ref.key, {"files": {stream_file(c.scenario): stored}})
                 args = (*args, ref)
-            # a timed case starts once every warm-up is done: numba compiling on the other
-            # core slowed a compiled loop on this one up to 1.9× (five_star_joint5_limit, E47)
-            after = all_warm if c.timed else ()
+            after = all_warm if c.timed else ()  # no compiling beside a timed case
             tasks.append(Task(c.key, run_case, args, timed=c.timed, after=after, info=c))
     return tasks
 
@@ -576,16 +572,48 @@ def execute(
             written, or is in use (nothing is run).
         rmpbench.engine.EngineError: no scheduler, or no worker with the timing resource.
     """
+    sources = config.sources()
+    return run_in_store(
+        config.out,
+        run_settings(config, sources),
+        asdict(config),
+        config.solvers,
+        config.cases(),
+        config.jobs,
+        config.scheduler,
+        lambda todo, done, store, engine: _plan(config, todo, sources, store, done, engine),
+        resume=resume,
+        progress=progress,
+        announce=announce,
+    )
+
+
+def run_in_store(
+    out: str,
+    settings: dict[str, Any],
+    config: dict[str, Any],
+    solvers: list[str],
+    cases: list,
+    jobs: int,
+    scheduler: str | None,
+    plan: Callable[[list, set[str], Store, Any], list[Any]],
+    *,
+    resume: bool,
+    progress: Callable | None,
+    announce: Callable[[str], None] | None,
+) -> list[dict]:
+    """What a run and a sweep share: check the solver names, open the store of ``out`` with
+    the settings fingerprint (refusing other settings), and run the cases not finished on
+    the engine (``plan(todo, done, store, engine)`` makes their tasks), each stored as it
+    finishes. Returns the rows of the cases run."""
     from rmpbench.engine import Engine
     from rmpbench.environment import environment
 
-    for solver in config.solvers:
+    for solver in solvers:
         get_solver(solver)
-    sources = config.sources()
-    settings = run_settings(config, sources)
-    store = Store(config.out)
+    store = Store(out)
     env = environment()
-    fp = store.open(settings, config=asdict(config), environment=env, keep_environment=resume)
+    fp = store.open(settings, config=config, environment=env, keep_environment=resume)
     meta = {
         "fingerprint": fp,
         "rmpbench_version": settings.get("version rmpbench"),
@@ -594,12 +622,12 @@ def execute(
     recorder = _Recorder(store, settings, meta, progress)
     try:
         done = store.done_keys(fp) if resume else set()
-        todo = [c for c in config.cases() if c.key not in done]
-        with Engine(jobs=config.jobs, scheduler=config.scheduler) as engine:
+        todo = [c for c in cases if c.key not in done]
+        with Engine(jobs=jobs, scheduler=scheduler) as engine:
             if announce:
                 announce(engine.describe())
-            tasks = _plan(config, todo, sources, store, done, engine)
-            engine.run(tasks, recorder, custom_solvers=_custom_solvers(config.solvers))
+            tasks = plan(todo, done, store, engine)
+            engine.run(tasks, recorder, custom_solvers=_custom_solvers(solvers))
     finally:
         store.close()
     return recorder.rows

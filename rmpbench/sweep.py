@@ -424,53 +424,38 @@ def execute_sweep(
         rmpbench.store.StoreError: the folder holds other settings, is unwritable or in use.
         rmpbench.engine.EngineError: no scheduler, or no timing worker.
     """
-    from rmpbench.engine import Engine, Task
-    from rmpbench.environment import environment
-    from rmpbench.registry import get_solver
-    from rmpbench.runner import _custom_solvers, _Recorder, warm_up_tasks
-    from rmpbench.store import Store
+    from rmpbench.engine import Task
+    from rmpbench.runner import run_in_store, warm_up_tasks
 
-    for solver in spec.solvers:
-        get_solver(solver)
     sources = spec.sources()
-    settings = sweep_settings(spec, sources)
-    store = Store(spec.out)
-    env = environment()
-    fp = store.open(settings, config=asdict(spec), environment=env, keep_environment=resume)
-    meta = {
-        "fingerprint": fp,
-        "rmpbench_version": settings.get("version rmpbench"),
-        "git_commit": env.get("git_commit"),
-    }
-    recorder = _Recorder(store, settings, meta, progress)
-    try:
-        done = store.done_keys(fp) if resume else set()
-        todo = [c for c in spec.cases() if c.key not in done]
-        with Engine(jobs=spec.jobs, scheduler=spec.scheduler) as engine:
-            if announce:
-                announce(engine.describe())
-            tasks: list[Task] = []
-            after: dict[str, tuple[str, ...]] = {}
-            if engine.workers()[1] and todo:
-                first = sweep_scenario(sources[todo[0].scenario], dict(todo[0].point))
-                tasks, after = warm_up_tasks(first, [c.solver for c in todo], spec.preset)
-            for c in todo:
-                args = (spec, c, sources[c.scenario])
-                timed = spec.timed
-                tasks.append(
-                    Task(
-                        c.key,
-                        run_sweep_case,
-                        args,
-                        timed=timed,
-                        after=after.get(c.solver, ()),
-                        info=c,
-                    )
-                )
-            engine.run(tasks, recorder, custom_solvers=_custom_solvers(spec.solvers))
-    finally:
-        store.close()
-    return recorder.rows
+
+    def plan(todo, done, store, engine) -> list[Task]:
+        tasks: list[Task] = []
+        after: tuple[str, ...] = ()
+        if engine.workers()[1] and todo:
+            first = sweep_scenario(sources[todo[0].scenario], dict(todo[0].point))
+            tasks, after = warm_up_tasks(first, [c.solver for c in todo], spec.preset)
+        for c in todo:
+            args = (spec, c, sources[c.scenario])
+            timed = spec.timed
+            tasks.append(
+                Task(c.key, run_sweep_case, args, timed=timed, after=after if timed else (), info=c)
+            )
+        return tasks
+
+    return run_in_store(
+        spec.out,
+        sweep_settings(spec, sources),
+        asdict(spec),
+        spec.solvers,
+        spec.cases(),
+        spec.jobs,
+        spec.scheduler,
+        plan,
+        resume=resume,
+        progress=progress,
+        announce=announce,
+    )
 
 
 def sweep_frame(spec: SweepSpec) -> pd.DataFrame:
