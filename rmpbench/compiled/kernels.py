@@ -69,8 +69,9 @@ def with_kernel(factory: Callable[[Callable], Callable]) -> Callable:
 
     The body is compiled without numba's reference counting (``_nrt=False``): it
     allocates nothing (its scratch comes in as arguments), and the increments and
-    decrements numba otherwise does on every array an inlined call passes on cost some 35
-    ns per PLPE iteration (measured: E47 73 ns per iteration without them, 108 with).
+    decrements numba otherwise does on every array an inlined call passes on cost some 40
+    ns per PLPE iteration (measured with only this flag changed: E47 68 ns per iteration
+    without them, 107-111 with; M6 131-133 and 161-162).
     """
 
     def run(state, *args):
