@@ -193,12 +193,26 @@ def scaling_table(result: dict[str, Any]) -> pd.DataFrame:
 
 
 def render_bench(result: dict[str, Any]) -> str:
-    """bench.md as a string."""
+    """bench.md as a string: the header, the targets, per stream its QP and loop tables,
+    the fixed cost, ns per iteration, the batch, scaling and start-up."""
+    parts = [*_bench_header(result), "## Targets\n", _md(targets(result))]
+    for s in result["streams"]:
+        parts += [
+            f"## Stream `{s['name']}`: per-QP solve\n",
+            _md(stream_table(result["stream_rows"], s["name"])),
+            f"### `{s['name']}`: closed loop\n",
+            _md(loop_table(result["loop_rows"], s["name"])),
+        ]
+    parts += [*_bench_kernels(result), *_bench_scaling(result), *_bench_startup(result["jit"])]
+    return "\n".join(parts) + "\n"
+
+
+def _bench_header(result: dict[str, Any]) -> list[str]:
     env = result["environment"]
     streams = ", ".join(
         f"{s['name']} ({s['problems']} QPs, τ = {s['tau']:g} s)" for s in result["streams"]
     )
-    parts = [
+    return [
         "# rmpbench bench\n",
         f"{env['date']}; {env['cpu']} ({env['cores']} cores); Python {env['python']}; numba "
         f"{env['packages'].get('numba')}; qpsolvers {env['packages'].get('qpsolvers')}. "
@@ -212,20 +226,24 @@ def render_bench(result: dict[str, Any]) -> str:
         "call per QP or step through qpsolvers or `rmpbench.solve`), **solver-internal** (the "
         "solver's own clock in the python-api runs). Ratios (× fastest in tier) never cross "
         "tiers.\n",
-        "## Targets\n",
-        _md(targets(result)),
     ]
-    for s in result["streams"]:
-        parts += [
-            f"## Stream `{s['name']}`: per-QP solve\n",
-            _md(stream_table(result["stream_rows"], s["name"])),
-        ]
-        parts += [
-            f"### `{s['name']}`: closed loop\n",
-            _md(loop_table(result["loop_rows"], s["name"])),
-        ]
+
+
+def _bench_kernels(result: dict[str, Any]) -> list[str]:
+    """The fixed cost of a step, ns per PLPE iteration and the batch rate."""
     fc = result["fixed_cost_ns"]
-    parts += [
+    batch = pd.DataFrame(
+        [
+            {
+                "solver": b["solver"],
+                "threads": b["threads"],
+                "problems/s": _g(b["problems_per_s"]["median"]),
+                "solved": _g(b["solved"]),
+            }
+            for b in result["batch"]
+        ]
+    )
+    return [
         "## Fixed cost of a step\n",
         f"Closed loop with the null kernel (FK, Jacobian, QP data and integration, no solver; "
         f"compiled tier): {fc['median']:.0f} ns per step [{fc['min']:.0f}, {fc['max']:.0f}] "
@@ -235,26 +253,22 @@ def render_bench(result: dict[str, Any]) -> str:
         "Cold solves one after another on one thread, minus a pass that stops after the "
         "first residual (factorisation and set-up), divided by the iterations done.\n",
         "## Batch: cold solves on every thread (compiled tier)\n",
-        _md(
-            pd.DataFrame(
-                [
-                    {
-                        "solver": b["solver"],
-                        "threads": b["threads"],
-                        "problems/s": _g(b["problems_per_s"]["median"]),
-                        "solved": _g(b["solved"]),
-                    }
-                    for b in result["batch"]
-                ]
-            )
-        ),
+        _md(batch),
+    ]
+
+
+def _bench_scaling(result: dict[str, Any]) -> list[str]:
+    return [
         "## Scaling (planar n-link arm, circle)\n",
         _md(scaling_table(result)),
         "µs per closed-loop step (mean iterations per step), each solver in its own tier; "
         "**failed**: steps not solved (the loop then holds still; the exponent is fitted "
         "over the sizes without failures); – = not run.\n\n![scaling](scaling.png)\n",
     ]
-    jit = result["jit"]
+
+
+def _bench_startup(jit: dict[str, Any]) -> list[str]:
+    """Start-up of a fresh process, from an empty numba cache and from a filled one."""
     lines = ["## Start-up (fresh processes)\n", "| | process [s] | import [s] | "]
     lines[1] += " | ".join(f"first track({s}) [s]" for s in jit["solvers"])
     lines[1] += " | first solve(E47) [s] |"
@@ -272,7 +286,7 @@ def render_bench(result: dict[str, Any]) -> str:
         "second process loads them (the batch too: it runs the cached serial pass on one "
         "thread per chunk).\n"
     )
-    return "\n".join(parts + lines) + "\n"
+    return lines
 
 
 def write_bench(result: dict[str, Any], out: Path) -> Path:
