@@ -216,6 +216,7 @@ class Engine:
         self.client: Any = None
         self.cluster: Any = None
         self._values: dict[str, Any] = {}
+        self._requeued: set[str] = set()
         self._gone: dict[str, float] = {}  # local worker name -> when it left the scheduler
 
     # ------------------------------------------------------------------------ lifecycle
@@ -304,6 +305,7 @@ class Engine:
         ``on_done(task, result)`` in the client as each finishes; ``result`` is the task's dict
         or a :class:`TaskFailed`. Ctrl-C cancels what is in flight and re-raises."""
         from distributed import wait
+        from distributed.client import FuturesCancelledError
 
         pending = list(tasks)
         needed: dict[str, int] = {}
@@ -388,6 +390,11 @@ class Engine:
                     done, _ = wait(list(inflight), timeout=2.0, return_when="FIRST_COMPLETED")
                 except TimeoutError:
                     continue
+                except FuturesCancelledError:
+                    # the scheduler dropped a task, e.g. for "lost dependencies" (the data it
+                    # needed went with a worker): run it again, once, with its data sent anew
+                    pending[:0] = self._requeue(inflight, futures, needed, finished, on_done)
+                    continue
                 for fut in done:
                     t, _ = inflight.pop(fut)
                     try:
@@ -411,7 +418,7 @@ class Engine:
         for a in t.args:
             if isinstance(a, Ref):
                 if a.key not in futures:
-                    futures[a.key] = self.client.scatter(self._values.pop(a.key), hash=False)
+                    futures[a.key] = self.client.scatter(self._values[a.key], hash=False)
                 args.append(futures[a.key])
             else:
                 args.append(a)
@@ -422,6 +429,30 @@ class Engine:
             opts["workers"] = where
             opts["allow_other_workers"] = True
         return self.client.submit(run_task, t.fn, tuple(args), custom, **opts)
+
+    def _requeue(
+        self, inflight: dict, futures: dict, needed: dict, finished: dict, on_done
+    ) -> list[Task]:
+        """The tasks of the cancelled futures in ``inflight``, to run again: each at most once
+        (a second cancellation is recorded as a failure), the data of their references sent
+        again (a provided value is scattered anew; a reference to a task whose result is
+        lost fails the task)."""
+        again = []
+        for fut in [f for f in inflight if f.status == "cancelled"]:
+            t, _ = inflight.pop(fut)
+            lost = [k for k in t.refs if k not in self._values and k in futures]
+            lost = [k for k in lost if futures[k].status != "finished"]
+            if t.key in self._requeued or lost:
+                finished[t.key] = False
+                on_done(t, TaskFailed(f"{t.key}: cancelled by the scheduler (lost data)"))
+                self._release(t, needed, futures)
+                continue
+            self._requeued.add(t.key)
+            for k in t.refs:
+                if k in self._values:
+                    futures.pop(k, None)
+            again.append(t)
+        return again
 
     def _revive(self) -> None:
         """Local cluster: replace a worker process that has been gone from the scheduler for
