@@ -82,7 +82,8 @@ def bench_stream(
     the first SLOW_CAP QPs only (the row's ``problems`` says how many).
     """
     warm_up = solve_along(stream, solver, PRESET, warm=warm, tier=tier, sel=slice(0, 50))
-    if sel == slice(None) and 1e9 * np.median(warm_up.time_s) > SLOW_NS_PER_QP:
+    capped = sel == slice(None) and 1e9 * np.median(warm_up.time_s) > SLOW_NS_PER_QP
+    if capped:
         sel = slice(0, SLOW_CAP)
     along = solve_along(stream, solver, PRESET, warm=warm, tier=tier, sel=sel)
     solved = along.status == Status.SOLVED
@@ -92,7 +93,7 @@ def bench_stream(
         "tier": tier,
         "start": "warm" if warm else "cold",
         "problems": int(along.status.shape[0]),
-        "capped": sel == slice(0, SLOW_CAP) and len(stream) > SLOW_CAP,
+        "capped": bool(capped and len(stream) > SLOW_CAP),
         "solved": float(np.mean(solved)),
         "passed": float(np.mean(along.passed)),
         "worst_x_error": float(np.max(along.x_error[solved], initial=0.0))
