@@ -35,7 +35,3 @@ __all__ = [
     "solve",
     "solve_qp",
 ]
-
-from rmpbench.registry import load_plugins as _load_plugins
-
-_load_plugins()

@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
 
+from rmpbench.errors import RmpbenchError
+
 TIMING = "timing"
 #: Seconds to wait for a timing worker to join an existing cluster.
 WAIT_FOR_WORKERS = 60.0
@@ -43,11 +45,11 @@ WAIT_FOR_WORKERS = 60.0
 REVIVE_AFTER = 20.0
 
 
-class EngineError(Exception):
+class EngineError(RmpbenchError):
     """The cluster cannot run the work (no scheduler, no timing worker): exit status 2."""
 
 
-class TaskFailed(Exception):
+class TaskFailed(RmpbenchError):
     """A task whose worker died (and died again on the retry), or that could not run."""
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rmpbench.errors import RmpbenchError
 from rmpbench.status import Status
 
 #: Relative tolerance on ‖H − Hᵀ‖ when checking symmetry.
@@ -120,7 +121,7 @@ def make_qp(H, c, J, rdot, lb, ub) -> QP:
     return QP(H=H, c=c, J=J, rdot=rdot, lb=lb, ub=ub)
 
 
-class SolverContractError(TypeError):
+class SolverContractError(RmpbenchError, TypeError):
     """A solver broke the solver interface (e.g. returned an unknown status): an error of
     the solver's code, raised to its author rather than recorded as a failed solve."""
 

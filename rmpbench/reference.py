@@ -20,12 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rmpbench.errors import RmpbenchError
 from rmpbench.problem import QP, Solution, make_qp
 
 _ACTIVE_SET_ROUNDS = 60
 
 
-class ReferenceFailure(RuntimeError):
+class ReferenceFailure(RmpbenchError, RuntimeError):
     """The optimum could not be verified (or the problem has no feasible point)."""
 
     def __init__(self, message: str, kkt: dict[str, float] | None = None, infeasible=False):

@@ -1,9 +1,14 @@
 """name → solver: the six PLPE methods, the compiled-tier adapters, every installed
-qpsolvers backend, the native adapters and cvxpy.
+qpsolvers backend, the native adapters, cvxpy and the plug-ins.
 
 A solver is any object with ``name``, ``family`` and
 ``solve(qp: QP, settings: dict, warm_start) -> Solution``; one with ``has_kernel`` also
 gives ``state(n, m, settings)`` for the compiled loop. :func:`register` adds one.
+
+The registry fills on first use (the first :func:`get_solver`, :func:`available_solvers`
+or :func:`register`), not when rmpbench is imported: importing rmpbench imports no solver
+backend, checks no C library and loads no plug-in, so a process that never asks for a
+solver (a worker's start-up, ``rmpbench list scenarios``) pays nothing for them.
 """
 
 from __future__ import annotations
@@ -14,13 +19,8 @@ import warnings
 from typing import Any, Protocol
 
 from rmpbench.backends._common import initial_vector
-from rmpbench.backends.cvxpy_backend import CvxpyBackend, installed_cvxpy_solvers
-from rmpbench.backends.native import NATIVE
-from rmpbench.backends.qpsolvers_backend import QpsolversBackend, installed_backends
 from rmpbench.checks import checked_status
 from rmpbench.compiled.solver import Unavailable
-from rmpbench.plpe.methods import METHODS
-from rmpbench.plpe.solver import plpe_solver
 from rmpbench.presets import load_preset
 from rmpbench.problem import QP, Solution, SolverContractError, make_qp
 from rmpbench.settings import check_settings
@@ -37,6 +37,7 @@ class Solver(Protocol):
 
 
 _REGISTRY: dict[str, Solver] = {}
+_FILLED = False
 #: name → why a known solver is not registered here (`rmpbench list solvers` shows it).
 UNAVAILABLE: dict[str, str] = {}
 
@@ -61,8 +62,8 @@ def _compiled_adapters() -> None:
 
 
 #: Entry-point group of solver plug-ins: each entry is a zero-argument callable returning a
-#: solver (see register); rmpbench's __init__ registers them once rmpbench is imported (a
-#: plug-in may import rmpbench itself).
+#: solver (see register); they are registered when the registry fills (a plug-in may import
+#: rmpbench itself).
 PLUGIN_GROUP = "rmpbench.solvers"
 #: plug-in solver name → the distribution (package) that provides it.
 PLUGINS: dict[str, str] = {}
@@ -88,7 +89,23 @@ def load_plugins() -> None:
         PLUGINS[solver.name] = package
 
 
+def _ensure() -> None:
+    """Fill the registry once: the built-in solvers, then the plug-ins."""
+    global _FILLED
+    if _FILLED:
+        return
+    _FILLED = True
+    _populate()
+    load_plugins()
+
+
 def _populate() -> None:
+    from rmpbench.backends.cvxpy_backend import CvxpyBackend, installed_cvxpy_solvers
+    from rmpbench.backends.native import NATIVE
+    from rmpbench.backends.qpsolvers_backend import QpsolversBackend, installed_backends
+    from rmpbench.plpe.methods import METHODS
+    from rmpbench.plpe.solver import plpe_solver
+
     for method in METHODS:
         _REGISTRY[method] = plpe_solver(method)
     _compiled_adapters()
@@ -124,6 +141,7 @@ def register(solver: Solver, *, replace: bool = False) -> None:
     ]
     if missing:
         raise TypeError(f"solver: {solver!r} is not a solver: it needs {', '.join(missing)}")
+    _ensure()
     if not solver.name:
         raise ValueError("solver: the name must not be empty")
     if solver.name in _REGISTRY and not replace:
@@ -133,6 +151,7 @@ def register(solver: Solver, *, replace: bool = False) -> None:
 
 def unregister(name: str) -> None:
     """Remove a solver added with :func:`register`."""
+    _ensure()
     _REGISTRY.pop(name, None)
 
 
@@ -143,6 +162,7 @@ def available_solvers(family: str | None = None) -> list[str]:
     compiled code), "qpsolvers", "native" (Python-API adapters that keep a workspace between
     calls), "cvxpy"; "qp" means every off-the-shelf one (all but "plpe").
     """
+    _ensure()
     names = list(_REGISTRY)
     if family is None:
         return names
@@ -153,6 +173,7 @@ def available_solvers(family: str | None = None) -> list[str]:
 
 def get_solver(name: str) -> Solver:
     """The registered solver ``name``; a ValueError lists the valid names otherwise."""
+    _ensure()
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -253,6 +274,3 @@ def solve(
     return solve_qp(
         solver, make_qp(H, c, J, rdot, lb, ub), preset=preset, warm_start=warm_start, **settings
     )
-
-
-_populate()

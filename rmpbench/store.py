@@ -43,6 +43,8 @@ from typing import Any
 
 import numpy as np
 
+from rmpbench.errors import RmpbenchError
+
 try:
     import fcntl
 except ImportError:  # pragma: no cover - not POSIX: no folder lock
@@ -55,7 +57,7 @@ _TMP_PREFIX = ".tmp-"
 _TMP_SUFFIX = ".partial"
 
 
-class StoreError(Exception):
+class StoreError(RmpbenchError):
     """The folder cannot hold this run (mixed settings, unwritable, in use): exit status 2."""
 
 

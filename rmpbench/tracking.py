@@ -23,12 +23,12 @@ from rmpbench.pyloop import python_loop
 from rmpbench.registry import get_solver
 from rmpbench.scenario import Scenario, load_scenario
 from rmpbench.status import Status
+from rmpbench.words import Tier
 
-#: Timing tiers: how a time was measured.
-COMPILED = "compiled"
-SOLVER_INTERNAL = "solver-internal"
-PYTHON_API = "python-api"
-TIERS = (COMPILED, SOLVER_INTERNAL, PYTHON_API)
+#: Timing tiers: how a time was measured (see rmpbench.words.Tier).
+COMPILED = Tier.COMPILED
+SOLVER_INTERNAL = Tier.SOLVER_INTERNAL
+PYTHON_API = Tier.PYTHON_API
 
 
 @dataclass

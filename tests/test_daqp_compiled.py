@@ -191,7 +191,7 @@ def test_pinned_offsets_are_the_c_layout_of_the_declarations():
 def test_library_check_passes_and_the_solver_registers():
     assert dc.check_library() is None
     entry = rmpbench.get_solver(NAME)
-    assert entry.family == "compiled" and entry.has_kernel
+    assert entry.family == "c-library" and entry.has_kernel
     assert "0.11.0" in dc.SUPPORTED_VERSIONS
 
 

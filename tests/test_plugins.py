@@ -46,9 +46,10 @@ def test_a_plugin_is_registered_and_solves_like_any_other(site):
     code = """
 import json, warnings
 import numpy as np
+import rmpbench
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
-    import rmpbench
+    rmpbench.available_solvers()  # the registry fills (and loads the plug-ins) on first use
 from rmpbench.families import rmp_family
 from rmpbench.registry import PLUGINS
 errors = []

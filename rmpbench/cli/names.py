@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from rmpbench.errors import RmpbenchError
+
 EXIT_USAGE = 2
 
 
-class UsageError(Exception):
+class UsageError(RmpbenchError):
     """A bad name or value on the command line (exit status 2)."""
 
 

@@ -20,6 +20,7 @@ from rmpbench.backends._common import initial_vector
 from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SOLVE_TIME
 from rmpbench.compiled.loop import solve_one
+from rmpbench.errors import RmpbenchError
 from rmpbench.problem import QP, Solution
 from rmpbench.settings import SettingSpec, check_settings
 from rmpbench.status import Status
@@ -28,7 +29,7 @@ from rmpbench.status import Status
 StateFactory = Callable[..., Any]
 
 
-class Unavailable(RuntimeError):
+class Unavailable(RmpbenchError, RuntimeError):
     """A compiled adapter cannot be registered here (library missing, version or symbols
     not those its struct layouts are pinned to); the message says why."""
 
@@ -37,7 +38,7 @@ class CompiledSolver:
     """A solver whose solve is a compiled kernel (see :mod:`rmpbench.compiled.kernels`).
 
     Attributes:
-        name: registry name; family: "plpe" or "compiled".
+        name: registry name; family: a :class:`rmpbench.words.Family`.
         spec: the settings it takes (name → SettingSpec).
         make_state: ``make_state(n, m, settings, H=None, warm=True)``.
         describe: ``describe(status, iterations, info) -> str``, the message of an answer.

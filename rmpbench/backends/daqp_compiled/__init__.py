@@ -75,6 +75,7 @@ from rmpbench.backends.daqp_compiled.library import library_path
 from rmpbench.backends.daqp_compiled.state import DAQP_SPEC, DaqpState, make_state
 from rmpbench.compiled.solver import CompiledSolver, Unavailable
 from rmpbench.status import Status
+from rmpbench.words import Family
 
 __all__ = [
     "DAQP_SPEC",
@@ -163,10 +164,10 @@ def _describe(status: Status, iterations: int, info: np.ndarray) -> str:
 
 
 def make_solver() -> CompiledSolver:
-    """The registry entry "daqp-compiled" (family "compiled").
+    """The registry entry "daqp-compiled" (family "c-library").
 
     Raises:
         Unavailable: :func:`check_library` gives a reason.
     """
     require(check_library(), f"{NAME}: ")
-    return CompiledSolver(NAME, "compiled", DAQP_SPEC, make_state, _describe)
+    return CompiledSolver(NAME, Family.C_LIBRARY, DAQP_SPEC, make_state, _describe)

@@ -87,6 +87,7 @@ from rmpbench.backends.osqp_compiled.state import (
 from rmpbench.compiled.kernels import INFO_RESIDUAL
 from rmpbench.compiled.solver import CompiledSolver, Unavailable
 from rmpbench.status import Status
+from rmpbench.words import Family
 
 __all__ = [
     "EXTENSION",
@@ -195,7 +196,7 @@ def _describe(status: Status, iterations: int, info: np.ndarray) -> str:
 
 
 def make_solver() -> CompiledSolver:
-    """The registry entry "osqp-compiled" (family "compiled").
+    """The registry entry "osqp-compiled" (family "c-library").
 
     Raises:
         Unavailable: the installed OSQP is not the pinned build; the message says why.
@@ -205,4 +206,4 @@ def make_solver() -> CompiledSolver:
     def make_state(n, m, settings, H=None, warm=True):
         return osqp_state(n, m, settings, H=H, warm=warm)
 
-    return CompiledSolver(NAME, "compiled", OSQP_SPEC, make_state, _describe)
+    return CompiledSolver(NAME, Family.C_LIBRARY, OSQP_SPEC, make_state, _describe)

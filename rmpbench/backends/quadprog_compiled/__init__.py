@@ -55,6 +55,7 @@ from rmpbench.backends.quadprog_compiled.qpgen2 import (
 from rmpbench.backends.quadprog_compiled.state import QuadprogState, describe, quadprog_state
 from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.settings import SettingSpec
+from rmpbench.words import Family
 
 __all__ = [
     "FAMILY",
@@ -81,7 +82,7 @@ SUPPORTED_VERSIONS: tuple[str, ...] = ("0.1.11", "0.1.12", "0.1.13", "0.1.14")
 
 #: Registry name and family.
 NAME = "quadprog-compiled"
-FAMILY = "compiled"
+FAMILY = Family.C_LIBRARY
 
 #: quadprog takes no settings.
 SPEC: dict[str, SettingSpec] = {}
@@ -155,7 +156,7 @@ def check_library() -> str | None:
 
 
 def make_solver() -> CompiledSolver:
-    """The registry entry "quadprog-compiled" (family "compiled").
+    """The registry entry "quadprog-compiled" (family "c-library").
 
     Raises:
         Unavailable: quadprog is missing, of an unchecked version, or its qpgen2_ fails the

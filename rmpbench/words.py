@@ -1,0 +1,81 @@
+"""The words rmpbench's tables and code share, as enums: a word means one thing.
+
+- :class:`Tier`: how a time was measured (a ranking, a "fastest" or a ratio never crosses
+  tiers);
+- :class:`Family`: what kind of solver a registry entry is (who wrote it and how it is
+  called), never a tier: a solver of family ``c-library`` or ``plpe`` runs in the
+  ``compiled`` tier *and* in the ``python-api`` tier;
+- :class:`CaseStatus`: what became of one case of a run (a closed loop, a pass over a
+  stream), beside :class:`rmpbench.status.Status`, what became of one solve.
+
+They are ``StrEnum`` s: a member equals its value ("compiled" == Tier.COMPILED), so tables
+keep plain strings and code compares with members.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class Tier(StrEnum):
+    """How a time was measured.
+
+    - COMPILED: no Python per step; the whole closed loop (FK, Jacobian, QP data, solve,
+      Euler step) is compiled, the solver's kernel inlined;
+    - SOLVER_INTERNAL: the solver's own clock, read in the python-api loop;
+    - PYTHON_API: one ``rmpbench.solve_qp`` call per step from a Python loop.
+    """
+
+    COMPILED = "compiled"
+    SOLVER_INTERNAL = "solver-internal"
+    PYTHON_API = "python-api"
+
+
+#: Every tier, in the order the report shows them.
+TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.SOLVER_INTERNAL, Tier.PYTHON_API)
+#: The tiers a closed loop runs in (solver-internal is read from the python-api run).
+LOOP_TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.PYTHON_API)
+
+
+class Family(StrEnum):
+    """What kind of solver a registry entry is.
+
+    - PLPE: the paper's six methods (one compiled iteration core);
+    - STRUCTURED: exact methods that use the RMP QP's structure (diagonal H, bounds, m
+      equality rows); labelled as such, never taken for an off-the-shelf solver;
+    - C_LIBRARY: an off-the-shelf solver's C library called from compiled code
+      (daqp-compiled, osqp-compiled, quadprog-compiled);
+    - C_ABI: a solver from outside rmpbench entering the compiled tier through the
+      documented C ABI; NUMBA_PLUGIN: one entering it as a numba kernel;
+    - QPSOLVERS: a qpsolvers backend; NATIVE: a solver's own Python API keeping a workspace
+      between calls; CVXPY: cvxpy (a modelling cross-check); PLUGIN: a Python object from
+      a plug-in package.
+    """
+
+    PLPE = "plpe"
+    STRUCTURED = "structured"
+    C_LIBRARY = "c-library"
+    C_ABI = "c-abi"
+    NUMBA_PLUGIN = "numba-plugin"
+    QPSOLVERS = "qpsolvers"
+    NATIVE = "native"
+    CVXPY = "cvxpy"
+    PLUGIN = "plugin"
+
+
+class CaseStatus(StrEnum):
+    """What became of one case.
+
+    - OK: it ran, and (a closed loop) every step was solved;
+    - FAILED: a closed loop with steps not solved (they hold still, θ̇ = 0);
+    - TIME_LIMIT: stopped at the case time limit (its remaining steps are NOT_RUN);
+    - ERROR: it raised, or its worker died (the message says which);
+    - NOT_APPLICABLE: the solver does not apply to the problem (e.g. a structured method
+      on a dense H); shown as "n/a", never as a failure.
+    """
+
+    OK = "ok"
+    FAILED = "failed"
+    TIME_LIMIT = "time_limit"
+    ERROR = "error"
+    NOT_APPLICABLE = "n/a"
