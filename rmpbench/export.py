@@ -27,7 +27,7 @@ import qpsolvers
 
 from rmpbench.presets import available_presets, load_preset
 from rmpbench.reference import reference_qp
-from rmpbench.scenario import Scenario, load_scenario, with_changes
+from rmpbench.scenario import Scenario, load_scenario
 from rmpbench.stream import SubproblemStream, subproblems
 
 #: Name of the generated test-set module; qpbenchmark's command line derives the class
@@ -75,11 +75,9 @@ def problem_name(scenario: str, step: int) -> str:
 def _load(name: str, quick: bool) -> Scenario:
     scenario = load_scenario(name)
     if quick:
-        from rmpbench.runner import load_run_settings
+        from rmpbench.quick import quick_scenario
 
-        tau = load_run_settings("quick").get("tau")
-        if tau is not None:
-            scenario = with_changes(scenario, tau=tau)
+        scenario = quick_scenario(scenario)
     return scenario
 
 

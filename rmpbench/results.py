@@ -14,6 +14,7 @@ compiling in it (``jit_s``).
 from __future__ import annotations
 
 import io
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -160,3 +161,75 @@ def read_table(out: str | Path, name: str) -> pd.DataFrame:
     if (folder / f"{name}.csv").is_file():
         return pd.read_csv(folder / f"{name}.csv")
     return pd.DataFrame()
+
+
+@dataclass
+class Results:
+    """A run folder's results, as :func:`load` returns them.
+
+    Attributes:
+        folder: the run folder.
+        config: its config.json (what was run); environment: its environment.json.
+        tables: name → DataFrame: ``cases`` (one row per stored record), ``timing``,
+            ``tracking``, ``drift``, ``xval``, ``streams``, ``latency`` (per-step latency of
+            every tier); rows at a grid point carry it in ``point`` ("" for the run's own).
+    """
+
+    folder: Path
+    config: dict
+    environment: dict
+    tables: dict[str, pd.DataFrame]
+
+    def __getitem__(self, name: str) -> pd.DataFrame:
+        return self.tables[name]
+
+    @property
+    def scenarios(self) -> list[str]:
+        return list(dict.fromkeys(self.config.get("scenarios", [])))
+
+    @property
+    def tracked(self) -> list[str]:
+        """The solvers of the run's own closed loops."""
+        return list(self.config.get("track_solvers", []))
+
+
+def load(folder: str | Path) -> Results:
+    """Read a run (or sweep) folder's stored cases into tables: the way to read results in
+    a notebook (``rmpbench.results.load("reports/reference")["xval"]``).
+
+    Raises:
+        ValueError: the folder holds no readable case record.
+    """
+    import json
+
+    from rmpbench.tables import (
+        cases_frame,
+        drift_table,
+        solver_internal_latency,
+        stream_table,
+        timing_table,
+        tracking_table,
+        xval_table,
+    )
+
+    folder = Path(folder)
+    rows = Store(folder).records()
+    if not rows:
+        raise ValueError(f"folder: no finished cases under {folder}/cases")
+    df = cases_frame(rows)
+    tracking = tracking_table(df)
+    tables = {
+        "cases": df.drop(columns=[c for c in ("traceback",) if c in df.columns]),
+        "timing": timing_table(df),
+        "tracking": tracking,
+        "drift": drift_table(df),
+        "xval": xval_table(df),
+        "streams": stream_table(df),
+        "latency": pd.concat([tracking, solver_internal_latency(df)], ignore_index=True),
+    }
+
+    def read(name: str) -> dict:
+        path = folder / name
+        return json.loads(path.read_text()) if path.is_file() else {}
+
+    return Results(folder, read("config.json"), read("environment.json"), tables)

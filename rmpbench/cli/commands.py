@@ -37,12 +37,12 @@ def cmd_list(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     """``rmpbench report DIR``: rebuild a run folder's report and tables."""
     from rmpbench.report import write_report
-    from rmpbench.runner import load_cases
+    from rmpbench.store import Store
 
     folder = args.dir
     if not Path(folder, "cases").is_dir():
         raise UsageError(f"dir: {folder} holds no run (no cases/ folder)")
-    if not load_cases(Path(folder)):
+    if not Store(folder).records():
         raise UsageError(f"dir: {folder} holds no finished case (cases/ has no readable record)")
     print(write_report(folder))
     return 0

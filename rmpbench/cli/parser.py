@@ -56,8 +56,9 @@ def _run(sub) -> None:
     )
     run.add_argument(
         "--preset",
-        default="paper",
-        help="accuracy preset from `rmpbench list presets` (default: paper)",
+        default=None,
+        help="accuracy preset from `rmpbench list presets`: the verdict's accuracy "
+        "(default: the run profile's, high: ‖x − x*‖∞ ≤ 1e-6)",
     )
     run.add_argument(
         "--repeats",
@@ -77,6 +78,16 @@ def _run(sub) -> None:
     )
     run.add_argument(
         "--resume", action="store_true", help="skip the cases already finished in --out"
+    )
+    run.add_argument(
+        "--no-paper",
+        action="store_true",
+        help="leave out the paper's comparison (the six methods at preset paper)",
+    )
+    run.add_argument(
+        "--no-front",
+        action="store_true",
+        help="leave out the time–accuracy front (every solver at several accuracies)",
     )
 
 
@@ -107,6 +118,18 @@ def _sweep(sub) -> None:
         "--untimed",
         action="store_true",
         help="do not time: cases run on every worker and no time is reported",
+    )
+    sw.add_argument(
+        "--accuracy",
+        action="store_true",
+        help="also solve each point's subproblem stream and score it against the verified "
+        "optimum (success rate, worst and p99 ‖x − x*‖∞ in the table)",
+    )
+    sw.add_argument(
+        "--front",
+        action="store_true",
+        help="the time–accuracy front of the run profile (solvers/run/default.toml [front]) "
+        "alone, on --scenarios (default four_petals) and --solvers (default all)",
     )
     sw.add_argument("--out", default=None, help="output folder (default: reports/sweep-<date>)")
     sw.add_argument("--resume", action="store_true", help="skip the cases already finished")

@@ -47,9 +47,9 @@ def _with_progress(
     it was interrupted (the finished cases are stored; ``hint`` says how to go on)."""
     from tqdm import tqdm
 
-    from rmpbench.runner import finished_keys
+    from rmpbench.store import Store
 
-    done = finished_keys(Path(out)) if resume and Path(out, "cases").is_dir() else set()
+    done = Store(out).done_keys() if resume and Path(out, "cases").is_dir() else set()
     bars = []
 
     def announce(line: str) -> None:
@@ -111,60 +111,63 @@ def _check_engine(args: argparse.Namespace) -> None:
         raise UsageError("--repeats: must be ≥ 1")
 
 
+def _execute(config, args, argv, command: str) -> bool:
+    """Run ``config``'s cases under the progress bar; False when interrupted."""
+    from rmpbench.run import execute
+
+    return _with_progress(
+        lambda **kw: execute(config, resume=args.resume, **kw),
+        config.cases(),
+        config.out,
+        args.resume,
+        resume_hint(argv, config.out, command),
+        describe=command == "run",
+    )
+
+
 def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
-    """``rmpbench run``: the case matrix into ``--out``, then the report."""
-    from rmpbench.registry import get_solver
+    """``rmpbench run``: the case matrix into ``--out``, then the report; the console ends
+    with the verdict per tier and the report's path."""
+    from rmpbench.profile import run_config
     from rmpbench.report import write_report
-    from rmpbench.report.markdown import summary_table
-    from rmpbench.runner import RunConfig, execute, load_run_settings
 
     scenarios = resolve_scenarios(args.scenarios)
     solvers = resolve_solvers(args.solvers)
-    preset = resolve_preset(args.preset)
+    preset = resolve_preset(args.preset) if args.preset else None
     _check_engine(args)
-    settings = load_run_settings("quick" if args.quick else "default")
-    families = settings.pop("track_families")
-    if args.repeats is not None:
-        settings["repeats"] = settings["backend_repeats"] = args.repeats
     out = args.out or f"reports/run-{time.strftime('%Y%m%d-%H%M%S')}"
     try:
-        config = RunConfig(
-            scenarios=scenarios,
-            solvers=solvers,
-            preset=preset,
-            out=out,
-            jobs=args.jobs,
-            scheduler=args.scheduler,
-            quick=args.quick,
-            track_solvers=[s for s in solvers if get_solver(s).family in families],
-            **settings,
-        )
+        config = run_config(
+            scenarios, solvers, out=out, preset=preset, quick=args.quick,
+            repeats=args.repeats, paper=not args.no_paper, front=not args.no_front,
+            jobs=args.jobs, scheduler=args.scheduler,
+        )  # fmt: skip
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    cases = config.cases()
     start = time.perf_counter()
-    finished = _with_progress(
-        lambda **kw: execute(config, resume=args.resume, **kw),
-        cases,
-        out,
-        args.resume,
-        resume_hint(argv, out, "run"),
-        describe=True,
-    )
-    if not finished:
+    if not _execute(config, args, argv, "run"):
         return EXIT_INTERRUPTED
     report = write_report(out)
-    print(summary_table(Path(out)).to_markdown(index=False, floatfmt=".3g"))
     print_workers(Path(out))
-    print(f"\n{len(cases)} cases in {time.perf_counter() - start:.1f} s")
-    print(f"report: {report}")
-    print(out)
+    print(f"\n{len(config.cases())} cases in {time.perf_counter() - start:.1f} s\n")
+    print_verdict(Path(out))
+    print(f"\nreport: {report}")
     return 0
+
+
+def print_verdict(out: Path) -> None:
+    """The verdict lines of the run's report (the first screen, as text)."""
+    from rmpbench.report.overview import overview
+    from rmpbench.results import load
+
+    for line in overview(load(out)).verdict:
+        print("- " + line.replace("**", "").replace("`", ""))
 
 
 def _sweep_spec(args: argparse.Namespace, out: str):
     """The SweepSpec of the command line: the file's settings, the options over them."""
-    from rmpbench.sweep import SweepSpec, load_sweep_file, parse_grid
+    from rmpbench.grid import parse_grid
+    from rmpbench.sweep import SweepSpec, load_sweep_file
 
     try:
         spec_kw = load_sweep_file(args.file) if args.file else {}
@@ -182,33 +185,51 @@ def _sweep_spec(args: argparse.Namespace, out: str):
         spec_kw["repeats"] = args.repeats
     if args.untimed:
         spec_kw["timed"] = False
+    if args.accuracy:
+        spec_kw["accuracy"] = True
     try:
         return SweepSpec(grid=grid, out=out, jobs=args.jobs, scheduler=args.scheduler, **spec_kw)
     except (TypeError, ValueError) as exc:
         raise UsageError(str(exc)) from None
 
 
+def _front_config(args: argparse.Namespace, out: str):
+    """``rmpbench sweep --front``: the run profile's time–accuracy front alone."""
+    from rmpbench.profile import run_config
+
+    scenarios = resolve_scenarios(args.scenarios or "four_petals")
+    solvers = resolve_solvers(args.solvers or "all")
+    preset = resolve_preset(args.preset) if args.preset else None
+    config = run_config(scenarios, solvers, out=out, preset=preset, paper=False,
+                        jobs=args.jobs, scheduler=args.scheduler)  # fmt: skip
+    config.case_sets = [s for s in config.case_sets if s.name == "front"] or config.case_sets[:1]
+    config.kind = "front"
+    return config
+
+
 def cmd_sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
     """``rmpbench sweep``: the grid's cases into ``--out``, then the tidy table."""
-    from rmpbench.sweep import execute_sweep, write_sweep_results
+    from rmpbench.report.sweep import write_sweep_results
 
     _check_engine(args)
     out = args.out or f"reports/sweep-{time.strftime('%Y%m%d-%H%M%S')}"
-    spec = _sweep_spec(args, out)
-    cases = spec.cases()
+    if args.front:
+        if args.grid or args.file:
+            raise UsageError("--front: the front's grid is the run profile's; drop --grid/--file")
+        config = _front_config(args, out)
+    else:
+        config = _sweep_spec(args, out).config()
     start = time.perf_counter()
-    finished = _with_progress(
-        lambda **kw: execute_sweep(spec, resume=args.resume, **kw),
-        cases,
-        out,
-        args.resume,
-        resume_hint(argv, out, "sweep"),
-        describe=False,
-    )
-    if not finished:
+    if not _execute(config, args, argv, "sweep"):
         return EXIT_INTERRUPTED
     table = write_sweep_results(out)
     print_workers(Path(out))
-    print(f"{len(cases)} cases ({len(table)} stored) in {time.perf_counter() - start:.1f} s")
+    cases = config.cases()
+    print(f"{len(cases)} cases ({len(table)} closed loops stored) in "
+          f"{time.perf_counter() - start:.1f} s")  # fmt: skip
     print(Path(out) / "results" / "sweep.parquet")
+    errors = table["status"].eq("error").sum() if "status" in table else 0
+    if len(table) and errors == len(table):
+        print(f"rmpbench: error: every case of the sweep failed; see {out}/cases", file=sys.stderr)
+        return 1
     return 0

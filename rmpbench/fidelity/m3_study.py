@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from rmpbench.fidelity.readings import M3_DENOMINATORS, M3_READINGS, reading_solver
-from rmpbench.report.paper import PAPER
+from rmpbench.paper import PAPER
 from rmpbench.scenario import Scenario, load_scenario
 from rmpbench.tracking import Trajectory, track
 

@@ -150,10 +150,11 @@ def fig_solve_time(out: Path, scenario: str, tracking: pd.DataFrame) -> Path | N
     return save(fig, out / "figures" / f"solve_time_{scenario}.png")
 
 
-def fig_overview(out: Path, tables: dict[str, pd.DataFrame], rankings: dict) -> Path | None:
-    """Heat map per timing tier: µs per step of each solver (rows, best first) on each
-    scenario (columns), coloured by the ratio to the best solver of the scenario in that
-    tier (a cell not tracked cleanly is hatched)."""
+def fig_overview(out: Path, rankings: dict[str, pd.DataFrame]) -> Path | None:
+    """Heat map per timing tier: µs per step of each solver (rows, in ranking order) on each
+    scenario (columns), coloured by the ratio to the scenario's fastest accepted solver in
+    that tier; a cell marked ✗ does not count (answers outside success_tol, or a loop with
+    unsolved steps; see rmpbench.verdict)."""
     tiers = [t for t, r in rankings.items() if not r.empty]
     if not tiers:
         return None
@@ -163,20 +164,12 @@ def fig_overview(out: Path, tables: dict[str, pd.DataFrame], rankings: dict) -> 
         gridspec_kw={"height_ratios": heights},
     )  # fmt: skip
     for ax, tier in zip(axes[:, 0], tiers, strict=True):
-        table = tables[tier]
-        summary = ("solver", "SGM µs/step", "× best", "xval success")
-        cols = [c for c in table.columns if c not in summary]
-        values = np.full((len(table), len(cols)), np.nan)
-        failed = np.zeros_like(values, dtype=bool)
-        for i in range(len(table)):
-            for j, c in enumerate(cols):
-                cell = str(table.iloc[i][c])
-                failed[i, j] = cell.endswith("✗")
-                try:
-                    values[i, j] = float(cell.rstrip(" ✗"))
-                except ValueError:
-                    pass
-        ratio = values / np.nanmin(np.where(failed, np.nan, values), axis=0, keepdims=True)
+        r = rankings[tier]
+        cols = list(dict.fromkeys(sc for us in r["us"] for sc in us))
+        values = np.array([[us.get(c, np.nan) for c in cols] for us in r["us"]], dtype=float)
+        failed = np.array([[bool(rs.get(c)) for c in cols] for rs in r["reasons"]])
+        best = np.nanmin(np.where(failed, np.nan, values), axis=0, keepdims=True)
+        ratio = values / np.where(np.isfinite(best), best, np.nanmin(values, axis=0))
         im = ax.imshow(np.log10(ratio), cmap="viridis_r", vmin=0, vmax=3, aspect="auto")
         for i in range(values.shape[0]):
             for j in range(values.shape[1]):
@@ -184,8 +177,16 @@ def fig_overview(out: Path, tables: dict[str, pd.DataFrame], rankings: dict) -> 
                     ax.text(j, i, f"{values[i, j]:.3g}" + (" ✗" if failed[i, j] else ""),
                             ha="center", va="center", fontsize=6.5,
                             color="white" if np.log10(ratio[i, j]) > 1.5 else "black")  # fmt: skip
-        ax.set_xticks(range(len(cols)), cols, fontsize=7)
-        ax.set_yticks(range(len(table)), table.solver, fontsize=7)
-        ax.set_title(f"tier: {tier} — µs per step (colour: × the scenario's best)", fontsize=8)
+        ax.set_xticks(range(len(cols)), [short_name(c) for c in cols], fontsize=7)
+        ax.set_yticks(range(len(r)), r["solver"], fontsize=7)
+        ax.set_title(f"tier: {tier} — µs per step (colour: × the scenario's best; ✗: charged)",
+                     fontsize=8)  # fmt: skip
         fig.colorbar(im, ax=ax, label="log10(× best)", shrink=0.8)
     return save(fig, out / "figures" / "overview.png")
+
+
+def short_name(scenario: str) -> str:
+    """A column header for a scenario ("four_petals_joint5_limit" → "4p j5")."""
+    out = scenario.replace("four_petals", "4p").replace("five_star", "5★")
+    out = out.replace("_joint5_limit", " j5").replace("_no_drift_criterion", " λ=0")
+    return out.replace("_fast", " fast").replace("_", " ")

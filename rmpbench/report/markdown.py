@@ -2,30 +2,21 @@
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
+from rmpbench.grid import Point
+from rmpbench.paper import PAPER_ERROR_BOUND
 from rmpbench.plpe.methods import METHODS
 from rmpbench.report import figures
+from rmpbench.report.front import fig_front
 from rmpbench.report.html import write_html
-from rmpbench.report.overview import FAIL_US, TIERS, headline, tier_overview
-from rmpbench.report.paper import PAPER_ERROR_BOUND
-from rmpbench.report.tables import (
-    cases_frame,
-    drift_table,
-    one_host,
-    paper_comparison,
-    solver_internal_latency,
-    stream_table,
-    timing_table,
-    tracking_table,
-    xval_table,
-)
-from rmpbench.results import write_results, xval_steps_table
-from rmpbench.runner import load_cases
+from rmpbench.report.overview import Overview, front_table, legend, overview, ranking_table
+from rmpbench.results import Results, load, write_results, xval_steps_table
+from rmpbench.tables import one_host, paper_comparison
+from rmpbench.verdict import main_point
+from rmpbench.words import TIERS
 
 _DRIFT_PAIRS = [
     ("four_petals_no_drift_criterion", "four_petals"),
@@ -44,11 +35,11 @@ def _img(path: Path | None, out: Path, alt: str) -> str:
     return "" if path is None else f"![{alt}]({path.relative_to(out).as_posix()})\n\n"
 
 
-def summary_table(out: Path) -> pd.DataFrame:
-    """One line per scenario × solver × timing tier: time, drift, error, cross-validation
-    success. Times compare only within a tier (see the legend)."""
-    df = cases_frame(load_cases(out))
-    timing, tracking, xval = timing_table(df), tracking_table(df), xval_table(df)
+def summary_table(run: Results) -> pd.DataFrame:
+    """One line per scenario × solver × timing tier of the run's own settings: time,
+    drift, error, cross-validation success. Times compare only within a tier."""
+    timing = main_point(run["timing"])
+    tracking, xval = main_point(run["tracking"]), main_point(run["xval"])
     if timing.empty:
         return pd.DataFrame()
     table = timing[["scenario", "solver", "tier", "median_s", "us_per_step"]].rename(
@@ -68,74 +59,63 @@ def summary_table(out: Path) -> pd.DataFrame:
     return table
 
 
-@dataclass
-class RunData:
-    """What the report is made of: the run's settings, environment and tables."""
-
-    out: Path
-    config: dict
-    env: dict
-    df: pd.DataFrame
-    tables: dict[str, pd.DataFrame]
-    latency: pd.DataFrame
+class RunData(Results):
+    """A run's results with what the report needs beside the tables."""
 
     @property
-    def scenarios(self) -> list[str]:
-        return list(dict.fromkeys(self.config["scenarios"]))
+    def out(self) -> Path:
+        return self.folder
 
     @property
-    def tracked(self) -> list[str]:
-        return list(self.config["track_solvers"])
+    def env(self) -> dict:
+        return self.environment
+
+    @property
+    def df(self) -> pd.DataFrame:
+        return self.tables["cases"]
 
     @property
     def methods(self) -> list[str]:
         return [s for s in METHODS if s in self.tracked]
 
+    @property
+    def paper_point(self) -> str:
+        """The grid point of the run's cases at preset "paper" ("" when that is the run's)."""
+        return Point.of(preset="paper").without("preset", self.config.get("preset")).label
+
 
 def load_run(out: Path) -> RunData:
     """The stored cases of a run folder as tables (ValueError when it holds none)."""
-    rows = load_cases(out)
-    if not rows:
-        raise ValueError(f"out: no finished cases under {out}/cases")
-    df = cases_frame(rows)
-    tracking = tracking_table(df)
-    tables = {
-        "cases": df.drop(columns=[c for c in ("traceback",) if c in df.columns]),
-        "timing": timing_table(df),
-        "tracking": tracking,
-        "drift": drift_table(df),
-        "xval": xval_table(df),
-        "streams": stream_table(df),
-    }
-    latency = pd.concat([tracking, solver_internal_latency(df)], ignore_index=True)
-    return RunData(
-        out=out,
-        config=json.loads((out / "config.json").read_text()),
-        env=json.loads((out / "environment.json").read_text()),
-        df=df,
-        tables=tables,
-        latency=latency,
-    )
+    r = load(out)
+    return RunData(r.folder, r.config, r.environment, r.tables)
 
 
 def write_report(out: str | Path) -> Path:
     """Write results/*.csv, figures/*.png, report.md and report.html under ``out``; return
-    report.md. The report opens with the overview (per tier: who wins where), then the
-    settings, the legend, the streams, the paper's figures and tables beside this run's,
-    the analysis when there is one, and an appendix with the per-scenario tables."""
+    report.md. The report opens with the verdict per tier and the time–accuracy front,
+    then the rankings (per tier: who wins where, at accuracy), the settings, the legend,
+    the streams, the paper's figures and tables beside this run's, the analysis when there
+    is one, and an appendix with the per-scenario tables."""
     out = Path(out)
     run = load_run(out)
     (out / "results").mkdir(exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
-    write_results(out, {**run.tables, "xval_steps": xval_steps_table(out)})
+    tables = {k: v for k, v in run.tables.items() if k != "latency"}
+    ov = overview(run)
+    if not ov.front.empty:
+        tables["front"] = ov.front
+    write_results(out, {**tables, "xval_steps": xval_steps_table(out)})
     sections = [
         _header(run),
-        _overview(run),
+        _verdict(run, ov),
+        _front(run, ov),
+        _overview(run, ov),
         _settings(run),
         "## What the tables mean\n\n" + _LEGEND,
         _streams(run),
         _paper(run),
         _analysis(run),
+        _summary(run),
         _appendix(run),
         _errors(run),
     ]
@@ -156,35 +136,56 @@ def _header(run: RunData) -> str:
     )
 
 
-def _overview(run: RunData) -> str:
-    """Per tier: a solver × scenario table of µs per step and the ranking over all."""
-    timing, tracking, xval = (run.tables[k] for k in ("timing", "tracking", "xval"))
-    if timing.empty:
-        return "## Overview\n\n_(no closed-loop results)_\n"
-    tables, rankings = {}, {}
-    for tier in TIERS:
-        tables[tier], rankings[tier] = tier_overview(timing, tracking, xval, tier)
-    lines = [
-        "## Overview\n",
-        "Closed-loop µs per control step of each solver on each scenario, one table per "
-        "timing tier (a time is compared only within its tier; ✗: the closed loop had "
-        "unsolved steps, charged "
-        f"{FAIL_US:g} µs in the ranking), solvers in the order of the shifted geometric mean "
-        "over all scenarios; xval success: the share of the stream's QPs answered within the "
-        "preset's success_tol of the verified optimum, mean over the scenarios.\n",
-        *headline(rankings),
-        "",
-    ]
+def _verdict(run: RunData, ov: Overview) -> str:
+    """The verdict per tier, as sentences that state their accuracy."""
+    if not ov.verdict:
+        return "## Verdict\n\n_(no closed-loop results)_\n"
+    return "\n".join(["## Verdict\n", *[f"- {line}" for line in ov.verdict], ""])
+
+
+def _front(run: RunData, ov: Overview) -> str:
+    """The time–accuracy front: the figure, and its members as a table."""
+    if ov.front.empty:
+        return ""
+    where = ", ".join(f"`{s}`" for s in ov.front_scenarios)
+    path = fig_front(ov.front, ov.families, run.out / "figures" / "front.png")
+    return "\n".join(
+        [
+            "## The time–accuracy front\n",
+            "Each solver at several accuracies (the PLPE methods at tol from 1e-2 to 1e-10, "
+            "every other solver at the presets paper, high and tight): µs per closed-loop step "
+            f"(shifted geometric mean over {where}) against ‖x − x*‖∞ over their streams (worst "
+            "and p99). A point is on the front when no other point of its tier is at least as "
+            "fast and at least as accurate (errors below 1e-14 count as exact). Choose from the "
+            "front the fastest point that is accurate enough for your loop.\n",
+            _img(path, run.out, "front"),
+            "Members of the front:\n",
+            _md(front_table(ov, run.config.get("preset", "")), drop=()),
+        ]
+    )
+
+
+def _overview(run: RunData, ov: Overview) -> str:
+    """Per tier: the ranking at accuracy, and a heat map of the same."""
+    if all(r.empty for r in ov.rankings.values()):
+        return "## Rankings\n\n_(no closed-loop results)_\n"
+    lines = ["## Rankings at accuracy\n", legend(ov) + "\n"]
+    timing = main_point(run["timing"])
     if "host" in timing and timing["host"].nunique() > 1:
         lines.append(
-            f"Times of {timing['host'].nunique()} hosts: the overview ranks those of "
+            f"Times of {timing['host'].nunique()} hosts: the rankings use those of "
             f"`{one_host(timing)['host'].iloc[0]}` only; the appendix lists every host's.\n"
         )
     for tier in TIERS:
-        if not tables[tier].empty:
-            lines += [f"### Tier `{tier}`\n", _md(tables[tier], drop=())]
-    lines.append(_img(figures.fig_overview(run.out, tables, rankings), run.out, "overview"))
+        table = ranking_table(ov, tier)
+        if not table.empty:
+            lines += [f"### Tier `{tier}`\n", _md(table, drop=())]
+    lines.append(_img(figures.fig_overview(run.out, ov.rankings), run.out, "overview"))
     return "\n".join(lines)
+
+
+def _summary(run: RunData) -> str:
+    return "## Summary: every scenario, solver and tier\n\n" + _md(summary_table(run))
 
 
 def _settings(run: RunData) -> str:
@@ -254,7 +255,7 @@ def _streams(run: RunData) -> str:
 
 def _paper(run: RunData) -> str:
     lines = ["## Paper vs rmpbench\n", _PAPER_NOTE]
-    for sc, table in paper_comparison(run.df).items():
+    for sc, table in paper_comparison(run.df, run.paper_point).items():
         if sc in run.scenarios:
             bound = PAPER_ERROR_BOUND[sc]
             lines += [f"### `{sc}` (paper's error bound: {bound:g} m)\n", _md(table)]
@@ -275,7 +276,9 @@ def _appendix(run: RunData) -> str:
     lines = ["## Appendix: per scenario\n"]
     for sc in run.scenarios:
         sel = {
-            k: v[v.scenario == sc].drop(columns="scenario") if "scenario" in v else v
+            k: main_point(v)[main_point(v).scenario == sc].drop(columns=["scenario", "point"])
+            if "scenario" in v
+            else v
             for k, v in run.tables.items()
             if k in ("timing", "tracking", "drift", "xval")
         }
@@ -308,7 +311,7 @@ def _scenario_figures(run: RunData, sc: str) -> list[str]:
     return [
         _img(figures.fig_joints(out, sc, methods[0]), out, "joints") if methods else "",
         _img(figures.fig_errors(out, sc, methods + others), out, "errors"),
-        _img(figures.fig_solve_time(out, sc, run.latency), out, "time"),
+        _img(figures.fig_solve_time(out, sc, main_point(run["latency"])), out, "time"),
     ]
 
 

@@ -1,4 +1,9 @@
-"""Tidy tables (pandas) built from a run's stored case rows."""
+"""Tidy tables (pandas) built from a run's stored case rows.
+
+Every table keeps the case's grid ``point`` ("" for the run's own settings: the paper's
+comparison and the time–accuracy front are points, see :mod:`rmpbench.profile`). Read a run
+folder's tables with :func:`rmpbench.results.load`.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from rmpbench.plpe.methods import METHODS
-from rmpbench.report.paper import PAPER
+from rmpbench.words import Tier
 
 
 def _order(solvers) -> list[str]:
@@ -22,28 +27,50 @@ def cases_frame(rows: list[dict]) -> pd.DataFrame:
 def _kind(df: pd.DataFrame, kind: str) -> pd.DataFrame:
     if df.empty or "kind" not in df:
         return pd.DataFrame()
-    return df[df["kind"] == kind].copy()
+    out = df[df["kind"] == kind].copy()
+    out["point"] = out["point"].fillna("") if "point" in out else ""
+    return out
+
+
+def solver_internal_rows(loops: pd.DataFrame) -> pd.DataFrame:
+    """The solver-internal tier, derived from the python-api closed loops: the same rows with
+    the solver's own clock (``internal_*``) as their times, where the solver keeps one."""
+    if loops.empty or "internal_total" not in loops:
+        return loops.iloc[0:0]
+    rows = loops[(loops["tier"] == Tier.PYTHON_API) & loops["internal_total"].notna()].copy()
+    rows["total_time"] = rows["internal_total"]
+    for q in ("p50", "p99", "max"):
+        if f"internal_{q}" in rows:
+            rows[f"latency_{q}"] = rows[f"internal_{q}"]
+    rows["tier"] = str(Tier.SOLVER_INTERNAL)
+    return rows
 
 
 def timing_table(df: pd.DataFrame) -> pd.DataFrame:
     """Compute time per trajectory over the repeats: median, min, max [s] (Tables II, V),
-    one row per scenario, solver and timing tier.
+    one row per scenario, solver, timing tier and grid point, with µs per step.
 
     Tiers: "compiled" (the whole loop compiled, no Python per step), "python-api" (one
     solve_qp call per step from Python; the loop's wall time), and "solver-internal" (the
     sum of the solver's own per-step solve times in the python-api runs, where it keeps a
-    clock). Times are comparable only within a tier.
+    clock). Times are comparable only within a tier. ``sampled``: the loop ran its first
+    ``steps`` of ``steps_total`` only (its projected time exceeded the run's budget).
     """
     tr = _kind(df, "track")
     if tr.empty:
         return pd.DataFrame()
     tr = tr[tr["status"] != "error"].copy()
-    internal = tr[(tr["tier"] == "python-api") & tr["internal_total"].notna()].copy()
-    internal["total_time"] = internal["internal_total"]
-    internal["tier"] = "solver-internal"
-    both = pd.concat([tr, internal], ignore_index=True)
+    if "timed" in tr:
+        tr = tr[tr["timed"].fillna(True).astype(bool)]
+    if tr.empty:
+        return pd.DataFrame()
+    both = pd.concat([tr, solver_internal_rows(tr)], ignore_index=True)
+    both["per_step"] = both["total_time"] / both["steps"]
+    for col in ("steps_total", "sampled"):
+        if col not in both:
+            both[col] = both["steps"] if col == "steps_total" else False
     # times measured on different hosts are never pooled (nor ranked together)
-    by = ["scenario", "solver", "tier", *(["host"] if "host" in both else [])]
+    by = ["scenario", "solver", "tier", "point", *(["host"] if "host" in both else [])]
     g = both.groupby(by, dropna=False)
     out = pd.DataFrame(
         {
@@ -51,10 +78,12 @@ def timing_table(df: pd.DataFrame) -> pd.DataFrame:
             "median_s": g["total_time"].median(),
             "min_s": g["total_time"].min(),
             "max_s": g["total_time"].max(),
+            "us_per_step": 1e6 * g["per_step"].median(),
             "steps": g["steps"].first(),
+            "steps_total": g["steps_total"].first(),
+            "sampled": g["sampled"].agg(lambda v: bool(np.any(v.fillna(False).astype(bool)))),
         }
     ).reset_index()
-    out["us_per_step"] = 1e6 * out["median_s"] / out.pop("steps")
     return _sorted(_host_last(out))
 
 
@@ -73,7 +102,7 @@ def _host_last(out: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-_TIER_ORDER = {"compiled": 0, "solver-internal": 1, "python-api": 2}
+_TIER_ORDER = {Tier.COMPILED: 0, Tier.SOLVER_INTERNAL: 1, Tier.PYTHON_API: 2}
 
 
 def _sorted(out: pd.DataFrame) -> pd.DataFrame:
@@ -86,7 +115,7 @@ def _sorted(out: pd.DataFrame) -> pd.DataFrame:
             return col.map(_TIER_ORDER)
         return col
 
-    by = [c for c in ("scenario", "tier", "solver") if c in out.columns]
+    by = [c for c in ("scenario", "tier", "solver", "point") if c in out.columns]
     return out.sort_values(by, key=key).reset_index(drop=True)
 
 
@@ -100,7 +129,10 @@ def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
         "scenario",
         "solver",
         "tier",
+        "point",
         "status",
+        "steps",
+        "sampled",
         "drift_norm",
         "max_position_error",
         "iterations_mean",
@@ -125,21 +157,20 @@ def solver_internal_latency(df: pd.DataFrame) -> pd.DataFrame:
     tr = _kind(df, "track")
     if tr.empty or "internal_p50" not in tr:
         return pd.DataFrame()
-    tr = tr[(tr["repeat"] == 0) & (tr["tier"] == "python-api") & tr["internal_p50"].notna()]
-    out = tr[["scenario", "solver"]].copy()
-    out["tier"] = "solver-internal"
+    rows = solver_internal_rows(tr[tr["repeat"] == 0])
+    out = rows[["scenario", "solver", "tier", "point"]].copy()
     for q in ("p50", "p99", "max"):
-        out[f"us_{q}"] = 1e6 * tr[f"internal_{q}"]
-    out["host"] = tr["host"] if "host" in tr else None
+        out[f"us_{q}"] = 1e6 * rows[f"latency_{q}"]
+    out["host"] = rows["host"] if "host" in rows else None
     return _sorted(out)
 
 
 def _one_tier(tr: pd.DataFrame) -> pd.DataFrame:
     """One row per scenario and solver: the compiled run where there is one (the trajectory
     does not depend on the tier, up to the solver's accuracy)."""
-    rank = tr["tier"].map({"compiled": 0}).fillna(1)
-    first = tr.assign(_rank=rank).sort_values("_rank")
-    return first.drop_duplicates(["scenario", "solver"]).drop(columns="_rank")
+    rank = tr["tier"].map({Tier.COMPILED: 0}).fillna(1)
+    first = tr.assign(_rank=rank).sort_values("_rank", kind="stable")
+    return first.drop_duplicates(["scenario", "solver", "point"]).drop(columns="_rank")
 
 
 def drift_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -152,7 +183,7 @@ def drift_table(df: pd.DataFrame) -> pd.DataFrame:
         (c for c in tr.columns if c.startswith("drift_") and c[6:].isdigit()),
         key=lambda c: int(c[6:]),
     )
-    out = tr.reindex(columns=["scenario", "solver", *joints, "drift_norm", "host"]).copy()
+    out = tr.reindex(columns=["scenario", "solver", "point", *joints, "drift_norm", "host"]).copy()
     return _sorted(out)
 
 
@@ -167,10 +198,14 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
         "scenario",
         "solver",
         "tier",
+        "point",
         "status",
         "problems",
+        "sampled",
         "success_rate",
+        "success_tol",
         "x_error_median",
+        "x_error_p99",
         "x_error_worst",
         "objective_gap_worst",
         "violation_worst",
@@ -184,7 +219,8 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
     out = xv.reindex(columns=cols).copy()
     # relative to the best of the same scenario, tier and host (times of two hosts are
     # never ranked together)
-    best = out.groupby(["scenario", "tier", "host"], dropna=False)["time_sgm"].transform("min")
+    by = ["scenario", "tier", "point", "host"]
+    best = out.groupby(by, dropna=False)["time_sgm"].transform("min")
     out["sgm_ratio"] = out["time_sgm"] / best
     out["time_us_median"] = 1e6 * out.pop("time_median")
     out["internal_us_median"] = 1e6 * out.pop("internal_median")
@@ -201,13 +237,18 @@ def stream_table(df: pd.DataFrame) -> pd.DataFrame:
     ).reset_index(drop=True)
 
 
-def paper_comparison(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
-    """The paper's Tables II-V beside this run, per paper scenario, with time rankings."""
+def paper_comparison(df: pd.DataFrame, point: str = "") -> dict[str, pd.DataFrame]:
+    """The paper's Tables II-V beside this run's compiled tier at grid point ``point`` (the
+    run's cases at preset "paper"), per paper scenario, with time rankings."""
+    from rmpbench.paper import PAPER
+
     timing = timing_table(df)
-    timing = timing[timing.tier == "compiled"] if not timing.empty else timing
+    if not timing.empty:
+        timing = timing[(timing.tier == Tier.COMPILED) & (timing.point == point)]
     timing = one_host(timing)  # rank times of one host only
     drift = tracking_table(df)
-    drift = drift[drift.tier == "compiled"] if not drift.empty else drift
+    if not drift.empty:
+        drift = drift[(drift.tier == Tier.COMPILED) & (drift.point == point)]
     out = {}
     for scenario, (times, drifts, t_no, d_no) in PAPER.items():
         rows = []

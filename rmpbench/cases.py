@@ -1,0 +1,374 @@
+"""The cases of a run or a sweep, as the workers run them.
+
+A case is one unit of work, at one grid point (:class:`rmpbench.grid.Point`; empty: the
+run's own settings):
+
+- ``stream``: a scenario's subproblem stream with its verified optima (untimed);
+- ``track``: one closed loop of a scenario with a solver in one timing tier (compiled:
+  no Python per step; python-api: one ``solve_qp`` call per step);
+- ``xval``: a solver over the identical QPs of the stream, every answer scored against the
+  verified optimum (timed or, for the time–accuracy front's extra points, untimed).
+
+Each case function returns ``{"row": record, "files": {path in the run folder: arrays}}``
+and never raises: an exception becomes a row of status "error". The client stores both.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+
+from rmpbench.grid import Point
+from rmpbench.metrics import percentiles, shifted_geometric_mean
+from rmpbench.quick import quick
+from rmpbench.registry import get_solver
+from rmpbench.scenario import Scenario, ScenarioSource, with_changes
+from rmpbench.status import Status
+from rmpbench.stream import SubproblemStream, solve_along, subproblems
+from rmpbench.tracking import Trajectory, track
+from rmpbench.words import CaseStatus, Tier
+
+#: Steps of the untimed passes that compile (or load) a solver's kernels before its timed
+#: loop, and from which the loop's duration is projected.
+WARM_STEPS = 20
+#: QPs of the untimed pass that projects a stream pass's duration.
+PROBE_QPS = 20
+
+
+class Kind(StrEnum):
+    """What a case does."""
+
+    STREAM = "stream"
+    TRACK = "track"
+    XVAL = "xval"
+
+
+@dataclass(frozen=True)
+class CaseSettings:
+    """What every case of a run does, as data (sent to the workers, in the fingerprint).
+
+    Attributes:
+        preset: the run's accuracy preset (a point may name another).
+        xval_stride: keep every xval_stride-th QP of each stream.
+        case_time_limit: [s] a python-api loop still running then stops (NOT_RUN steps);
+            the engine ends any case running longer.
+        loop_budget: [s] a closed loop projected (from its warm-up) to run longer runs its
+            first steps only, as many as fit, at least ``min_steps``.
+        xval_budget: [s] likewise for a pass over a stream: every j-th QP.
+        min_steps: the fewest steps a sampled loop keeps.
+        python_api_steps: python-api loops run their first steps only (0: all).
+        sgm_shift, sgm_fail_time: [s] the shifted geometric mean of per-QP times, and the
+            time charged to a QP not answered within success_tol (qpbenchmark's rule).
+        quick: every scenario at the quick control step (rmpbench.quick).
+    """
+
+    preset: str = "high"
+    xval_stride: int = 10
+    case_time_limit: float = 120.0
+    loop_budget: float = 2.0
+    xval_budget: float = 5.0
+    min_steps: int = 50
+    python_api_steps: int = 2000
+    sgm_shift: float = 1e-5
+    sgm_fail_time: float = 1e-1
+    quick: bool = False
+
+    def scenario(self, source: ScenarioSource, point: Point | None = None) -> Scenario:
+        """The scenario as the run uses it: the point's parameters, then the quick step."""
+        sc = (point or Point()).scenario(source)
+        if self.quick:
+            sc = with_changes(sc, tau=quick().tau_for(sc))
+        if sc.steps < 1:
+            raise ValueError(f"{source.where}: T = {sc.T} s at τ = {sc.tau} s gives no step")
+        return sc
+
+    def loop_steps(self, steps: int, per_step: float, tier: str) -> int:
+        """How many of a loop's ``steps`` to run, given a projected ``per_step`` [s]."""
+        cap = steps
+        if tier == Tier.PYTHON_API and self.python_api_steps > 0:
+            cap = min(cap, self.python_api_steps)
+        if math.isfinite(per_step) and per_step * cap > self.loop_budget:
+            cap = max(min(self.min_steps, steps), int(self.loop_budget / per_step))
+        return min(cap, steps)
+
+    def xval_every(self, problems: int, per_qp: float) -> int:
+        """Take every j-th QP of a stream pass, given a projected ``per_qp`` [s]."""
+        if not math.isfinite(per_qp) or per_qp * problems <= self.xval_budget:
+            return 1
+        return max(1, math.ceil(per_qp * problems / self.xval_budget))
+
+
+@dataclass(frozen=True)
+class Case:
+    """One case; ``key`` names its record (scenario names only, never paths).
+
+    Solver names hold no "__" and no "=", and a point's parts are ``NAME=value``: read from
+    the right, a key gives back its case, so no two cases share one.
+    """
+
+    kind: Kind
+    scenario: str
+    solver: str = ""
+    tier: str = ""
+    point: Point = field(default_factory=Point)
+    repeat: int = 0
+    timed: bool = True
+
+    @property
+    def key(self) -> str:
+        if self.kind == Kind.STREAM:
+            parts = [self.scenario, *self.point.scenario_part().key_parts]
+        elif self.kind == Kind.XVAL:
+            parts = [self.scenario, self.solver, *self.point.key_parts]
+        else:
+            parts = [self.scenario, self.solver, self.tier, *self.point.key_parts]
+            parts.append(f"r{self.repeat}")
+        return "__".join([str(self.kind), *parts])
+
+    @property
+    def stream_key(self) -> str:
+        """The key of the stream case this case reads (xval)."""
+        return Case(Kind.STREAM, self.scenario, point=self.point.scenario_part()).key
+
+    def fields(self) -> dict[str, Any]:
+        """The record fields that name this case."""
+        out: dict[str, Any] = {
+            "kind": str(self.kind),
+            "scenario": self.scenario,
+            "solver": self.solver,
+            "tier": str(self.tier),
+            "repeat": self.repeat,
+            "point": self.point.label,
+            "key": self.key,
+        }
+        out.update({f"param {k}": v for k, v in self.point.items})
+        return out
+
+
+def stream_file(case: Case) -> str:
+    """The file of the stream ``case`` reads or writes, relative to the run folder."""
+    return f"streams/{case.stream_key.removeprefix('stream__')}.npz"
+
+
+def steps_file(case: Case) -> str:
+    """The per-step arrays of a track (repeat 0) or xval case, relative to the run folder:
+    ``steps/SCENARIO__SOLVER__TIER[__POINT].npz``, ``steps/xval__SCENARIO__SOLVER[__POINT].npz``."""
+    name = case.key.removesuffix("__r0")
+    return f"steps/{name.removeprefix('track__')}.npz"
+
+
+def case_status(status: np.ndarray) -> CaseStatus:
+    """A closed loop's case status from its per-step Status values."""
+    if np.any(status == Status.NOT_RUN):
+        return CaseStatus.TIME_LIMIT
+    if np.any(status != Status.SOLVED):
+        return CaseStatus.FAILED
+    return CaseStatus.OK
+
+
+# --------------------------------------------------------------------------- the kinds
+
+
+def run_stream(s: CaseSettings, case: Case, source: ScenarioSource, _: Any = None) -> dict:
+    """The stream of the case's scenario (at its scenario point), with verified optima."""
+    sc = s.scenario(source, case.point)
+    start = time.perf_counter()
+    stream = subproblems(sc, stride=s.xval_stride)
+    arrays = {"scenario": np.array(case.scenario)}
+    arrays.update({k: v for k, v in stream.__dict__.items() if k != "scenario"})
+    row = {
+        "status": CaseStatus.OK,
+        "problems": len(stream),
+        "active_fraction": stream.active_fraction,
+        "seconds": time.perf_counter() - start,
+        "steps": sc.steps,
+        "tau": sc.tau,
+    }
+    return {"row": row, "files": {stream_file(case): arrays}}
+
+
+def compile_loops(sc: Scenario, solver: str, preset: str, tier: str, **settings: Any) -> float:
+    """Compile (or load from numba's cache) what the loop of ``solver`` in ``tier`` runs,
+    on the first steps of ``sc``, untimed; the time of one step [s] projected from a second
+    pass (compiled tier: the loop with the per-step clock), once the first has loaded
+    everything."""
+    run = {"preset": preset, "tier": tier, "max_steps": WARM_STEPS, **settings}
+    track(sc, solver, **run)
+    again = track(sc, solver, record_times=tier == Tier.COMPILED, **run)
+    return again.total_time / max(1, again.steps)
+
+
+def _loop_row(tr: Trajectory, total_steps: int) -> dict[str, Any]:
+    row = {k: v for k, v in tr.metrics().items() if k != "drift"}
+    row["steps"] = tr.steps
+    row["steps_total"] = total_steps
+    row["sampled"] = tr.steps < total_steps
+    if row["sampled"]:  # the drift of a path not closed is no drift
+        for k in [k for k in row if k.startswith("drift")]:
+            row[k] = np.nan
+    internal = tr.internal_time
+    known = np.isfinite(internal)
+    # the solver's own clock summed over the steps it timed (NaN where it has no clock)
+    row["internal_total"] = float(np.sum(internal[known])) if known.all() else np.nan
+    row.update({f"internal_{k}": v for k, v in percentiles(internal).items()})
+    row["status"] = case_status(tr.status)
+    row["message"] = tr.message
+    return row
+
+
+def run_track(s: CaseSettings, case: Case, source: ScenarioSource, _: Any = None) -> dict:
+    """One closed loop (repeat 0 also keeps its per-step arrays and, in the compiled tier,
+    times every step in a second pass: the clock costs some 40 ns a step, so the loop's
+    total time comes from the untimed pass)."""
+    sc = s.scenario(source, case.point)
+    preset = case.point.preset(s.preset)
+    settings = case.point.solver_settings()
+    per_step = compile_loops(sc, case.solver, preset, case.tier, **settings)  # untimed
+    steps = s.loop_steps(sc.steps, per_step, case.tier)
+    run = {"preset": preset, "tier": case.tier, "max_steps": steps, **settings}
+    tr = track(sc, case.solver, time_limit=s.case_time_limit, **run)
+    if case.tier == Tier.COMPILED and case.repeat == 0:
+        tr.step_time = track(sc, case.solver, record_times=True, **run).step_time
+    row = _loop_row(tr, sc.steps)
+    row.update({f"latency_{k}": v for k, v in percentiles(tr.step_time).items()})
+    row["tau"] = sc.tau
+    row["preset"] = preset
+    files = {}
+    if case.repeat == 0:
+        files[steps_file(case)] = {
+            "t": tr.t,
+            **{k: getattr(tr, k) for k in ("theta", "theta_dot", "r_desired", "r_actual")},
+            **{k: getattr(tr, k) for k in ("status", "iterations", "step_time", "internal_time")},
+            **{k: getattr(tr, k) for k in ("q_min", "q_max", "qd_min", "qd_max")},
+        }
+    return {"row": row, "files": files}
+
+
+def stream_of(result: Any, case: Case) -> SubproblemStream:
+    """The stream in a stream case's result (a Ref's value)."""
+    files = result.get("files", {}) if isinstance(result, dict) else {}
+    arrays = files.get(stream_file(case))
+    if arrays is None:
+        message = result.get("row", {}).get("message", "") if isinstance(result, dict) else ""
+        raise RuntimeError(f"the subproblem stream of {case.scenario} is missing ({message})")
+    fields = dict(arrays)
+    fields["scenario"] = str(fields["scenario"])
+    return SubproblemStream(**fields)
+
+
+def run_xval(s: CaseSettings, case: Case, source: ScenarioSource, stream_result: Any) -> dict:
+    """The solver over the stream, warm-started in sequence, scored against x*."""
+    stream = stream_of(stream_result, case)
+    preset = case.point.preset(s.preset)
+    settings = case.point.solver_settings()
+    probe = solve_along(stream, case.solver, preset, warm=True, sel=slice(0, PROBE_QPS), **settings)
+    every = s.xval_every(len(stream), float(np.median(probe.time_s)))
+    sel = slice(None, None, every)
+    along = solve_along(stream, case.solver, preset, warm=True, sel=sel, **settings)
+    k = np.arange(len(stream))[sel]
+    arr = {
+        "k": k,
+        "status": np.array([Status(v).label for v in along.status]),
+        "passed": along.passed,
+        "x_error": along.x_error,
+        "objective_gap": along.objective_gap,
+        "violation": along.violation,
+        "time_s": along.time_s,
+        "internal_s": along.internal_s,
+        "iterations": along.iterations,
+    }
+    charged = np.where(along.passed, along.time_s, s.sgm_fail_time)
+    internal = np.where(along.passed, along.internal_s, s.sgm_fail_time)
+    row = {
+        "status": CaseStatus.OK,
+        "tier": along.tier,
+        **along.summary(),
+        "x_error_p99": float(np.quantile(along.x_error, 0.99, method="higher"))
+        if k.size
+        else np.nan,
+        "stream_problems": len(stream),
+        "sampled": every > 1,
+        "time_sgm": shifted_geometric_mean(charged, s.sgm_shift),
+        "internal_sgm": shifted_geometric_mean(internal, s.sgm_shift)
+        if np.isfinite(along.internal_s).any()
+        else np.nan,
+        "success_tol": along.success_tol,
+        "preset": preset,
+        "message": along.message,
+    }
+    if not case.timed:  # an accuracy point: its times were taken beside other work
+        for col in ("time_median", "internal_median", "time_sgm", "internal_sgm"):
+            row[col] = np.nan
+    return {"row": row, "files": {steps_file(case): arr}}
+
+
+RUNNERS: dict[Kind, Callable[..., dict]] = {
+    Kind.STREAM: run_stream,
+    Kind.TRACK: run_track,
+    Kind.XVAL: run_xval,
+}
+
+
+def run_case(s: CaseSettings, case: Case, source: ScenarioSource, stream: Any = None) -> dict:
+    """Run one case (on a worker); never raises: an exception becomes status "error".
+
+    ``stream`` is the stream case's result (xval cases only).
+    """
+    start = time.perf_counter()
+    try:
+        out = RUNNERS[case.kind](s, case, source, stream)
+    except Exception as exc:
+        out = {
+            "row": {
+                "status": CaseStatus.ERROR,
+                "message": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(limit=5),
+            },
+            "files": {},
+        }
+    row = out["row"]
+    tier = row.get("tier")
+    row.update(case.fields())
+    if case.kind == Kind.XVAL and tier:
+        row["tier"] = str(tier)
+    row["status"] = str(row["status"])
+    if case.solver:
+        row["family"] = str(getattr(get_solver(case.solver), "family", ""))
+    row["elapsed"] = time.perf_counter() - start
+    return out
+
+
+def jit_warm_up(scenario: Scenario, solver: str, preset: str) -> dict[str, Any]:
+    """Compile what ``solver``'s cases run (closed loop with and without the per-step clock,
+    python-api solve, stream kernel) on the first steps of ``scenario``, so that numba's
+    cache holds it when the timed cases start. Untimed; never raises."""
+    start = time.perf_counter()
+    row: dict[str, Any] = {"status": CaseStatus.OK, "message": ""}
+    try:
+        compile_loops(scenario, solver, preset, Tier.COMPILED)
+        compile_loops(scenario, solver, preset, Tier.PYTHON_API)
+        solve_along(subproblems(scenario, max_steps=WARM_STEPS), solver, preset, warm=True)
+    except Exception as exc:
+        row = {"status": CaseStatus.ERROR, "message": f"{type(exc).__name__}: {exc}"}
+    row.update(kind="warmup", scenario=scenario.name, solver=solver, tier="", repeat=0)
+    row["status"] = str(row["status"])
+    row["key"] = f"warmup__{solver}"
+    row["elapsed"] = time.perf_counter() - start
+    return {"row": row, "files": {}}
+
+
+def has_kernel(solver: str) -> bool:
+    """Whether ``solver`` runs in the compiled tier."""
+    return bool(getattr(get_solver(solver), "has_kernel", False))
+
+
+def settings_dict(s: CaseSettings) -> dict[str, Any]:
+    """The case settings as a flat dict (config.json, the fingerprint)."""
+    return asdict(s)
