@@ -138,6 +138,20 @@ class RunConfig:
         chosen = ScenarioSet([self.scenario_files.get(n, n) for n in self.scenarios])
         return chosen.sources()
 
+    def check(self) -> dict[str, ScenarioSource]:
+        """Read every scenario and build it at every point of every case set, before any
+        worker starts; the sources. ValueError names the scenario and the point."""
+        sources = self.sources()
+        for s in self.case_sets:
+            for point in dict.fromkeys(p.scenario_part() for p in s.points):
+                for name in s.scenarios:
+                    try:
+                        self.settings.scenario(sources[name], point)
+                    except ValueError as exc:
+                        at = f" at {point.label}" if point else ""
+                        raise ValueError(f"scenario {name}{at}: {exc}") from None
+        return sources
+
     def solvers(self) -> list[str]:
         """Every solver of the run, in order of first appearance."""
         names = [n for s in self.case_sets for n in (*s.loop_solvers, *s.xval_solvers)]
@@ -297,7 +311,7 @@ def execute(
     solvers = config.solvers()
     for solver in solvers:
         get_solver(solver)
-    sources = config.sources()
+    sources = config.check()
     inputs = fingerprint_inputs(config, sources)
     store = Store(config.out)
     env = environment()

@@ -232,6 +232,7 @@ def sweep_table(rows: list[dict]) -> pd.DataFrame:
         acc = xval[["scenario", "solver", "point", "success_rate", "x_error_worst", "x_error_p99"]]
         loops = loops.merge(acc, on=["scenario", "solver", "point"], how="left")
     params = [c for c in loops.columns if c.startswith("param ")]
+    loops = loops.drop(columns=[c[6:] for c in params if c[6:] in loops.columns])
     loops = loops.rename(columns={c: c[6:] for c in params})
     cols = [c for c in [*(c[6:] for c in params), *_FIRST, *_METRICS] if c in loops.columns]
     order = {k: i for i, k in enumerate(loops["key"])} if "key" in loops else None

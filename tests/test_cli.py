@@ -12,19 +12,20 @@ import pytest
 
 import rmpbench
 from rmpbench.cli import main
-from rmpbench.runner import RunConfig, execute, load_run_settings
+from rmpbench.profile import run_config
+from rmpbench.quick import quick
+from rmpbench.run import execute
 from rmpbench.scenario import load_scenario
 from rmpbench.tracking import track
 
-QUICK_TAU = load_run_settings("quick")["tau"]
+QUICK_TAU = quick().tau
 
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    code = main(
-        ["run", "--scenarios", "four_petals", "--solvers", "E47,daqp", "--quick", "--out", str(out)]
-    )
+    args = ["run", "--scenarios", "four_petals", "--solvers", "E47,daqp", "--quick"]
+    code = main([*args, "--out", str(out), "--preset", "paper", "--no-front"])
     return code, out
 
 
@@ -87,16 +88,8 @@ class _Stop(Exception):
 
 
 def _config(out, **kw):
-    settings = load_run_settings("quick")
-    settings.pop("track_families")
-    return RunConfig(
-        scenarios=["five_star"],
-        solvers=["E47", "M4", "daqp"],
-        out=str(out),
-        track_solvers=["E47", "M4", "daqp"],
-        **settings,
-        **kw,
-    )
+    return run_config(["five_star"], ["E47", "M4", "daqp"], out=str(out), quick=True,
+                      preset="paper", front=False, **kw)  # fmt: skip
 
 
 def _stable(out):

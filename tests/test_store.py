@@ -14,7 +14,8 @@ import pandas as pd
 import pytest
 
 from rmpbench.cli import main
-from rmpbench.runner import RunConfig, load_run_settings, run_scenario, run_settings
+from rmpbench.fingerprint import fingerprint_inputs
+from rmpbench.profile import run_config
 from rmpbench.scenario import load_scenario, scenario_source
 from rmpbench.store import Store, differences, fingerprint
 from rmpbench.tracking import track
@@ -43,7 +44,10 @@ def snapshot(folder: Path) -> dict[str, tuple[int, int]]:
 
 
 def run_args(scenario: Path | str, out: Path, *extra: str) -> list[str]:
-    return ["run", "--scenarios", str(scenario), "--solvers", SOLVERS, "--out", str(out), *extra]
+    return [
+        "run", "--scenarios", str(scenario), "--solvers", SOLVERS, "--out", str(out),
+        "--preset", "paper", "--no-front", *extra,
+    ]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -76,26 +80,36 @@ def _stable_tables(out: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 def _settings(**kw):
-    base = load_run_settings("quick")
-    base.pop("track_families")
-    base.update(kw.pop("run", {}))
-    cfg = RunConfig(
-        scenarios=kw.pop("scenarios", ["four_petals"]),
-        solvers=kw.pop("solvers", ["E47", "daqp"]),
-        track_solvers=["E47", "daqp"],
-        **base,
-        **kw,
+    """The fingerprint inputs of a quick run (E47 and daqp on four_petals unless ``kw``
+    changes them; ``settings``: case settings to change)."""
+    from dataclasses import replace
+
+    cfg = run_config(
+        kw.pop("scenarios", ["four_petals"]),
+        kw.pop("solvers", ["E47", "daqp"]),
+        out="unused",
+        preset=kw.pop("preset", "paper"),
+        quick=kw.pop("quick", True),
+        repeats=kw.pop("repeats", None),
+        paper=False,
+        front=False,
     )
-    return run_settings(cfg, cfg.sources())
+    cfg.settings = replace(cfg.settings, **kw.pop("settings", {}))
+    assert not kw, kw
+    return fingerprint_inputs(cfg, cfg.sources())
 
 
 @pytest.mark.parametrize(
     ("change", "named"),
     [
         ({"preset": "high"}, "preset: 'paper' there, 'high' here"),
-        ({"run": {"repeats": 3}}, "run repeats: 1 there, 3 here"),
-        ({"run": {"tau": 0.01}}, "scenario four_petals: tau: 0.02 there, 0.01 here"),
-        ({"solvers": ["E47"]}, "solvers: ['E47', 'daqp'] there, ['E47'] here"),
+        ({"repeats": 3}, "set run: repeats: 1 there, 3 here"),
+        ({"quick": False}, "scenario four_petals: tau: 0.02 there, 0.001 here"),
+        ({"settings": {"xval_stride": 3}}, "run xval_stride: 5 there, 3 here"),
+        (
+            {"solvers": ["E47"]},
+            "set run: solvers on the stream: ['E47', 'daqp'] there, ['E47'] here",
+        ),
     ],
 )
 def test_the_fingerprint_changes_with_each_setting_and_names_it(change, named):
@@ -329,8 +343,8 @@ def test_a_folder_in_use_is_refused(small_run, tmp_path, capsys):
 
 def test_quick_never_gives_a_scenario_without_steps(tmp_path):
     toml = short_toml(tmp_path, "brief", T=0.015)
-    cfg = RunConfig(scenarios=[str(toml)], solvers=["E47"], tau=0.02, min_steps=20, quick=True)
-    sc = run_scenario(cfg, cfg.sources()["brief"])
+    cfg = run_config([str(toml)], ["E47"], out="unused", quick=True, paper=False, front=False)
+    sc = cfg.settings.scenario(cfg.sources()["brief"])
     assert sc.steps == 15 and sc.tau == pytest.approx(0.001)  # its own τ: T / 20 is finer
     out = tmp_path / "out"
     args = ["run", "--scenarios", str(toml), "--solvers", "E47", "--quick", "--out", str(out)]

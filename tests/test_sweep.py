@@ -8,8 +8,9 @@ import pytest
 
 from rmpbench.bench import planar_scenario
 from rmpbench.cli import main
+from rmpbench.grid import parse_grid
 from rmpbench.scenario import with_changes
-from rmpbench.sweep import SweepSpec, load_sweep_file, parse_grid
+from rmpbench.sweep import SweepSpec, load_sweep_file
 from rmpbench.tracking import track
 
 PLANAR = """\

@@ -112,9 +112,14 @@ def _check_engine(args: argparse.Namespace) -> None:
 
 
 def _execute(config, args, argv, command: str) -> bool:
-    """Run ``config``'s cases under the progress bar; False when interrupted."""
+    """Check ``config`` (every scenario at every point), then run its cases under the
+    progress bar; False when interrupted."""
     from rmpbench.run import execute
 
+    try:
+        config.check()
+    except (ValueError, OSError) as exc:
+        raise UsageError(str(exc)) from None
     return _with_progress(
         lambda **kw: execute(config, resume=args.resume, **kw),
         config.cases(),
