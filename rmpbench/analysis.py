@@ -17,8 +17,6 @@ holds them gets the analysis section in its report.md.
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,6 +25,7 @@ import pandas as pd
 from rmpbench.plpe.form import dense_rule, plpe_form
 from rmpbench.plpe.methods import METHODS
 from rmpbench.presets import load_preset
+from rmpbench.quick import quick_scenario
 from rmpbench.reference import reference_qp
 from rmpbench.registry import available_solvers, solve_qp
 from rmpbench.scenario import load_scenario
@@ -222,7 +221,9 @@ def efficiency(name: str = "four_petals", tau: float | None = None, repeats: int
     Returns one row per quantity with a column per solver (NaN where it does not apply).
     """
     from rmpbench.bench import bench_loop, bench_stream, fixed_cost, ns_per_iteration
-    from rmpbench.tracking import COMPILED
+    from rmpbench.words import Tier
+
+    COMPILED = Tier.COMPILED
 
     sc = load_scenario(name, **({} if tau is None else {"tau": tau}))
     stream = subproblems(sc)
@@ -253,34 +254,31 @@ def efficiency(name: str = "four_petals", tau: float | None = None, repeats: int
     return table.reset_index()
 
 
-def run_analysis(
-    scenarios: list[str], out: str | Path, *, quick: bool = False, progress=print
-) -> Path:
-    """Run every study on ``scenarios`` and write out/analysis/{*.csv, *.png, analysis.md}."""
-    from rmpbench.fidelity import counterexample_markdown, m3_readings, theorem3_counterexample
-    from rmpbench.report.analysis import analysis_section, plot_convergence, plot_lambda
+def _scenario(name: str, quick: bool):
+    sc = load_scenario(name)
+    return quick_scenario(sc) if quick else sc
 
-    out = Path(out) / "analysis"
-    out.mkdir(parents=True, exist_ok=True)
-    tau = 0.01 if quick else None
+
+def run_analysis(scenarios: list[str], *, quick: bool = False, progress=print) -> dict[str, Any]:
+    """Run every study on ``scenarios``: the tables (DataFrames; ``convergence`` keeps each
+    trace), the exact counterexample to Theorem 3 and what was run (``meta``); see
+    :func:`rmpbench.report.analysis.write_analysis` for the files."""
+    from rmpbench.fidelity import m3_readings, theorem3_counterexample
+
+    tau = quick_scenario(load_scenario(PAPER_PATHS[0])).tau if quick else None
     conv_rows, thm_rows = [], []
     for name in scenarios:
         progress(f"convergence and Theorem 3: {name}")
-        sc = load_scenario(name, **({} if tau is None else {"tau": tau}))
-        stream = subproblems(sc)
+        stream = subproblems(_scenario(name, quick))
         steps = representative(stream, 2 if quick else 3)
         conv = convergence(stream, steps, 5000 if quick else 20000)
         conv.insert(0, "scenario", name)
-        plot_convergence(conv, name, out / f"convergence_{name}.png")
-        conv_rows.append(conv.drop(columns="trace"))
+        conv_rows.append(conv)
         thm = theorem3(stream, steps, 300 if quick else 2000)
         thm.insert(0, "scenario", name)
         thm_rows.append(thm)
-    conv = pd.concat(conv_rows, ignore_index=True)
-    thm = pd.concat(thm_rows, ignore_index=True)
     progress("drift against lambda")
     lam = drift_vs_lambda(PAPER_PATHS, LAMBDAS, tau)
-    plot_lambda(lam, out / "drift_vs_lambda.png")
     progress("accuracy against tol, tau, kappa")
     acc = accuracy_vs_settings(
         PAPER_PATHS, LEVELS, (0.01, 0.001) if quick else (0.01, 0.001, 0.0001), (0.0, 10.0)
@@ -291,23 +289,18 @@ def run_analysis(
         ["four_petals", *stressed], [*METHODS, "daqp"], "paper", tau, stride=10 if quick else 5
     )
     progress("Theorem 3's smallest counterexample (exact arithmetic)")
-    (out / "counterexample.md").write_text(counterexample_markdown(theorem3_counterexample()))
+    example = theorem3_counterexample()
     progress("M3's readings on the paper's paths (preset paper)")
     m3 = m3_readings(quick, presets=("paper",))
     progress("efficiency: E47 against DAQP, compiled tier")
-    eff = efficiency(tau=tau)
     tables = {
-        "efficiency": eff,
+        "efficiency": efficiency(tau=tau),
         "m3_readings": m3,
-        "convergence": conv,
-        "theorem3": thm,
+        "convergence": pd.concat(conv_rows, ignore_index=True),
+        "theorem3": pd.concat(thm_rows, ignore_index=True),
         "drift_vs_lambda": lam,
         "accuracy": acc,
         "stress": st,
     }
-    for key, table in tables.items():
-        table.to_csv(out / f"{key}.csv", index=False)
-    (out / "meta.json").write_text(json.dumps({"scenarios": scenarios, "quick": quick}))
-    md = out / "analysis.md"
-    md.write_text("# rmpbench analysis\n\n" + analysis_section(out, heading="##"))
-    return md
+    meta = {"scenarios": scenarios, "quick": quick, "tau": tau}
+    return {"tables": tables, "counterexample": example, "meta": meta}

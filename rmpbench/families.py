@@ -4,14 +4,9 @@
   configurations, bounds of the form of eq. (10)), many with a bound active at the optimum.
 - :func:`random_family`: random feasible problems, n from 3 to 12, general symmetric positive
   definite H, bounds active at the optimum in most.
-
-``python -m rmpbench.families`` prints, for each method, the share solved, iterations and time
-on both families, at presets "paper" and "high", cold and warm started.
 """
 
 from __future__ import annotations
-
-import argparse
 
 import numpy as np
 
@@ -68,63 +63,3 @@ def random_family(count: int = 200, seed: int = 1) -> list[QP]:
         c = rng.normal(scale=3.0, size=n)
         out.append(make_qp(H, c, J, J @ x_f, lb, ub))
     return out
-
-
-def _table(family: str, problems: list[QP], preset: str) -> list[dict]:
-    import time
-
-    from rmpbench.plpe.methods import METHODS
-    from rmpbench.reference import compare, reference_qp
-    from rmpbench.registry import solve_qp
-
-    refs = [reference_qp(qp) for qp in problems]
-    rows = []
-    for method in METHODS:
-        for start in ("cold", "warm"):
-            iters, times, solved, worst = [], [], 0, 0.0
-            for qp, ref in zip(problems, refs, strict=True):
-                warm = None
-                if start == "warm":
-                    # warm start: the reference optimum of the problem with c perturbed by 1 %
-                    warm = np.concatenate([ref.x, ref.dual]) * 1.01
-                solve_qp(method, qp, preset=preset, warm_start=warm)  # compile, cache
-                t0 = time.perf_counter()
-                sol = solve_qp(method, qp, preset=preset, warm_start=warm)
-                times.append(time.perf_counter() - t0)
-                iters.append(sol.iterations)
-                if sol.solved:
-                    solved += 1
-                    worst = max(worst, compare(sol, ref).x_error)
-            rows.append(
-                {
-                    "family": family,
-                    "preset": preset,
-                    "method": method,
-                    "start": start,
-                    "solved": f"{solved}/{len(problems)}",
-                    "iter_median": float(np.median(iters)),
-                    "iter_max": int(np.max(iters)),
-                    "us_median": 1e6 * float(np.median(times)),
-                    "worst_x_error_solved": worst,
-                }
-            )
-    return rows
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Print the method table on both families (see the module docstring)."""
-    import pandas as pd
-
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--count", type=int, default=None, help="problems per family")
-    args = parser.parse_args(argv)
-    rows = []
-    for preset in ("paper", "high"):
-        rmp = rmp_family(args.count or 60)
-        rnd = random_family(args.count or 200)
-        rows += _table("rmp", rmp, preset) + _table("random", rnd, preset)
-    print(pd.DataFrame(rows).to_markdown(index=False, floatfmt=".3g"))
-
-
-if __name__ == "__main__":
-    main()

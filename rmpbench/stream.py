@@ -25,7 +25,8 @@ from rmpbench.registry import get_solver, solve_qp
 from rmpbench.scenario import Scenario
 from rmpbench.scheme import build_step
 from rmpbench.status import Status
-from rmpbench.tracking import COMPILED, PYTHON_API, as_scenario, reference_arrays
+from rmpbench.tracking import as_scenario, reference_arrays
+from rmpbench.words import Tier
 
 _FIELDS = ("H", "c", "J", "rdot", "lb", "ub")
 
@@ -208,18 +209,18 @@ def solve_along(
     """
     entry = get_solver(solver)
     compiled = getattr(entry, "has_kernel", False)
-    tier = tier or (COMPILED if compiled else PYTHON_API)
+    tier = tier or (Tier.COMPILED if compiled else Tier.PYTHON_API)
     spec = load_preset(preset)
     arrays = stream.arrays(sel)
-    if tier == COMPILED:
+    if tier == Tier.COMPILED:
         if not compiled:
-            raise ValueError(f"tier: {solver} has no compiled kernel; use tier {PYTHON_API!r}")
+            raise ValueError(f"tier: {solver} has no compiled kernel; use tier 'python-api'")
         raw = _along_compiled(entry, spec, arrays, warm, settings)
-    elif tier == PYTHON_API:
+    elif tier == Tier.PYTHON_API:
         raw = _along_python(solver, preset, stream, sel, warm, settings)
     else:
-        raise ValueError(f"tier: must be {COMPILED!r} or {PYTHON_API!r}, got {tier!r}")
-    if tier == COMPILED:
+        raise ValueError(f"tier: must be 'compiled' or 'python-api', got {tier!r}")
+    if tier == Tier.COMPILED:
         _check_compiled(raw, arrays, spec)
     return _scored(raw, arrays, stream.x_ref[sel], solver, preset, tier, warm, spec)
 

@@ -88,11 +88,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """``rmpbench bench``: bench.md, printed, and its path."""
-    from rmpbench.bench import run_bench
+    import json
 
-    path = run_bench(
-        args.out, quick=args.quick, progress=lambda msg: print(f"bench: {msg}", file=sys.stderr)
-    )
+    from rmpbench.bench import run_bench
+    from rmpbench.report.bench import write_bench
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = run_bench(quick=args.quick, progress=lambda m: print(f"bench: {m}", file=sys.stderr))
+    (out / "bench.json").write_text(json.dumps(result, indent=2, default=float))
+    path = write_bench(result, out)
     print(path.read_text())
     print(path)
     return 0
@@ -101,14 +106,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_analyze(args: argparse.Namespace) -> int:
     """``rmpbench analyze``: the analysis into --out (and its section into a run's report)."""
     from rmpbench.analysis import run_analysis
+    from rmpbench.report.analysis import write_analysis
 
     names = resolve_scenarios(args.scenarios)
-    md = run_analysis(
-        names,
-        args.out,
-        quick=args.quick,
-        progress=lambda msg: print(f"analyze: {msg}", file=sys.stderr),
+    result = run_analysis(
+        names, quick=args.quick, progress=lambda msg: print(f"analyze: {msg}", file=sys.stderr)
     )
+    md = write_analysis(result, args.out)
     if Path(args.out, "cases").is_dir():
         from rmpbench.report import write_report
 

@@ -38,14 +38,12 @@ Tables II and V), and :func:`m3_markdown` says which reading reproduces the pape
 The package: :mod:`.exact` (rational linear algebra), :mod:`.theorem3` (the exact form,
 optimum and M5 trace), :mod:`.search` (the counterexample search), :mod:`.theorem3_markdown`;
 :mod:`.readings` (the compiled readings, registered on import), :mod:`.m3_study` (the study
-and the ranking), :mod:`.m3_markdown`; :mod:`.cli` (the command).
-
-``python -m rmpbench.fidelity [--quick]`` prints both sections.
+and the ranking), :mod:`.m3_markdown`. ``rmpbench analyze`` runs both and puts them in its
+section.
 """
 
 from __future__ import annotations
 
-from rmpbench.fidelity.cli import main
 from rmpbench.fidelity.m3_markdown import m3_markdown
 from rmpbench.fidelity.m3_study import (
     MAX_RUNS,
@@ -111,7 +109,6 @@ __all__ = [
     "m3_markdown",
     "m3_ranking",
     "m3_readings",
-    "main",
     "paper_times",
     "reading_solver",
     "rule_m3_2norm",

@@ -10,6 +10,7 @@ import pandas as pd
 
 from rmpbench.fidelity.readings import M3_DENOMINATORS, M3_READINGS, reading_solver
 from rmpbench.paper import PAPER
+from rmpbench.quick import quick_scenario
 from rmpbench.scenario import Scenario, load_scenario
 from rmpbench.tracking import Trajectory, track
 
@@ -45,8 +46,8 @@ def _timed(sc: Scenario, method: str, preset: str, repeats: int) -> tuple[Trajec
 def m3_readings(
     quick: bool = False, *, repeats: int = 3, presets=PRESETS, progress=None
 ) -> pd.DataFrame:
-    """Closed-loop tracking of four_petals and five_star (τ = 1 ms; quick: 10 ms) at presets
-    "paper" and "high" with each M3 reading, E47 and the paper's other methods.
+    """Closed-loop tracking of four_petals and five_star (τ = 1 ms; quick: rmpbench.quick) at
+    presets "paper" and "high" with each M3 reading, E47 and the paper's other methods.
 
     One row per (scenario, preset, method): kind ("reading" or "method"), denominator (of
     ρ, for a reading), total_iterations, iterations_mean, failed_steps, time_s (median of
@@ -56,7 +57,7 @@ def m3_readings(
     """
     rows = []
     for name in PAPER_PATHS:
-        sc = load_scenario(name, **({"tau": 0.01} if quick else {}))
+        sc = quick_scenario(load_scenario(name)) if quick else load_scenario(name)
         for preset in presets:
             block = []
             for method in (*M3_READINGS, *OTHERS):

@@ -49,6 +49,30 @@ def plot_lambda(df: pd.DataFrame, path: Path) -> Path:
     return save(fig, path)
 
 
+def write_analysis(result: dict, out: str | Path) -> Path:
+    """Write :func:`rmpbench.analysis.run_analysis`'s ``result`` into out/analysis: the
+    tables as CSV, the figures, counterexample.md, meta.json and analysis.md; the path of
+    analysis.md."""
+    from rmpbench.fidelity import counterexample_markdown
+
+    folder = Path(out) / "analysis"
+    folder.mkdir(parents=True, exist_ok=True)
+    tables = result["tables"]
+    conv = tables["convergence"]
+    for name in result["meta"]["scenarios"]:
+        plot_convergence(conv[conv.scenario == name], name, folder / f"convergence_{name}.png")
+    plot_lambda(tables["drift_vs_lambda"], folder / "drift_vs_lambda.png")
+    (folder / "counterexample.md").write_text(counterexample_markdown(result["counterexample"]))
+    for key, table in tables.items():
+        table.drop(columns=[c for c in ("trace",) if c in table]).to_csv(
+            folder / f"{key}.csv", index=False
+        )
+    (folder / "meta.json").write_text(json.dumps(result["meta"]))
+    md = folder / "analysis.md"
+    md.write_text("# rmpbench analysis\n\n" + analysis_section(folder, heading="##"))
+    return md
+
+
 def _md(df: pd.DataFrame) -> str:
     return df.to_markdown(index=False, floatfmt=".3g") + "\n"
 
@@ -63,7 +87,7 @@ def analysis_section(folder: Path, heading: str = "##", image_prefix: str = "") 
     parts = [
         f"{h} Analysis: the paper's claims against the data\n",
         f"Scenarios: {', '.join(meta['scenarios'])}"
-        + (" (quick: τ = 10 ms)" if meta["quick"] else "")
+        + (f" (quick: τ = {1e3 * meta['tau']:g} ms)" if meta.get("tau") else "")
         + ".\n",
         _efficiency(read.get("efficiency"), hh),
         _convergence(read["convergence"], meta, hh, image_prefix),

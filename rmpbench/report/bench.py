@@ -1,7 +1,9 @@
 """bench.md and the bench figures, rendered from :func:`rmpbench.bench.run_bench`'s result.
 
 Every time says its tier, and every ranking ("× fastest") is within one tier and one
-stream or scenario.
+stream or scenario, and counts only solvers whose answers are within the preset's
+success_tol on at least :data:`SHARE` of the QPs (rmpbench.verdict's rule); the others are
+listed after, with their share, and no ratio.
 """
 
 from __future__ import annotations
@@ -12,8 +14,12 @@ from typing import Any
 import pandas as pd
 
 from rmpbench.report.plotting import plt, save
+from rmpbench.verdict import pareto
+from rmpbench.words import TIERS as _TIERS
+from rmpbench.words import Tier
 
-_TIERS = ("compiled", "solver-internal", "python-api")
+#: The share of answers within success_tol a solver needs to be ranked.
+SHARE = 0.99
 
 
 def _g(value, digits: int = 3) -> str:
@@ -35,7 +41,7 @@ def stream_table(rows: list[dict], stream: str) -> pd.DataFrame:
             continue
         times = [(r["tier"], r["ns_per_qp"])]
         if "ns_per_qp_solver_internal" in r:
-            times.append(("solver-internal", r["ns_per_qp_solver_internal"]))
+            times.append((Tier.SOLVER_INTERNAL, r["ns_per_qp_solver_internal"]))
         for tier, t in times:
             out.append(
                 {
@@ -46,7 +52,7 @@ def stream_table(rows: list[dict], stream: str) -> pd.DataFrame:
                     "p99": t["p99"],
                     "max": t["max"],
                     "iterations": r["iterations_mean"],
-                    "solved": r["solved"],
+                    "within tol": r.get("passed", r["solved"]),
                     "worst ‖x−x*‖∞": r["worst_x_error"],
                     "QPs": r["problems"],
                 }
@@ -54,19 +60,30 @@ def stream_table(rows: list[dict], stream: str) -> pd.DataFrame:
     df = pd.DataFrame(out)
     if df.empty:
         return df
-    ok = df["solved"] >= 1.0
+    ok = df["within tol"] >= SHARE
     best = df[ok].groupby(["tier", "start"])["ns/QP median"].min()
-    df["× fastest in tier"] = [
+    ratio = [
         row["ns/QP median"] / best.get((row["tier"], row["start"]), float("nan"))
         for _, row in df.iterrows()
     ]
+    df["× fastest in tier"] = [
+        _g(x) if good else f"not ranked ({w:.0%} within tol)"
+        for x, good, w in zip(ratio, ok, df["within tol"], strict=True)
+    ]
+    df["_ranked"] = ~ok
     df["tier"] = pd.Categorical(df["tier"], _TIERS, ordered=True)
-    return _formatted(df.sort_values(["tier", "start", "ns/QP median"]))
+    df = df.sort_values(["tier", "start", "_ranked", "ns/QP median"]).drop(columns="_ranked")
+    df["within tol"] = [f"{v:.0%}" for v in df["within tol"]]
+    return _formatted(df)
 
 
-def loop_table(rows: list[dict], scenario: str) -> pd.DataFrame:
+def loop_table(rows: list[dict], scenario: str, accuracy: dict | None = None) -> pd.DataFrame:
     """Closed loops of ``scenario``: ns per step, per-step solve latency, iterations, with
-    the ratio to the fastest loop of the same tier (loops with failed steps not ranked)."""
+    the ratio to the fastest loop of the same tier; a loop with failed steps, or of a solver
+    whose answers on the scenario's stream (warm, ``accuracy``: (solver, tier) → share
+    within success_tol) miss the tolerance on more than 1 − SHARE of the QPs, is not
+    ranked."""
+    accuracy = accuracy or {}
     out = []
     for r in rows:
         if r["scenario"] != scenario:
@@ -88,10 +105,47 @@ def loop_table(rows: list[dict], scenario: str) -> pd.DataFrame:
     df = pd.DataFrame(out)
     if df.empty:
         return df
-    best = df[df["failed steps"] == 0].groupby("tier")["ns/step"].min()
-    df["× fastest in tier"] = df["ns/step"] / df["tier"].map(best)
+    share = [accuracy.get((s, t), 1.0) for s, t in zip(df["solver"], df["tier"], strict=True)]
+    ok = (df["failed steps"] == 0) & (pd.Series(share, index=df.index) >= SHARE)
+    best = df[ok].groupby("tier")["ns/step"].min()
+    ratio = df["ns/step"] / df["tier"].map(best)
+    df["× fastest in tier"] = [
+        _g(x)
+        if good
+        else ("not ranked (failed steps)" if f else f"not ranked ({w:.0%} within tol)")
+        for x, good, f, w in zip(ratio, ok, df["failed steps"], share, strict=True)
+    ]
+    df["_ranked"] = ~ok
     df["tier"] = pd.Categorical(df["tier"], _TIERS, ordered=True)
-    return _formatted(df.sort_values(["tier", "ns/step"]))
+    return _formatted(df.sort_values(["tier", "_ranked", "ns/step"]).drop(columns="_ranked"))
+
+
+def stream_accuracy(rows: list[dict], stream: str) -> dict[tuple[str, str], float]:
+    """(solver, tier) → the share of warm answers within success_tol on ``stream``."""
+    return {
+        (r["solver"], r["tier"]): r.get("passed", r["solved"])
+        for r in rows
+        if r["stream"] == stream and r["start"] == "warm"
+    }
+
+
+def front_table(rows: list[dict]) -> pd.DataFrame:
+    """Every point of the bench's front (compiled tier, warm, one stream), members marked."""
+    if not rows:
+        return pd.DataFrame()
+    df = pd.DataFrame(
+        {
+            "solver": [r["solver"] for r in rows],
+            "setting": [r["point"] or "preset high" for r in rows],
+            "ns/QP": [r["ns_per_qp"]["median"] for r in rows],
+            "worst": [r["worst_x_error"] for r in rows],
+            "p99": [r["p99_x_error"] for r in rows],
+            "QPs": [r["problems"] for r in rows],
+        }
+    )
+    df["on front"] = pareto(df["ns/QP"].to_numpy(), df["worst"].to_numpy())
+    df = df.sort_values("ns/QP").reset_index(drop=True)
+    return df
 
 
 def _formatted(df: pd.DataFrame) -> pd.DataFrame:
@@ -108,13 +162,13 @@ def targets(result: dict[str, Any]) -> pd.DataFrame:
     stream = result["streams"][0]["name"]
     rows = []
 
-    def stream_ns(solver, tier="compiled", start="warm"):
+    def stream_ns(solver, tier=Tier.COMPILED, start="warm"):
         for r in result["stream_rows"]:
             if (r["stream"], r["solver"], r["tier"], r["start"]) == (stream, solver, tier, start):
                 return r["ns_per_qp"]["median"]
         return None
 
-    def loop_ns(solver, tier="compiled"):
+    def loop_ns(solver, tier=Tier.COMPILED):
         for r in result["loop_rows"]:
             if (r["scenario"], r["solver"], r["tier"]) == (stream, solver, tier):
                 return r["ns_per_step"]["median"]
@@ -140,7 +194,7 @@ def targets(result: dict[str, Any]) -> pd.DataFrame:
         v = e47["ns_per_iteration"]
         add("E47 ≤ 60 ns per iteration (n = 6)", f"{v:.0f} ns", "60 ns", v <= 60)
     for solver, peer in (("osqp-compiled", "osqp"), ("quadprog-compiled", "quadprog")):
-        fast, slow = loop_ns(solver), loop_ns(peer, "python-api")
+        fast, slow = loop_ns(solver), loop_ns(peer, Tier.PYTHON_API)
         if fast and slow:
             add(
                 f"{solver} ≥ 10× faster per step than {peer} (python-api)",
@@ -201,8 +255,10 @@ def render_bench(result: dict[str, Any]) -> str:
             f"## Stream `{s['name']}`: per-QP solve\n",
             _md(stream_table(result["stream_rows"], s["name"])),
             f"### `{s['name']}`: closed loop\n",
-            _md(loop_table(result["loop_rows"], s["name"])),
-        ]
+            _md(loop_table(result["loop_rows"], s["name"],
+                           stream_accuracy(result["stream_rows"], s["name"]))),
+        ]  # fmt: skip
+    parts += _bench_front(result)
     parts += [*_bench_kernels(result), *_bench_scaling(result), *_bench_startup(result["jit"])]
     return "\n".join(parts) + "\n"
 
@@ -225,8 +281,52 @@ def _bench_header(result: dict[str, Any]) -> list[str]:
         "inside the compiled pass, each loop run whole in compiled code), **python-api** (one "
         "call per QP or step through qpsolvers or `rmpbench.solve`), **solver-internal** (the "
         "solver's own clock in the python-api runs). Ratios (× fastest in tier) never cross "
-        "tiers.\n",
+        f"tiers, and rank only solvers with ≥ {SHARE:.0%} of their answers within the preset's "
+        "success_tol of the verified optimum (`within tol`); the others follow, not ranked.\n",
     ]
+
+
+def _bench_front(result: dict[str, Any]) -> list[str]:
+    """The compiled tier's time–accuracy front on the first stream."""
+    table = front_table(result.get("front_rows", []))
+    if table.empty:
+        return []
+    stream = result["streams"][0]["name"]
+    members = table[table["on front"]].drop(columns="on front")
+    return [
+        f"## Time–accuracy front (compiled tier, stream `{stream}`, warm)\n",
+        "Each compiled solver at several accuracies (the PLPE methods at each tol, the others "
+        "at each preset): median ns per QP against the worst and the p99 ‖x − x*‖∞ over the "
+        "stream. On the front: no other point is at least as fast and at least as accurate "
+        "(errors below 1e-14 count as exact).\n\n![front](front.png)\n",
+        "Members:\n",
+        _md(_formatted(members)),
+        "Every point:\n",
+        _md(_formatted(table)),
+    ]
+
+
+def plot_front(rows: list[dict], path: Path) -> Path | None:
+    """ns per QP against the worst (filled) and p99 (hollow) error, the front joined."""
+    table = front_table(rows)
+    if table.empty:
+        return None
+    from rmpbench.verdict import EXACT
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.6))
+    for solver, sub in table.groupby("solver", sort=False):
+        (line,) = ax.plot(sub["ns/QP"], sub["worst"].clip(lower=EXACT), "o", ms=4, label=solver)
+        ax.plot(sub["ns/QP"], sub["p99"].clip(lower=EXACT), "o", ms=4, mfc="none",
+                color=line.get_color())  # fmt: skip
+    front = table[table["on front"]].sort_values("ns/QP")
+    ax.step(front["ns/QP"], front["worst"].clip(lower=EXACT), where="post", color="k", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("ns per QP (warm, median)")
+    ax.set_ylabel("‖x − x*‖∞: worst ●, p99 ○")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(True, alpha=0.3)
+    return save(fig, path)
 
 
 def _bench_kernels(result: dict[str, Any]) -> list[str]:
@@ -292,6 +392,7 @@ def _bench_startup(jit: dict[str, Any]) -> list[str]:
 def write_bench(result: dict[str, Any], out: Path) -> Path:
     """Write bench.md and scaling.png under ``out``; return bench.md."""
     plot_scaling(result["scaling"], out / "scaling.png")
+    plot_front(result.get("front_rows", []), out / "front.png")
     path = out / "bench.md"
     path.write_text(render_bench(result))
     return path

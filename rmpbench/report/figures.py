@@ -9,13 +9,14 @@ import pandas as pd
 
 from rmpbench.plpe.methods import METHODS
 from rmpbench.report.plotting import plt, save
+from rmpbench.words import LOOP_TIERS, TIERS
 
 
 def _steps(out: Path, scenario: str, solver: str):
     """The stored per-step data of a closed loop: the compiled run where there is one."""
     from rmpbench.store import load_npz
 
-    for tier in ("compiled", "python-api"):
+    for tier in LOOP_TIERS:
         path = out / "steps" / f"{scenario}__{solver}__{tier}.npz"
         if path.is_file():
             data = load_npz(path)  # None, with a warning, when the file is damaged
@@ -128,7 +129,7 @@ def fig_solve_time(out: Path, scenario: str, tracking: pd.DataFrame) -> Path | N
     t = tracking[tracking.scenario == scenario].dropna(subset=["us_p50"])
     if t.empty:
         return None
-    tiers = [tier for tier in ("compiled", "solver-internal", "python-api") if tier in set(t.tier)]
+    tiers = [tier for tier in TIERS if tier in set(t.tier)]
     widths = [max(2.5, 0.5 * int((t.tier == tier).sum()) + 1.5) for tier in tiers]
     fig, axes = plt.subplots(
         1, len(tiers), figsize=(sum(widths) + 1, 3.6), squeeze=False,
