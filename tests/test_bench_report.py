@@ -1,5 +1,5 @@
-"""bench.md's tables from a bench.json, checked against the raw measurements (the committed
-reference bench): ratios within a tier, targets, and nothing ranked across tiers."""
+"""bench.md's tables from a bench result: ratios within a tier and only among accurate
+answers, the targets against their limits, the front, and the committed reference bench."""
 
 from __future__ import annotations
 
@@ -8,58 +8,123 @@ from pathlib import Path
 
 import pytest
 
-from rmpbench.report.bench import loop_table, render_bench, stream_table, targets
+from rmpbench.report.bench import front_table, loop_table, render_bench, stream_table, targets
 
 BENCH = Path(__file__).resolve().parent.parent / "reports" / "reference" / "bench" / "bench.json"
 
 
+def _ns(median: float) -> dict[str, float]:
+    return {"median": median, "p50": median, "p99": 2 * median, "max": 3 * median}
+
+
+def _stream_row(solver, ns, passed=1.0, tier="compiled", start="warm", stream="s", err=1e-16):
+    return {"stream": stream, "solver": solver, "tier": tier, "start": start, "problems": 100,
+            "capped": False, "solved": 1.0, "passed": passed, "worst_x_error": err,
+            "p99_x_error": err, "iterations_mean": 1.0, "ns_per_qp": _ns(ns)}  # fmt: skip
+
+
+def _loop_row(solver, ns, tier="compiled", failed=0, scenario="s"):
+    return {"scenario": scenario, "solver": solver, "tier": tier, "steps": 100,
+            "failed_steps": failed, "ns_per_step": _ns(ns), "solve_latency_ns": _ns(ns / 2),
+            "iterations_mean": 1.0}  # fmt: skip
+
+
+def test_a_fast_inaccurate_solver_is_not_the_yardstick_of_the_stream_ratios():
+    rows = [
+        _stream_row("fast-but-wrong", 100, passed=0.76),
+        _stream_row("exact", 300),
+        _stream_row("slower", 600),
+        _stream_row("api", 9000, tier="python-api"),
+        _stream_row("exact", 400, start="cold"),
+    ]
+    table = stream_table(rows, "s").set_index(["tier", "start", "solver"])
+    warm = table.loc[("compiled", "warm")]
+    assert warm.loc["exact", "× fastest in tier"] == "1"
+    assert warm.loc["slower", "× fastest in tier"] == "2"
+    assert warm.loc["fast-but-wrong", "× fastest in tier"] == "not ranked (76% within tol)"
+    assert list(warm.index) == ["exact", "slower", "fast-but-wrong"]  # ranked ones first
+    # tiers and starts are ranked apart
+    assert table.loc[("python-api", "warm", "api"), "× fastest in tier"] == "1"
+    assert table.loc[("compiled", "cold", "exact"), "× fastest in tier"] == "1"
+
+
+def test_loops_rank_only_clean_loops_of_accurate_solvers():
+    rows = [
+        _loop_row("fast-but-wrong", 100),
+        _loop_row("failing", 150, failed=3),
+        _loop_row("exact", 500),
+        _loop_row("slower", 1500),
+    ]
+    accuracy = {("fast-but-wrong", "compiled"): 0.5, ("exact", "compiled"): 1.0}
+    table = loop_table(rows, "s", accuracy).set_index("solver")
+    assert table.loc["exact", "× fastest in tier"] == "1"
+    assert table.loc["slower", "× fastest in tier"] == "3"
+    assert table.loc["failing", "× fastest in tier"] == "not ranked (failed steps)"
+    assert table.loc["fast-but-wrong", "× fastest in tier"] == "not ranked (50% within tol)"
+
+
+def _result(fixed_ns: float, e47_ns: float, structured_ns: float) -> dict:
+    return {
+        "streams": [{"name": "s", "problems": 100, "tau": 0.001}],
+        "stream_rows": [
+            _stream_row("daqp-compiled", 300),
+            _stream_row("dual-newton", structured_ns),
+        ],
+        "loop_rows": [_loop_row("daqp-compiled", 450), _loop_row("dual-newton", 200)],
+        "fixed_cost_ns": {"median": fixed_ns},
+        "ns_per_iteration": [{"method": "E47", "ns_per_iteration": e47_ns}],
+    }
+
+
+LIMITS = {"daqp_loop_overhead_ns": 200, "fixed_cost_ns": 200, "e47_ns_per_iteration": 60,
+          "structured_qp_ratio": 0.4, "structured_loop_ratio": 0.6,
+          "structured_worst_error": 1e-13}  # fmt: skip
+
+
+def test_targets_are_met_below_their_limits_and_missed_above():
+    met = targets(_result(fixed_ns=150, e47_ns=55, structured_ns=90), LIMITS).set_index("target")
+    missed = targets(_result(fixed_ns=250, e47_ns=70, structured_ns=150), LIMITS)
+    missed = missed.set_index("target")
+    fixed = next(t for t in met.index if t.startswith("fixed cost"))
+    assert met.loc[fixed, "measured"] == "150 ns" and met.loc[fixed, "met"] == "yes"
+    assert missed.loc[fixed, "met"] == "no"
+    e47 = next(t for t in met.index if t.startswith("E47"))
+    assert (met.loc[e47, "met"], missed.loc[e47, "met"]) == ("yes", "no")
+    qp = "dual-newton warm ns/QP ≤ 0.4× daqp-compiled's (s)"
+    assert met.loc[qp, "measured"] == "0.30×" and met.loc[qp, "met"] == "yes"
+    assert missed.loc[qp, "measured"] == "0.50×" and missed.loc[qp, "met"] == "no"
+    loop = "dual-newton closed loop ≤ 0.6× daqp-compiled's"
+    assert met.loc[loop, "measured"] == "0.44×" and met.loc[loop, "met"] == "yes"
+    # 450 ns per step against 300 + 200 ns
+    daqp = next(t for t in met.index if t.startswith("daqp-compiled closed loop"))
+    assert met.loc[daqp, "limit"] == "500 ns" and met.loc[daqp, "met"] == "yes"
+
+
+def test_the_bench_front_keeps_the_points_no_other_beats():
+    rows = []
+    for solver, point, ns, err in (
+        ("E47", "tol=0.01", 100, 1e-2),
+        ("E47", "tol=1e-06", 300, 1e-6),
+        ("E47", "tol=1e-10", 900, 1e-10),
+        ("M6", "tol=1e-06", 400, 1e-6),  # slower than E47 at the same error
+        ("daqp-compiled", "", 350, 1e-16),  # exact and faster than E47 at 1e-10
+    ):
+        rows.append({**_stream_row(solver, ns, err=err), "point": point})
+    table = front_table(rows).set_index(["solver", "setting"])
+    on = set(table[table["on front"]].index)
+    assert on == {("E47", "tol=0.01"), ("E47", "tol=1e-06"), ("daqp-compiled", "preset high")}
+
+
 @pytest.fixture(scope="module")
-def result():
-    if not BENCH.is_file():
-        pytest.skip("no committed bench.json")
+def committed():
+    assert BENCH.is_file(), "the reference bench (reports/reference/bench/bench.json) is missing"
     return json.loads(BENCH.read_text())
 
 
-def test_stream_ratios_are_within_tier_and_start(result):
-    rows = [r for r in result["stream_rows"] if r["stream"] == "four_petals"]
-    table = stream_table(result["stream_rows"], "four_petals")
-    for r in rows:
-        peers = [
-            p["ns_per_qp"]["median"]
-            for p in rows
-            if p["tier"] == r["tier"] and p["start"] == r["start"] and p["solved"] >= 1.0
-        ]
-        want = r["ns_per_qp"]["median"] / min(peers)
-        line = table[
-            (table.solver == r["solver"]) & (table.tier == r["tier"]) & (table.start == r["start"])
-        ]
-        assert float(line["× fastest in tier"].iloc[0]) == pytest.approx(want, rel=5e-3)
-
-
-def test_loop_ratios_are_within_tier(result):
-    rows = [r for r in result["loop_rows"] if r["scenario"] == "four_petals"]
-    table = loop_table(result["loop_rows"], "four_petals")
-    for tier in {r["tier"] for r in rows}:
-        clean = [r for r in rows if r["tier"] == tier and r["failed_steps"] == 0]
-        best = min(clean, key=lambda r: r["ns_per_step"]["median"])
-        line = table[(table.tier == tier) & (table.solver == best["solver"])]
-        assert float(line["× fastest in tier"].iloc[0]) == 1.0
-
-
-def test_targets_are_the_raw_figures(result):
-    t = targets(result).set_index("target")
-    fixed = t.loc[t.index.str.startswith("fixed cost")].iloc[0]
-    assert fixed["measured"] == f"{result['fixed_cost_ns']['median']:.0f} ns"
-    assert fixed["met"] == ("yes" if result["fixed_cost_ns"]["median"] <= 200 else "no")
-    e47 = next(r for r in result["ns_per_iteration"] if r["method"] == "E47")
-    row = t.loc[t.index.str.startswith("E47")].iloc[0]
-    assert row["measured"] == f"{e47['ns_per_iteration']:.0f} ns"
-    assert row["met"] == ("yes" if e47["ns_per_iteration"] <= 60 else "no")
-
-
-def test_the_page_has_every_stream_and_section(result):
-    md = render_bench(result)
-    for s in result["streams"]:
+def test_the_committed_bench_renders_every_stream_and_section(committed):
+    md = render_bench(committed)
+    assert committed["streams"], "the committed bench has no streams"
+    for s in committed["streams"]:
         assert f"## Stream `{s['name']}`: per-QP solve" in md
         assert f"### `{s['name']}`: closed loop" in md
     for heading in ("## Targets", "## Fixed cost", "## Batch", "## Scaling", "## Start-up"):

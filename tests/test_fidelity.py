@@ -13,7 +13,6 @@ from rmpbench.families import random_family, rmp_family
 from rmpbench.plpe.blocks import factorize, workspace
 from rmpbench.plpe.core import residual
 from rmpbench.plpe.form import plpe_form
-from rmpbench.plpe.methods import RULES
 from rmpbench.problem import make_qp
 from rmpbench.reference import reference_qp
 from rmpbench.registry import available_solvers
@@ -252,10 +251,6 @@ def test_reading_rules_match_their_dense_formulas(name):
         d_ref, rho_ref = _dense_reading(name, f, f.error(U))
         assert rho == pytest.approx(rho_ref, rel=1e-8)
         assert np.allclose(d, d_ref, rtol=1e-7, atol=1e-9)
-
-
-def test_literal_reading_is_rmpbenchs_m3():
-    assert fidelity.M3_READINGS["M3-literal"] is RULES["M3"]
 
 
 def test_readings_are_not_registered_solvers():

@@ -156,21 +156,29 @@ def _formatted(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def targets(result: dict[str, Any]) -> pd.DataFrame:
-    """The project's speed targets, checked against this run's figures (same run, same
-    machine, compiled tier unless stated)."""
-    stream = result["streams"][0]["name"]
+def _targets_data() -> dict[str, float]:
+    from rmpbench.data import data_dir, read_toml
+
+    return dict(read_toml(data_dir("solvers") / "run" / "bench.toml").get("targets", {}))
+
+
+def targets(result: dict[str, Any], limits: dict[str, float] | None = None) -> pd.DataFrame:
+    """The project's speed and accuracy targets (``limits``: solvers/run/bench.toml's
+    [targets]), checked against this run's figures (same run, same machine, compiled tier
+    unless stated)."""
+    lim = _targets_data() if limits is None else limits
+    first = result["streams"][0]["name"]
     rows = []
 
-    def stream_ns(solver, tier=Tier.COMPILED, start="warm"):
+    def stream_row(solver, stream=first, tier=Tier.COMPILED, start="warm"):
         for r in result["stream_rows"]:
             if (r["stream"], r["solver"], r["tier"], r["start"]) == (stream, solver, tier, start):
-                return r["ns_per_qp"]["median"]
+                return r
         return None
 
     def loop_ns(solver, tier=Tier.COMPILED):
         for r in result["loop_rows"]:
-            if (r["scenario"], r["solver"], r["tier"]) == (stream, solver, tier):
+            if (r["scenario"], r["solver"], r["tier"]) == (first, solver, tier):
                 return r["ns_per_step"]["median"]
         return None
 
@@ -179,30 +187,56 @@ def targets(result: dict[str, Any]) -> pd.DataFrame:
             {"target": target, "measured": measured, "limit": limit, "met": "yes" if met else "no"}
         )
 
-    loop, qp = loop_ns("daqp-compiled"), stream_ns("daqp-compiled")
-    if loop is not None and qp is not None:
-        add(
-            "daqp-compiled closed loop ≤ its warm ns/QP + 200 ns",
-            f"{loop:.0f} ns/step",
-            f"{qp + 200:.0f} ns",
-            loop <= qp + 200,
-        )
+    loop, qp = loop_ns("daqp-compiled"), stream_row("daqp-compiled")
+    if loop is not None and qp is not None and "daqp_loop_overhead_ns" in lim:
+        limit = qp["ns_per_qp"]["median"] + lim["daqp_loop_overhead_ns"]
+        add(f"daqp-compiled closed loop ≤ its warm ns/QP + {lim['daqp_loop_overhead_ns']:g} ns",
+            f"{loop:.0f} ns/step", f"{limit:.0f} ns", loop <= limit)  # fmt: skip
     fixed = result["fixed_cost_ns"]["median"]
-    add("fixed cost of a step (no solver) ≤ 200 ns", f"{fixed:.0f} ns", "200 ns", fixed <= 200)
+    if "fixed_cost_ns" in lim:
+        f_lim = lim["fixed_cost_ns"]
+        add(f"fixed cost of a step (no solver) ≤ {f_lim:g} ns", f"{fixed:.0f} ns",
+            f"{f_lim:g} ns", fixed <= f_lim)  # fmt: skip
     e47 = next((r for r in result["ns_per_iteration"] if r["method"] == "E47"), None)
-    if e47:
-        v = e47["ns_per_iteration"]
-        add("E47 ≤ 60 ns per iteration (n = 6)", f"{v:.0f} ns", "60 ns", v <= 60)
+    if e47 and "e47_ns_per_iteration" in lim:
+        v, e_lim = e47["ns_per_iteration"], lim["e47_ns_per_iteration"]
+        add(f"E47 ≤ {e_lim:g} ns per iteration (n = 6)", f"{v:.0f} ns", f"{e_lim:g} ns", v <= e_lim)
     for solver, peer in (("osqp-compiled", "osqp"), ("quadprog-compiled", "quadprog")):
         fast, slow = loop_ns(solver), loop_ns(peer, Tier.PYTHON_API)
-        if fast and slow:
-            add(
-                f"{solver} ≥ 10× faster per step than {peer} (python-api)",
-                f"{slow / fast:.1f}×",
-                "10×",
-                slow / fast >= 10,
-            )
+        if fast and slow and "compiled_speedup" in lim:
+            x = lim["compiled_speedup"]
+            add(f"{solver} ≥ {x:g}× faster per step than {peer} (python-api)",
+                f"{slow / fast:.1f}×", f"{x:g}×", slow / fast >= x)  # fmt: skip
+    rows += _structured_targets(result, lim, stream_row, loop_ns)
     return pd.DataFrame(rows)
+
+
+def _structured_targets(result, lim, stream_row, loop_ns) -> list[dict]:
+    """dual-newton against daqp-compiled, in the same run: warm ns/QP on every stream, the
+    closed loop on the first, and its worst error."""
+    out = []
+    for s in result["streams"]:
+        mine, daqp = stream_row("dual-newton", s["name"]), stream_row("daqp-compiled", s["name"])
+        if mine is None or daqp is None:
+            continue
+        if "structured_qp_ratio" in lim:
+            r = mine["ns_per_qp"]["median"] / daqp["ns_per_qp"]["median"]
+            x = lim["structured_qp_ratio"]
+            out.append({"target": f"dual-newton warm ns/QP ≤ {x:g}× daqp-compiled's ({s['name']})",
+                        "measured": f"{r:.2f}×", "limit": f"{x:g}×",
+                        "met": "yes" if r <= x else "no"})  # fmt: skip
+        if "structured_worst_error" in lim:
+            e, x = mine["worst_x_error"], lim["structured_worst_error"]
+            out.append({"target": f"dual-newton worst ‖x − x*‖∞ ≤ {x:g} ({s['name']})",
+                        "measured": f"{e:.1e}", "limit": f"{x:g}",
+                        "met": "yes" if e <= x else "no"})  # fmt: skip
+    mine, daqp = loop_ns("dual-newton"), loop_ns("daqp-compiled")
+    if mine and daqp and "structured_loop_ratio" in lim:
+        r, x = mine / daqp, lim["structured_loop_ratio"]
+        out.append({"target": f"dual-newton closed loop ≤ {x:g}× daqp-compiled's",
+                    "measured": f"{r:.2f}×", "limit": f"{x:g}×",
+                    "met": "yes" if r <= x else "no"})  # fmt: skip
+    return out
 
 
 def plot_scaling(rows: list[dict], path: Path) -> Path:
