@@ -13,7 +13,8 @@ import pytest
 from rmpbench.cli import main
 from rmpbench.compare import compare_runs, load_run, parse_thresholds
 
-RUN = ["run", "--scenarios", "five_star", "--solvers", "E47,daqp", "--quick"]
+RUN = ["run", "--scenarios", "five_star", "--solvers", "E47,daqp", "--quick", "--no-front"]
+RUN += ["--preset", "paper"]
 #: the tables of a run made before rmpbench had timing tiers (its committed reference run then)
 REFERENCE = Path(__file__).resolve().parent / "data" / "run_without_tiers"
 
@@ -67,7 +68,7 @@ def test_merge_keeps_the_records_and_host_columns_of_each_host(runs, tmp_path):
     # the ratio to the best solver is taken within a host
     assert (xval.groupby("host").sgm_ratio.min() == 1.0).all()
     # the overview ranks one host's times and says so
-    assert "Times of 2 hosts: the overview ranks those of" in (out / "report.md").read_text()
+    assert "Times of 2 hosts: the rankings use those of" in (out / "report.md").read_text()
 
 
 def test_merge_refuses_runs_of_other_settings_and_leaves_out_untouched(runs, tmp_path, capsys):

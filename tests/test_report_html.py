@@ -227,6 +227,17 @@ def test_report_html_in_headless_chromium(quick_run, tmp_path):
         assert driver.find_element(By.TAG_NAME, "h1").text == first_heading
         assert driver.title == first_heading
 
+        # the first screen: the verdict, stating its accuracy, then the front
+        sections = [h.text for h in driver.find_elements(By.TAG_NAME, "h2")]
+        assert sections[:2] == ["Verdict", "The time–accuracy front"], sections[:4]
+        verdict = driver.find_element(By.XPATH, "//h2[text()='Verdict']/following-sibling::ul")
+        lines = [li.text for li in verdict.find_elements(By.TAG_NAME, "li")]
+        assert lines and all("‖x − x*‖∞ ≤ 1e-06" in line for line in lines), lines
+        assert any(line.startswith("compiled") and "the fastest is" in line for line in lines)
+        front = driver.find_element(By.CSS_SELECTOR, "img[alt='front']")
+        top = driver.execute_script("return arguments[0].getBoundingClientRect().top", front)
+        assert top < 1000, f"the front starts {top:.0f} px down, below the first screen"
+
         # a full-page screenshot: the viewport as tall as the page. The window's outer size
         # includes a frame even when headless, so the window is grown by that frame.
         page_height = driver.execute_script(

@@ -168,7 +168,7 @@ def test_every_record_carries_the_fingerprint_of_the_folder(small_run):
     [
         (["--quick", "--preset", "high", "--resume"], "preset: 'paper' there, 'high' here"),
         (["--resume"], "run quick: True there, False here"),
-        (["--quick", "--repeats", "2"], "run repeats: 1 there, 2 here"),
+        (["--quick", "--repeats", "2"], "set run: repeats: 1 there, 2 here"),
     ],
 )
 def test_other_settings_are_refused_with_exit_2_naming_them_folder_untouched(
@@ -208,6 +208,7 @@ def test_scenarios_by_path_in_subfolders_with_odd_names_run_and_write_only_into_
     before = snapshot(tmp_path)
     out = tmp_path / "out"
     args = ["run", "--scenarios", f"{odd},sub/plain.toml", "--solvers", "E47", "--quick"]
+    args += ["--preset", "paper", "--no-front"]
     assert main([*args, "--out", str(out)]) == 0
     after = {k: v for k, v in snapshot(tmp_path).items() if not k.startswith("out/")}
     assert after == before  # nothing written beside the scenario files
@@ -348,6 +349,7 @@ def test_quick_never_gives_a_scenario_without_steps(tmp_path):
     assert sc.steps == 15 and sc.tau == pytest.approx(0.001)  # its own τ: T / 20 is finer
     out = tmp_path / "out"
     args = ["run", "--scenarios", str(toml), "--solvers", "E47", "--quick", "--out", str(out)]
+    args += ["--preset", "paper", "--no-front"]
     assert main(args) == 0
     row = pd.read_parquet(out / "results" / "tracking.parquet").iloc[0]
     direct = track(load_scenario(toml), "E47").metrics()

@@ -169,8 +169,10 @@ def fig_overview(out: Path, rankings: dict[str, pd.DataFrame]) -> Path | None:
         cols = list(dict.fromkeys(sc for us in r["us"] for sc in us))
         values = np.array([[us.get(c, np.nan) for c in cols] for us in r["us"]], dtype=float)
         failed = np.array([[bool(rs.get(c)) for c in cols] for rs in r["reasons"]])
-        best = np.nanmin(np.where(failed, np.nan, values), axis=0, keepdims=True)
-        ratio = values / np.where(np.isfinite(best), best, np.nanmin(values, axis=0))
+        accepted = np.where(failed, np.inf, np.where(np.isfinite(values), values, np.inf))
+        best = np.min(accepted, axis=0, keepdims=True)  # inf: no accepted solver there
+        fallback = np.min(np.where(np.isfinite(values), values, np.inf), axis=0, keepdims=True)
+        ratio = values / np.where(np.isfinite(best), best, fallback)
         im = ax.imshow(np.log10(ratio), cmap="viridis_r", vmin=0, vmax=3, aspect="auto")
         for i in range(values.shape[0]):
             for j in range(values.shape[1]):
