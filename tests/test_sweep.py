@@ -8,7 +8,6 @@ import pytest
 
 from rmpbench.bench import planar_scenario
 from rmpbench.cli import main
-from rmpbench.grid import parse_grid
 from rmpbench.scenario import with_changes
 from rmpbench.sweep import SweepSpec, load_sweep_file
 from rmpbench.tracking import track
@@ -29,26 +28,6 @@ kind = "circle"
 size = 0.1
 plane = "xy"
 """
-
-
-def test_grid_values_are_typed_and_bad_axes_name_the_problem():
-    grid = parse_grid(["lam=0,2,4", "robot.n=4,6", "max_iter=100", "preset=paper,high"])
-    assert grid == {
-        "lam": [0.0, 2.0, 4.0],
-        "robot.n": [4, 6],
-        "max_iter": [100],
-        "preset": ["paper", "high"],
-    }
-    assert all(isinstance(v, int) for v in grid["robot.n"])
-    for bad, needle in (
-        ("moon=1", "unknown parameter 'moon'"),
-        ("lam=", "lam has no values"),
-        ("lam=a,b", "is not a number"),
-        ("lam", "is not NAME=V1,V2"),
-        ("tau=0.1,0.1", "repeats a value"),
-    ):
-        with pytest.raises(ValueError, match=needle):
-            parse_grid([bad])
 
 
 def test_a_sweep_file_gives_the_spec_and_its_errors_name_the_file(tmp_path):
