@@ -44,7 +44,7 @@ def _embed(r0, u, v, a, b, adot, bdot):
 
 
 @dataclass(frozen=True)
-class Path:
+class ClosedPath:
     """A closed path; :meth:`evaluate` gives (r_d, ṙ_d) at times t.
 
     Attributes:
@@ -69,7 +69,7 @@ class Path:
         return _KINDS[self.kind](self, np.clip(t, 0.0, self.T))
 
 
-def _four_petals(p: Path, t):
+def _four_petals(p: ClosedPath, t):
     """r_d = r0 + ρ(s)[cos s, sin s], ρ(s) = a sin 2s, s(t) = 2π sin²(πt/(2T))."""
     s, sdot = _rest_to_rest(t, p.T, 2 * np.pi)
     rho = p.size * np.sin(2 * s)
@@ -81,7 +81,7 @@ def _four_petals(p: Path, t):
     return _embed(p.r0, p.u, p.v, a, b, adot, bdot)
 
 
-def _circle(p: Path, t):
+def _circle(p: ClosedPath, t):
     """A circle of radius R through r0: centre r0 − R u, one turn with s(t) = 2π sin²(πt/(2T))."""
     s, sdot = _rest_to_rest(t, p.T, 2 * np.pi)
     R = p.size
@@ -96,7 +96,7 @@ def _circle(p: Path, t):
     )
 
 
-def _figure_eight(p: Path, t):
+def _figure_eight(p: ClosedPath, t):
     """Lemniscate of Gerono through r0: (a sin s, a sin s cos s), s(t) = 2π sin²(πt/(2T))."""
     s, sdot = _rest_to_rest(t, p.T, 2 * np.pi)
     A = p.size
@@ -115,7 +115,7 @@ def _figure_eight(p: Path, t):
 STAR_ORDER = (0, 2, 4, 1, 3, 0)
 
 
-def star_vertices(p: Path) -> np.ndarray:
+def star_vertices(p: ClosedPath) -> np.ndarray:
     """The five vertices [m] (5, 3): circumradius R at 90° + 72°k; r0 is vertex 0."""
     k = np.arange(5)
     ang = np.deg2rad(90.0 + 72.0 * k)
@@ -123,7 +123,7 @@ def star_vertices(p: Path) -> np.ndarray:
     return centre + p.size * (np.outer(np.cos(ang), p.u) + np.outer(np.sin(ang), p.v))
 
 
-def _five_star(p: Path, t):
+def _five_star(p: ClosedPath, t):
     """Strokes 0 → 2 → 4 → 1 → 3 → 0, each in T/5, moving the fraction sin²(πτ/(2T_s))."""
     verts = star_vertices(p)
     Ts = p.T / 5
@@ -159,7 +159,7 @@ def make_path(
     size: float | None = None,
     plane: str = "xy",
     tilt_deg: float = 0.0,
-) -> Path:
+) -> ClosedPath:
     """Build a closed path of ``kind`` starting at r0 [m], lasting T [s], of ``size`` [m]."""
     if kind not in _KINDS:
         raise ValueError(f"path: unknown path {kind!r}; valid paths: {', '.join(_KINDS)}")
@@ -172,4 +172,4 @@ def make_path(
     if r0.shape != (3,):
         raise ValueError(f"r0: expected a 3-vector, got shape {r0.shape}")
     u, v = plane_basis(plane, tilt_deg)
-    return Path(kind=kind, r0=r0, T=float(T), size=size, u=u, v=v)
+    return ClosedPath(kind=kind, r0=r0, T=float(T), size=size, u=u, v=v)

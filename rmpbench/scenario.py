@@ -27,14 +27,14 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, replace
-from pathlib import Path as FilePath
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rmpbench import robots as robot_catalogue
 from rmpbench.data import data_dir, parse_toml
-from rmpbench.paths import Path, make_path
+from rmpbench.paths import ClosedPath, make_path
 from rmpbench.robots.chain import Robot
 from rmpbench.scheme import remark1_nu
 
@@ -61,7 +61,7 @@ class Scenario:
     name: str
     description: str
     robot: Robot
-    path: Path
+    path: ClosedPath
     T: float
     tau: float
     lam: float
@@ -118,8 +118,8 @@ def _table(where: str, raw: dict, name: str, allowed: set[str]) -> dict:
     return table
 
 
-def _resolve(name_or_path: str | FilePath) -> FilePath:
-    path = FilePath(name_or_path)
+def _resolve(name_or_path: str | Path) -> Path:
+    path = Path(name_or_path)
     if path.suffix == ".toml":
         if not path.is_file():
             raise ValueError(f"scenario: file {str(path)!r} does not exist")
@@ -153,7 +153,7 @@ class ScenarioSource:
     @property
     def packaged(self) -> bool:
         """True for a scenario of the catalogue (scenarios/), False for a file given by path."""
-        return FilePath(self.where).parent == data_dir("scenarios")
+        return Path(self.where).parent == data_dir("scenarios")
 
     def raw(self) -> dict:
         """The parsed TOML document (a fresh copy on every call)."""
@@ -164,7 +164,7 @@ class ScenarioSource:
         return _from_raw(self.raw(), self.where, self.name, overrides)
 
 
-def scenario_source(name_or_path: str | FilePath) -> ScenarioSource:
+def scenario_source(name_or_path: str | Path) -> ScenarioSource:
     """Read a packaged scenario by name, or a .toml file by (absolute or relative) path.
 
     Raises:
@@ -243,7 +243,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
 _OVERRIDES = {"T", "tau", "lam", "lambda", "kappa", "nu", "q0", "allow_small_nu"}
 
 
-def load_scenario(name_or_path: str | FilePath, **overrides: Any) -> Scenario:
+def load_scenario(name_or_path: str | Path, **overrides: Any) -> Scenario:
     """Load a packaged scenario by name, or a .toml file by path, and validate it.
 
     ``overrides`` replace scenario values: T, tau, lam (or "lambda"), kappa, nu, q0,

@@ -9,7 +9,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path as FilePath
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -70,14 +70,14 @@ class SubproblemStream:
         """Share of steps whose optimum has at least one active bound."""
         return float(np.mean(np.any(self.active, axis=1))) if len(self) else 0.0
 
-    def save(self, path: str | FilePath) -> None:
+    def save(self, path: str | Path) -> None:
         """Write an .npz file (fields as above)."""
         fields = {k: v for k, v in self.__dict__.items() if k != "scenario"}
         with open(path, "wb") as fh:
             np.savez_compressed(fh, scenario=np.array(self.scenario), **fields)
 
     @classmethod
-    def load(cls, path: str | FilePath) -> SubproblemStream:
+    def load(cls, path: str | Path) -> SubproblemStream:
         """Read a file written by :meth:`save`."""
         with np.load(path) as data:
             fields = {k: data[k] for k in data.files}

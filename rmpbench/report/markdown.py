@@ -84,7 +84,7 @@ class RunData(Results):
         return Point.of(preset="paper").without("preset", self.config.get("preset")).label
 
 
-def load_run(out: Path) -> RunData:
+def report_data(out: Path) -> RunData:
     """The stored cases of a run folder as tables (ValueError when it holds none)."""
     r = load(out)
     return RunData(r.folder, r.config, r.environment, r.tables)
@@ -97,7 +97,7 @@ def write_report(out: str | Path) -> Path:
     the streams, the paper's figures and tables beside this run's, the analysis when there
     is one, and an appendix with the per-scenario tables."""
     out = Path(out)
-    run = load_run(out)
+    run = report_data(out)
     (out / "results").mkdir(exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     tables = {k: v for k, v in run.tables.items() if k != "latency"}
