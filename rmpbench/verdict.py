@@ -177,7 +177,7 @@ def verdict_lines(
                 head + f"the fastest is `{best.solver}`{family_note(families.get(best.solver))} at "
                 f"{best.sgm_us:.3g} µs per step"
             )
-            nxt = [f"`{x.solver}` (×{x.x_best:.2g})" for x in ranked.iloc[1:3].itertuples()]
+            nxt = [f"`{x.solver}` (×{_ratio(x.x_best)})" for x in ranked.iloc[1:3].itertuples()]
             if nxt:
                 line += ", then " + ", ".join(nxt)
         if not rest.empty:
@@ -187,6 +187,11 @@ def verdict_lines(
             line += f". Not ranked: {shown}{more}"
         lines.append(line + ".")
     return lines
+
+
+def _ratio(x: float) -> str:
+    """1.37 → "1.4", 13.7 → "14", 248 → "248"."""
+    return f"{x:.2g}" if x < 100 else f"{x:.0f}"
 
 
 def front_points(

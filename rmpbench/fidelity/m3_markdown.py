@@ -45,32 +45,34 @@ def m3_markdown(df: pd.DataFrame) -> str:
         "Ranking by time (M3 = the reading; paper: mean of Tables II and V's five runs):\n",
         rank.to_markdown(index=False, floatfmt=".3g") + "\n",
     ]
-    sentences = []
-    for preset, c in concl.items():
-        sub = rank[rank.preset == preset]
-        closest = c["closest"]
-        ratios = ", ".join(
-            f"{r.scenario} {r.M3_vs_E47:.3g}× (paper {r.paper_M3_vs_E47:.3g}×, rank "
-            f"{r.M3_rank} of 6)"
-            for r in sub[sub.reading == closest].itertuples()
-        )
-        if c["reproduces"]:
-            head = f"At preset {preset}, {', '.join(c['reproduces'])} reproduce(s) the paper"
-        else:
-            head = f"At preset {preset}, no reading reproduces the paper"
-        same = sub[sub.same_order]
-        order_note = (
-            "the full order of the six matches the paper's for "
-            + ", ".join(f"{r.reading} on {r.scenario}" for r in same.itertuples())
-            if len(same)
-            else "the full order of the six matches the paper's for no reading and path"
-        )
-        place = ", ".join(c["rank_as_paper"]) or "no reading"
-        sentences.append(
-            f"{head} (M3 in the paper's place, {sub.paper_M3_rank.iloc[0]} of 6, on both "
-            f"paths and M3/E47 within {RATIO_FACTOR:g}× of the paper's on both). M3 takes "
-            f"the paper's place on both paths with {place}; the closest in M3/E47 is "
-            f"{closest}: {ratios}; {order_note}."
-        )
+    sentences = [_conclusion(rank, preset, c) for preset, c in concl.items()]
     parts.append("**Conclusion.** " + " ".join(sentences) + "\n")
     return "\n".join(parts)
+
+
+def _conclusion(rank: pd.DataFrame, preset: str, c: dict) -> str:
+    """One preset's sentence of the conclusion."""
+    sub = rank[rank.preset == preset]
+    closest = c["closest"]
+    ratios = ", ".join(
+        f"{r.scenario} {r.M3_vs_E47:.3g}× (paper {r.paper_M3_vs_E47:.3g}×, rank {r.M3_rank} of 6)"
+        for r in sub[sub.reading == closest].itertuples()
+    )
+    if c["reproduces"]:
+        head = f"At preset {preset}, {', '.join(c['reproduces'])} reproduce(s) the paper"
+    else:
+        head = f"At preset {preset}, no reading reproduces the paper"
+    same = sub[sub.same_order]
+    order_note = (
+        "the full order of the six matches the paper's for "
+        + ", ".join(f"{r.reading} on {r.scenario}" for r in same.itertuples())
+        if len(same)
+        else "the full order of the six matches the paper's for no reading and path"
+    )
+    place = ", ".join(c["rank_as_paper"]) or "no reading"
+    return (
+        f"{head} (M3 in the paper's place, {sub.paper_M3_rank.iloc[0]} of 6, on both "
+        f"paths and M3/E47 within {RATIO_FACTOR:g}× of the paper's on both). M3 takes "
+        f"the paper's place on both paths with {place}; the closest in M3/E47 is "
+        f"{closest}: {ratios}; {order_note}."
+    )

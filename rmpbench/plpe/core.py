@@ -45,6 +45,16 @@ def residual(H, J, c, rdot, lb, ub, omega, U, w, e, h_identity):
     return ee
 
 
+@njit(cache=True, inline="always")
+def dual_at_box(U, n, m, omega):
+    """Whether a multiplier ς reached half the ω box (eq. (18)): Jx = rdot and the bounds
+    admit no point, so the "solution" is the box's, not the QP's."""
+    for r in range(m):
+        if abs(U[n + r]) >= 0.5 * omega:
+            return True
+    return False
+
+
 def iteration(rule):
     """The iteration of the method with (Q, ρ) rule ``rule`` (one of
     :data:`rmpbench.plpe.methods.RULES`), compiled with the rule inlined:
@@ -70,7 +80,6 @@ def iteration(rule):
         trace = state.trace
         n = H.shape[0]
         m = J.shape[0]
-        N = n + m
         V = state.V
         w = V[0]
         e = V[1]
@@ -97,13 +106,11 @@ def iteration(rule):
             if not (rho > 0.0 and np.isfinite(rho)):
                 status = _FAILED
                 break
-            for i in range(N):
+            for i in range(n + m):
                 U[i] -= rho * d[i]
             k += 1
-        if status == _SOLVED:
-            for r in range(m):
-                if abs(U[n + r]) >= 0.5 * omega:
-                    status = _INFEASIBLE
+        if status == _SOLVED and dual_at_box(U, n, m, omega):
+            status = _INFEASIBLE
         return status, k, np.sqrt(ee)
 
     return iterate

@@ -10,7 +10,7 @@ from rmpbench.grid import Point
 from rmpbench.paper import PAPER_ERROR_BOUND
 from rmpbench.plpe.methods import METHODS
 from rmpbench.report import figures
-from rmpbench.report.front import fig_front
+from rmpbench.report.front import fig_fronts
 from rmpbench.report.html import write_html
 from rmpbench.report.overview import Overview, front_table, legend, overview, ranking_table
 from rmpbench.results import Results, load, write_results, xval_steps_table
@@ -144,25 +144,28 @@ def _verdict(run: RunData, ov: Overview) -> str:
 
 
 def _front(run: RunData, ov: Overview) -> str:
-    """The time–accuracy front: the figure, and its members as a table."""
+    """The time–accuracy front: per tier its figure and its members as a table."""
     if ov.front.empty:
         return ""
     where = ", ".join(f"`{s}`" for s in ov.front_scenarios)
-    path = fig_front(ov.front, ov.families, run.out / "figures" / "front.png")
-    return "\n".join(
-        [
-            "## The time–accuracy front\n",
-            "Each solver at several accuracies (the PLPE methods at tol from 1e-2 to 1e-10, "
-            "every other solver at the presets paper, high and tight): µs per closed-loop step "
-            f"(shifted geometric mean over {where}) against ‖x − x*‖∞ over their streams (worst "
-            "and p99). A point is on the front when no other point of its tier is at least as "
-            "fast and at least as accurate (errors below 1e-14 count as exact). Choose from the "
-            "front the fastest point that is accurate enough for your loop.\n",
+    paths = fig_fronts(ov.front, ov.families, run.out / "figures")
+    members = front_table(ov, run.config.get("preset", ""))
+    lines = [
+        "## The time–accuracy front\n",
+        "Each solver at several accuracies (the PLPE methods at each tol of the run profile, "
+        "every other solver at each preset): µs per closed-loop step (shifted geometric mean "
+        f"over {where}) against ‖x − x*‖∞ over their streams (worst and p99). A point is on "
+        "the front when no other point of its tier is at least as fast and at least as "
+        "accurate (errors below 1e-14 count as exact). Choose from the front the fastest "
+        "point that is accurate enough for your loop.\n",
+    ]
+    for tier, path in paths.items():
+        lines += [
+            f"### Tier `{tier}`\n",
             _img(path, run.out, "front"),
-            "Members of the front:\n",
-            _md(front_table(ov, run.config.get("preset", "")), drop=()),
+            _md(members[members["tier"] == tier].drop(columns="tier"), drop=()),
         ]
-    )
+    return "\n".join(lines)
 
 
 def _overview(run: RunData, ov: Overview) -> str:
