@@ -137,11 +137,12 @@ def ranking(
 
 
 def _reason(reasons: dict[str, str], failing: list[str]) -> str:
+    """ "2 of 7 scenarios miss it; five_star: 76% of answers within 1e-06" ("" if none)."""
     if not failing:
         return ""
-    parts = [f"{sc}: {reasons[sc]}" for sc in failing[:2]]
-    more = f"; {len(failing) - 2} more" if len(failing) > 2 else ""
-    return f"{len(failing)} of {len(reasons)} scenarios miss it ({'; '.join(parts)}{more})"
+    return (
+        f"{len(failing)} of {len(reasons)} scenarios miss it; {failing[0]}: {reasons[failing[0]]}"
+    )
 
 
 def family_note(family: str | None) -> str:
@@ -181,9 +182,8 @@ def verdict_lines(
             if nxt:
                 line += ", then " + ", ".join(nxt)
         if not rest.empty:
-            shown = "; ".join(f"`{x.solver}` {x.reason.split('(', 1)[-1].rstrip(')')}"
-                              for x in rest.iloc[:2].itertuples())  # fmt: skip
-            more = f" and {len(rest) - 2} more" if len(rest) > 2 else ""
+            shown = ", ".join(f"`{x.solver}` ({x.reason})" for x in rest.iloc[:3].itertuples())
+            more = f", and {len(rest) - 3} more (see the rankings)" if len(rest) > 3 else ""
             line += f". Not ranked: {shown}{more}"
         lines.append(line + ".")
     return lines

@@ -33,12 +33,13 @@ def test_the_fastest_solver_missing_the_tolerance_on_5_percent_is_not_crowned():
     r = ranking(t, tr, xv, "compiled", ACC)
     assert list(r.solver) == ["exact", "slow", "fast"]
     assert list(r.ranked) == [True, True, False]
-    assert "95% of answers within 1e-06" in r.set_index("solver").loc["fast", "reason"]
+    reason = r.set_index("solver").loc["fast", "reason"]
+    assert reason == "7 of 7 scenarios miss it; s0: 95% of answers within 1e-06"
     assert r.set_index("solver").loc["slow", "x_best"] == pytest.approx(2.0)
     (line,) = verdict_lines({"compiled": r}, ACC, len(SCENARIOS))
     assert "the fastest is `exact` at 0.5 µs per step" in line
     assert "then `slow` (×2)" in line
-    assert "Not ranked: `fast`" in line
+    assert "Not ranked: `fast` (7 of 7 scenarios miss it; s0: 95% of answers" in line
     assert "‖x − x*‖∞ ≤ 1e-06 on ≥ 99% of the QPs of each of the 7 scenarios" in line
 
 
