@@ -17,6 +17,10 @@ import pytest
 
 import rmpbench
 from rmpbench.backends import daqp_compiled as dc
+from rmpbench.backends.daqp_compiled import layout as dl
+from rmpbench.backends.daqp_compiled.kernel import exit_status
+from rmpbench.backends.daqp_compiled.library import LIBRARY
+from rmpbench.backends.daqp_compiled.state import live_workspaces, make_state
 
 REASON = dc.check_library()
 if REASON is not None:
@@ -68,7 +72,7 @@ def _sequence(problems, *, warm: bool):
     qp0 = problems[0]
     n, m = qp0.n, qp0.m
     identity = all(np.array_equal(qp.H, np.eye(n)) for qp in problems)
-    state = dc.make_state(n, m, {}, H=None if identity else qp0.H, warm=warm)
+    state = make_state(n, m, {}, H=None if identity else qp0.H, warm=warm)
     K = len(problems)
     U = np.zeros((K, n + m))
     status = np.zeros(K, dtype=np.int64)
@@ -173,54 +177,68 @@ class _Workspace(ctypes.Structure):
 
 
 def test_pinned_offsets_are_the_c_layout_of_the_declarations():
-    for struct, pinned, size in (
-        (_Problem, dc.PROBLEM, dc.PROBLEM_SIZE),
-        (_Result, dc.RESULT, dc.RESULT_SIZE),
-        (_Workspace, dc.WORKSPACE, dc.WORKSPACE_SIZE),
+    for struct, pinned in (
+        (_Problem, dl.PROBLEM),
+        (_Result, dl.RESULT),
+        (_Workspace, dl.WORKSPACE),
     ):
-        assert ctypes.sizeof(struct) == size, struct.__name__
-        for name, offset in pinned.items():
+        assert ctypes.sizeof(struct) == pinned.size == dl.PINNED_SIZES[pinned.name], struct
+        for name, offset in pinned.offsets.items():
             assert getattr(struct, name).offset == offset, f"{struct.__name__}.{name}"
-    assert ctypes.sizeof(_Settings) == dc.SETTINGS_SIZE
-    assert [name for name, _ in _SETTINGS_FIELDS] == list(dc.SETTINGS)
-    for name, (offset, kind) in dc.SETTINGS.items():
+    assert ctypes.sizeof(_Settings) == dl.SETTINGS.size == dl.PINNED_SIZES["DAQPSettings"]
+    assert [name for name, _ in _SETTINGS_FIELDS] == list(dl.SETTINGS.offsets)
+    for name, offset in dl.SETTINGS.offsets.items():
         assert getattr(_Settings, name).offset == offset, name
-        assert kind == ("d" if dict(_SETTINGS_FIELDS)[name] is _D else "i"), name
+        kind = dl.SETTINGS.kinds[name]
+        assert kind == ("double" if dict(_SETTINGS_FIELDS)[name] is _D else "int"), name
 
 
 def test_library_check_passes_and_the_solver_registers():
     assert dc.check_library() is None
     entry = rmpbench.get_solver(NAME)
     assert entry.family == "c-library" and entry.has_kernel
-    assert "0.11.0" in dc.SUPPORTED_VERSIONS
+    assert "0.11.0" in dl.SUPPORTED_VERSIONS
 
 
 @pytest.mark.parametrize(
-    ("patch", "value", "message"),
+    ("patch", "message"),
     [
-        ("_installed_version", lambda: "0.10.3", r"daqp 0\.10\.3 is installed.*pinned to 0\.11\.0"),
-        ("_installed_version", lambda: None, "daqp is not installed"),
-        ("SYMBOLS", (*dc.SYMBOLS, "daqp_no_such_function"), "does not export daqp_no_such"),
         (
-            "DEFAULT_SETTINGS",
-            {**dc.DEFAULT_SETTINGS, "iter_limit": 123},
-            r"DAQPSettings\.iter_limit at offset 44 is 10000, expected 123",
+            lambda mp: mp.setattr(LIBRARY, "installed_version", lambda: "0.10.3"),
+            r"daqp 0\.10\.3 is installed.*pinned to daqp 0\.11\.0",
+        ),
+        (
+            lambda mp: mp.setattr(LIBRARY, "installed_version", lambda: None),
+            "daqp is not installed",
+        ),
+        (
+            lambda mp: mp.setattr(LIBRARY, "symbols", (*LIBRARY.symbols, "daqp_no_such_function")),
+            "does not export daqp_no_such",
+        ),
+        (
+            lambda mp: mp.setitem(dl.DEFAULT_SETTINGS, "iter_limit", 123),
+            r"DAQPSettings\.iter_limit at offset 44 reads 10000, expected the default 123",
+        ),
+        (
+            lambda mp: mp.setitem(dl.PINNED_SIZES, "DAQPResult", 72),
+            "DAQPResult has 64 bytes, pinned 72",
         ),
     ],
+    ids=["version", "missing", "symbol", "settings", "size"],
 )
-def test_a_mismatch_is_unavailable_with_its_reason(monkeypatch, patch, value, message):
-    monkeypatch.setattr(dc, patch, value)
+def test_a_mismatch_is_unavailable_with_its_reason(monkeypatch, patch, message):
+    patch(monkeypatch)
     assert dc.check_library() is not None
     with pytest.raises(Unavailable, match=message):
         dc.make_solver()
 
 
 def test_settings_reach_daqp_and_are_checked():
-    state = dc.make_state(3, 1, {"primal_tol": 1e-9, "iter_limit": 77, "eps_prox": 0.0})
-    assert dc._read_setting(state.settings_buf, "primal_tol") == 1e-9
-    assert dc._read_setting(state.settings_buf, "iter_limit") == 77
-    assert dc._read_setting(state.settings_buf, "eps_prox") == 0.0
-    assert dc._read_setting(state.settings_buf, "dual_tol") == dc.DEFAULT_SETTINGS["dual_tol"]
+    state = make_state(3, 1, {"primal_tol": 1e-9, "iter_limit": 77, "eps_prox": 0.0})
+    assert dl.SETTINGS.read(state.settings_buf, "primal_tol") == 1e-9
+    assert dl.SETTINGS.read(state.settings_buf, "iter_limit") == 77
+    assert dl.SETTINGS.read(state.settings_buf, "eps_prox") == 0.0
+    assert dl.SETTINGS.read(state.settings_buf, "dual_tol") == dl.DEFAULT_SETTINGS["dual_tol"]
     qp = rmpbench.make_qp(np.eye(2), np.zeros(2), [[1.0, 1.0]], [1.0], -np.ones(2), np.ones(2))
     with pytest.raises(ValueError, match=r"unknown setting.*'tol'"):
         solve_qp(NAME, qp, tol=1e-3)
@@ -267,8 +285,8 @@ def test_warm_keeps_the_working_set_and_cold_resets_it(rmp_problems):
     problems, refs = rmp_problems
     for k in range(1, len(problems)):
         qp, previous = problems[k], problems[k - 1]
-        warm = dc.make_state(qp.n, qp.m, {}, warm=True)
-        cold = dc.make_state(qp.n, qp.m, {}, warm=False)
+        warm = make_state(qp.n, qp.m, {}, warm=True)
+        cold = make_state(qp.n, qp.m, {}, warm=False)
         counts = {}
         for label, state in (("warm", warm), ("cold", cold)):
             U = np.zeros(qp.n + qp.m)
@@ -304,7 +322,7 @@ def test_infeasible_is_infeasible_never_solved():
     assert "exit flag -1" in sol.message
     step = StepQP(*(np.atleast_1d(np.asarray(a, dtype=np.float64)) for a in _INFEASIBLE))
     for warm in (True, False):
-        state = dc.make_state(2, 1, {}, warm=warm)
+        state = make_state(2, 1, {}, warm=warm)
         U = np.full(3, 7.0)
         status, _ = solve_one(state, step, U)
         assert status == Status.INFEASIBLE
@@ -320,10 +338,10 @@ def test_crossed_bounds_are_infeasible_at_the_update():
     step = StepQP(
         np.eye(2), np.zeros(2), np.array([[1.0, 1.0]]), np.array([0.0]), np.ones(2), -np.ones(2)
     )
-    state = dc.make_state(2, 1, {})
+    state = make_state(2, 1, {})
     status, iterations = solve_one(state, step, np.zeros(3))
     assert status == Status.INFEASIBLE and iterations == 0
-    assert state.info[dc.INFO_EXITFLAG] == dc.EXIT_INFEASIBLE
+    assert state.info[dl.INFO_EXITFLAG] == dl.EXIT_INFEASIBLE
 
 
 def test_iteration_limit_is_max_iter_never_solved(rmp_problems):
@@ -336,13 +354,13 @@ def test_iteration_limit_is_max_iter_never_solved(rmp_problems):
 
 
 def test_every_exit_flag_maps_to_a_status_and_only_optimal_is_solved():
-    solved = [flag for flag in dc.EXIT_NAMES if dc.exit_status(flag) == Status.SOLVED]
-    assert solved == [dc.EXIT_OPTIMAL]
-    assert dc.exit_status(dc.EXIT_INFEASIBLE) == Status.INFEASIBLE
-    assert dc.exit_status(dc.EXIT_ITERLIMIT) == Status.MAX_ITER
-    assert dc.exit_status(dc.EXIT_OPTIMAL_INEXACT) == Status.INACCURATE
+    solved = [flag for flag in dl.EXIT_NAMES if exit_status(flag) == Status.SOLVED]
+    assert solved == [dl.EXIT_OPTIMAL]
+    assert exit_status(dl.EXIT_INFEASIBLE) == Status.INFEASIBLE
+    assert exit_status(dl.EXIT_ITERLIMIT) == Status.MAX_ITER
+    assert exit_status(dl.EXIT_OPTIMAL_INEXACT) == Status.INACCURATE
     for flag in (2, 3, 5, -2, -3, -5, -6, -8, 0, 99):
-        assert dc.exit_status(flag) == Status.FAILED, flag
+        assert exit_status(flag) == Status.FAILED, flag
 
 
 # -- the closed loop and sizes -------------------------------------------------------------
@@ -373,12 +391,37 @@ def test_a_size_change_between_calls_makes_a_new_state():
         assert np.max(np.abs(sol.dual - ref.dual)) <= DUAL_TOL
 
 
-def test_states_free_their_workspace_when_collected():
-    for _ in range(200):
-        state = dc.make_state(7, 3, {}, warm=True)
-        solve_one(state, _step(rmpbench.make_qp(*_feasible(7, 3))), np.zeros(10))
+def test_states_free_their_workspace_when_collected(monkeypatch):
+    """Every collected state's workspace is freed by DAQP itself: free_daqp_workspace sets
+    DAQPWorkspace.lam and free_daqp_ldp .sense to NULL, which a finalizer that never runs,
+    or frees another struct, leaves set; the count of live workspaces comes back."""
+    import rmpbench.backends.daqp_compiled.state as daqp_state
+
+    freed = []
+    free = daqp_state.free_workspace
+
+    def spy(lib, work_buf, keep):
+        free(lib, work_buf, keep)
+        freed.append(work_buf)
+
+    monkeypatch.setattr(daqp_state, "free_workspace", spy)
+    gc.collect()
+    before = live_workspaces()
+    bufs = []
+    for _ in range(50):
+        state = make_state(7, 3, {}, warm=True)
+        status, _ = solve_one(state, _step(rmpbench.make_qp(*_feasible(7, 3))), np.zeros(10))
+        assert status == Status.SOLVED
+        assert dl.WORKSPACE.read(state.work_buf, "lam") != 0
+        assert dl.WORKSPACE.read(state.work_buf, "sense") != 0
+        assert live_workspaces() == before + 1 + len(bufs) - len(freed)
+        bufs.append(state.work_buf.ctypes.data)
         del state
     gc.collect()
+    assert live_workspaces() == before
+    assert sorted(buf.ctypes.data for buf in freed) == sorted(bufs)
+    for buf in freed:
+        assert dl.WORKSPACE.read(buf, "lam") == 0 and dl.WORKSPACE.read(buf, "sense") == 0
 
 
 def _feasible(n: int, m: int):

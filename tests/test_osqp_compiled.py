@@ -14,6 +14,10 @@ import pytest
 
 import rmpbench
 from rmpbench.backends import osqp_compiled as oc
+from rmpbench.backends.osqp_compiled import layout as ol
+from rmpbench.backends.osqp_compiled.kernel import status_of
+from rmpbench.backends.osqp_compiled.library import LIBRARY
+from rmpbench.backends.osqp_compiled.state import live_workspaces
 from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.loop import solve_one, solve_sequence
 from rmpbench.compiled.solver import Unavailable
@@ -88,57 +92,53 @@ def test_layouts_agree_with_ctypes():
     ctype = {
         "int": ctypes.c_int32,
         "enum": ctypes.c_int,
-        "float": ctypes.c_double,
+        "double": ctypes.c_double,
         "ptr": ctypes.c_void_p,
         "char32": ctypes.c_char * 32,
     }
-    for name, fields in oc.STRUCTS.items():
+    for name, fields in ol.STRUCTS.items():
         struct = type(name, (ctypes.Structure,), {"_fields_": [(f, ctype[k]) for f, k in fields]})
-        lay = oc.LAYOUTS[name]
-        assert lay.size == ctypes.sizeof(struct) == oc.PINNED_SIZES[name], name
+        lay = ol.LAYOUTS[name]
+        assert lay.size == ctypes.sizeof(struct) == ol.PINNED_SIZES[name], name
         for field, _ in fields:
             assert lay.offsets[field] == getattr(struct, field).offset, f"{name}.{field}"
 
 
 def test_pinned_build_is_installed():
-    lib = oc.library()
-    assert lib.package_version in oc.SUPPORTED_VERSIONS
-    assert lib.c_version == oc.SUPPORTED_VERSIONS[lib.package_version]
-    assert set(lib.address) == set(oc.SYMBOLS) and all(lib.address.values())
+    lib = LIBRARY.open()
+    assert lib.package_version in ol.SUPPORTED_VERSIONS
+    assert lib.c_version == ol.SUPPORTED_VERSIONS[lib.package_version]
+    assert set(lib.address) == set(ol.SYMBOLS) and all(lib.address.values())
 
 
-@pytest.fixture
-def unchecked(monkeypatch):
-    """check_library() and make_solver() run their checks again (no cached library)."""
-    monkeypatch.setattr(oc, "_LIBRARY", None)
-
-
-@pytest.mark.usefixtures("unchecked")
 @pytest.mark.parametrize(
     ("patch", "match"),
     [
-        (lambda mp: mp.setattr(oc, "_package_version", lambda: "0.6.7"), "osqp 0.6.7 is installed"),
         (
-            lambda mp: mp.setitem(oc.SUPPORTED_VERSIONS, "1.1.3", "9.9.9"),
+            lambda mp: mp.setattr(LIBRARY, "installed_version", lambda: "0.6.7"),
+            "osqp 0.6.7 is installed",
+        ),
+        (
+            lambda mp: mp.setitem(ol.SUPPORTED_VERSIONS, "1.1.3", "9.9.9"),
             "carries OSQP C library 1.0.0, expected 9.9.9",
         ),
         (
-            lambda mp: mp.setattr(oc, "SYMBOLS", (*oc.SYMBOLS, "osqp_no_such_symbol")),
+            lambda mp: mp.setattr(LIBRARY, "symbols", (*LIBRARY.symbols, "osqp_no_such_symbol")),
             "does not export osqp_no_such_symbol",
         ),
         (
-            lambda mp: mp.setitem(oc.LAYOUTS["OSQPSettings"].offsets, "eps_abs", 136),
+            lambda mp: mp.setitem(ol.LAYOUTS["OSQPSettings"].offsets, "eps_abs", 136),
             r"OSQPSettings.eps_abs at offset 136 reads 0.0001, expected the default 0.001",
         ),
         (
-            lambda mp: mp.setitem(oc.LAYOUTS["OSQPInfo"].offsets, "prim_res", 40),
+            lambda mp: mp.setitem(ol.LAYOUTS["OSQPInfo"].offsets, "prim_res", 40),
             "iter or prim_res do not read back",
         ),
         (
-            lambda mp: mp.setitem(oc.LAYOUTS["OSQPSolution"].offsets, "x", 8),
+            lambda mp: mp.setitem(ol.LAYOUTS["OSQPSolution"].offsets, "x", 8),
             "OSQPSolution does not fit",
         ),
-        (lambda mp: mp.setitem(oc.PINNED_SIZES, "OSQPInfo", 160), "OSQPInfo has 152 bytes"),
+        (lambda mp: mp.setitem(ol.PINNED_SIZES, "OSQPInfo", 160), "OSQPInfo has 152 bytes"),
     ],
     ids=["package", "c-version", "symbol", "settings", "info", "solution", "size"],
 )
@@ -149,15 +149,9 @@ def test_a_mismatch_gives_unavailable_with_the_reason(monkeypatch, patch, match)
         oc.make_solver()
 
 
-@pytest.mark.usefixtures("unchecked")
 def test_missing_package_gives_unavailable(monkeypatch):
-    import importlib.metadata
-
-    def missing():
-        raise importlib.metadata.PackageNotFoundError("osqp")
-
-    monkeypatch.setattr(oc, "_package_version", missing)
-    with pytest.raises(Unavailable, match="osqp package is not installed"):
+    monkeypatch.setattr(LIBRARY, "installed_version", lambda: None)
+    with pytest.raises(Unavailable, match="osqp is not installed"):
         oc.make_solver()
 
 
@@ -178,8 +172,8 @@ def test_status_mapping_is_explicit():
         99: Status.FAILED,
     }
     for value, status in expected.items():
-        assert oc.status_of(value) == status, value
-    assert set(oc.OSQP_STATUS.values()) == set(range(1, 12))
+        assert status_of(value) == status, value
+    assert set(ol.OSQP_STATUS.values()) == set(range(1, 12))
 
 
 def test_settings_are_checked():
@@ -326,7 +320,7 @@ def test_closed_loop_follows_daqp():
 
 def test_size_change_sets_up_a_new_workspace_and_frees_the_old(rmp_problems, random_problems):
     gc.collect()
-    before = oc.live_workspaces()
+    before = live_workspaces()
     sequence = [
         (rmp_problems[0][0], rmp_problems[1][0]),
         *[(qp, ref) for qp, ref in zip(*random_problems, strict=True)][:6],
@@ -340,14 +334,14 @@ def test_size_change_sets_up_a_new_workspace_and_frees_the_old(rmp_problems, ran
         assert_matches(sol.x, sol.dual, ref, f"n = {qp.n}, m = {qp.m}")
     gc.collect()
     # the registry entry keeps a few recent states (CompiledSolver's cache), not one per call
-    assert oc.live_workspaces() <= before + 4
+    assert live_workspaces() <= before + 4
     # a state's OSQP workspace is freed with the state
-    during = oc.live_workspaces()
+    during = live_workspaces()
     state = rmpbench.registry.get_solver(NAME).state(4, 2, high())
-    assert oc.live_workspaces() == during + 1
+    assert live_workspaces() == during + 1
     del state
     gc.collect()
-    assert oc.live_workspaces() == during
+    assert live_workspaces() == during
 
 
 def test_a_problem_of_another_size_fails_without_a_crash(rmp_problems, random_problems):

@@ -9,6 +9,8 @@ import pytest
 
 import rmpbench
 from rmpbench.backends import quadprog_compiled as qc
+from rmpbench.backends.quadprog_compiled import checks as qchecks
+from rmpbench.backends.quadprog_compiled.qpgen2 import LIBRARY, inverse_factor, qpgen2_address
 from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.loop import solve_one
 from rmpbench.compiled.solver import Unavailable
@@ -157,23 +159,23 @@ def test_takes_no_settings(solver, rmp_problems):
         assert load_preset(preset).settings_for(NAME) == {}
     with pytest.raises(ValueError, match="unknown setting"):
         solve_qp(NAME, rmp_problems[0][0], preset="high", eps_abs=1e-9)
-    with pytest.raises(ValueError, match="no settings"):
-        solver.make_state(6, 3, {"eps_abs": 1e-9})
+    with pytest.raises(ValueError, match=r"unknown setting.*valid settings: none"):
+        solver.state(6, 3, {"eps_abs": 1e-9})
 
 
 def test_version_mismatch_is_unavailable(monkeypatch):
-    monkeypatch.setattr(qc, "installed_version", lambda: "0.1.9")
+    monkeypatch.setattr(LIBRARY, "installed_version", lambda: "0.1.9")
     assert "0.1.9" in qc.check_library()
     with pytest.raises(Unavailable, match=r"0\.1\.9"):
         qc.make_solver()
-    monkeypatch.setattr(qc, "installed_version", lambda: None)
+    monkeypatch.setattr(LIBRARY, "installed_version", lambda: None)
     with pytest.raises(Unavailable, match="not installed"):
         qc.make_solver()
 
 
 @needs_quadprog
 def test_wrong_answer_of_the_c_routine_is_unavailable(monkeypatch):
-    monkeypatch.setattr(qc, "_SANITY_X", qc._SANITY_X + 0.5)
+    monkeypatch.setattr(qchecks, "_SANITY_X", qchecks._SANITY_X + 0.5)
     assert "gave code 0" in qc.check_library()
     with pytest.raises(Unavailable, match="qpgen2_"):
         qc.make_solver()
@@ -184,9 +186,9 @@ def test_inverse_factor_is_that_of_h():
     rng = np.random.default_rng(5)
     A = rng.normal(size=(5, 5))
     H = A @ A.T + 0.5 * np.eye(5)
-    Rinv = qc.inverse_factor(qc.qpgen2_address(), H)
+    Rinv = inverse_factor(qpgen2_address(), H)
     assert np.array_equal(Rinv, np.triu(Rinv))
     R = np.linalg.inv(Rinv)
     assert np.allclose(R.T @ R, H, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="positive definite"):
-        qc.inverse_factor(qc.qpgen2_address(), -np.eye(3))
+        inverse_factor(qpgen2_address(), -np.eye(3))

@@ -36,10 +36,10 @@ _INFEASIBLE = int(Status.INFEASIBLE)
 _FAILED = int(Status.FAILED)
 _INACCURATE = int(Status.INACCURATE)
 
-_WS_SENSE = WORKSPACE["sense"]
-_RES_EXITFLAG = RESULT["exitflag"]  # (an 8-byte slot shared with iter)
-_RES_ITER = RESULT["iter"]
-_RES_SOLVE_TIME = RESULT["solve_time"]
+_WS_SENSE = WORKSPACE.offsets["sense"]
+_RES_EXITFLAG = RESULT.offsets["exitflag"]  # (an 8-byte slot shared with iter)
+_RES_ITER = RESULT.offsets["iter"]
+_RES_SOLVE_TIME = RESULT.offsets["solve_time"]
 
 _update_ldp = c_function("i(ipp)")
 _solve = c_function("v(pp)")

@@ -1,12 +1,12 @@
 """The pinned DAQP build as data: versions, symbols, struct layouts, defaults, masks and
 exit flags of daqp 0.11.0 (its ``types.h``, ``api.h`` and ``constants.h`` on x86-64 / LP64,
-where a C int is 32 bits and a pointer 64). Offsets are in bytes."""
+where a C int is 32 bits and a pointer 64). The struct layouts are field lists; their
+offsets [bytes] come from C's natural alignment (:func:`rmpbench.backends.c_library.struct`)
+and their sizes are checked against the pinned ones when the library is checked."""
 
 from __future__ import annotations
 
-import numpy as np
-
-from rmpbench.backends.c_library import read_field, write_field
+from rmpbench.backends.c_library import Struct, struct
 
 NAME = "daqp-compiled"
 
@@ -23,48 +23,102 @@ SYMBOLS: tuple[str, ...] = (
     "daqp_default_settings",
 )
 
-# -- struct layouts (byte offsets, daqp 0.11.0 on LP64) -----------------------------------
+# -- struct layouts (daqp 0.11.0 on LP64) ---------------------------------------------------
 
-#: DAQPProblem (types.h): field → byte offset; size in PROBLEM_SIZE.
-PROBLEM: dict[str, int] = {
-    "n": 0,  # int
-    "m": 4,  # int: number of constraints, bounds included
-    "ms": 8,  # int: number of simple bounds
-    "H": 16,  # double*
-    "f": 24,  # double*
-    "A": 32,  # double*: (m − ms) × n, row major
-    "bupper": 40,  # double*
-    "blower": 48,  # double*
-    "sense": 56,  # int*
-    "break_points": 64,  # int*
-    "nh": 72,  # int
-    "problem_type": 76,  # int
-}
-PROBLEM_SIZE = 80
+_P = "ptr"
 
-#: DAQPSettings (types.h): field → (byte offset, "d" double or "i" int).
-SETTINGS: dict[str, tuple[int, str]] = {
-    "primal_tol": (0, "d"),
-    "dual_tol": (8, "d"),
-    "zero_tol": (16, "d"),
-    "pivot_tol": (24, "d"),
-    "progress_tol": (32, "d"),
-    "cycle_tol": (40, "i"),
-    "iter_limit": (44, "i"),
-    "fval_bound": (48, "d"),
-    "eps_prox": (56, "d"),
-    "eta_prox": (64, "d"),
-    "rho_soft": (72, "d"),
-    "rel_subopt": (80, "d"),
-    "abs_subopt": (88, "d"),
-    "sing_tol": (96, "d"),
-    "refactor_tol": (104, "d"),
-    "time_limit": (112, "d"),
-    "w_soft": (120, "d"),
-    "eq_reduction": (128, "i"),
-    "presolve": (132, "i"),
+#: Field lists (name, kind) of the structs the adapter reads or writes, in declaration
+#: order (types.h and api.h of daqp 0.11.0).
+STRUCTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "DAQPProblem": (
+        ("n", "int"),
+        ("m", "int"),  # number of constraints, bounds included
+        ("ms", "int"),  # number of simple bounds
+        ("H", _P),
+        ("f", _P),
+        ("A", _P),  # (m − ms) × n, row major
+        ("bupper", _P),
+        ("blower", _P),
+        ("sense", _P),  # int*
+        ("break_points", _P),  # int*
+        ("nh", "int"),
+        ("problem_type", "int"),
+    ),
+    "DAQPSettings": (
+        ("primal_tol", "double"),
+        ("dual_tol", "double"),
+        ("zero_tol", "double"),
+        ("pivot_tol", "double"),
+        ("progress_tol", "double"),
+        ("cycle_tol", "int"),
+        ("iter_limit", "int"),
+        ("fval_bound", "double"),
+        ("eps_prox", "double"),
+        ("eta_prox", "double"),
+        ("rho_soft", "double"),
+        ("rel_subopt", "double"),
+        ("abs_subopt", "double"),
+        ("sing_tol", "double"),
+        ("refactor_tol", "double"),
+        ("time_limit", "double"),
+        ("w_soft", "double"),
+        ("eq_reduction", "int"),
+        ("presolve", "int"),
+    ),
+    "DAQPResult": (
+        ("x", _P),
+        ("lam", _P),
+        ("fval", "double"),
+        ("soft_slack", "double"),
+        ("exitflag", "int"),
+        ("iter", "int"),
+        ("nodes", "int"),
+        ("solve_time", "double"),  # [s] (measured in a PROFILING build, as the wheel is)
+        ("setup_time", "double"),  # [s]
+    ),
+    "DAQPWorkspace": (
+        ("qp", _P),  # DAQPProblem*
+        ("n", "int"),
+        ("m", "int"),
+        ("ms", "int"),
+        *((name, _P) for name in ("M", "dupper", "dlower", "Rinv", "v")),
+        ("sense", _P),  # int*: constraint states, the working set between solves
+        ("scaling", _P),
+        ("RinvD", _P),
+        ("x", _P),
+        *((name, _P) for name in ("xold", "lam", "lam_star", "u")),
+        ("fval", "double"),
+        *((name, _P) for name in ("L", "D", "xldl", "zldl")),
+        ("reuse_ind", "int"),
+        ("WS", _P),
+        ("n_active", "int"),
+        ("iterations", "int"),
+        ("sing_ind", "int"),
+        ("prox_mask", _P),
+        ("n_prox", "int"),
+        ("soft_slack", "double"),
+        ("settings", _P),  # DAQPSettings*
+        ("bnb", _P),
+        ("outer_iter", "int"),
+        *((name, _P) for name in ("hierarchy", "avi", "eq", "timer", "Mu")),
+        *((name, _P) for name in ("rho_ls", "rho_us", "w_ls", "w_us")),
+        ("state", "int"),
+    ),
 }
-SETTINGS_SIZE = 136
+
+#: sizeof of each struct in the pinned build [bytes].
+PINNED_SIZES: dict[str, int] = {
+    "DAQPProblem": 80,
+    "DAQPSettings": 136,
+    "DAQPResult": 64,
+    "DAQPWorkspace": 328,
+}
+
+LAYOUTS: dict[str, Struct] = {name: struct(name, fields) for name, fields in STRUCTS.items()}
+PROBLEM = LAYOUTS["DAQPProblem"]
+SETTINGS = LAYOUTS["DAQPSettings"]
+RESULT = LAYOUTS["DAQPResult"]
+WORKSPACE = LAYOUTS["DAQPWorkspace"]
 
 #: What daqp_default_settings writes (constants.h), the check of the layout above.
 DEFAULT_SETTINGS: dict[str, float] = {
@@ -88,35 +142,6 @@ DEFAULT_SETTINGS: dict[str, float] = {
     "eq_reduction": 0,
     "presolve": 1,
 }
-
-#: DAQPResult (api.h): field → byte offset.
-RESULT: dict[str, int] = {
-    "x": 0,  # double*
-    "lam": 8,  # double*
-    "fval": 16,  # double
-    "soft_slack": 24,  # double
-    "exitflag": 32,  # int
-    "iter": 36,  # int
-    "nodes": 40,  # int
-    "solve_time": 48,  # double [s] (measured in a PROFILING build, as the wheel is)
-    "setup_time": 56,  # double [s]
-}
-RESULT_SIZE = 64
-
-#: DAQPWorkspace (types.h): the fields the adapter reads or writes → byte offset.
-WORKSPACE: dict[str, int] = {
-    "qp": 0,  # DAQPProblem*
-    "n": 8,  # int
-    "m": 12,  # int
-    "ms": 16,  # int
-    "sense": 64,  # int*: constraint states, the working set between solves
-    "x": 88,  # double*
-    "n_active": 184,  # int
-    "iterations": 188,  # int
-    "settings": 224,  # DAQPSettings*
-    "state": 320,  # int
-}
-WORKSPACE_SIZE = 328
 
 # -- constants.h ---------------------------------------------------------------------------
 
@@ -168,20 +193,4 @@ EXIT_NAMES: dict[int, str] = {
 INFO_EXITFLAG = 2
 
 #: The int64 slot of DAQPProblem's sense pointer.
-PROBLEM_SENSE_SLOT = PROBLEM["sense"] // 8
-
-# -- the settings struct -------------------------------------------------------------------
-
-_SETTING_DTYPES = {"d": np.float64, "i": np.int32}
-
-
-def read_setting(buf: np.ndarray, name: str) -> float:
-    """DAQPSettings field ``name`` of the struct held in ``buf``."""
-    offset, kind = SETTINGS[name]
-    return read_field(buf, offset, _SETTING_DTYPES[kind])
-
-
-def write_setting(buf: np.ndarray, name: str, value: float) -> None:
-    """Write DAQPSettings field ``name`` of the struct held in ``buf``."""
-    offset, kind = SETTINGS[name]
-    write_field(buf, offset, _SETTING_DTYPES[kind], value)
+PROBLEM_SENSE_SLOT = PROBLEM.offsets["sense"] // 8

@@ -12,10 +12,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from rmpbench.backends.c_library import Workspaces, settings_buffer, write_field
+from rmpbench.backends.c_library import Library, Workspaces, settings_buffer
 from rmpbench.backends.daqp_compiled import layout
-from rmpbench.backends.daqp_compiled.layout import NAME
-from rmpbench.backends.daqp_compiled.library import cdll, free_workspace, kernel_functions
+from rmpbench.backends.daqp_compiled.layout import NAME, PROBLEM, RESULT, SETTINGS, WORKSPACE
+from rmpbench.backends.daqp_compiled.library import LIBRARY, free_workspace
 from rmpbench.compiled.kernels import INFO_SIZE
 from rmpbench.settings import POSITIVE, SettingSpec
 
@@ -84,48 +84,52 @@ class DaqpState(NamedTuple):
 _WORKSPACES = Workspaces()
 
 
+def live_workspaces() -> int:
+    """How many DAQP workspaces are set up and not yet freed (states still alive)."""
+    return len(_WORKSPACES)
+
+
 def make_state(
     n: int,
     m: int,
     settings: dict[str, Any],
     H: np.ndarray | None = None,
     warm: bool = True,
+    *,
+    lib: Library | None = None,
 ) -> DaqpState:
     """A DAQP workspace for n variables and m equality rows, set up (DAQP allocates here,
     never in the kernel) on placeholder data that the first solve replaces.
 
     Args:
         n, m: sizes (n ≥ 1, m ≥ 0).
-        settings: DAQP settings (names of :data:`DAQP_SPEC`), the others DAQP's defaults.
+        settings: DAQP settings (names of :data:`DAQP_SPEC`, checked by the caller:
+            :meth:`rmpbench.compiled.solver.CompiledSolver.state`), the others DAQP's
+            defaults.
         H: the fixed Hessian (n, n), symmetric positive definite; None for H = I.
         warm: keep the working set between solves (else reset it before every solve).
+        lib: the loaded daqp library (None: :data:`LIBRARY`'s, loaded once).
 
     Raises:
-        ValueError: bad sizes, an unknown setting, or a setup that DAQP rejects (e.g. H not
-            positive definite).
+        Unavailable: the daqp library cannot be loaded.
+        ValueError: bad sizes, or a setup that DAQP rejects (e.g. H not positive definite).
     """
     n, m = int(n), int(m)
     if n < 1 or m < 0:
         raise ValueError(f"{NAME}: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
-    unknown = sorted(set(settings) - set(DAQP_SPEC))
-    if unknown:
-        raise ValueError(f"{NAME}: unknown setting(s) {unknown}")
-    lib = cdll()
+    lib = lib or LIBRARY.open()
     data = _problem_data(n, m, H)
-    settings_buf = settings_buffer(
-        layout.SETTINGS_SIZE, lib.daqp_default_settings, layout.write_setting, settings
-    )
+    settings_buf = settings_buffer(SETTINGS, lib.cdll.daqp_default_settings, settings)
     problem_buf = _problem_buffer(n, m, data)
     result_buf = _result_buffer(data)
-    work_buf = _setup_workspace(problem_buf, settings_buf)
-    update_fn, solve_fn = kernel_functions()
+    work_buf = _setup_workspace(lib, problem_buf, settings_buf)
     state = DaqpState(
         n=n,
         m=m,
         h_identity=H is None,
         warm=bool(warm),
-        update_fn=update_fn,
-        solve_fn=solve_fn,
+        update_fn=lib.address["daqp_update_ldp"],
+        solve_fn=lib.address["daqp_solve"],
         work=int(work_buf.ctypes.data),
         problem=int(problem_buf.ctypes.data),
         result=int(result_buf.ctypes.data),
@@ -138,7 +142,7 @@ def make_state(
     )
     # the finalizer keeps the workspace (and what it points to) alive until it has run
     keep = (problem_buf, settings_buf, *(data[k] for k in ("H", "f", "A", "bupper", "blower")))
-    _WORKSPACES.own(result_buf, state.work, free_workspace, work_buf, keep)
+    _WORKSPACES.own(result_buf, state.work, free_workspace, lib, work_buf, keep)
     return state
 
 
@@ -170,35 +174,34 @@ def _problem_data(n: int, m: int, H: np.ndarray | None) -> dict[str, np.ndarray]
 def _problem_buffer(n: int, m: int, data: dict[str, np.ndarray]) -> np.ndarray:
     """The DAQPProblem struct: n + m constraints of which the first ms = n are the simple
     bounds, no hierarchy, pointers to ``data`` (A's is NULL when m = 0)."""
-    buf = np.zeros(layout.PROBLEM_SIZE // 8, dtype=np.int64)
+    buf = PROBLEM.buffer()
     for field, value in (("n", n), ("m", n + m), ("ms", n), ("nh", 0), ("problem_type", 0)):
-        write_field(buf, layout.PROBLEM[field], np.int32, value)
+        PROBLEM.write(buf, field, value)
     for field in ("H", "f", "A", "bupper", "blower", "sense"):
-        address = data[field].ctypes.data if field != "A" or m > 0 else 0
-        write_field(buf, layout.PROBLEM[field], np.int64, address)
-    write_field(buf, layout.PROBLEM["break_points"], np.int64, 0)
+        PROBLEM.write(buf, field, data[field].ctypes.data if field != "A" or m > 0 else 0)
+    PROBLEM.write(buf, "break_points", 0)
     return buf
 
 
 def _result_buffer(data: dict[str, np.ndarray]) -> np.ndarray:
     """The DAQPResult struct, pointing at the answer arrays x and lam."""
-    buf = np.zeros(layout.RESULT_SIZE // 8, dtype=np.int64)
+    buf = RESULT.buffer()
     for field in ("x", "lam"):
-        write_field(buf, layout.RESULT[field], np.int64, data[field].ctypes.data)
+        RESULT.write(buf, field, data[field].ctypes.data)
     return buf
 
 
-def _setup_workspace(problem_buf: np.ndarray, settings_buf: np.ndarray) -> np.ndarray:
+def _setup_workspace(lib: Library, problem_buf: np.ndarray, settings_buf: np.ndarray):
     """calloc(1, sizeof(DAQPWorkspace)) with the settings given, as daqp.pyx's Model does,
     and setup_daqp_main on it (which uses, and does not own, the settings).
 
     Raises:
         ValueError: setup_daqp_main failed (it has freed its allocations then).
     """
-    work_buf = np.zeros(layout.WORKSPACE_SIZE // 8, dtype=np.int64)
-    write_field(work_buf, layout.WORKSPACE["settings"], np.int64, settings_buf.ctypes.data)
+    work_buf = WORKSPACE.buffer()
+    WORKSPACE.write(work_buf, "settings", settings_buf.ctypes.data)
     setup_time = np.zeros(1)
-    flag = cdll().setup_daqp_main(
+    flag = lib.cdll.setup_daqp_main(
         problem_buf.ctypes.data, work_buf.ctypes.data, setup_time.ctypes.data, 0
     )
     if flag < 0:

@@ -25,8 +25,9 @@ Pinned version: the ``osqp`` 1.1.3 wheel, which builds the C library of OSQP v1.
 a 32-bit int), doubles for OSQPFloat, ``OSQP_PACK_SETTINGS`` OFF (natural alignment),
 profiling on (OSQP times itself) and Ctrl-C interrupts on (``osqp_solve`` installs and
 restores a SIGINT handler on every call). The struct layouts below are those of
-``include/public/osqp_api_types.h`` at v1.0.0; :func:`check_library` verifies them against
-the loaded library before the adapter is registered.
+``include/public/osqp_api_types.h`` at v1.0.0 (:mod:`.layout`); :func:`check_library`
+verifies them against the loaded library (:mod:`.library`, :mod:`.checks`) before the
+adapter is registered.
 
 Warm start: U = [x; ς] gives x, the equality multipliers y_eq = −ς (OSQP writes
 stationarity as Px + q + Aᵀy = 0, the paper as Hx + c = Jᵀς + ℘⁻ − ℘⁺) and the bound
@@ -55,129 +56,47 @@ GIL the main thread holds. Polishing allocates (PyMem_RawMalloc) on every solve.
 
 from __future__ import annotations
 
-import importlib.metadata
-
 import numpy as np
 
 from rmpbench.backends.c_library import require
+from rmpbench.backends.osqp_compiled import kernel as _kernel  # noqa: F401 (registers it)
 from rmpbench.backends.osqp_compiled.checks import check_defaults, check_sizes, check_solve
-from rmpbench.backends.osqp_compiled.kernel import osqp_kernel, status_of
-from rmpbench.backends.osqp_compiled.layout import (
-    EXTENSION,
-    LAYOUTS,
-    NAME,
-    OSQP_STATUS,
-    PINNED_SIZES,
-    SETTINGS_DEFAULTS,
-    STRUCTS,
-    SUPPORTED_VERSIONS,
-    SYMBOLS,
-    Layout,
-    layout,
-)
-from rmpbench.backends.osqp_compiled.library import Library, open_library
-from rmpbench.backends.osqp_compiled.state import (
-    OSQP_SPEC,
-    OsqpState,
-    a_pattern,
-    live_workspaces,
-    p_pattern,
-    setup,
-)
+from rmpbench.backends.osqp_compiled.layout import NAME, OSQP_STATUS
+from rmpbench.backends.osqp_compiled.library import LIBRARY
+from rmpbench.backends.osqp_compiled.state import OSQP_SPEC, OsqpState, setup
 from rmpbench.compiled.kernels import INFO_RESIDUAL
-from rmpbench.compiled.solver import CompiledSolver, Unavailable
+from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.status import Status
 from rmpbench.words import Family
-
-__all__ = [
-    "EXTENSION",
-    "LAYOUTS",
-    "NAME",
-    "OSQP_SPEC",
-    "OSQP_STATUS",
-    "PINNED_SIZES",
-    "SETTINGS_DEFAULTS",
-    "STRUCTS",
-    "SUPPORTED_VERSIONS",
-    "SYMBOLS",
-    "Layout",
-    "Library",
-    "OsqpState",
-    "a_pattern",
-    "check_library",
-    "layout",
-    "library",
-    "live_workspaces",
-    "make_solver",
-    "osqp_kernel",
-    "osqp_state",
-    "p_pattern",
-    "status_of",
-]
-
-# check_library, library and make_solver read SYMBOLS, _package_version and _LIBRARY from
-# this module's namespace, so that what a test patches here reaches them.
-
-
-def _package_version() -> str:
-    return importlib.metadata.version("osqp")
-
-
-def _load() -> Library:
-    """Load the library and resolve the symbols (no layout checks); Unavailable otherwise."""
-    try:
-        version = _package_version()
-    except importlib.metadata.PackageNotFoundError:
-        raise Unavailable(f"{NAME}: the osqp package is not installed") from None
-    return open_library(version, SYMBOLS)
 
 
 def check_library() -> str | None:
     """None when the installed OSQP is the pinned build, else why not.
 
-    Checks, in order: the osqp package and its version (:data:`SUPPORTED_VERSIONS`), the
-    extension module and every symbol of :data:`SYMBOLS`, the C library's osqp_version(),
+    Checks, in order: the osqp package and its version (``layout.SUPPORTED_VERSIONS``), the
+    extension module and every symbol the adapter calls, the C library's osqp_version(),
     the pinned struct sizes, that osqp_set_default_settings writes the documented defaults
     at the pinned offsets and nothing past the struct, and a tiny solve (min ½‖x‖² s.t.
     x₁ + x₂ = 1, |x| ≤ 1) whose dimensions, info and solution are read at the pinned offsets.
     """
-    try:
-        lib = _load()
-    except Unavailable as exc:
-        return str(exc)
-    return check_sizes() or check_defaults(lib) or check_solve(lib)
-
-
-_LIBRARY: Library | None = None
-
-
-def library() -> Library:
-    """The checked library (loaded and verified once); Unavailable when it does not fit."""
-    global _LIBRARY
-    if _LIBRARY is None:
-        require(check_library())
-        _LIBRARY = _load()
-    return _LIBRARY
+    return LIBRARY.check(check_sizes, check_defaults, check_solve)
 
 
 def osqp_state(
     n: int,
     m: int,
     settings: dict,
-    *,
     H: np.ndarray | None = None,
     warm: bool = True,
 ) -> OsqpState:
     """Set OSQP up for n variables, m equality rows and the fixed H (None: I).
 
     Raises:
-        Unavailable: the library does not fit (see :func:`check_library`).
+        Unavailable: the library cannot be loaded.
         ValueError: bad sizes or H, or osqp_setup refused the settings (its message).
     """
-    return setup(library(), n, m, settings, H, warm)
+    return setup(LIBRARY.open(), n, m, settings, H, warm)
 
-
-# -- the registry entry --------------------------------------------------------------------
 
 _STATUS_NAMES = {v: k for k, v in OSQP_STATUS.items()}
 
@@ -201,9 +120,5 @@ def make_solver() -> CompiledSolver:
     Raises:
         Unavailable: the installed OSQP is not the pinned build; the message says why.
     """
-    library()
-
-    def make_state(n, m, settings, H=None, warm=True):
-        return osqp_state(n, m, settings, H=H, warm=warm)
-
-    return CompiledSolver(NAME, Family.C_LIBRARY, OSQP_SPEC, make_state, _describe)
+    require(check_library(), f"{NAME}: ")
+    return CompiledSolver(NAME, Family.C_LIBRARY, OSQP_SPEC, osqp_state, _describe)

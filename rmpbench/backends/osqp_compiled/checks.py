@@ -13,29 +13,24 @@ import ctypes
 
 import numpy as np
 
+from rmpbench.backends.c_library import Library
 from rmpbench.backends.c_library import check_defaults as check_written_defaults
+from rmpbench.backends.c_library import check_sizes as check_struct_sizes
 from rmpbench.backends.osqp_compiled.layout import (
     INFO,
     LAYOUTS,
-    NAME,
     OSQP_STATUS,
     PINNED_SIZES,
     SETTINGS,
     SETTINGS_DEFAULTS,
     SOLVER,
-    get_field,
-    struct_at,
 )
-from rmpbench.backends.osqp_compiled.library import Library
 from rmpbench.backends.osqp_compiled.state import OsqpState, setup
 
 
-def check_sizes() -> str | None:
+def check_sizes(lib: Library) -> str | None:
     """None when every struct of :data:`LAYOUTS` has its pinned size [bytes]."""
-    for name, lay in LAYOUTS.items():
-        if lay.size != PINNED_SIZES[name]:
-            return f"{NAME}: layout of {name} has {lay.size} bytes, pinned {PINNED_SIZES[name]}"
-    return None
+    return check_struct_sizes(LAYOUTS, PINNED_SIZES)
 
 
 def check_defaults(lib: Library) -> str | None:
@@ -43,15 +38,10 @@ def check_defaults(lib: Library) -> str | None:
     offsets of OSQPSettings and nothing past it."""
     return check_written_defaults(
         lib.cdll.osqp_set_default_settings,
-        SETTINGS.size,
-        lambda buf, field: get_field(buf, SETTINGS, field),
+        SETTINGS,
         SETTINGS_DEFAULTS,
+        function="osqp_set_default_settings",
         rtol=1e-12,
-        past=f"{NAME}: osqp_set_default_settings writes past {SETTINGS.size} bytes",
-        differs=lambda field, got: (
-            f"{NAME}: OSQPSettings.{field} at offset {SETTINGS.offsets[field]} reads "
-            f"{got!r}, expected the default {SETTINGS_DEFAULTS[field]!r}: the layout does not fit"
-        ),
     )
 
 
@@ -75,11 +65,10 @@ def _check_setup(lib: Library, state: OsqpState) -> str | None:
         ctypes.c_void_p(dims[2:].ctypes.data),
     )
     if dims.tolist() != [3, -7, 2, -7]:
-        return f"{NAME}: osqp_get_dimensions wrote {dims.tolist()}: OSQPInt is not 32-bit"
-    head = struct_at(state.solver, SOLVER)
-    copied = struct_at(get_field(head, SOLVER, "settings"), SETTINGS)
-    if get_field(copied, SETTINGS, "eps_abs") != 1e-9 or get_field(copied, SETTINGS, "verbose"):
-        return f"{NAME}: the solver's settings do not read back at the pinned offsets"
+        return f"osqp_get_dimensions wrote {dims.tolist()}: OSQPInt is not 32-bit"
+    copied = SETTINGS.at(SOLVER.read(SOLVER.at(state.solver), "settings"))
+    if SETTINGS.read(copied, "eps_abs") != 1e-9 or SETTINGS.read(copied, "verbose"):
+        return "the solver's settings do not read back at the pinned offsets"
     return None
 
 
@@ -101,14 +90,14 @@ def _check_answer(lib: Library, state: OsqpState) -> str | None:
     )
     lib.cdll.osqp_cold_start(vp(state.solver))
     rc = lib.cdll.osqp_solve(vp(state.solver))
-    info = struct_at(get_field(struct_at(state.solver, SOLVER), SOLVER, "info"), INFO)
+    info = INFO.at(SOLVER.read(SOLVER.at(state.solver), "info"))
     x = np.ctypeslib.as_array((ctypes.c_double * 2).from_address(state.sol_x)).copy()
     y = np.ctypeslib.as_array((ctypes.c_double * 3).from_address(state.sol_y)).copy()
-    status, value = get_field(info, INFO, "status"), get_field(info, INFO, "status_val")
+    status, value = INFO.read(info, "status"), INFO.read(info, "status_val")
     if rc != 0 or status != "solved" or value != OSQP_STATUS["solved"]:
-        return f"{NAME}: test solve: rc {rc}, status {status!r} ({value}): OSQPInfo does not fit"
-    if not (get_field(info, INFO, "iter") > 0 and 0.0 <= get_field(info, INFO, "prim_res") < 1e-6):
-        return f"{NAME}: test solve: iter or prim_res do not read back at the pinned offsets"
+        return f"test solve: rc {rc}, status {status!r} ({value}): OSQPInfo does not fit"
+    if not (INFO.read(info, "iter") > 0 and 0.0 <= INFO.read(info, "prim_res") < 1e-6):
+        return "test solve: iter or prim_res do not read back at the pinned offsets"
     if not (np.allclose(x, [0.5, 0.5], atol=1e-8) and np.allclose(y, [-0.5, 0, 0], atol=1e-8)):
-        return f"{NAME}: test solve: x = {x}, y = {y}: OSQPSolution does not fit"
+        return f"test solve: x = {x}, y = {y}: OSQPSolution does not fit"
     return None

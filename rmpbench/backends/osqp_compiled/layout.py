@@ -3,20 +3,16 @@
 Pinned: the ``osqp`` 1.1.3 wheel, which builds the C library of OSQP v1.0.0 with OSQPInt a
 32-bit int, doubles for OSQPFloat and natural alignment (``OSQP_PACK_SETTINGS`` OFF). The
 struct layouts are those of ``include/public/osqp_api_types.h`` at v1.0.0, computed from the
-field lists by C's natural alignment on an LP64 target; :func:`put_field` and
-:func:`get_field` read and write their fields in numpy byte buffers. The checks of this data
-against the loaded library are in :mod:`rmpbench.backends.osqp_compiled.checks`.
+field lists by C's natural alignment on an LP64 target
+(:func:`rmpbench.backends.c_library.struct`). The checks of this data against the loaded
+library are in :mod:`rmpbench.backends.osqp_compiled.checks`.
 """
 
 from __future__ import annotations
 
-import ctypes
-from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
 
-from rmpbench.backends.c_library import read_field, write_field
+from rmpbench.backends.c_library import Struct, struct
 
 NAME = "osqp-compiled"
 
@@ -45,22 +41,11 @@ SYMBOLS = (
 
 # -- layouts, as data ----------------------------------------------------------------------
 
-#: C kinds: (size, alignment) in bytes on an LP64 target (x86-64, AArch64). "int" is
-#: OSQPInt (int: OSQP_USE_LONG is OFF in the wheel), "float" OSQPFloat (double), "enum" a C
-#: enum (int), "ptr" a pointer, "char32" char[32].
-KINDS: dict[str, tuple[int, int]] = {
-    "int": (4, 4),
-    "enum": (4, 4),
-    "float": (8, 8),
-    "ptr": (8, 8),
-    "char32": (32, 1),
-}
-
-#: OSQPInt and OSQPFloat as numpy dtypes.
+#: OSQPInt as a numpy dtype (int: OSQP_USE_LONG is OFF in the wheel; OSQPFloat is double).
 OSQP_INT = np.dtype(np.int32)
-OSQP_FLOAT = np.dtype(np.float64)
 
-#: Field lists (name, kind) of the public structs, in declaration order (v1.0.0).
+#: Field lists (name, kind) of the public structs, in declaration order (v1.0.0): "int" is
+#: OSQPInt, "double" OSQPFloat, "enum" a C enum.
 STRUCTS: dict[str, tuple[tuple[str, str], ...]] = {
     "OSQPCscMatrix": (
         ("m", "int"),
@@ -81,49 +66,49 @@ STRUCTS: dict[str, tuple[tuple[str, str], ...]] = {
         ("warm_starting", "int"),
         ("scaling", "int"),
         ("polishing", "int"),
-        ("rho", "float"),
+        ("rho", "double"),
         ("rho_is_vec", "int"),
-        ("sigma", "float"),
-        ("alpha", "float"),
+        ("sigma", "double"),
+        ("alpha", "double"),
         ("cg_max_iter", "int"),
         ("cg_tol_reduction", "int"),
-        ("cg_tol_fraction", "float"),
+        ("cg_tol_fraction", "double"),
         ("cg_precond", "enum"),
         ("adaptive_rho", "int"),
         ("adaptive_rho_interval", "int"),
-        ("adaptive_rho_fraction", "float"),
-        ("adaptive_rho_tolerance", "float"),
+        ("adaptive_rho_fraction", "double"),
+        ("adaptive_rho_tolerance", "double"),
         ("max_iter", "int"),
-        ("eps_abs", "float"),
-        ("eps_rel", "float"),
-        ("eps_prim_inf", "float"),
-        ("eps_dual_inf", "float"),
+        ("eps_abs", "double"),
+        ("eps_rel", "double"),
+        ("eps_prim_inf", "double"),
+        ("eps_dual_inf", "double"),
         ("scaled_termination", "int"),
         ("check_termination", "int"),
         ("check_dualgap", "int"),
-        ("time_limit", "float"),
-        ("delta", "float"),
+        ("time_limit", "double"),
+        ("delta", "double"),
         ("polish_refine_iter", "int"),
     ),
     "OSQPInfo": (
         ("status", "char32"),
         ("status_val", "int"),
         ("status_polish", "int"),
-        ("obj_val", "float"),
-        ("dual_obj_val", "float"),
-        ("prim_res", "float"),
-        ("dual_res", "float"),
-        ("duality_gap", "float"),
+        ("obj_val", "double"),
+        ("dual_obj_val", "double"),
+        ("prim_res", "double"),
+        ("dual_res", "double"),
+        ("duality_gap", "double"),
         ("iter", "int"),
         ("rho_updates", "int"),
-        ("rho_estimate", "float"),
-        ("setup_time", "float"),
-        ("solve_time", "float"),
-        ("update_time", "float"),
-        ("polish_time", "float"),
-        ("run_time", "float"),
-        ("primdual_int", "float"),
-        ("rel_kkt_error", "float"),
+        ("rho_estimate", "double"),
+        ("setup_time", "double"),
+        ("solve_time", "double"),
+        ("update_time", "double"),
+        ("polish_time", "double"),
+        ("run_time", "double"),
+        ("primdual_int", "double"),
+        ("rel_kkt_error", "double"),
     ),
     "OSQPSolution": (
         ("x", "ptr"),
@@ -201,61 +186,10 @@ OSQP_STATUS: dict[str, int] = {
 #: OSQP_INFTY: bounds beyond it are clipped to it (OSQP's "no bound").
 OSQP_INFTY = 1e30
 
-
-@dataclass(frozen=True)
-class Layout:
-    """Offsets [bytes] of a struct's fields and its size [bytes], by C's natural alignment."""
-
-    name: str
-    offsets: dict[str, int]
-    kinds: dict[str, str]
-    size: int
-
-
-def layout(name: str) -> Layout:
-    """The layout of struct ``name`` of :data:`STRUCTS` (no packing, LP64)."""
-    offset, align_max = 0, 1
-    offsets, kinds = {}, {}
-    for field, kind in STRUCTS[name]:
-        size, align = KINDS[kind]
-        offset = -(-offset // align) * align
-        offsets[field], kinds[field] = offset, kind
-        offset += size
-        align_max = max(align_max, align)
-    return Layout(name, offsets, kinds, -(-offset // align_max) * align_max)
-
-
-LAYOUTS: dict[str, Layout] = {name: layout(name) for name in STRUCTS}
+#: The layouts of STRUCTS, by C's natural alignment.
+LAYOUTS: dict[str, Struct] = {name: struct(name, fields) for name, fields in STRUCTS.items()}
 SETTINGS = LAYOUTS["OSQPSettings"]
 INFO = LAYOUTS["OSQPInfo"]
 CSC = LAYOUTS["OSQPCscMatrix"]
 SOLUTION = LAYOUTS["OSQPSolution"]
 SOLVER = LAYOUTS["OSQPSolver"]
-
-# -- struct buffers ------------------------------------------------------------------------
-
-#: numpy types of the C kinds that are numbers.
-_DTYPES: dict[str, Any] = {"int": np.int32, "enum": np.int32, "float": np.float64, "ptr": np.int64}
-
-
-def put_field(buf: np.ndarray, lay: Layout, field: str, value: Any) -> None:
-    """Write ``value`` into ``field`` of the struct ``lay`` held in the bytes ``buf``."""
-    kind = lay.kinds[field]
-    if kind not in _DTYPES:
-        raise TypeError(f"{lay.name}.{field}: cannot write a {kind}")
-    convert = float if kind == "float" else int
-    write_field(buf, lay.offsets[field], _DTYPES[kind], convert(value))
-
-
-def get_field(buf: np.ndarray, lay: Layout, field: str) -> Any:
-    """The value of ``field`` of the struct ``lay`` held in the bytes ``buf`` (a str for a
-    char array, up to its first NUL)."""
-    off, kind = lay.offsets[field], lay.kinds[field]
-    if kind in _DTYPES:
-        return read_field(buf, off, _DTYPES[kind])
-    return bytes(buf[off : off + KINDS[kind][0]]).split(b"\0", 1)[0].decode(errors="replace")
-
-
-def struct_at(address: int, lay: Layout) -> np.ndarray:
-    """The bytes of a C struct ``lay`` at ``address`` as a uint8 array (a view, no copy)."""
-    return np.ctypeslib.as_array((ctypes.c_uint8 * lay.size).from_address(address))

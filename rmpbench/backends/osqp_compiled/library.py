@@ -1,16 +1,14 @@
-"""The loaded OSQP C library: the shared object of the ``osqp`` wheel, its symbol addresses
-(for the compiled kernel) and a ctypes handle (for setup, checks and teardown in Python)."""
+"""The OSQP C library as a pinned library: the shared object of the ``osqp`` wheel
+(``osqp/ext_builtin*.so``), its version gate (the package's and the C library's own
+osqp_version()), its symbols and the ctypes prototypes of the functions called from Python
+(setup, checks, teardown), loaded once."""
 
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Iterable
-from dataclasses import dataclass
-from pathlib import Path
 
-from rmpbench.backends.c_library import extension_library, load_cdll, symbol_addresses
-from rmpbench.backends.osqp_compiled.layout import EXTENSION, NAME, SUPPORTED_VERSIONS
-from rmpbench.compiled.solver import Unavailable
+from rmpbench.backends.c_library import CVersion, Library, PinnedLibrary
+from rmpbench.backends.osqp_compiled.layout import EXTENSION, NAME, SUPPORTED_VERSIONS, SYMBOLS
 
 #: The prototypes of the functions called through ctypes whose return value is read.
 PROTOTYPES = {
@@ -21,47 +19,16 @@ PROTOTYPES = {
     "osqp_solve": (None, ctypes.c_int),
 }
 
-
-@dataclass(frozen=True)
-class Library:
-    """The loaded C library: its path, symbol addresses and a ctypes handle (Python only)."""
-
-    path: Path
-    package_version: str
-    c_version: str
-    address: dict[str, int]
-    cdll: ctypes.CDLL
-
-
-def open_library(version: str, symbols: Iterable[str]) -> Library:
-    """The C library of the installed osqp ``version`` with the addresses of ``symbols``
-    (no layout checks).
-
-    Raises:
-        Unavailable: the version is not pinned, the extension module cannot be loaded, a
-            symbol is missing, or the C library's osqp_version() is not the pinned one.
-    """
-    if version not in SUPPORTED_VERSIONS:
-        raise Unavailable(
-            f"{NAME}: osqp {version} is installed; the struct layouts are pinned to osqp "
-            f"{', '.join(SUPPORTED_VERSIONS)}"
-        )
-    try:
-        path = extension_library(EXTENSION)
-    except (ImportError, OSError) as exc:
-        raise Unavailable(f"{NAME}: cannot load {EXTENSION}: {exc}") from None
-    try:
-        address = symbol_addresses(path, symbols)
-    except Unavailable as exc:
-        raise Unavailable(f"{NAME}: {exc}") from None
-    cdll = load_cdll(path, PROTOTYPES)
-    c_version = cdll.osqp_version().decode()
-    expected = SUPPORTED_VERSIONS[version]
-    if c_version != expected:
-        raise Unavailable(
-            f"{NAME}: osqp {version} carries OSQP C library {c_version}, expected {expected}"
-        )
-    return Library(path, version, c_version, address, cdll)
+#: The osqp wheel's C library, pinned to its package version and C library version.
+LIBRARY = PinnedLibrary(
+    NAME,
+    "osqp",
+    EXTENSION,
+    SUPPORTED_VERSIONS,
+    SYMBOLS,
+    PROTOTYPES,
+    c_version=CVersion("OSQP C library", "osqp_version", SUPPORTED_VERSIONS),
+)
 
 
 def error_message(lib: Library, code: int) -> str:

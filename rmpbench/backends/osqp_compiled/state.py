@@ -12,7 +12,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from rmpbench.backends.c_library import Workspaces, settings_buffer
+from rmpbench.backends.c_library import Library, Workspaces, settings_buffer
 from rmpbench.backends.osqp_compiled.layout import (
     CSC,
     INFO,
@@ -21,11 +21,8 @@ from rmpbench.backends.osqp_compiled.layout import (
     SETTINGS,
     SOLUTION,
     SOLVER,
-    get_field,
-    put_field,
-    struct_at,
 )
-from rmpbench.backends.osqp_compiled.library import Library, error_message
+from rmpbench.backends.osqp_compiled.library import error_message
 from rmpbench.compiled.kernels import INFO_SIZE
 from rmpbench.settings import SettingSpec
 
@@ -57,21 +54,12 @@ OSQP_SPEC: dict[str, SettingSpec] = {
 FIXED_SETTINGS = {"verbose": 0, "warm_starting": 1, "allocate_solution": 1}
 
 
-def _write_setting(buf: np.ndarray, name: str, value: Any) -> None:
-    put_field(buf, SETTINGS, name, value)
-
-
 def osqp_settings(lib: Library, settings: dict[str, Any]) -> np.ndarray:
-    """The OSQPSettings bytes: OSQP's defaults, :data:`FIXED_SETTINGS`, then ``settings``.
-
-    Raises:
-        ValueError: a setting not in :data:`OSQP_SPEC`.
-    """
-    for name in settings:
-        if name not in OSQP_SPEC:
-            raise ValueError(f"{NAME}: unknown setting {name!r}")
+    """The OSQPSettings bytes: OSQP's defaults, :data:`FIXED_SETTINGS`, then ``settings``
+    (names of :data:`OSQP_SPEC`, checked by the caller:
+    :meth:`rmpbench.compiled.solver.CompiledSolver.state`)."""
     fill = lib.cdll.osqp_set_default_settings
-    return settings_buffer(SETTINGS.size, fill, _write_setting, {**FIXED_SETTINGS, **settings})
+    return settings_buffer(SETTINGS, fill, {**FIXED_SETTINGS, **settings}).view(np.uint8)
 
 
 def _fill_csc(buf: np.ndarray, m: int, n: int, p: np.ndarray, i: np.ndarray, x: np.ndarray):
@@ -86,7 +74,7 @@ def _fill_csc(buf: np.ndarray, m: int, n: int, p: np.ndarray, i: np.ndarray, x: 
         ("nz", -1),  # compressed-column form
         ("owned", 0),  # the arrays belong to the state
     ):
-        put_field(buf, CSC, field, value)
+        CSC.write(buf, field, value)
 
 
 def p_pattern(n: int, H: np.ndarray | None):
@@ -276,9 +264,9 @@ def _state(
 ) -> OsqpState:
     """The state of the OSQPSolver at ``solver``: the addresses the kernel calls and reads
     (from the solver's OSQPInfo and OSQPSolution) and fresh buffers."""
-    head = struct_at(solver, SOLVER)
-    info = get_field(head, SOLVER, "info")
-    solution = struct_at(get_field(head, SOLVER, "solution"), SOLUTION)
+    head = SOLVER.at(solver)
+    info = SOLVER.read(head, "info")
+    solution = SOLUTION.at(SOLVER.read(head, "solution"))
     off = INFO.offsets
     return OsqpState(
         solver=solver,
@@ -292,8 +280,8 @@ def _state(
         a_prim_res=info + off["prim_res"],
         a_solve_time=info + off["solve_time"],
         a_polish_time=info + off["polish_time"],
-        sol_x=get_field(solution, SOLUTION, "x"),
-        sol_y=get_field(solution, SOLUTION, "y"),
+        sol_x=SOLUTION.read(solution, "x"),
+        sol_y=SOLUTION.read(solution, "y"),
         warm=bool(warm),
         h_identity=H is None,
         H=np.eye(n) if H is None else H.copy(),

@@ -5,7 +5,8 @@ extension module. This adapter calls it from numba nopython code at an address r
 time (see :mod:`rmpbench.compiled.ffi`): no compiler, no Python per solve. quadprog is
 GPL-licensed; it is only in rmpbench's optional ``gpl`` extra and never required: without
 it (or with a version whose routine was not checked) :func:`make_solver` raises
-:class:`rmpbench.compiled.solver.Unavailable`.
+:class:`rmpbench.compiled.solver.Unavailable`. Modules: :mod:`.qpgen2` (the pinned library
+and the call), :mod:`.state`, :mod:`.kernel`, :mod:`.checks`.
 
 The C routine (quadprog 0.1.11-0.1.14; identical source in all four)::
 
@@ -36,123 +37,28 @@ passes H and lets qpgen2_ factorise it at every solve. The warm start U is not u
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
-from rmpbench.backends.c_library import installed_version as _distribution_version
 from rmpbench.backends.c_library import require
-from rmpbench.backends.quadprog_compiled.kernel import quadprog_kernel
-from rmpbench.backends.quadprog_compiled.qpgen2 import (
-    SYMBOL,
-    call_qpgen2,
-    inverse_factor,
-    qpgen2_address,
-    raw_solve,
-    work_length,
-)
+from rmpbench.backends.quadprog_compiled import kernel as _kernel  # noqa: F401 (registers it)
+from rmpbench.backends.quadprog_compiled.checks import check_routine
+from rmpbench.backends.quadprog_compiled.qpgen2 import LIBRARY, NAME, SYMBOL
 from rmpbench.backends.quadprog_compiled.state import QuadprogState, describe, quadprog_state
 from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.settings import SettingSpec
 from rmpbench.words import Family
 
-__all__ = [
-    "FAMILY",
-    "NAME",
-    "SPEC",
-    "SUPPORTED_VERSIONS",
-    "SYMBOL",
-    "QuadprogState",
-    "call_qpgen2",
-    "check_library",
-    "describe",
-    "installed_version",
-    "inverse_factor",
-    "make_solver",
-    "qpgen2_address",
-    "quadprog_kernel",
-    "quadprog_state",
-    "raw_solve",
-    "work_length",
-]
-
-#: quadprog versions whose qpgen2_ (signature and meaning of every argument) was checked.
-SUPPORTED_VERSIONS: tuple[str, ...] = ("0.1.11", "0.1.12", "0.1.13", "0.1.14")
-
-#: Registry name and family.
-NAME = "quadprog-compiled"
-FAMILY = Family.C_LIBRARY
-
 #: quadprog takes no settings.
 SPEC: dict[str, SettingSpec] = {}
-
-# check_library reads installed_version and the _SANITY_ answers from this module's
-# namespace, so that what a test patches here reaches it.
-
-
-def installed_version() -> str | None:
-    """The installed quadprog's version, None when it is not installed."""
-    return _distribution_version("quadprog")
-
-
-#: The sanity QP: min ½(4x₁² + x₂²) − 8x₁ s.t. x₁ + x₂ = 1, −x₁ ≥ −0.75.
-_SANITY_G = np.diag([4.0, 1.0])
-_SANITY_RINV = np.diag([0.5, 1.0])
-_SANITY_A = np.array([8.0, 0.0])
-_SANITY_C = np.array([[1.0, -1.0], [1.0, 0.0]])
-_SANITY_B = np.array([1.0, -0.75])
-_SANITY_X = np.array([0.75, 0.25])
-_SANITY_LAGR = np.array([0.25, 5.25])
-_SANITY_OBJ = -4.84375
-
-
-def _sanity(address: int) -> str | None:
-    """None when qpgen2_ at ``address`` solves the sanity QP (from H and from R⁻¹) to its
-    known answer and finds an infeasible one infeasible, else what it gave."""
-    for fac, G in ((0, _SANITY_G), (1, _SANITY_RINV)):
-        code, x, lagr, obj, _ = raw_solve(address, G, _SANITY_A, _SANITY_C, _SANITY_B, 1, fac=fac)
-        ok = (
-            code == 0
-            and np.allclose(x, _SANITY_X, rtol=0, atol=1e-12)
-            and np.allclose(lagr, _SANITY_LAGR, rtol=0, atol=1e-12)
-            and math.isclose(obj, _SANITY_OBJ, rel_tol=0, abs_tol=1e-12)
-        )
-        if not ok:
-            return (
-                f"{SYMBOL} (factorized={fac}) gave code {code}, x = {x}, λ = {lagr}, obj = {obj}"
-                f" on a QP whose answer is x = {_SANITY_X}, λ = {_SANITY_LAGR}, obj = {_SANITY_OBJ}"
-            )
-    # x₁ + x₂ = 5 with x ≤ 1: no solution, return value 1
-    C = np.array([[1.0, -1.0, 0.0], [1.0, 0.0, -1.0]])
-    code, *_ = raw_solve(address, np.eye(2), np.zeros(2), C, np.array([5.0, -1.0, -1.0]), 1)
-    if code != 1:
-        return f"{SYMBOL} returned {code}, not 1, on an infeasible QP"
-    return None
 
 
 def check_library() -> str | None:
     """None when quadprog's qpgen2_ can serve this adapter, else why it cannot: quadprog not
-    installed, a version not in SUPPORTED_VERSIONS, no symbol qpgen2_, or a wrong answer on a
-    tiny QP of known solution."""
-    version = installed_version()
-    if version is None:
-        return "quadprog is not installed (it is in the optional 'gpl' extra: rmpbench[gpl])"
-    if version not in SUPPORTED_VERSIONS:
-        return (
-            f"quadprog {version} is not a supported version ({', '.join(SUPPORTED_VERSIONS)}):"
-            f" its {SYMBOL} was not checked"
-        )
-    try:
-        address = qpgen2_address()
-    except (ImportError, OSError, AttributeError) as exc:
-        return f"quadprog {version}: {SYMBOL} not found ({type(exc).__name__}: {exc})"
-    if not address:
-        return f"quadprog {version}: {SYMBOL} has address 0"
-    return _sanity(address)
-
-
-# -- the registry entry -------------------------------------------------------------------
+    installed, a version whose qpgen2_ was not checked, no symbol qpgen2_, or a wrong answer
+    on a tiny QP of known solution."""
+    return LIBRARY.check(check_routine)
 
 
 def make_solver() -> CompiledSolver:
@@ -163,13 +69,11 @@ def make_solver() -> CompiledSolver:
             check (the message says which; see :func:`check_library`).
     """
     require(check_library(), f"{NAME}: ")
-    address = qpgen2_address()
+    address = LIBRARY.open().address[SYMBOL]
 
     def make_state(
         n: int, m: int, settings: dict[str, Any], H: np.ndarray | None = None, warm: bool = True
     ) -> QuadprogState:
-        if settings:
-            raise ValueError(f"{NAME}: takes no settings, got {', '.join(map(repr, settings))}")
         return quadprog_state(address, n, m, H=H, warm=warm)
 
-    return CompiledSolver(NAME, FAMILY, SPEC, make_state, describe)
+    return CompiledSolver(NAME, Family.C_LIBRARY, SPEC, make_state, describe)

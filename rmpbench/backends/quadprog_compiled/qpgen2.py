@@ -1,6 +1,7 @@
-"""quadprog's C routine ``qpgen2_``: its address in the installed wheel, its call from
-compiled code (arguments by their data pointers, at an address read at run time) and solves
-through that call from Python (checks, and the factor R⁻¹ of a fixed H).
+"""quadprog's C routine ``qpgen2_``: the pinned library that exports it (the installed
+wheel's extension module), its call from compiled code (arguments by their data pointers,
+at an address read at run time) and solves through that call from Python (checks, and the
+factor R⁻¹ of a fixed H).
 
     int qpgen2_(double *G, double *av, int n, double *xv, double *lagr, double *obj,
                 double *C, double *bv, int q, int meq, int *iact, int *nact, int *iter,
@@ -12,11 +13,28 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rmpbench.backends.c_library import extension_library
-from rmpbench.compiled.ffi import c_function, symbol_address
+from rmpbench.backends.c_library import PinnedLibrary
+from rmpbench.compiled.ffi import c_function
+
+#: Registry name of the adapter.
+NAME = "quadprog-compiled"
 
 #: The exported C routine.
 SYMBOL = "qpgen2_"
+
+#: quadprog versions whose qpgen2_ (signature and meaning of every argument) was checked.
+SUPPORTED_VERSIONS: tuple[str, ...] = ("0.1.11", "0.1.12", "0.1.13", "0.1.14")
+
+#: The quadprog wheel's extension module, which exports qpgen2_.
+LIBRARY = PinnedLibrary(
+    NAME,
+    "quadprog",
+    "quadprog",
+    SUPPORTED_VERSIONS,
+    (SYMBOL,),
+    pinned=f"its {SYMBOL} was checked for",
+    hint=" (it is in the optional 'gpl' extra: rmpbench[gpl])",
+)
 
 #: int qpgen2_(G, av, n, xv, lagr, obj, C, bv, q, meq, iact, nact, iter, work, factorized).
 _qpgen2 = c_function("i(ppipppppiippppi)")
@@ -26,9 +44,9 @@ def qpgen2_address() -> int:
     """The address of qpgen2_ in the installed quadprog extension module.
 
     Raises:
-        ImportError: quadprog is not installed; OSError, AttributeError: no such symbol.
+        Unavailable: quadprog is not installed, of another version, or exports no qpgen2_.
     """
-    return int(symbol_address(extension_library("quadprog"), SYMBOL))
+    return int(LIBRARY.open().address[SYMBOL])
 
 
 def work_length(n: int, q: int) -> int:
