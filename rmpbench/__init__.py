@@ -8,13 +8,31 @@ behind one :func:`solve` interface, with a KKT-verified :func:`reference` to che
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from rmpbench.presets import available_presets, load_preset
 from rmpbench.problem import QP, Solution, make_qp
 from rmpbench.reference import Comparison, Reference, ReferenceFailure, compare, reference
-from rmpbench.registry import available_solvers, get_solver, register, solve, solve_qp
+from rmpbench.registry import (
+    available_solvers,
+    get_solver,
+    register,
+    register_c_solver,
+    solve,
+    solve_qp,
+)
 from rmpbench.status import Status
 
 __version__ = "0.1.0"
+
+
+def c_abi_header() -> Path:
+    """The path of ``rmpbench_solver.h``, the header of the C ABI through which a solver
+    written in C enters the compiled tier (see :func:`register_c_solver`)."""
+    from rmpbench.c_abi import header_path
+
+    return header_path()
+
 
 __all__ = [
     "QP",
@@ -26,12 +44,14 @@ __all__ = [
     "__version__",
     "available_presets",
     "available_solvers",
+    "c_abi_header",
     "compare",
     "get_solver",
     "load_preset",
     "make_qp",
     "reference",
     "register",
+    "register_c_solver",
     "solve",
     "solve_qp",
 ]

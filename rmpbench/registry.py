@@ -16,6 +16,7 @@ from __future__ import annotations
 import importlib
 import time
 import warnings
+from pathlib import Path
 from typing import Any, Protocol
 
 from rmpbench.backends._common import initial_vector
@@ -38,6 +39,9 @@ class Solver(Protocol):
 
 _REGISTRY: dict[str, Solver] = {}
 _FILLED = False
+#: Names registered with :func:`register` from outside the fill (a script, a command line's
+#: ``c:PATH``): the solvers a run sends to its workers, which do not have them.
+ADDED: set[str] = set()
 #: name → why a known solver is not registered here (`rmpbench list solvers` shows it).
 UNAVAILABLE: dict[str, str] = {}
 
@@ -62,8 +66,10 @@ def _compiled_adapters() -> None:
 
 
 #: Entry-point group of solver plug-ins: each entry is a zero-argument callable returning a
-#: solver (see register); they are registered when the registry fills (a plug-in may import
-#: rmpbench itself).
+#: solver (see register): a Python object, a compiled solver with its own numba kernel
+#: (rmpbench.compiled.kernels), or a C-ABI solver (rmpbench.c_abi.c_solver); they are
+#: registered when the registry fills (a plug-in may import rmpbench itself). One that raises
+#: Unavailable (a C library missing here) is listed with its reason.
 PLUGIN_GROUP = "rmpbench.solvers"
 #: plug-in solver name → the distribution (package) that provides it.
 PLUGINS: dict[str, str] = {}
@@ -77,6 +83,9 @@ def load_plugins() -> None:
         try:
             solver = ep.load()()
             register(solver)
+        except Unavailable as exc:  # e.g. a C solver's library missing here: said, no warning
+            UNAVAILABLE[ep.name] = f"{exc} (plug-in from {package})"
+            continue
         except Exception as exc:  # a broken plug-in stops nothing; it says so
             warnings.warn(
                 f"rmpbench: solver plug-in {ep.name!r} ({ep.value}, package {package}) was not "
@@ -86,6 +95,7 @@ def load_plugins() -> None:
             )
             UNAVAILABLE[ep.name] = f"plug-in from {package} failed to load: {exc}"
             continue
+        ADDED.discard(solver.name)  # a worker loads its plug-ins itself
         PLUGINS[solver.name] = package
 
 
@@ -147,12 +157,58 @@ def register(solver: Solver, *, replace: bool = False) -> None:
     if solver.name in _REGISTRY and not replace:
         raise ValueError(f"solver: {solver.name!r} is already registered")
     _REGISTRY[solver.name] = solver
+    ADDED.add(solver.name)
+
+
+def register_c_solver(
+    name: str | None,
+    library_path: str | Path,
+    prefix: str | None = None,
+    settings_spec: dict[str, Any] | None = None,
+    *,
+    bound_tol: float | None = None,
+    replace: bool = False,
+) -> Solver | None:
+    """Register the solver of a shared library of the C ABI (``rmpbench list abi``).
+
+    Args:
+        name: registry name; None for the library's own (PREFIX_name, else the prefix).
+        library_path: the shared library (on a cluster: at this path on every worker).
+        prefix: its functions' prefix (PREFIX_setup, PREFIX_solve, PREFIX_free,
+            PREFIX_abi_version); None for the file name without "lib" and extension.
+        settings_spec: name → default (or (default, SettingSpec)), in the order
+            PREFIX_setup takes them; a preset's ``[backends.NAME]`` sets their values.
+        bound_tol: how far a solved x may lie outside [lb, ub] before rmpbench calls the
+            answer failed [units of x]; None: 1e-6.
+        replace: replace a solver registered under the name.
+
+    Returns:
+        The registered solver (family "c-abi"), or None when the library is refused (missing,
+        refused by the dynamic loader, a missing symbol, another ABI version): then it is
+        not registered and :data:`UNAVAILABLE` holds the reason (``rmpbench list solvers``
+        shows it); nothing else is stopped.
+
+    Raises:
+        ValueError: a bad name, prefix, settings spec or bound_tol, or a name taken.
+    """
+    from rmpbench.c_abi import c_solver
+    from rmpbench.c_abi.library import default_prefix
+
+    try:
+        solver = c_solver(name, library_path, prefix, settings_spec, bound_tol=bound_tol)
+    except Unavailable as exc:
+        UNAVAILABLE[name or prefix or default_prefix(library_path)] = str(exc)
+        return None
+    register(solver, replace=replace)
+    UNAVAILABLE.pop(solver.name, None)
+    return solver
 
 
 def unregister(name: str) -> None:
     """Remove a solver added with :func:`register`."""
     _ensure()
     _REGISTRY.pop(name, None)
+    ADDED.discard(name)
 
 
 def available_solvers(family: str | None = None) -> list[str]:

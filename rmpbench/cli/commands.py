@@ -6,12 +6,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from rmpbench.cli.names import UsageError, resolve_scenarios
+from rmpbench.cli.names import C_LIBRARY, UsageError, register_c_library, resolve_scenarios
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    """``rmpbench list scenarios|solvers|presets``."""
-    if args.what == "scenarios":
+    """``rmpbench list scenarios|solvers|presets|abi``."""
+    if args.what == "abi":
+        from rmpbench import c_abi_header
+
+        print(c_abi_header().read_text(), end="")
+    elif args.what == "scenarios":
         from rmpbench.scenario import available_scenarios, load_scenario
 
         for name in available_scenarios():
@@ -19,6 +23,10 @@ def cmd_list(args: argparse.Namespace) -> int:
     elif args.what == "solvers":
         from rmpbench.registry import PLUGINS, UNAVAILABLE, available_solvers, get_solver
 
+        for item in filter(None, (x.strip() for x in (args.solvers or "").split(","))):
+            if not item.startswith(C_LIBRARY):
+                raise UsageError(f"--solvers: {item!r}: list takes c:PATH[:PREFIX] libraries")
+            register_c_library(item)  # a refused one is listed with its reason
         for name in available_solvers():
             entry = get_solver(name)
             origin = f"  (plug-in from {PLUGINS[name]})" if name in PLUGINS else ""

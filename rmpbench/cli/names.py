@@ -34,19 +34,87 @@ def resolve_scenarios(value: str) -> list[str]:
     return names
 
 
+#: How a C-ABI library is named on the command line: c:PATH[:PREFIX].
+C_LIBRARY = "c:"
+
+
+def c_library(item: str) -> tuple[str, str | None]:
+    """(path, prefix or None) of a ``c:PATH[:PREFIX]`` item (the prefix: a C identifier
+    after the last colon)."""
+    from rmpbench.c_abi.library import check_prefix
+
+    body = item.removeprefix(C_LIBRARY)
+    path, colon, tail = body.rpartition(":")
+    if colon and path:
+        try:
+            return path, check_prefix(tail)
+        except ValueError:
+            pass
+    return body, None
+
+
+def register_c_library(item: str) -> tuple[str | None, str]:
+    """Register the library of a ``c:PATH[:PREFIX]`` item (PATH made absolute, so that
+    workers started elsewhere find it): (its registry name, ""), or (None, why it is
+    refused; rmpbench.registry.UNAVAILABLE has it too). A library already registered under
+    its name is taken as it is.
+
+    Raises:
+        UsageError: its name is taken by another solver.
+    """
+    from pathlib import Path
+
+    from rmpbench.c_abi.library import default_prefix
+    from rmpbench.registry import UNAVAILABLE, register_c_solver
+
+    path, prefix = c_library(item)
+    library = Path(path).expanduser().resolve()
+    try:
+        solver = register_c_solver(None, library, prefix)
+    except ValueError as exc:
+        same = _registered_c_library(library, prefix)
+        if same is None:
+            raise UsageError(f"solver: {item}: {exc}") from None
+        return same, ""
+    if solver is None:
+        return None, UNAVAILABLE.get(prefix or default_prefix(library), "refused")
+    return solver.name, ""
+
+
+def _registered_c_library(path, prefix: str | None) -> str | None:
+    """The name of a registered C-ABI solver of ``path`` (and ``prefix``), if any."""
+    from rmpbench.registry import available_solvers, get_solver
+
+    for name in available_solvers():
+        entry = get_solver(name)
+        if getattr(entry, "library_path", None) == path and prefix in (None, entry.prefix):
+            return name
+    return None
+
+
 def resolve_solvers(value: str) -> list[str]:
-    """'all', 'plpe', 'qp', or a comma list of registry names."""
+    """'all', 'plpe', 'qp', or a comma list of registry names and C-ABI libraries
+    ``c:PATH[:PREFIX]`` (registered here; a library refused is a usage error with its
+    reason)."""
     from rmpbench.registry import available_solvers
 
     if value in ("all", "plpe", "qp"):
         return available_solvers(None if value == "all" else value)
-    names = _split(value, "solvers")
+    names = []
+    for item in _split(value, "solvers"):
+        if not item.startswith(C_LIBRARY):
+            names.append(item)
+            continue
+        name, reason = register_c_library(item)
+        if name is None:
+            raise UsageError(f"solver: {item} is not usable: {reason}")
+        names.append(name)
     valid = available_solvers()
     bad = [n for n in names if n not in valid]
     if bad:
         raise UsageError(
             f"solver: unknown solver(s) {', '.join(bad)}; valid solvers: "
-            f"{', '.join(valid)} (or all, plpe, qp)"
+            f"{', '.join(valid)} (or all, plpe, qp, or c:PATH[:PREFIX] for a C-ABI library)"
         )
     return names
 

@@ -114,8 +114,15 @@ def _sweep(sub) -> None:
 
 
 def _list(sub) -> None:
-    lst = sub.add_parser("list", help="list scenarios, solvers or presets")
-    lst.add_argument("what", choices=["scenarios", "solvers", "presets"])
+    lst = sub.add_parser(
+        "list", help="list scenarios, solvers or presets, or print the C ABI's header"
+    )
+    lst.add_argument("what", choices=["scenarios", "solvers", "presets", "abi"])
+    lst.add_argument(
+        "--solvers",
+        default=None,
+        help="with 'solvers': also try these C-ABI libraries, c:PATH[:PREFIX][,...]",
+    )
 
 
 def _report(sub) -> None:

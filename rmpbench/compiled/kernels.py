@@ -22,6 +22,42 @@ The kernel contract:
   own solve time [s] in info[1] (NaN where it has none);
 - it allocates nothing: everything it needs lives in ``state``;
 - it answers FAILED, touching nothing, for a problem of another size than its state's.
+
+A numba kernel from outside rmpbench (family ``numba-plugin``) enters the compiled tier in
+the same form as the built-in ones, from a plug-in package (an entry point of the group
+``rmpbench.solvers``, see :mod:`rmpbench.registry`) or from a script
+(``rmpbench.register``)::
+
+    from typing import NamedTuple
+    import numpy as np
+    from numba import njit
+    from rmpbench.compiled.kernels import INFO_SIZE, register_kernel
+    from rmpbench.compiled.solver import CompiledSolver
+    from rmpbench.status import Status
+    from rmpbench.words import Family
+
+    class MyState(NamedTuple):      # settings and workspace: numbers and float64 arrays
+        work: np.ndarray
+        info: np.ndarray            # length INFO_SIZE: [residual, solve time [s], ...]
+
+    @njit(inline="always")
+    def my_kernel(state, qp, U):    # qp: StepQP (read only); U = [x; y] in and out
+        ...                         # solve into U, allocating nothing
+        return np.int64(Status.SOLVED), np.int64(iterations)
+
+    register_kernel(MyState, my_kernel)   # at import: a worker imports the plug-in too
+
+    def make_state(n, m, settings, H=None, warm=True):
+        return MyState(work=np.zeros(n + m), info=np.full(INFO_SIZE, np.nan))
+
+    def make_solver():              # the entry point
+        return CompiledSolver("my-kernel", Family.NUMBA_PLUGIN, {}, make_state)
+
+The state class must be importable by name (a module-level NamedTuple of the plug-in
+module): numba's cache of the closed loop and the stream keys on it, and a cluster's
+workers import the plug-in and register its kernel themselves. ``examples/plugin/`` of
+rmpbench's repository is a complete plug-in package holding a numba kernel and a C-ABI
+solver.
 """
 
 from __future__ import annotations

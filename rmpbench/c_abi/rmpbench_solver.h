@@ -1,0 +1,134 @@
+/*
+ * rmpbench_solver.h: the C ABI through which a QP solver enters rmpbench's compiled tier.
+ *
+ * rmpbench calls the solver from compiled code (no Python per solve), in the same closed
+ * loop, subproblem stream and bench as its built-in solvers, so its times are like for like.
+ * This header is the whole contract; `rmpbench list abi` prints it and
+ * `rmpbench.c_abi_header()` gives its path.
+ *
+ * THE PROBLEM (one control step of repetitive motion planning, paper eqs. (9)-(13)):
+ *
+ *     minimise    1/2 x'Hx + c'x
+ *     subject to  J x = rdot,   lb <= x <= ub
+ *
+ * with x in R^n (joint velocities [rad/s]), J an m-by-n matrix (m <= n), H symmetric
+ * positive definite (the identity in the RMP scheme; other test families use a diagonal or
+ * a dense H). Matrices are row-major (C order) arrays of doubles: H[i*n + j], J[r*n + j].
+ *
+ * THE FUNCTIONS, with PREFIX a C identifier of the author's choice (e.g. mysolver_setup):
+ *
+ *   void *PREFIX_setup(int n, int m, const double *settings, int n_settings);
+ *       A workspace for problems of n variables and m equality rows, or NULL when it cannot
+ *       make one (NULL is an error rmpbench reports; it never calls solve on it). Called
+ *       from Python, once per (n, m, settings, warm) before a run; allocate everything here.
+ *       settings: n_settings doubles, in the order of the settings spec the solver was
+ *       registered with (rmpbench.register_c_solver(..., settings_spec={name: default})),
+ *       each the preset's value or the spec's default; n_settings is 0 without a spec. A
+ *       solver uses its own defaults for what it is not given.
+ *
+ *   int PREFIX_solve(void *ws, const double *H, const double *c, const double *J,
+ *                    const double *rdot, const double *lb, const double *ub,
+ *                    double *x, double *y, int warm, rmpbench_info *info);
+ *       Solve one problem; returns a status code (below). Called from compiled code, once
+ *       per control step: it should not allocate, print or block.
+ *       H (n*n), c (n), J (m*n), rdot (m), lb (n), ub (n): the problem, read only (they are
+ *           rmpbench's copies; a solver must not keep the pointers between calls).
+ *       x (n), y (m): on entry, when warm != 0, the starting point rmpbench has (the last
+ *           answer of this workspace's sequence, zero at the first solve); on return with
+ *           RMPBENCH_SOLVED, the answer: x* and the equality multipliers y in rmpbench's
+ *           sign,  H x + c = J' y + p_lower - p_upper  with p_lower, p_upper >= 0 the
+ *           multipliers of the bounds (paper eq. (15)); in the convention of
+ *           H x + c + J' lambda = 0 (OSQP, DAQP, qpsolvers), y = -lambda.
+ *       warm: 1 means the solver may use whatever its workspace kept from its previous
+ *           solves (a working set, a factorisation, iterates: the workspace is the solver's
+ *           and keeps what it wants between calls) and the x, y given; 0 means a cold solve:
+ *           the answer must not depend on earlier solves nor on x, y on entry. A workspace
+ *           is used for one sequence at a time (never by two threads at once).
+ *       info: rmpbench fills it with iterations = -1, code = 0, solve_time = residual = NaN
+ *           before the call; the solver writes what it knows.
+ *
+ *   void PREFIX_free(void *ws);
+ *       Free a workspace (called once, when rmpbench no longer needs it).
+ *
+ *   const int PREFIX_abi_version;
+ *       = RMPBENCH_ABI_VERSION of this header: rmpbench refuses a library of another ABI
+ *       version (and one without these four symbols), with the reason, at registration.
+ *
+ *   const char PREFIX_name[];   (optional)
+ *       The name rmpbench registers the solver under when none is given (`--solvers
+ *       c:PATH[:PREFIX]`); PREFIX itself without it.
+ *
+ * WHAT RMPBENCH CHECKS (a solver never makes it record a wrong "solved"):
+ *   - setup returned a non-NULL workspace;
+ *   - after each solve: the status code is one of those below; with RMPBENCH_SOLVED, every
+ *     x and y is finite and lb - tol <= x <= ub + tol (tol: the bound_tol of the
+ *     registration, 1e-6 by default, in the units of x; a solver whose iterates only
+ *     approach the box projects x onto it before returning); nothing was written past
+ *     x[n-1] or y[m-1]. A violation turns the solve into FAILED, with the reason in the
+ *     message;
+ *   - the answers of the subproblem stream and of cross-validation go through rmpbench's
+ *     scaled KKT check, as every solver's do: a "solved" that is not optimal to the
+ *     preset's kkt_tol is recorded INACCURATE, an infeasible point FAILED, an
+ *     "infeasible" that a linear program disproves FAILED;
+ *   - a solver that crashes its process takes only its case with it: the engine retries the
+ *     case once on a new worker process, then records it as an error and the run goes on.
+ *
+ * Everything is plain C (int is 32 bits, pointers and doubles 64: an LP64 target such as
+ * x86-64 or AArch64 Linux); build a shared library, e.g.
+ *     gcc -O2 -fPIC -shared -I"$(python -c 'import rmpbench, os;
+ *         print(os.path.dirname(rmpbench.c_abi_header()))')" -o libmysolver.so mysolver.c
+ * and run it with  rmpbench run --solvers c:./libmysolver.so:mysolver,daqp-compiled,E47
+ * (see examples/c_solver/ in rmpbench's repository: a complete, exact solver).
+ */
+#ifndef RMPBENCH_SOLVER_H
+#define RMPBENCH_SOLVER_H
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* The ABI version of this header. */
+#define RMPBENCH_ABI_VERSION 1
+
+/* Status codes returned by PREFIX_solve, and what rmpbench records for each
+ * (rmpbench.status.Status). */
+enum rmpbench_status {
+    RMPBENCH_SOLVED = 0,      /* an optimum to the solver's tolerance: SOLVED           */
+    RMPBENCH_MAX_ITER = 1,    /* the iteration or time budget ran out: MAX_ITER         */
+    RMPBENCH_INFEASIBLE = 2,  /* no x satisfies J x = rdot, lb <= x <= ub: INFEASIBLE   */
+    RMPBENCH_SINGULAR = 3,    /* J (or J H^-1 J') rank-deficient for the method: SINGULAR */
+    RMPBENCH_FAILED = 4,      /* a breakdown or an error: FAILED                        */
+    RMPBENCH_INACCURATE = 5,  /* stopped at a point known to be inaccurate: INACCURATE  */
+    RMPBENCH_UNSUPPORTED = 7  /* the solver does not take this problem (e.g. a
+                                 non-diagonal H for a diagonal-only method): FAILED,
+                                 "unsupported" in the message                           */
+};
+
+/* What a solve reports besides its status (24 bytes: two ints, then two doubles). */
+typedef struct rmpbench_info {
+    int iterations;    /* iterations of this solve, -1 when unknown                   */
+    int code;          /* the solver's own status or exit code, shown in messages    */
+    double solve_time; /* [s] the solver's own time of this solve, NaN when it has none */
+    double residual;   /* the solver's own residual of its answer, NaN when none      */
+} rmpbench_info;
+
+/* Declares the three functions and the ABI version of PREFIX (use it in the solver's
+ * source before defining them, so that the compiler checks the signatures). */
+#define RMPBENCH_DECLARE(PREFIX)                                                           \
+    void *PREFIX##_setup(int n, int m, const double *settings, int n_settings);            \
+    int PREFIX##_solve(void *ws, const double *H, const double *c, const double *J,        \
+                       const double *rdot, const double *lb, const double *ub, double *x,  \
+                       double *y, int warm, rmpbench_info *info);                          \
+    void PREFIX##_free(void *ws);                                                          \
+    extern const int PREFIX##_abi_version
+
+/* Defines PREFIX_abi_version as this header's RMPBENCH_ABI_VERSION. */
+#define RMPBENCH_DEFINE_ABI_VERSION(PREFIX)                                                \
+    extern const int PREFIX##_abi_version;                                                 \
+    const int PREFIX##_abi_version = RMPBENCH_ABI_VERSION
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* RMPBENCH_SOLVER_H */

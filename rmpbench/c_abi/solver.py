@@ -1,0 +1,211 @@
+"""A C-ABI solver as a registry entry: :class:`CSolver`, a compiled-tier solver whose
+kernel calls a shared library through the ABI of ``rmpbench_solver.h``.
+
+It runs wherever a compiled solver runs (the closed loop, the stream, cross-validation, the
+bench, sweeps) and through ``solve_qp`` in the python-api tier. It pickles as what
+identifies it (name, library path, prefix, settings spec, bound_tol): a cluster's workers
+load the library at that path themselves, once per process, and say so, naming their host,
+when it is not there.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rmpbench.backends.c_library import Workspaces
+from rmpbench.c_abi import kernel as k
+from rmpbench.c_abi.library import CODES, CLibrary, check_prefix, open_library
+from rmpbench.compiled.solver import CompiledSolver
+from rmpbench.settings import SettingSpec
+from rmpbench.status import Status
+from rmpbench.words import Family
+
+#: A settings spec as given: name → default, or name → (default, SettingSpec).
+SettingsSpec = Mapping[str, Any]
+
+#: How far a SOLVED x may lie outside [lb, ub] by default [units of x, rad/s in the scheme].
+BOUND_TOL = 1e-6
+
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*\Z")
+_CODE_NAMES = {value: name for name, value in CODES.items()}
+_WORKSPACES = Workspaces()
+
+
+def live_workspaces() -> int:
+    """How many C-ABI workspaces are set up and not yet freed."""
+    return len(_WORKSPACES)
+
+
+def check_name(name: str) -> str:
+    """``name`` when it can name a solver (it names files of a run); ValueError otherwise."""
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise ValueError(
+            f"name: {name!r} cannot name a solver (a letter or digit, then letters, digits, "
+            "'.', '_', '+' or '-')"
+        )
+    return name
+
+
+def _settings(spec: SettingsSpec | None) -> tuple[dict[str, float], dict[str, SettingSpec]]:
+    """(name → default, name → SettingSpec) of a settings spec, in its order.
+
+    Raises:
+        ValueError: a name that is not a string, a kind other than float, int or bool, or a
+            default its SettingSpec refuses.
+    """
+    defaults: dict[str, float] = {}
+    specs: dict[str, SettingSpec] = {}
+    for name, value in (spec or {}).items():
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"settings_spec: {name!r} is not a setting name")
+        default, setting = value if isinstance(value, tuple) else (value, None)
+        setting = setting or SettingSpec(float, doc="a setting of the C solver")
+        if not isinstance(setting, SettingSpec) or setting.kind not in (float, int, bool):
+            raise ValueError(
+                f"settings_spec: {name!r} must be a default number or (default, SettingSpec "
+                "of kind float, int or bool)"
+            )
+        defaults[name] = float(setting.check("settings_spec", name, default))
+        specs[name] = setting
+    return defaults, specs
+
+
+class CSolver(CompiledSolver):
+    """A solver in a shared library of the C ABI (family "c-abi").
+
+    Args:
+        name: registry name.
+        library_path: the shared library (made absolute).
+        prefix: the C prefix of its functions (PREFIX_setup, PREFIX_solve, …).
+        settings_spec: its settings in the order PREFIX_setup takes them: name → default,
+            or name → (default, SettingSpec); a preset's ``[backends.NAME]`` sets them.
+        bound_tol: how far a SOLVED x may lie outside [lb, ub] before the harness calls the
+            answer FAILED [units of x].
+        library: the library already loaded from ``library_path`` (None: loaded when first
+            needed).
+
+    The library is loaded when it is first needed (:meth:`library`), once per process.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        library_path: str | Path,
+        prefix: str,
+        settings_spec: SettingsSpec | None = None,
+        *,
+        bound_tol: float = BOUND_TOL,
+        library: CLibrary | None = None,
+    ) -> None:
+        if not (isinstance(bound_tol, int | float) and np.isfinite(bound_tol) and bound_tol >= 0):
+            raise ValueError(f"bound_tol: must be a finite number ≥ 0, got {bound_tol!r}")
+        self.library_path = Path(library_path).expanduser().absolute()
+        self.prefix = check_prefix(prefix)
+        self.bound_tol = float(bound_tol)
+        self.defaults, spec = _settings(settings_spec)
+        self._settings_spec = dict(settings_spec or {})
+        self._library = library
+        super().__init__(check_name(name), Family.C_ABI, spec, self._make_state, self._describe)
+
+    def __reduce__(self):
+        args = (self.name, str(self.library_path), self.prefix, self._settings_spec)
+        return (_rebuild, (*args, self.bound_tol))
+
+    def library(self) -> CLibrary:
+        """The loaded library (Unavailable: not on this host, refused by the loader, a
+        missing symbol or another ABI version)."""
+        if self._library is None:
+            self._library = open_library(self.library_path, self.prefix)
+        return self._library
+
+    def _make_state(
+        self, n: int, m: int, settings: dict[str, Any], H=None, warm: bool = True
+    ) -> k.CAbiState:
+        """A workspace from PREFIX_setup for n variables and m rows (``settings`` checked
+        by the caller against the spec; the others take their defaults); H is given to the
+        library with every solve, not here.
+
+        Raises:
+            Unavailable: the library cannot be loaded here.
+            ValueError: bad sizes, or PREFIX_setup returned NULL.
+        """
+        n, m = int(n), int(m)
+        if n < 1 or m < 0:
+            raise ValueError(f"{self.name}: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
+        lib = self.library()
+        values = [float(settings.get(key, default)) for key, default in self.defaults.items()]
+        array = (ctypes.c_double * max(1, len(values)))(*values)
+        ws = lib.setup(n, m, array, len(values))
+        if ws == 0:
+            raise ValueError(
+                f"{self.name}: {self.prefix}_setup(n = {n}, m = {m}, {len(values)} settings) "
+                "returned NULL"
+            )
+        state = _state(lib, ws, n, m, bool(warm), self.bound_tol)
+        free = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(lib.free_address())
+        _WORKSPACES.own(state.cinfo, ws, free, ctypes.c_void_p(ws))
+        return state
+
+    def _describe(self, status: Status, iterations: int, info: np.ndarray) -> str:
+        """The message of an answer: the code returned, the solver's own, the check."""
+        if info[k.INFO_CHECK] == k.CHECK_SIZE:
+            return f"{status.label}: the problem is not of the state's size (no call made)"
+        code = int(info[k.INFO_CODE])
+        said = _CODE_NAMES.get(code, "not a status code of rmpbench_solver.h")
+        parts = [f"{status.label}: {self.prefix}_solve returned {code} ({said})"]
+        own = info[k.INFO_OWN_CODE]
+        if np.isfinite(own) and own != 0:
+            parts.append(f"solver code {int(own)}")
+        if iterations >= 0:
+            parts.append(f"{iterations} iterations")
+        check = _check_message(int(info[k.INFO_CHECK]), info[k.INFO_WHERE], self.bound_tol)
+        if check:
+            parts.append(f"refused by rmpbench's check: {check}")
+        return "; ".join(parts)
+
+
+def _check_message(check: int, where: float, bound_tol: float) -> str:
+    """What a failed check (info[INFO_CHECK], info[INFO_WHERE]) found, "" for none."""
+    w = int(where) if np.isfinite(where) else 0
+    entry = f"x[{w}]" if w >= 0 else f"y[{-w - 1}]"
+    return {
+        k.CHECK_UNKNOWN_CODE: "the code is none of rmpbench_solver.h's",
+        k.CHECK_NOT_FINITE: f"{entry} is not finite",
+        k.CHECK_BOUNDS: f"{entry} lies outside [lb, ub] by more than bound_tol = {bound_tol:g}",
+        k.CHECK_OVERRUN: f"it wrote past the end of {'x' if w >= 0 else 'y'}",
+    }.get(check, "")
+
+
+def _state(lib: CLibrary, ws: int, n: int, m: int, warm: bool, bound_tol: float):
+    """A CAbiState around the workspace ``ws``: fresh buffers, canaries added by the kernel."""
+    cinfo = np.zeros(3, dtype=np.int64)
+    return k.CAbiState(
+        n=n,
+        m=m,
+        warm=warm,
+        solve_fn=lib.solve,
+        ws=ws,
+        bound_tol=bound_tol,
+        H=np.eye(n),
+        c=np.zeros(n),
+        J=np.zeros((m, n)),
+        rdot=np.zeros(m),
+        lb=np.zeros(n),
+        ub=np.zeros(n),
+        x=np.zeros(n + k.GUARD),
+        y=np.zeros(m + k.GUARD),
+        cinfo=cinfo,
+        cinfo_f=cinfo.view(np.float64),
+        info=np.full(k.INFO_LENGTH, np.nan),
+    )
+
+
+def _rebuild(name, library_path, prefix, settings_spec, bound_tol) -> CSolver:
+    """A CSolver from what it pickles as (its library loads when it is first needed)."""
+    return CSolver(name, library_path, prefix, settings_spec, bound_tol=bound_tol)
