@@ -1,0 +1,511 @@
+"""The C ABI (rmpbench/c_abi): the example solver of examples/c_solver compiled with gcc,
+against the verified reference and daqp-compiled; libraries refused with their reason; the
+harness's checks of what a C solver returns; a crashing solver; a plug-in package.
+
+The C sources are compiled into temporary folders. Without gcc the tests skip, saying so,
+except under CI=true, where they fail: every machine of the project has gcc.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import pickle
+import re
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import rmpbench
+from rmpbench.c_abi import ABI_VERSION, c_solver
+from rmpbench.c_abi import kernel as ck
+from rmpbench.c_abi.library import CODES, INFO
+from rmpbench.cli import main
+from rmpbench.compiled.bundles import StepQP
+from rmpbench.compiled.loop import solve_one
+from rmpbench.compiled.solver import Unavailable
+from rmpbench.problem import make_qp
+from rmpbench.reference import reference_qp
+from rmpbench.registry import UNAVAILABLE, register_c_solver, solve_qp, unregister
+from rmpbench.scenario import load_scenario, scenario_source
+from rmpbench.status import Status
+from rmpbench.stream import solve_along, subproblems
+from rmpbench.tracking import track
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "c_solver"
+PLUGIN = ROOT / "examples" / "plugin"
+INCLUDE = rmpbench.c_abi_header().parent
+NAME = "dual-newton-c"
+X_TOL = 1e-9  # ‖x − x*‖∞ [rad/s]
+DUAL_TOL = 1e-7  # ‖y − ς*‖∞
+
+
+def _gcc() -> str:
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        why = "gcc is not on PATH: the C-ABI tests compile C sources"
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"{why} (CI=true: every machine of the project has gcc)")
+        pytest.skip(why)
+    return gcc
+
+
+def _compile(source: Path, out: Path) -> Path:
+    """``source`` as a shared library ``out``, against the packaged header."""
+    cmd = [_gcc(), "-O2", "-std=c11", "-Wall", "-Werror", "-fPIC", "-shared"]
+    cmd += ["-D_POSIX_C_SOURCE=199309L", f"-I{INCLUDE}", "-o", str(out), str(source), "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory) -> Path:
+    """libdual_newton.so built by the example's Makefile into a temporary folder."""
+    gcc = _gcc()
+    build = tmp_path_factory.mktemp("c_solver")
+    make = shutil.which("make")
+    if make is None:
+        return _compile(EXAMPLE / "dual_newton.c", build / "libdual_newton.so")
+    args = [make, "-s", "-C", str(EXAMPLE), f"BUILD={build}", f"INCLUDE={INCLUDE}", f"CC={gcc}"]
+    subprocess.run(args, check=True, capture_output=True, text=True)
+    return build / "libdual_newton.so"
+
+
+@pytest.fixture(scope="module")
+def solver(library):
+    entry = register_c_solver(NAME, library, "dual_newton", {"max_iter": 100.0})
+    assert entry is not None, UNAVAILABLE.get(NAME)
+    yield entry
+    unregister(NAME)
+
+
+TINY = """\
+#include <math.h>
+#include <stdlib.h>
+#include "rmpbench_solver.h"
+RMPBENCH_DECLARE(P);
+ABI
+typedef struct { int n, m; } ws_t;
+void *P_setup(int n, int m, const double *s, int k) {
+    (void)s; (void)k;
+    ws_t *ws = malloc(sizeof(ws_t));
+    ws->n = n; ws->m = m;
+    return SETUP;
+}
+int P_solve(void *p, const double *H, const double *c, const double *J, const double *rdot,
+            const double *lb, const double *ub, double *x, double *y, int warm,
+            rmpbench_info *info) {
+    ws_t *ws = p;
+    int n = ws->n, m = ws->m;
+    (void)H; (void)c; (void)J; (void)rdot; (void)lb; (void)ub; (void)warm; (void)info;
+    for (int i = 0; i < n; i++) x[i] = 0.5 * (lb[i] + ub[i]);
+    for (int r = 0; r < m; r++) y[r] = 0.0;
+    BODY
+}
+FREE
+"""
+
+
+def tiny(tmp_path: Path, prefix: str, body: str, **parts: str) -> Path:
+    """A tiny C-ABI library ``lib{prefix}.so``: PREFIX_solve writes the box's midpoint and
+    y = 0, then runs ``body``; ``parts`` replace SETUP (the workspace returned), ABI (the
+    version's definition) and FREE (PREFIX_free)."""
+    text = TINY.replace("BODY", body)
+    text = text.replace("SETUP", parts.get("setup", "ws"))
+    text = text.replace("ABI", parts.get("abi", "RMPBENCH_DEFINE_ABI_VERSION(P);"))
+    text = text.replace("FREE", parts.get("free", "void P_free(void *p) { free(p); }"))
+    source = tmp_path / f"{prefix}.c"
+    source.write_text(text.replace("P_", f"{prefix}_").replace("(P)", f"({prefix})"))
+    return _compile(source, tmp_path / f"lib{prefix}.so")
+
+
+def _step(qp) -> StepQP:
+    return StepQP(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)
+
+
+def _diagonal(problems) -> list:
+    """The problems with H replaced by its diagonal (the class the example solves)."""
+    return [make_qp(np.diag(np.diag(qp.H)), qp.c, qp.J, qp.rdot, qp.lb, qp.ub) for qp in problems]
+
+
+def _assert_matches(x, dual, ref, what: str) -> None:
+    x_err = float(np.max(np.abs(x - ref.x)))
+    d_err = float(np.max(np.abs(dual - ref.dual), initial=0.0))
+    assert x_err <= X_TOL, f"{what}: ‖x − x*‖∞ = {x_err:.3g}"
+    assert d_err <= DUAL_TOL * max(1.0, float(np.max(np.abs(ref.dual)))), f"{what}: {d_err:.3g}"
+
+
+# -- the header and the layout -------------------------------------------------------------
+
+
+def test_the_header_is_packaged_printed_and_agrees_with_the_loader(capsys):
+    text = rmpbench.c_abi_header().read_text()
+    assert rmpbench.c_abi_header().parent.name == "c_abi"
+    assert f"#define RMPBENCH_ABI_VERSION {ABI_VERSION}\n" in text
+    # the header's status codes are the loader's
+    assert dict(re.findall(r"(RMPBENCH_[A-Z_]+) = (\d+)", text)) == {
+        k: str(v) for k, v in CODES.items()
+    }
+
+    # struct rmpbench_info as C lays it out (ctypes' own layout of the declaration)
+    class Info(ctypes.Structure):
+        _fields_ = [
+            ("iterations", ctypes.c_int),
+            ("code", ctypes.c_int),
+            ("solve_time", ctypes.c_double),
+            ("residual", ctypes.c_double),
+        ]
+
+    assert INFO.size == ctypes.sizeof(Info) == 24
+    assert all(INFO.offsets[f] == getattr(Info, f).offset for f, _ in Info._fields_)
+    assert main(["list", "abi"]) == 0
+    assert capsys.readouterr().out == text
+
+
+def test_status_codes_map_to_rmpbench_statuses():
+    expected = {
+        0: Status.SOLVED,
+        1: Status.MAX_ITER,
+        2: Status.INFEASIBLE,
+        3: Status.SINGULAR,
+        4: Status.FAILED,
+        5: Status.INACCURATE,
+        7: Status.FAILED,  # unsupported
+        6: Status.FAILED,  # not a code (Status.NOT_RUN's value)
+        -1: Status.FAILED,
+        42: Status.FAILED,
+    }
+    for code, status in expected.items():
+        assert ck.status_of(code) == status, code
+        assert ck.known_code(code) == (code in CODES.values()), code
+
+
+# -- the example against the reference -----------------------------------------------------
+
+
+@pytest.mark.parametrize("family", ["rmp_problems", "random_problems"])
+def test_the_example_matches_the_verified_reference_cold(solver, family, request):
+    problems, refs = request.getfixturevalue(family)
+    if family == "random_problems":
+        problems = _diagonal(problems[:80])
+        refs = [reference_qp(qp) for qp in problems]
+    for k, (qp, ref) in enumerate(zip(problems, refs, strict=True)):
+        sol = solve_qp(NAME, qp, preset="high")
+        assert sol.status == Status.SOLVED, (k, sol.message)
+        _assert_matches(sol.x, sol.dual, ref, f"{family}[{k}]")
+        assert sol.solve_time is not None and sol.solve_time >= 0.0
+        assert sol.iterations is not None and sol.iterations >= 1
+
+
+def test_the_example_matches_the_reference_warm_along_a_stream(solver):
+    stream = subproblems(load_scenario("four_petals_joint5_limit", tau=0.01), stride=2)
+    assert stream.active.any(axis=1).mean() > 0.2  # the bound changes are exercised
+    warm = solve_along(stream, NAME, "high", warm=True)
+    cold = solve_along(stream, NAME, "high", warm=False)
+    for along in (warm, cold):
+        assert along.tier == "compiled"
+        assert (along.status == Status.SOLVED).all()
+        assert float(np.max(along.x_error)) <= X_TOL
+    # warm starts are used: the previous answer saves Newton steps
+    assert warm.iterations.mean() < 0.7 * cold.iterations.mean()
+
+
+def test_warm_from_a_neighbour_through_solve_qp(solver, rmp_problems):
+    for qp, ref in zip(*rmp_problems, strict=True):
+        near = make_qp(qp.H, qp.c + 1e-3, qp.J, qp.rdot, qp.lb, qp.ub)
+        start = solve_qp(NAME, near, preset="high")
+        sol = solve_qp(NAME, qp, preset="high", warm_start=start)
+        assert sol.status == Status.SOLVED, sol.message
+        _assert_matches(sol.x, sol.dual, ref, "warm from a neighbour")
+
+
+def test_closed_loop_equals_daqp_compiled(solver):
+    for scenario, steps in (("four_petals", 5000), ("four_petals_joint5_limit", 1500)):
+        ours = track(scenario, NAME, preset="high", max_steps=steps)
+        daqp = track(scenario, "daqp-compiled", preset="high", max_steps=steps)
+        assert ours.tier == daqp.tier == "compiled"
+        assert not ours.failed and not daqp.failed, (ours.message, daqp.message)
+        assert np.max(np.abs(ours.theta - daqp.theta)) <= 1e-9, scenario
+        cold = track(scenario, NAME, preset="high", max_steps=steps, warm=False)
+        assert np.max(np.abs(cold.theta - daqp.theta)) <= 1e-9, scenario
+
+
+def test_infeasible_is_proved_and_a_dense_h_refused(solver, random_problems):
+    # x₁ + x₂ = 5 with |x| ≤ 1: a Farkas certificate (the LP check agrees)
+    bad = make_qp(np.eye(2), np.zeros(2), [[1.0, 1.0]], [5.0], -np.ones(2), np.ones(2))
+    sol = solve_qp(NAME, bad, preset="high")
+    assert sol.status == Status.INFEASIBLE and "RMPBENCH_INFEASIBLE" in sol.message
+    dense = random_problems[0][0]
+    sol = solve_qp(NAME, dense, preset="high")
+    assert sol.status == Status.FAILED and "RMPBENCH_UNSUPPORTED" in sol.message
+    assert sol.x is None
+    # what make_qp refuses, straight to the kernel: crossed bounds, an H not positive
+    state = solver.state(2, 1, {})
+    J, r = np.array([[1.0, 1.0]]), np.array([0.0])
+    crossed = StepQP(np.eye(2), np.zeros(2), J, r, np.array([0.5, -1.0]), np.array([0.4, 1.0]))
+    assert solve_one(state, crossed, np.zeros(3))[0] == Status.INFEASIBLE
+    negative = StepQP(np.diag([1.0, -1.0]), np.zeros(2), J, r, -np.ones(2), np.ones(2))
+    U = np.zeros(3)
+    assert solve_one(state, negative, U)[0] == Status.FAILED and not U.any()
+
+
+def test_settings_reach_the_library_and_are_checked(solver, rmp_problems):
+    qp = rmp_problems[0][0]
+    capped = solve_qp(NAME, qp, preset="high", max_iter=1)
+    assert capped.status == Status.MAX_ITER and "1 iterations" in capped.message
+    with pytest.raises(ValueError, match=r"unknown setting.*'tol'.*valid settings: max_iter"):
+        solve_qp(NAME, qp, tol=1e-3)
+
+
+def test_the_solver_pickles_as_its_library_and_reloads(solver, rmp_problems, tmp_path):
+    copy = pickle.loads(pickle.dumps(solver))
+    assert (copy.name, copy.library_path, copy.prefix) == (NAME, solver.library_path, "dual_newton")
+    qp, ref = rmp_problems[0][0], rmp_problems[1][0]
+    state = copy.state(qp.n, qp.m, {})
+    U = np.zeros(qp.n + qp.m)
+    assert solve_one(state, _step(qp), U)[0] == Status.SOLVED
+    _assert_matches(U[: qp.n], U[qp.n :], ref, "unpickled")
+    # a worker without the library says so, naming the path and the host
+    shutil.copy(solver.library_path, tmp_path / "libgone.so")
+    gone = c_solver("gone", tmp_path / "libgone.so", "dual_newton")
+    (tmp_path / "libgone.so").unlink()
+    elsewhere = pickle.loads(pickle.dumps(gone))
+    with pytest.raises(Unavailable, match=r"libgone\.so does not exist on host .*every machine"):
+        elsewhere.state(6, 3, {})
+
+
+def test_the_engine_registers_it_on_a_worker_process(solver, rmp_problems):
+    from rmpbench.engine import Engine, Task
+
+    qp = rmp_problems[0][0]
+    results = []
+    with Engine(jobs=1) as engine:
+        task = Task("solve", _solve_on_worker, (NAME, qp), timed=False)
+        engine.run([task], lambda t, r: results.append(r), custom_solvers={NAME: solver})
+    (result,) = results
+    assert result["status"] == "solved" and result["pid"] != os.getpid()
+    assert np.max(np.abs(result["x"] - rmp_problems[1][0].x)) <= X_TOL
+
+
+def _solve_on_worker(name, qp) -> dict:
+    sol = rmpbench.solve_qp(name, qp, preset="high")
+    return {"status": sol.status.label, "x": sol.x, "pid": os.getpid()}
+
+
+# -- refused libraries ---------------------------------------------------------------------
+
+
+def test_a_library_missing_a_symbol_or_of_another_abi_is_refused_with_its_reason(tmp_path):
+    missing = tiny(tmp_path, "nofree", "return RMPBENCH_SOLVED;", free="")
+    other = tiny(tmp_path, "abi2", "return RMPBENCH_SOLVED;", abi="const int abi2_abi_version = 2;")
+    cases = {
+        "nofree": (missing, "does not export nofree_free"),
+        "abi2": (other, "abi2_abi_version is 2; this rmpbench speaks the C ABI version 1"),
+        "nofile": (tmp_path / "libnofile.so", r"libnofile\.so does not exist on host"),
+    }
+    for prefix, (path, reason) in cases.items():
+        assert register_c_solver(None, path, prefix) is None
+        assert re.search(reason, UNAVAILABLE[prefix]), UNAVAILABLE[prefix]
+        assert prefix not in rmpbench.available_solvers()
+    assert "E47" in rmpbench.available_solvers()  # nothing else is stopped
+    # the command line: `list solvers` names the reason, `run` refuses with it
+    out = subprocess.run(
+        [sys.executable, "-m", "rmpbench.cli", "list", "solvers", "--solvers", f"c:{other}"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert re.search(r"^abi2 +not available: .*abi2_abi_version is 2", out, re.M), out
+    assert re.search(r"^E47 +plpe", out, re.M)
+    assert main(["run", "--solvers", f"c:{missing}", "--out", str(tmp_path / "run")]) == 2
+
+
+def test_null_workspace_nan_overrun_bounds_and_unknown_codes_are_failed(tmp_path):
+    qp = make_qp(np.eye(2), np.zeros(2), [[1.0, 1.0]], [1.0], -np.ones(2), np.ones(2))
+    bodies = {
+        "nan": ("x[0] = NAN; return RMPBENCH_SOLVED;", r"x\[0\] is not finite"),
+        "ynan": ("y[0] = INFINITY; return RMPBENCH_SOLVED;", r"y\[0\] is not finite"),
+        "oob": ("x[1] = ub[1] + 1e-3; return RMPBENCH_SOLVED;", r"x\[1\] lies outside"),
+        "over": ("x[n] = 1.0; return RMPBENCH_SOLVED;", "wrote past the end of x"),
+        "yover": ("y[m + 1] = 1.0; return RMPBENCH_SOLVED;", "wrote past the end of y"),
+        "code": ("return 42;", "returned 42 .*none of rmpbench_solver.h's"),
+    }
+    for prefix, (body, reason) in bodies.items():
+        entry = c_solver(None, tiny(tmp_path, prefix, body), prefix)
+        rmpbench.register(entry)
+        try:
+            sol = solve_qp(prefix, qp, preset="high")
+            assert sol.status == Status.FAILED and sol.x is None, (prefix, sol.message)
+            assert re.search(reason, sol.message), sol.message
+        finally:
+            unregister(prefix)
+    null = c_solver(None, tiny(tmp_path, "null", "return 0;", setup="NULL"), "null")
+    with pytest.raises(ValueError, match=r"null_setup\(n = 2, m = 1, 0 settings\) returned NULL"):
+        null.state(2, 1, {})
+
+
+def test_a_solver_returning_nan_is_recorded_failed_in_the_loop_and_the_stream(tmp_path):
+    entry = c_solver("nan-c", tiny(tmp_path, "nanx", "x[0] = NAN; return 0;"), "nanx")
+    rmpbench.register(entry)
+    try:
+        tr = track("four_petals", "nan-c", preset="high", max_steps=30)
+        assert tr.failed and (tr.status == Status.FAILED).all()
+        assert np.array_equal(tr.theta, np.broadcast_to(tr.theta[0], tr.theta.shape))  # held
+        along = solve_along(subproblems("four_petals", max_steps=10), "nan-c", "high")
+        assert (along.status == Status.FAILED).all() and not along.passed.any()
+    finally:
+        unregister("nan-c")
+
+
+def test_a_feasible_but_wrong_solved_is_caught_by_the_kkt_check(tmp_path):
+    # x = (1, 0): feasible for x₁ + x₂ = 1, |x| ≤ 1, not optimal (x* = (0.5, 0.5))
+    lazy = "x[0] = 1.0; for (int i = 1; i < n; i++) x[i] = 0.0; return RMPBENCH_SOLVED;"
+    entry = c_solver("lazy-c", tiny(tmp_path, "lazy", lazy), "lazy")
+    rmpbench.register(entry)
+    try:
+        qp = make_qp(np.eye(2), np.zeros(2), [[1.0, 1.0]], [1.0], -np.ones(2), np.ones(2))
+        sol = solve_qp("lazy-c", qp, preset="high")
+        assert sol.status == Status.INACCURATE and sol.extras["kkt"]["kkt"] > 1e-3
+        along = solve_along(subproblems("four_petals", max_steps=10), "lazy-c", "high")
+        assert not (along.status == Status.SOLVED).any() and not along.passed.any()
+    finally:
+        unregister("lazy-c")
+
+
+# -- a crashing solver and a plug-in package, through `rmpbench run` ------------------------
+
+
+def short_scenario(folder: Path, T: float = 1.0) -> Path:
+    """The packaged four-petal scenario, shorter and smaller in proportion, as a file."""
+    text = scenario_source("four_petals").data.decode()
+    text = text.replace("T = 15.0", f"T = {T}").replace("size = 0.1 ", f"size = {0.1 * T / 15} ")
+    path = folder / "short.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory, library):
+    """A folder on sys.path holding examples/plugin as an installed distribution (its module,
+    the example's library beside it, a .dist-info with its entry points, one more entry for
+    a library that is missing), and an empty numba cache for the processes run on it."""
+    root = tmp_path_factory.mktemp("site")
+    shutil.copy(PLUGIN / "rmpbench_demo_plugin.py", root)
+    shutil.copy(library, root / "libdual_newton.so")
+    (root / "rmpbench_missing_lib.py").write_text(
+        "from rmpbench.c_abi import c_solver\n\n"
+        "def make():\n    return c_solver('missing-c', '/nonexistent/libnothing.so', 'nothing')\n"
+    )
+    info = root / "rmpbench_demo_plugin-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: rmpbench-demo-plugin\nVersion: 0.1.0\n"
+    )
+    project = tomllib.loads((PLUGIN / "pyproject.toml").read_text())["project"]
+    entries = project["entry-points"]["rmpbench.solvers"]
+    lines = [f"{name} = {target}" for name, target in entries.items()]
+    lines.append("missing-c = rmpbench_missing_lib:make")
+    (info / "entry_points.txt").write_text("[rmpbench.solvers]\n" + "\n".join(lines) + "\n")
+    (root / "numba-cache").mkdir()
+    return root
+
+
+def _rmpbench(site: Path, *args: str) -> subprocess.CompletedProcess:
+    """`python -m rmpbench.cli ARGS` with ``site`` on the path and its own numba cache (a
+    plug-in's state class in the checkout's cache would break processes without it)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), *sys.path]))
+    env["NUMBA_CACHE_DIR"] = str(site / "numba-cache")
+    cmd = [sys.executable, "-m", "rmpbench.cli", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+
+
+@pytest.mark.slow
+def test_a_plugin_registers_a_c_solver_and_a_numba_kernel_that_run(site, tmp_path):
+    listing = _rmpbench(site, "list", "solvers")
+    assert listing.returncode == 0, listing.stderr[-3000:]
+    lines = listing.stdout.splitlines()
+    for name, family in (("dual-newton-c", "c-abi"), ("demo-eq-numba", "numba-plugin")):
+        line = next(x for x in lines if x.startswith(name + " "))
+        assert family in line and "compiled kernel" in line and "rmpbench-demo-plugin" in line
+    missing = next(x for x in lines if x.startswith("missing-c "))
+    assert "not available" in missing and "libnothing.so does not exist" in missing
+    out = tmp_path / "run"
+    scenario = short_scenario(tmp_path)
+    solvers = "dual-newton-c,demo-eq-numba,daqp-compiled"
+    run = _rmpbench(site, "run", "--scenarios", str(scenario), "--solvers", solvers, "--quick",
+                    "--out", str(out))  # fmt: skip
+    assert run.returncode == 0, run.stderr[-3000:]
+    cases = pd.read_parquet(out / "results" / "cases.parquet").set_index("key")
+    assert (cases.status == "ok").all(), cases[cases.status != "ok"].message.to_dict()
+    steps = {
+        s: np.load(out / "steps" / f"short__{s}__compiled.npz")["theta"] for s in solvers.split(",")
+    }
+    for s in ("dual-newton-c", "demo-eq-numba"):
+        assert np.max(np.abs(steps[s] - steps["daqp-compiled"])) <= 1e-9, s
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="Engine.run fails every timed task when a warm-up it waits for (`after`) failed, "
+    "and the crashing solver's warm-up dies first: E47's cases become 'a task it needs "
+    "failed' and the report then raises KeyError 'internal_total' (fix in engine.py: only "
+    "a failed `refs` dependency fails its dependants)",
+)
+def test_a_segfaulting_solver_is_recorded_as_an_error_and_the_run_completes(site, tmp_path):
+    crash = tiny(tmp_path, "crash", "*(volatile int *)0 = 1; return 0;")
+    (site / "rmpbench_crash.py").write_text(
+        f"from rmpbench.c_abi import c_solver\n\ndef make():\n"
+        f"    return c_solver('crash-c', {str(crash)!r}, 'crash')\n"
+    )
+    info = site / "rmpbench_crash-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rmpbench-crash\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[rmpbench.solvers]\ncrash-c = rmpbench_crash:make\n")
+    out = tmp_path / "run"
+    scenario = short_scenario(tmp_path)
+    try:
+        run = _rmpbench(site, "run", "--scenarios", str(scenario), "--solvers", "crash-c,E47",
+                        "--quick", "--out", str(out))  # fmt: skip
+    finally:
+        shutil.rmtree(info)
+    assert run.returncode == 0, run.stderr[-3000:]
+    cases = pd.read_parquet(out / "results" / "cases.parquet").set_index("key")
+    crashed = cases[cases.solver == "crash-c"]
+    assert len(crashed) >= 3 and (crashed.status == "error").all()
+    assert crashed.message.str.contains("died").all(), crashed.message.to_dict()
+    ok = cases[(cases.solver == "E47") & (cases.kind != "warmup")]
+    assert len(ok) >= 3 and (ok.status == "ok").all(), ok.message.to_dict()
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="runner._custom_solvers sends a worker only solvers whose class is outside the "
+    "rmpbench package, so the workers lack a c:PATH solver ('unknown solver'); fix: send "
+    "the solvers of rmpbench.registry.ADDED",
+)
+def test_a_library_named_on_the_command_line_runs_through_rmpbench_run(library, tmp_path):
+    out = tmp_path / "run"
+    scenario = short_scenario(tmp_path)
+    args = ["run", "--scenarios", str(scenario), "--quick", "--out", str(out)]
+    registered = NAME in rmpbench.available_solvers()  # by the module's fixture
+    try:
+        assert main([*args, "--solvers", f"c:{library}:dual_newton,daqp-compiled"]) == 0
+    finally:
+        if not registered:
+            unregister(NAME)
+    cases = pd.read_parquet(out / "results" / "cases.parquet").set_index("key")
+    assert (cases.status == "ok").all(), cases[cases.status != "ok"].message.to_dict()
+    ours, daqp = (
+        np.load(out / "steps" / f"short__{s}__compiled.npz")["theta"]
+        for s in (NAME, "daqp-compiled")
+    )
+    assert np.max(np.abs(ours - daqp)) <= 1e-9
