@@ -69,9 +69,7 @@
  *   - the answers of the subproblem stream and of cross-validation go through rmpbench's
  *     scaled KKT check, as every solver's do: a "solved" that is not optimal to the
  *     preset's kkt_tol is recorded INACCURATE, an infeasible point FAILED, an
- *     "infeasible" that a linear program disproves FAILED;
- *   - a solver that crashes its process takes only its case with it: the engine retries the
- *     case once on a new worker process, then records it as an error and the run goes on.
+ *     "infeasible" that a linear program disproves FAILED.
  *
  * Everything is plain C (int is 32 bits, pointers and doubles 64: an LP64 target such as
  * x86-64 or AArch64 Linux); build a shared library, e.g.

@@ -31,7 +31,7 @@ def cmd_list(args: argparse.Namespace) -> int:
             entry = get_solver(name)
             origin = f"  (plug-in from {PLUGINS[name]})" if name in PLUGINS else ""
             kernel = "compiled kernel" if getattr(entry, "has_kernel", False) else ""
-            print(f"{name:18s} {entry.family:10s} {kernel:16s}{origin}".rstrip())
+            print(f"{name:18s} {entry.family:12s} {kernel:16s}{origin}".rstrip())
         for name, reason in UNAVAILABLE.items():
             print(f"{name:18s} not available: {reason}")
     else:
