@@ -43,7 +43,8 @@ DUAL_TOL = 1e-6
 @pytest.fixture(scope="module", autouse=True)
 def registered():
     """This module's own registration of daqp-compiled; the registry's entry is put back."""
-    previous = rmpbench.registry._REGISTRY.get(NAME)
+    # (asking for the names fills the registry: an entry made then is put back afterwards)
+    previous = rmpbench.get_solver(NAME) if NAME in rmpbench.available_solvers() else None
     rmpbench.register(dc.make_solver(), replace=True)
     yield
     unregister(NAME)
@@ -205,7 +206,7 @@ def test_library_check_passes_and_the_solver_registers():
     [
         (
             lambda mp: mp.setattr(LIBRARY, "installed_version", lambda: "0.10.3"),
-            r"daqp 0\.10\.3 is installed.*pinned to daqp 0\.11\.0",
+            r"daqp 0\.10\.3 is installed.*pinned to 0\.11\.0",
         ),
         (
             lambda mp: mp.setattr(LIBRARY, "installed_version", lambda: None),

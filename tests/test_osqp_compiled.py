@@ -44,7 +44,8 @@ def registered():
     if REASON is not None:
         yield None
         return
-    previous = rmpbench.registry._REGISTRY.get(NAME)
+    # (asking for the names fills the registry: an entry made then is put back afterwards)
+    previous = rmpbench.get_solver(NAME) if NAME in rmpbench.available_solvers() else None
     solver = oc.make_solver()
     rmpbench.register(solver, replace=True)
     yield solver

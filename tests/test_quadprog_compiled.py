@@ -30,7 +30,8 @@ needs_quadprog = pytest.mark.skipif(REASON is not None, reason=f"{NAME}: {REASON
 def solver():
     if REASON is not None:
         pytest.skip(f"{NAME}: {REASON}")
-    previous = rmpbench.registry._REGISTRY.get(NAME)
+    # (asking for the names fills the registry: an entry made then is put back afterwards)
+    previous = rmpbench.get_solver(NAME) if NAME in rmpbench.available_solvers() else None
     entry = qc.make_solver()
     rmpbench.register(entry, replace=True)
     yield entry

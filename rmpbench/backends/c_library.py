@@ -288,7 +288,7 @@ class PinnedLibrary:
         if version not in self.versions:
             raise Unavailable(
                 f"{self.distribution} {version} is installed; {self.pinned} "
-                f"{self.distribution} {', '.join(self.versions)}"
+                f"{', '.join(self.versions)}"
             )
         try:
             path = extension_library(self.module)
