@@ -278,13 +278,12 @@ class Recorder:
 
 
 def _custom_solvers(names: list[str]) -> dict[str, Any]:
-    """Solvers registered from outside rmpbench: sent to the workers with the cases."""
-    out = {}
-    for name in names:
-        entry = get_solver(name)
-        if not type(entry).__module__.startswith("rmpbench"):
-            out[name] = entry
-    return out
+    """Solvers a worker would not have by itself (registered in this process after the
+    registry filled: ``register``, ``register_c_solver``, ``--solvers c:PATH``): sent to the
+    workers with the cases. A worker loads the plug-ins of its own installation."""
+    from rmpbench.registry import ADDED
+
+    return {n: get_solver(n) for n in names if n in ADDED}
 
 
 def execute(

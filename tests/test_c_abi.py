@@ -486,12 +486,6 @@ def test_a_segfaulting_solver_is_recorded_as_an_error_and_the_run_completes(site
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="runner._custom_solvers sends a worker only solvers whose class is outside the "
-    "rmpbench package, so the workers lack a c:PATH solver ('unknown solver'); fix: send "
-    "the solvers of rmpbench.registry.ADDED",
-)
 def test_a_library_named_on_the_command_line_runs_through_rmpbench_run(library, tmp_path):
     out = tmp_path / "run"
     scenario = short_scenario(tmp_path)

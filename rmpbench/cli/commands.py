@@ -6,7 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from rmpbench.cli.names import C_LIBRARY, UsageError, register_c_library, resolve_scenarios
+from rmpbench.cli.names import (
+    C_LIBRARY,
+    UsageError,
+    register_c_library,
+    resolve_scenarios,
+    resolve_solvers,
+)
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -101,6 +107,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from rmpbench.bench import run_bench
     from rmpbench.report.bench import write_bench
 
+    if args.solvers:
+        resolve_solvers(args.solvers)  # registers c:PATH libraries, refuses unknown names
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     result = run_bench(quick=args.quick, progress=lambda m: print(f"bench: {m}", file=sys.stderr))

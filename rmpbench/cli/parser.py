@@ -204,7 +204,13 @@ def _bench(sub) -> None:
     bench.add_argument(
         "--quick",
         action="store_true",
-        help="coarse control step (τ = 5 ms), fewer repeats and sizes (some minutes)",
+        help="the quick control step (τ = 20 ms), fewer repeats and sizes (some minutes)",
+    )
+    bench.add_argument(
+        "--solvers",
+        default=None,
+        help="more compiled-tier solvers to measure beside the registered ones: NAME or "
+        "c:PATH[:PREFIX] (a C-ABI library), comma-separated",
     )
     bench.add_argument("--out", default="reports/bench", help="output folder")
 
