@@ -100,6 +100,8 @@ def checked_status(
         return Status.FAILED, "reported infeasible, but an LP finds a feasible point", {}
     if status != Status.SOLVED or x is None:
         return status, "", {}
+    if np.shape(x) != (qp.n,) or not np.all(np.isfinite(x)):
+        return Status.FAILED, "reported solved, but the point has NaN or infinite entries", {}
     violation = max(qp.equality_residual(x), qp.bound_violation(x))
     if violation > preset.feasibility_tol:
         return (

@@ -1,17 +1,22 @@
 """``rmpbench compare A B``: run B against run A, per scenario, solver and timing tier.
 
-For every (scenario, solver, tier) in both runs: the time ratio B/A of the median trajectory
-time (only between rows of the same tier measured on the same CPU model, the "host class";
-otherwise no ratio is given), drift ‖θ(T) − θ(0)‖, max position error, cross-validation
-success rate and the closed loop's status. A change is flagged when it passes its threshold:
+For every (scenario, solver, tier) in either run: the time ratio B/A of the median
+trajectory time (only between rows of the same tier measured on the same CPU model, the
+"host class"; otherwise no ratio is given), drift ‖θ(T) − θ(0)‖, max position error, the
+cross-validation's success rate, worst error ‖x − x*‖∞ and status, and the closed loop's
+status. These are regressions, each flagged in the table (the flag ends in "!"):
 
-- time, drift, error: B worse than A by more than the relative threshold (default 10 %;
-  drift and error changes below an absolute 1e-12 are ignored);
-- success: B's success rate below A's by more than the threshold (default 0.01);
-- status: "ok" in A, anything else in B.
+- time, drift, error, x_error_worst: B worse than A by more than the relative threshold
+  (default 10 %; the "error" threshold serves both errors; changes below an absolute 1e-12
+  are ignored); an error that became infinite (an answer without x) is worse;
+- success: B's success rate below A's by more than the threshold (default 0.01), or NaN in
+  B where A had one (B's cross-validation ended in an error or is missing);
+- status, xval status: "ok" in A, anything else in B;
+- missing in B: a (scenario, solver, tier) of A that B does not have: a solver, a scenario
+  or a case B lost (a row only in B is flagged, not a regression).
 
-A flagged worsening is a regression; ``--fail-on-regression`` then makes the command exit 1
-(for CI). The table is printed and written as Markdown.
+``--fail-on-regression`` makes the command exit 1 on any of them (for CI). The table is
+printed and written as Markdown.
 
 Runs are read from their results tables (Parquet, else CSV), so a committed run without its
 case records can be compared. A run of an older rmpbench without timing tiers is read as
@@ -141,9 +146,16 @@ def settings_notes(a: Run, b: Run) -> list[str]:
 
 
 _KEYS = ["scenario", "solver", "tier"]
+#: The tier of a solver that ran on the stream only (no closed loop, e.g. cvxpy).
+STREAM_ONLY = "(stream only)"
+_QUALITY = ["drift_norm", "max_position_error", "status"]
+_XVAL = ["success_rate", "x_error_worst", "xval_status"]
 
 
 def _quality(run: Run) -> pd.DataFrame:
+    """Per (scenario, solver, tier): the closed loop's drift, max error and status, and the
+    solver's cross-validation success rate, worst error and status (the same in every tier
+    of a solver; a solver on the stream only has tier STREAM_ONLY)."""
     tr = run.tracking
     t = run.timing
     if not tr.empty and not t.empty and "tier" in tr and (t["tier"] == "solver-internal").any():
@@ -152,16 +164,18 @@ def _quality(run: Run) -> pd.DataFrame:
         inner = tr[tr["tier"] == "python-api"].merge(clocked, on=["scenario", "solver"])
         tr = pd.concat([tr, inner.assign(tier="solver-internal")], ignore_index=True)
     if tr.empty:
-        q = pd.DataFrame(columns=[*_KEYS, "drift_norm", "max_position_error", "status"])
+        q = pd.DataFrame(columns=[*_KEYS, *_QUALITY])
     else:
-        q = tr.drop_duplicates(_KEYS)[[*_KEYS, "drift_norm", "max_position_error", "status"]]
+        q = tr.drop_duplicates(_KEYS).reindex(columns=[*_KEYS, *_QUALITY])
     if not run.xval.empty:
-        xv = run.xval.drop_duplicates(["scenario", "solver"])[
-            ["scenario", "solver", "success_rate"]
-        ]
+        xv = run.xval.drop_duplicates(["scenario", "solver"]).rename(
+            columns={"status": "xval_status"}
+        )
+        xv = xv.reindex(columns=["scenario", "solver", *_XVAL])
         q = q.merge(xv, on=["scenario", "solver"], how="outer")
     else:
-        q["success_rate"] = np.nan
+        q = q.assign(**dict.fromkeys(_XVAL, np.nan))
+    q["tier"] = q["tier"].fillna(STREAM_ONLY)
     return q
 
 
@@ -173,84 +187,138 @@ def _times(run: Run) -> pd.DataFrame:
 
 
 def _worse(a: float, b: float, threshold: float) -> bool:
-    if not (np.isfinite(a) and np.isfinite(b)):
+    """B's ``b`` worse (larger) than A's ``a`` past the relative ``threshold`` (and by more
+    than 1e-12); a value that became infinite is worse, a missing one is not judged here."""
+    if np.isnan(a) or np.isnan(b) or np.isinf(a):
         return False
+    if np.isinf(b):
+        return True
     return b - a > _ABS_FLOOR and b > a * (1.0 + threshold)
+
+
+def _number(r: pd.Series | None, col: str) -> float:
+    if r is None or col not in r or pd.isna(r[col]):
+        return np.nan
+    return float(r[col])
+
+
+def _text(r: pd.Series | None, col: str) -> str | None:
+    if r is None or col not in r or not isinstance(r[col], str):
+        return None
+    return r[col]
+
+
+def _time_flags(row: dict, ts: pd.DataFrame, tt: pd.DataFrame, th: float) -> list[str]:
+    """The time columns of ``row`` and the time flags (a slowdown is a regression)."""
+    time_a = float(tt.median_s_a.iloc[0]) if len(tt) else np.nan
+    time_b = float(tt.median_s_b.iloc[0]) if len(tt) else np.nan
+    row["time_a_s"], row["time_b_s"] = time_a, time_b
+    row["time_ratio"] = np.nan
+    if len(ts):
+        ratio = float(ts.median_s_b.iloc[0] / ts.median_s_a.iloc[0])
+        row["time_ratio"] = ratio
+        if ratio > 1.0 + th:
+            return [f"slower ×{ratio:.2f}!"]
+        if ratio < 1.0 / (1.0 + th):
+            return [f"faster ×{ratio:.2f}"]
+        return []
+    if np.isfinite(time_a) and np.isfinite(time_b):
+        cpus = (tt.cpu_a.iloc[0], tt.cpu_b.iloc[0])
+        return [f"no time ratio: other CPU ({cpus[0]} / {cpus[1]})"]
+    return []
+
+
+def _quality_flags(row: dict, r: pd.Series | None, th: dict[str, float]) -> list[str]:
+    """The closed loop's and the cross-validation's columns of ``row`` and their flags; a
+    flag that ends in "!" is a regression."""
+    flags: list[str] = []
+    for col, name in (
+        ("drift_norm", "drift"),
+        ("max_position_error", "error"),
+        ("x_error_worst", "x_error_worst"),
+    ):
+        va, vb = _number(r, f"{col}_a"), _number(r, f"{col}_b")
+        row[f"{name}_a"], row[f"{name}_b"] = va, vb
+        if _worse(va, vb, th["error" if name == "x_error_worst" else name]):
+            flags.append(f"{name} ×{vb / va:.2f}!" if va > 0 else f"{name} up!")
+    sa, sb = _number(r, "success_rate_a"), _number(r, "success_rate_b")
+    row["success_a"], row["success_b"] = sa, sb
+    if np.isfinite(sa) and np.isnan(sb):
+        flags.append(f"success {sa:.3g}→NaN!")
+    elif np.isfinite(sa) and np.isfinite(sb) and sa - sb > th["success"]:
+        flags.append(f"success {sa:.3g}→{sb:.3g}!")
+    for col, what in (("status", "status"), ("xval_status", "xval status")):
+        st_a, st_b = _text(r, f"{col}_a"), _text(r, f"{col}_b")
+        row[f"{col}_a"], row[f"{col}_b"] = st_a, st_b
+        if st_a == "ok" and st_b is not None and st_b != "ok":
+            flags.append(f"{what} ok→{st_b}!")
+    return flags
 
 
 def compare_runs(a: Run, b: Run, thresholds: dict[str, float] | None = None) -> pd.DataFrame:
     """One row per (scenario, solver, tier) present in either run, with A's and B's values,
-    the time ratio (same tier and CPU model only), the flags and whether it regressed."""
+    the time ratio (same tier and CPU model only), the flags and whether it regressed.
+
+    Regressions (their flags end in "!"): a row of A missing from B (a solver, scenario or
+    case B lost), a slowdown, a rise in drift, max position error or the cross-validation's
+    worst error, a drop in success rate, a success that became NaN, a status "ok" that
+    became anything else."""
     th = dict(DEFAULT_THRESHOLDS, **(thresholds or {}))
-    qa, qb = _quality(a), _quality(b)
-    q = qa.merge(qb, on=_KEYS, how="outer", suffixes=("_a", "_b"), indicator=True)
+    q = _quality(a).merge(_quality(b), on=_KEYS, how="outer", suffixes=("_a", "_b"))
     ta, tb = _times(a), _times(b)
-    same = ta.merge(tb, on=[*_KEYS, "cpu"], suffixes=("_a", "_b"))
-    same = same.drop_duplicates(_KEYS)
+    same = ta.merge(tb, on=[*_KEYS, "cpu"], suffixes=("_a", "_b")).drop_duplicates(_KEYS)
     anyt = ta.drop_duplicates(_KEYS).merge(
         tb.drop_duplicates(_KEYS), on=_KEYS, how="outer", suffixes=("_a", "_b")
     )
+    in_a = _key_set(_quality(a), ta)
+    in_b = _key_set(_quality(b), tb)
     rows = []
-    keys = pd.concat([q[_KEYS], anyt[_KEYS]]).drop_duplicates()
-    for _, k in keys.iterrows():
-        sel = (q.scenario == k.scenario) & (q.solver == k.solver) & (q.tier == k.tier)
-        r = q[sel].iloc[0] if sel.any() else None
-        ts = same[(same.scenario == k.scenario) & (same.solver == k.solver) & (same.tier == k.tier)]
-        tt = anyt[(anyt.scenario == k.scenario) & (anyt.solver == k.solver) & (anyt.tier == k.tier)]
-        row: dict[str, Any] = {"scenario": k.scenario, "solver": k.solver, "tier": k.tier}
-        time_a = float(tt.median_s_a.iloc[0]) if len(tt) else np.nan
-        time_b = float(tt.median_s_b.iloc[0]) if len(tt) else np.nan
-        row["time_a_s"], row["time_b_s"] = time_a, time_b
-        flags: list[str] = []
-        regressed = False
-        if len(ts):
-            ratio = float(ts.median_s_b.iloc[0] / ts.median_s_a.iloc[0])
-            row["time_ratio"] = ratio
-            if ratio > 1.0 + th["time"]:
-                flags.append(f"slower ×{ratio:.2f}")
-                regressed = True
-            elif ratio < 1.0 / (1.0 + th["time"]):
-                flags.append(f"faster ×{ratio:.2f}")
-        else:
-            row["time_ratio"] = np.nan
-            if np.isfinite(time_a) and np.isfinite(time_b):
-                cpus = (tt.cpu_a.iloc[0], tt.cpu_b.iloc[0])
-                flags.append(f"no time ratio: other CPU ({cpus[0]} / {cpus[1]})")
-        for col, name, label in (
-            ("drift_norm", "drift", "drift"),
-            ("max_position_error", "error", "error"),
-        ):
-            va = float(r[f"{col}_a"]) if r is not None and pd.notna(r[f"{col}_a"]) else np.nan
-            vb = float(r[f"{col}_b"]) if r is not None and pd.notna(r[f"{col}_b"]) else np.nan
-            row[f"{name}_a"], row[f"{name}_b"] = va, vb
-            if _worse(va, vb, th[name]):
-                flags.append(f"{label} ×{vb / va:.2f}" if va > 0 else f"{label} up")
-                regressed = True
-        sa = float(r.success_rate_a) if r is not None and pd.notna(r.success_rate_a) else np.nan
-        sb = float(r.success_rate_b) if r is not None and pd.notna(r.success_rate_b) else np.nan
-        row["success_a"], row["success_b"] = sa, sb
-        if np.isfinite(sa) and np.isfinite(sb) and sa - sb > th["success"]:
-            flags.append(f"success {sa:.3g}→{sb:.3g}")
-            regressed = True
-        st_a = r.status_a if r is not None else None
-        st_b = r.status_b if r is not None else None
-        row["status_a"], row["status_b"] = st_a, st_b
-        if st_a == "ok" and isinstance(st_b, str) and st_b != "ok":
-            flags.append(f"status ok→{st_b}")
-            regressed = True
-        in_a = (r is not None and r["_merge"] in ("both", "left_only")) or np.isfinite(time_a)
-        in_b = (r is not None and r["_merge"] in ("both", "right_only")) or np.isfinite(time_b)
-        if not in_b:
-            flags.append("only in A")
-        elif not in_a:
+    for k in pd.concat([q[_KEYS], anyt[_KEYS]]).drop_duplicates().itertuples(index=False):
+        key = (k.scenario, k.solver, k.tier)
+        r = _row_of(q, key)
+        row: dict[str, Any] = dict(zip(_KEYS, key, strict=True))
+        flags = _time_flags(row, _row_of_frame(same, key), _row_of_frame(anyt, key), th["time"])
+        flags += _quality_flags(row, r, th)
+        if key not in in_b:
+            flags.append("missing in B!")
+        elif key not in in_a:
             flags.append("only in B")
         row["flags"] = "; ".join(flags)
-        row["regression"] = regressed
+        row["regression"] = any(f.endswith("!") for f in flags)
         rows.append(row)
     out = pd.DataFrame(rows)
     if not out.empty:
         out = out.sort_values(["scenario", "tier", "solver"]).reset_index(drop=True)
     return out
+
+
+def _key_set(quality: pd.DataFrame, times: pd.DataFrame) -> set[tuple]:
+    keys = pd.concat([quality[_KEYS], times[_KEYS]]) if not times.empty else quality[_KEYS]
+    return set(keys.itertuples(index=False, name=None))
+
+
+def _row_of_frame(df: pd.DataFrame, key: tuple) -> pd.DataFrame:
+    scenario, solver, tier = key
+    return df[(df.scenario == scenario) & (df.solver == solver) & (df.tier == tier)]
+
+
+def _row_of(q: pd.DataFrame, key: tuple) -> pd.Series | None:
+    sel = _row_of_frame(q, key)
+    return sel.iloc[0] if len(sel) else None
+
+
+def missing_in_b(table: pd.DataFrame) -> list[str]:
+    """Lines naming the solvers and scenarios of A that B lacks entirely."""
+    if table.empty:
+        return []
+    gone = table[table["flags"].str.contains("missing in B!", regex=False)]
+    lines = []
+    for col, what in (("solver", "solver"), ("scenario", "scenario")):
+        present = set(table.loc[~table.index.isin(gone.index), col])
+        lost = sorted(set(gone[col]) - present)
+        if lost:
+            lines.append(f"B lacks every row of {what}(s) {', '.join(lost)} (regressions)")
+    return lines
 
 
 def render(table: pd.DataFrame, a: Run, b: Run, thresholds: dict[str, float]) -> str:
@@ -267,8 +335,9 @@ def render(table: pd.DataFrame, a: Run, b: Run, thresholds: dict[str, float]) ->
         ),
         "- time ratio: B/A of the median trajectory time, same tier and CPU model only",
         *(f"- note: {n}" for n in [*settings_notes(a, b), *a.notes, *b.notes]),
+        *(f"- **{line}**" for line in missing_in_b(table)),
         "",
-        f"**{len(reg)} regression(s)** in {len(table)} rows.\n",
+        f'**{len(reg)} regression(s)** in {len(table)} rows (their flags end in "!").\n',
     ]
     if not reg.empty:
         lines += ["## Regressions\n", _md(reg), ""]

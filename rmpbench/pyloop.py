@@ -27,6 +27,7 @@ def python_loop(
     rdot_d: np.ndarray,
     out: LoopOutput,
     internal_s: np.ndarray,
+    dual_out: np.ndarray,
     *,
     preset: str,
     settings: dict,
@@ -34,7 +35,10 @@ def python_loop(
 ) -> str:
     """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called
     from Python each step. ``internal_s`` (N,) receives the solver's own solve time [s]
-    (NaN where it has none). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
+    (NaN where it has none), ``dual_out`` (N, m) the equality multiplier ς of each step's
+    answer (NaN where the solver gives none), for the check after the loop
+    (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
+    The loop acts on the solver's own verdict, as the compiled loop does.
     Returns the first failure's message ("" when every step was solved)."""
     N = r_d.shape[0] - 1
     n, m = robot.q0.shape[0], r_d.shape[1]
@@ -64,6 +68,8 @@ def python_loop(
         out.iterations[k] = -1 if sol.iterations is None else sol.iterations
         if sol.solved and sol.x is not None:
             out.theta_dot[k] = sol.x
+            if sol.dual is not None and np.shape(sol.dual) == (m,):
+                dual_out[k] = sol.dual
             previous = sol
         else:
             out.theta_dot[k] = 0.0

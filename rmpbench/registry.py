@@ -18,9 +18,12 @@ import time
 import warnings
 from typing import Any, Protocol
 
+import numpy as np
+
 from rmpbench.backends._common import initial_vector
 from rmpbench.checks import checked_status
 from rmpbench.compiled.solver import Unavailable
+from rmpbench.naming import check_name
 from rmpbench.presets import load_preset
 from rmpbench.problem import QP, Solution, SolverContractError, make_qp
 from rmpbench.settings import check_settings
@@ -123,9 +126,14 @@ def _populate() -> None:
 def register(solver: Solver, *, replace: bool = False) -> None:
     """Add ``solver`` under ``solver.name``.
 
+    The name becomes part of file names and case keys, so it must pass
+    :func:`rmpbench.naming.check_name`: no ``__`` (the key separator), ``/``, ``\\``,
+    ``..``, leading ``.``, control characters or surrounding whitespace.
+
     Raises:
         TypeError: ``solver`` lacks a string ``name`` or ``family`` or a callable ``solve``.
-        ValueError: the name is taken (pass ``replace=True``).
+        ValueError: the name is taken (pass ``replace=True``) or cannot be used
+            (:class:`rmpbench.naming.NameRefused`, saying why).
     """
     missing = [
         what
@@ -141,9 +149,8 @@ def register(solver: Solver, *, replace: bool = False) -> None:
     ]
     if missing:
         raise TypeError(f"solver: {solver!r} is not a solver: it needs {', '.join(missing)}")
+    check_name("solver", solver.name)
     _ensure()
-    if not solver.name:
-        raise ValueError("solver: the name must not be empty")
     if solver.name in _REGISTRY and not replace:
         raise ValueError(f"solver: {solver.name!r} is already registered")
     _REGISTRY[solver.name] = solver
@@ -228,6 +235,9 @@ def solve_qp(
         raise SolverContractError(
             f"solver {name!r} returned {type(sol).__name__}, not a rmpbench Solution"
         )
+    if not sol.wall_time >= 0.0:  # a solver that does not time itself: the call's time
+        sol.wall_time = time.perf_counter() - start
+    _check_answer(name, qp, sol)
     if not verify:
         return sol
     status, note, residuals = checked_status(qp, sol.x, sol.status, spec, sol.dual)
@@ -236,6 +246,40 @@ def solve_qp(
     if note:
         sol.status, sol.message = status, f"{note}; {sol.message}"
     return sol
+
+
+def _answer_problem(qp: QP, sol: Solution) -> str | None:
+    """What is wrong with the x of ``sol`` for ``qp`` (its shape or entries), or None; an x
+    given as another sequence of numbers is converted to a float64 array in place."""
+    x = sol.x
+    if type(x) is not np.ndarray or x.dtype != np.float64:
+        try:
+            sol.x = x = np.asarray(x, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            return f"an x that is not an array of numbers ({type(exc).__name__}: {exc})"
+    if x.shape != (qp.n,):
+        return f"an x of shape {x.shape} for a QP of n = {qp.n} variables"
+    finite = np.isfinite(x)
+    if not finite.all():
+        return f"an x with {qp.n - int(finite.sum())} of its {qp.n} entries NaN or infinite"
+    return None
+
+
+def _check_answer(name: str, qp: QP, sol: Solution) -> None:
+    """Drop an x of the wrong shape or with NaN or infinite entries from ``sol`` (a solver's
+    answer to ``qp``), saying so: such an answer labelled solved becomes FAILED, so that no
+    loop acts on it and no warm start is taken from it."""
+    if sol.x is None:
+        return
+    problem = _answer_problem(qp, sol)
+    if problem is None:
+        return
+    note = f"solver {name!r} returned {problem} (m = {qp.m} equalities)"
+    sol.x, sol.U = None, None
+    if sol.status == Status.SOLVED:
+        sol.status = Status.FAILED
+        note += ", labelled solved: counted as failed"
+    sol.message = f"{note}; {sol.message}" if sol.message else note
 
 
 def solve(

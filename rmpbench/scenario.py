@@ -10,6 +10,7 @@ A scenario file (scenarios/<name>.toml)::
     kappa = 0.0       # position feedback gain κ [1/s] (0 in the paper)
     # nu = 1.7        # ν of eq. (9) [1/s]; default: the bound of Remark 1
     # allow_small_nu = true   # accept a ν below Remark 1's bound (an error otherwise)
+    # max_steps = 5000000     # allow more control steps than the limit (see below)
 
     [robot]
     name = "puma560"  # see rmpbench.robots.available_robots()
@@ -21,24 +22,44 @@ A scenario file (scenarios/<name>.toml)::
     size = 0.1             # [m]
     plane = "xy"           # xy | xz | yz
     tilt_deg = 0.0
+
+A scenario may not have more control steps round(T/τ) than ``max_steps`` of
+solvers/run/scenario.toml (1 000 000 as shipped, 66 times the paper's 15 000; a closed loop
+holds every step's arrays in memory): a longer one is refused when it is loaded, naming T, τ
+and the limit. A scenario file that needs more says so itself with ``max_steps`` in its
+[scenario] table.
+
+A scenario's name is its file's stem; it must pass :func:`rmpbench.naming.check_scenario_name`
+(``__`` is allowed; no control characters, no leading ".", not only whitespace).
 """
 
 from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, replace
+from functools import cache
 from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
 
 from rmpbench import robots as robot_catalogue
-from rmpbench.data import data_dir, parse_toml
+from rmpbench.data import data_dir, parse_toml, read_toml
+from rmpbench.naming import check_scenario_name
 from rmpbench.paths import Path, make_path
 from rmpbench.robots.chain import Robot
 from rmpbench.scheme import remark1_nu
 
-_SCENARIO_KEYS = {"description", "T", "tau", "lambda", "kappa", "nu", "allow_small_nu"}
+_SCENARIO_KEYS = {
+    "description",
+    "T",
+    "tau",
+    "lambda",
+    "kappa",
+    "nu",
+    "allow_small_nu",
+    "max_steps",
+}
 _ROBOT_KEYS = {"name", "params", "q0", "q_min", "q_max", "qd_min", "qd_max"}
 _PATH_KEYS = {"kind", "size", "plane", "tilt_deg"}
 
@@ -56,6 +77,7 @@ class Scenario:
         lam: drift-free coefficient λ (eq. (4)); kappa: feedback gain κ [1/s].
         nu: ν of eq. (9) [1/s].
         source: the file it came from.
+        max_steps: the most control steps round(T/τ) it may have (see the module docstring).
     """
 
     name: str
@@ -68,6 +90,7 @@ class Scenario:
     nu: float
     kappa: float
     source: str
+    max_steps: int = 1_000_000
 
     @property
     def steps(self) -> int:
@@ -106,6 +129,40 @@ def _number(where: str, table: str, key: str, value: Any, *, positive=False, non
     return value
 
 
+@cache
+def default_max_steps() -> int:
+    """The most control steps a scenario may have unless it sets ``max_steps`` itself:
+    ``[scenario] max_steps`` of solvers/run/scenario.toml."""
+    path = data_dir("solvers") / "run" / "scenario.toml"
+    value = read_toml(path).get("scenario", {}).get("max_steps")
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{path}: [scenario] max_steps must be an integer ≥ 1, got {value!r}")
+    return value
+
+
+def _max_steps(where: str, head: dict) -> int:
+    if "max_steps" not in head:
+        return default_max_steps()
+    value = head["max_steps"]
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{where}: [scenario] max_steps must be an integer ≥ 1, got {value!r}")
+    return value
+
+
+def check_steps(where: str, T: float, tau: float, limit: int) -> None:
+    """ValueError (naming ``where``, T, τ and the limit) when round(T/τ) > ``limit``."""
+    steps = T / tau
+    if np.isfinite(steps) and round(steps) <= limit:
+        return
+    count = f"{steps:.3g}" if np.isfinite(steps) else "too many"
+    raise ValueError(
+        f"{where}: [scenario] T = {T:g} s at tau = {tau:g} s is {count} control steps, more "
+        f"than the limit of {limit:,} (max_steps); a closed loop keeps every step in memory. "
+        "Shorten T, lengthen tau, or set max_steps = N in the [scenario] table of the "
+        "scenario file to allow more"
+    )
+
+
 def _table(where: str, raw: dict, name: str, allowed: set[str]) -> dict:
     table = raw.get(name)
     if not isinstance(table, dict):
@@ -120,17 +177,25 @@ def _table(where: str, raw: dict, name: str, allowed: set[str]) -> dict:
 
 def _resolve(name_or_path: str | FilePath) -> FilePath:
     path = FilePath(name_or_path)
+    folder = ValueError(
+        f"scenario: {str(path)!r} is a folder, not a scenario file (name a .toml file in it, "
+        "or a packaged scenario)"
+    )
     if path.suffix == ".toml":
+        if path.is_dir():
+            raise folder
         if not path.is_file():
             raise ValueError(f"scenario: file {str(path)!r} does not exist")
         return path
     candidate = data_dir("scenarios") / f"{name_or_path}.toml"
-    if not str(name_or_path) or not candidate.is_file():
-        raise ValueError(
-            f"scenario: unknown scenario {str(name_or_path)!r}; valid scenarios: "
-            f"{', '.join(available_scenarios())} (or a path to a .toml file)"
-        )
-    return candidate
+    if str(name_or_path) and candidate.is_file():
+        return candidate
+    if str(name_or_path) and path.is_dir():
+        raise folder
+    raise ValueError(
+        f"scenario: unknown scenario {str(name_or_path)!r}; valid scenarios: "
+        f"{', '.join(available_scenarios())} (or a path to a .toml file)"
+    )
 
 
 @dataclass(frozen=True)
@@ -168,10 +233,19 @@ def scenario_source(name_or_path: str | FilePath) -> ScenarioSource:
     """Read a packaged scenario by name, or a .toml file by (absolute or relative) path.
 
     Raises:
-        ValueError: unknown name, missing file.
+        ValueError: unknown name, missing file, a folder, or a file whose stem cannot be a
+            scenario's name (rmpbench.naming).
     """
     path = _resolve(name_or_path)
-    return ScenarioSource(name=path.stem, where=str(path), data=path.read_bytes())
+    try:
+        name = check_scenario_name(path.stem)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"scenario: cannot read {str(path)!r}: {exc.strerror or exc}") from None
+    return ScenarioSource(name=name, where=str(path), data=data)
 
 
 def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
@@ -198,6 +272,8 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
     tau = _number(where, "scenario", "tau", head.get("tau", 1e-3), positive=True)
     if tau > T:
         raise ValueError(f"{where}: [scenario] tau = {tau} is longer than T = {T}")
+    max_steps = _max_steps(where, head)
+    check_steps(where, T, tau, max_steps)
     lam = _number(where, "scenario", "lambda", head.get("lambda", 4.0), nonneg=True)
     kappa = _number(where, "scenario", "kappa", head.get("kappa", 0.0), nonneg=True)
     nu_min = remark1_nu(robot)
@@ -212,6 +288,9 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
         )
     if "kind" not in pth:
         raise ValueError(f"{where}: [path] is missing key 'kind'")
+    size = pth.get("size")
+    if size is not None:
+        size = _number(where, "path", "size", size, positive=True)
     try:
         r0 = robot.fk(robot.q0)
         if robot.m == 2:
@@ -220,7 +299,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
             str(pth["kind"]),
             r0,
             T,
-            size=pth.get("size"),
+            size=size,
             plane=str(pth.get("plane", "xy")),
             tilt_deg=_number(where, "path", "tilt_deg", pth.get("tilt_deg", 0.0)),
         )
@@ -237,6 +316,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
         nu=nu,
         kappa=kappa,
         source=where,
+        max_steps=max_steps,
     )
 
 
@@ -292,6 +372,7 @@ def with_changes(scenario: Scenario, *, allow_small_nu: bool = False, **changes:
             "allow_small_nu=True to run it anyway"
         )
     out = replace(scenario, **{k: float(v) for k, v in changes.items()})
+    check_steps(f"scenario {scenario.name}", out.T, out.tau, out.max_steps)
     if "T" in changes:
         out = replace(out, path=replace(out.path, T=float(changes["T"])))
     return out

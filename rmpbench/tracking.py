@@ -5,6 +5,12 @@ A solver with a compiled kernel runs in :func:`rmpbench.compiled.loop.closed_loo
 (tier "python-api": one ``solve_qp`` call per step). Both build the step's QP with the same
 compiled scheme and integrate the same way, so their trajectories agree to the solvers'
 accuracy.
+
+A loop acts on the solver's own verdict; after it, outside the timed loop, every step the
+solver labelled solved is checked as cross-validation checks an answer
+(:func:`rmpbench.verify.verify_steps`: feasibility and scaled KKT residuals at the preset's
+tolerances). A step that fails is relabelled FAILED or INACCURATE whatever the solver said,
+and the trajectory is failed: no table takes a solver's "solved" on trust.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from rmpbench.pyloop import python_loop
 from rmpbench.registry import get_solver
 from rmpbench.scenario import Scenario, load_scenario
 from rmpbench.status import Status
+from rmpbench.verify import relabel_note, verify_steps
 from rmpbench.words import Tier
 
 #: Timing tiers: how a time was measured (see rmpbench.words.Tier).
@@ -39,9 +46,10 @@ class Trajectory:
         scenario, solver, preset: what was run; tier: "compiled" or "python-api".
         t: times t_k [s] (N+1,).
         theta: joint angles θ_k [rad] (N+1, n).
-        theta_dot: joint velocities θ̇_k [rad/s] (N, n), 0 on steps that were not solved.
+        theta_dot: joint velocities θ̇_k [rad/s] (N, n): the answers the loop acted on, 0
+            on steps the solver did not solve (a step the check relabelled keeps its answer).
         r_desired: r_d(t_k) [m] (N+1, m); r_actual: f(θ_k) [m] (N+1, m).
-        status: per-step Status value (N,).
+        status: per-step Status value (N,), after the check of every answer labelled solved.
         iterations: per-step iterations (N,), −1 where the solver does not report them.
         step_time: per-step solve time [s] (N,) in the run's tier, NaN where not recorded.
         internal_time: per-step solve time [s] by the solver's own clock (N,), NaN where it
@@ -49,6 +57,8 @@ class Trajectory:
         total_time: wall time of the whole loop [s].
         failed: True when any step was not solved.
         message: the first failure's message, if any.
+        extras: "residuals" (N, 5): the check of each answer labelled solved (columns
+            rmpbench.verify.RESIDUALS; NaN on the other steps).
     """
 
     scenario: str
@@ -173,10 +183,12 @@ def track(
     tier = _tier(entry, tier)
     merged = load_preset(preset).settings_for(entry.name, entry.family)
     merged.update(settings)
+    spec = load_preset(preset)
     t, r_d, rdot_d = reference_arrays(scenario, max_steps)
-    N = t.shape[0] - 1
-    out = loop_output(N, scenario.robot.n, scenario.robot.m)
+    N, n, m = t.shape[0] - 1, scenario.robot.n, scenario.robot.m
+    out = loop_output(N, n, m)
     internal = np.full(N, np.nan)
+    dual = None  # the compiled loop keeps no dual: the check fits it
     message = ""
     if tier == COMPILED:
         total = _run_compiled(entry.state, scenario, merged, r_d, rdot_d, out, warm, record_times)
@@ -184,11 +196,35 @@ def track(
         if not warm:
             raise ValueError("warm: a python-api loop is always warm-started")
         loop_settings = {"preset": preset, "settings": settings, "time_limit": time_limit}
+        dual = np.full((N, m), np.nan)
         total, message = _run_python_api(
-            entry.name, scenario, r_d, rdot_d, out, internal, **loop_settings
+            entry.name, scenario, r_d, rdot_d, out, internal, dual, **loop_settings
         )
+    solved = out.status == Status.SOLVED
+    residuals = verify_steps(
+        robot_bundle(scenario.robot), scheme_bundle(scenario), out.theta, r_d, rdot_d,
+        out.theta_dot, out.status, spec.feasibility_tol, spec.kkt_tol, dual,
+    )  # fmt: skip
+    message = _with_check(message, t, out.status, solved, residuals, spec)
     run = {"scenario": scenario.name, "solver": entry.name, "preset": preset, "tier": tier}
-    return _trajectory(run, scenario.robot, t, r_d, out, internal, total, message)
+    traj = _trajectory(run, scenario.robot, t, r_d, out, internal, total, message)
+    traj.extras["residuals"] = residuals
+    return traj
+
+
+def _with_check(message: str, t, status, solved, residuals, spec) -> str:
+    """The loop's ``message``, or the first step the check relabelled (``solved``: what the
+    solver labelled solved) when that comes before the loop's first failed step; a time
+    limit's message is kept as it is."""
+    relabelled = np.flatnonzero(solved & (status != Status.SOLVED))
+    if not relabelled.size or "time limit" in message:
+        return message
+    k = int(relabelled[0])
+    unsolved = np.flatnonzero(~solved & (status != Status.NOT_RUN))
+    if message and unsolved.size and unsolved[0] < k:
+        return message
+    note = relabel_note(int(status[k]), residuals[k], spec.feasibility_tol, spec.kkt_tol)
+    return f"step {k} (t = {t[k]:.4f} s): {Status(status[k]).label}: {note}"
 
 
 def _tier(entry, tier: str | None) -> str:
@@ -220,14 +256,15 @@ def _run_compiled(
 
 
 def _run_python_api(
-    solver: str, scenario: Scenario, r_d, rdot_d, out, internal, **loop_settings: Any
+    solver: str, scenario: Scenario, r_d, rdot_d, out, internal, dual, **loop_settings: Any
 ) -> tuple[float, str]:
     """The python-api loop (one ``solve_qp`` call per step) of ``solver`` into the records
-    ``out`` and ``internal`` (see :func:`rmpbench.pyloop.python_loop`; ``loop_settings``:
-    preset, settings, time_limit); (the loop's wall time [s], its message)."""
+    ``out``, ``internal`` and ``dual`` (see :func:`rmpbench.pyloop.python_loop`;
+    ``loop_settings``: preset, settings, time_limit); (the loop's wall time [s], its
+    message)."""
     robot, scheme = robot_bundle(scenario.robot), scheme_bundle(scenario)
     start = time.perf_counter()
-    message = python_loop(robot, scheme, solver, r_d, rdot_d, out, internal, **loop_settings)
+    message = python_loop(robot, scheme, solver, r_d, rdot_d, out, internal, dual, **loop_settings)
     return time.perf_counter() - start, message
 
 

@@ -34,24 +34,52 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_report(args: argparse.Namespace) -> int:
-    """``rmpbench report DIR``: rebuild a run folder's report and tables."""
-    from rmpbench.report import write_report
-    from rmpbench.runner import load_cases
+def _is_sweep(folder: Path, records: list[dict]) -> bool:
+    """Whether ``folder`` is a sweep's (its records are of kind "sweep", or its stored
+    settings hold a grid) rather than a run's."""
+    if any(r.get("kind") == "sweep" for r in records):
+        return True
+    from rmpbench.store import Store, StoreError
 
-    folder = args.dir
+    try:
+        stored = Store(folder).stored_settings() or {}
+    except StoreError:
+        return False
+    return isinstance(stored.get("settings"), dict) and "grid" in stored["settings"]
+
+
+def _rebuild(folder: Path, records: list[dict]) -> str:
+    """Rebuild what a run or sweep folder's results are made of; the line saying where."""
+    if _is_sweep(folder, records):
+        from rmpbench.sweep import write_sweep_results
+
+        table = write_sweep_results(folder)
+        return f"sweep table ({len(table)} rows): {folder / 'results' / 'sweep.parquet'}"
+    from rmpbench.report import write_report
+
+    return f"report: {write_report(folder)}"
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``rmpbench report DIR``: rebuild a run folder's report and tables, or a sweep folder's
+    results/sweep.{parquet,csv} and figures."""
+    from rmpbench.store import Store
+
+    folder = Path(args.dir)
     if not Path(folder, "cases").is_dir():
         raise UsageError(f"dir: {folder} holds no run (no cases/ folder)")
-    if not load_cases(Path(folder)):
+    records = Store(folder).records()
+    if not records:
         raise UsageError(f"dir: {folder} holds no finished case (cases/ has no readable record)")
-    print(write_report(folder))
+    print(_rebuild(folder, records).removeprefix("report: "))
     return 0
 
 
 def cmd_merge(args: argparse.Namespace) -> int:
-    """``rmpbench merge OUT DIR...``: run folders of one fingerprint into one, and its report."""
+    """``rmpbench merge OUT DIR...``: run (or sweep) folders of one fingerprint into one, and
+    its report (a sweep's: its table)."""
     from rmpbench.merge import merge_runs
-    from rmpbench.report import write_report
+    from rmpbench.store import Store
 
     counts = merge_runs(args.out, args.dirs)
     print(
@@ -59,7 +87,7 @@ def cmd_merge(args: argparse.Namespace) -> int:
         f"{counts['other_host']} more from other hosts, {counts['duplicates']} duplicates "
         f"skipped, {counts['replaced_errors']} errors replaced"
     )
-    print(f"report: {write_report(args.out)}")
+    print(_rebuild(Path(args.out), Store(args.out).records()))
     return 0
 
 
@@ -79,9 +107,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     try:
         target.write_text(md)
     except OSError as exc:
-        print(f"rmpbench: warning: cannot write {target}: {exc}", file=sys.stderr)
-    print(md)
-    print(target)
+        print(md)
+        print(f"rmpbench: warning: {target} was not written: {exc}", file=sys.stderr)
+    else:
+        print(md)
+        print(target)
     regressions = int(table["regression"].sum()) if not table.empty else 0
     return 1 if args.fail_on_regression and regressions else 0
 

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import quote
 
 import pandas as pd
 
@@ -33,15 +35,38 @@ _DRIFT_PAIRS = [
 ]
 
 
+def _escape(text: str) -> str:
+    """``text`` (a name, a message) as Markdown that shows it as it is: &, <, > as entities
+    (never raw HTML), | escaped (it would end a table cell), line breaks as spaces."""
+    for raw, safe in (("&", "&amp;"), ("<", "&lt;"), (">", "&gt;"), ("|", "\\|")):
+        text = text.replace(raw, safe)
+    return " ".join(text.splitlines())
+
+
+def _code(text: str) -> str:
+    """``text`` as an inline code span, whatever backticks it holds (CommonMark)."""
+    text = " ".join(str(text).splitlines())
+    longest = max((len(run) for run in re.findall(r"`+", text)), default=0)
+    fence = "`" * (longest + 1)
+    pad = " " if text.startswith("`") or text.endswith("`") else ""
+    return f"{fence}{pad}{text}{pad}{fence}"
+
+
 def _md(df: pd.DataFrame, drop=("message",)) -> str:
     if df is None or df.empty:
         return "_(no results)_\n"
     view = df.drop(columns=[c for c in drop if c in df.columns])
+    view = view.rename(columns=lambda c: _escape(str(c)))
+    for col in view.columns:
+        if not pd.api.types.is_numeric_dtype(view[col]):
+            view[col] = view[col].map(lambda v: _escape(v) if isinstance(v, str) else v)
     return view.to_markdown(index=False, floatfmt=".3g") + "\n"
 
 
 def _img(path: Path | None, out: Path, alt: str) -> str:
-    return "" if path is None else f"![{alt}]({path.relative_to(out).as_posix()})\n\n"
+    """An image link to ``path`` (percent-encoded: a scenario's name may hold any
+    character)."""
+    return "" if path is None else f"![{alt}]({quote(path.relative_to(out).as_posix())})\n\n"
 
 
 def summary_table(out: Path) -> pd.DataFrame:
@@ -257,7 +282,7 @@ def _paper(run: RunData) -> str:
     for sc, table in paper_comparison(run.df).items():
         if sc in run.scenarios:
             bound = PAPER_ERROR_BOUND[sc]
-            lines += [f"### `{sc}` (paper's error bound: {bound:g} m)\n", _md(table)]
+            lines += [f"### {_code(sc)} (paper's error bound: {bound:g} m)\n", _md(table)]
     return "\n".join(lines)
 
 
@@ -280,7 +305,7 @@ def _appendix(run: RunData) -> str:
             if k in ("timing", "tracking", "drift", "xval")
         }
         lines += [
-            f"### Scenario `{sc}`\n",
+            f"### Scenario {_code(sc)}\n",
             "#### Compute time per trajectory (Tables II, V)\n",
             _md(sel["timing"]),
             "#### Tracking: drift, error, iterations, per-step latency\n",
@@ -296,7 +321,8 @@ def _appendix(run: RunData) -> str:
         if not bad.empty:
             lines += ["Closed-loop cases not clean:\n"]
             lines += [
-                f"- `{r.solver}` ({r.tier}): {r.status}: {r.message}" for r in bad.itertuples()
+                f"- {_code(r.solver)} ({r.tier}): {r.status}: {_escape(str(r.message))}"
+                for r in bad.itertuples()
             ]
             lines.append("")
     return "\n".join(lines)
@@ -318,7 +344,7 @@ def _errors(run: RunData) -> str:
     if errors.empty:
         return ""
     return "## Cases that raised\n\n" + "\n".join(
-        f"- `{r.key}`: {r.message}" for r in errors.itertuples()
+        f"- {_code(r.key)}: {_escape(str(r.message))}" for r in errors.itertuples()
     )
 
 
