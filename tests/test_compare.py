@@ -100,7 +100,8 @@ def _made_up_regression(b: Path, dst: Path) -> Path:
     shutil.copytree(b, dst)
     r = dst / "results"
     timing = pd.read_parquet(r / "timing.parquet")
-    timing.loc[(timing.solver == "E47") & (timing.tier == "compiled"), "median_s"] *= 3.0
+    # far beyond what load on a shared machine does to the times of two runs
+    timing.loc[(timing.solver == "E47") & (timing.tier == "compiled"), "median_s"] *= 1e3
     timing.to_parquet(r / "timing.parquet")
     tracking = pd.read_parquet(r / "tracking.parquet")
     tracking.loc[tracking.solver == "daqp", "drift_norm"] *= 2.0
@@ -122,7 +123,7 @@ def test_compare_exits_1_on_a_made_up_regression(runs, tmp_path, capsys):
     daqp = table.loc[("daqp", "python-api")]
     assert daqp.regression and "drift ×2.00" in daqp["flags"]
     assert main(["compare", str(a), str(worse)]) == 0  # reported, not failed
-    generous = ["--threshold", "time=5", "--threshold", "drift=3", "--threshold", "success=0.5"]
+    generous = ["--threshold", "time=1e4", "--threshold", "drift=3", "--threshold", "success=0.5"]
     assert main(["compare", str(a), str(worse), "--fail-on-regression", *generous]) == 0
     assert main(["compare", str(a), str(a), "--fail-on-regression"]) == 0
 

@@ -198,14 +198,24 @@ def test_export_again_replaces_the_problems(tmp_path):
     assert sorted(optima["name"]) == files and list(optima["step"]) == [0, 250, 500]
 
 
-def test_optima_fall_back_to_csv_without_pyarrow(tmp_path, monkeypatch):
-    with monkeypatch.context() as patch:
-        patch.setitem(sys.modules, "pyarrow", None)  # import pyarrow raises ImportError
-        export_streams(["four_petals"], tmp_path, stride=250, quick=True)
-    assert not (tmp_path / "optima.parquet").exists()
-    df = pd.read_csv(tmp_path / "optima.csv")
-    assert list(df.columns) == list(OPTIMA_COLUMNS) and len(df) == 3
-    assert len(json.loads(df["x_opt"][1])) == 6 and pd.isna(df["previous"][0])
+def test_optima_parquet_has_typed_columns_and_the_export_settings(export):
+    """optima.parquet is read by tools without rmpbench: its list columns are Arrow lists of
+    numbers and booleans (not JSON text, as a CSV would hold them) and its metadata say how
+    the export was made. Fails if the optima are written untyped or lose their metadata."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(export / "optima.parquet")
+    kinds = {f.name: f.type for f in table.schema}
+    assert list(kinds) == list(OPTIMA_COLUMNS)
+    assert kinds["x_opt"] == pa.list_(pa.float64()) and kinds["dual_opt"] == pa.list_(pa.float64())
+    assert kinds["active"] == pa.list_(pa.bool_())
+    assert kinds["optimal_cost"] == pa.float64() and kinds["step"] == pa.int64()
+    assert kinds["name"] == kinds["previous"] == kinds["scenario"] == pa.string()
+    meta = json.loads(table.schema.metadata[b"rmpbench"])
+    assert meta["scenarios"] == list(SCENARIOS) and meta["stride"] == STRIDE
+    assert meta["quick"] is True and set(meta["tau"]) == set(SCENARIOS)
+    assert not (export / "optima.csv").exists()
 
 
 def test_bad_arguments_exit_2(tmp_path, capsys):
