@@ -14,6 +14,7 @@ solver (a worker's start-up, ``rmpbench list scenarios``) pays nothing for them.
 from __future__ import annotations
 
 import importlib
+import math
 import time
 import warnings
 from typing import Any, Protocol
@@ -252,16 +253,16 @@ def _answer_problem(qp: QP, sol: Solution) -> str | None:
     """What is wrong with the x of ``sol`` for ``qp`` (its shape or entries), or None; an x
     given as another sequence of numbers is converted to a float64 array in place."""
     x = sol.x
-    if type(x) is not np.ndarray or x.dtype != np.float64:
+    if type(x) is not np.ndarray or x.dtype.char != "d":
         try:
             sol.x = x = np.asarray(x, dtype=np.float64)
         except (TypeError, ValueError) as exc:
             return f"an x that is not an array of numbers ({type(exc).__name__}: {exc})"
     if x.shape != (qp.n,):
         return f"an x of shape {x.shape} for a QP of n = {qp.n} variables"
-    finite = np.isfinite(x)
-    if not finite.all():
-        return f"an x with {qp.n - int(finite.sum())} of its {qp.n} entries NaN or infinite"
+    if not all(map(math.isfinite, x.tolist())):  # a few times faster than np.isfinite here
+        bad = qp.n - int(np.isfinite(x).sum())
+        return f"an x with {bad} of its {qp.n} entries NaN or infinite"
     return None
 
 
