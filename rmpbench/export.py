@@ -89,6 +89,20 @@ def _load(name: str, quick: bool) -> Scenario:
     return scenario
 
 
+def _loaded(scenarios: list[str], quick: bool) -> tuple[list[Scenario], list[str]]:
+    """The scenarios and their sanitised names; ValueError when two names collide."""
+    loaded = [_load(str(s), quick) for s in scenarios]
+    names = [safe_name(sc.name) for sc in loaded]
+    seen: dict[str, str] = {}
+    for given, safe in zip(scenarios, names, strict=True):
+        if safe in seen:
+            raise ValueError(
+                f"scenarios: {seen[safe]!r} and {given!r} are both exported as {safe!r}"
+            )
+        seen[safe] = str(given)
+    return loaded, names
+
+
 def export_streams(
     scenarios: list[str], out: Path, *, stride: int = 1, quick: bool = False
 ) -> Path:
@@ -113,16 +127,7 @@ def export_streams(
         raise ValueError(f"stride: must be an integer ≥ 1, got {stride!r}")
     if not scenarios:
         raise ValueError("scenarios: at least one scenario is needed")
-    loaded = [_load(str(s), quick) for s in scenarios]
-    names = [safe_name(sc.name) for sc in loaded]
-    seen: dict[str, str] = {}
-    for given, safe in zip(scenarios, names, strict=True):
-        if safe in seen:
-            raise ValueError(
-                f"scenarios: {seen[safe]!r} and {given!r} are both exported as {safe!r}"
-            )
-        seen[safe] = str(given)
-
+    loaded, names = _loaded(scenarios, quick)
     out = Path(out)
     problems_dir = out / "problems"
     problems_dir.mkdir(parents=True, exist_ok=True)

@@ -248,6 +248,30 @@ def scenario_source(name_or_path: str | FilePath) -> ScenarioSource:
     return ScenarioSource(name=name, where=str(path), data=data)
 
 
+def _scheme_values(where: str, head: dict, robot: Robot) -> tuple:
+    """T, τ, λ, κ, ν and max_steps of the [scenario] table, checked (ν against Remark 1's
+    bound unless allow_small_nu; round(T/τ) against max_steps)."""
+    T = _number(where, "scenario", "T", head.get("T", 15.0), positive=True)
+    tau = _number(where, "scenario", "tau", head.get("tau", 1e-3), positive=True)
+    if tau > T:
+        raise ValueError(f"{where}: [scenario] tau = {tau} is longer than T = {T}")
+    max_steps = _max_steps(where, head)
+    check_steps(where, T, tau, max_steps)
+    lam = _number(where, "scenario", "lambda", head.get("lambda", 4.0), nonneg=True)
+    kappa = _number(where, "scenario", "kappa", head.get("kappa", 0.0), nonneg=True)
+    nu_min = remark1_nu(robot)
+    nu = _number(where, "scenario", "nu", head.get("nu", nu_min), positive=True)
+    allow_small = head.get("allow_small_nu", False)
+    if not isinstance(allow_small, bool):
+        raise ValueError(f"{where}: [scenario] allow_small_nu must be true or false")
+    if nu < nu_min * (1.0 - 1e-12) and not allow_small:
+        raise ValueError(
+            f"{where}: [scenario] nu = {nu:g} is below Remark 1's bound {nu_min:.6g} "
+            "(max_i (θ̇ᵢ⁺ − θ̇ᵢ⁻)/(θᵢ⁺ − θᵢ⁻)); set allow_small_nu = true to run it anyway"
+        )
+    return T, tau, lam, kappa, nu, max_steps
+
+
 def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
     """Validate a parsed TOML document; errors name ``where``, the key and the problem."""
     unknown = set(raw) - {"scenario", "robot", "path"}
@@ -268,24 +292,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
             robot = robot.with_limits(**limits)
     except ValueError as exc:
         raise ValueError(f"{where}: [robot] {exc}") from None
-    T = _number(where, "scenario", "T", head.get("T", 15.0), positive=True)
-    tau = _number(where, "scenario", "tau", head.get("tau", 1e-3), positive=True)
-    if tau > T:
-        raise ValueError(f"{where}: [scenario] tau = {tau} is longer than T = {T}")
-    max_steps = _max_steps(where, head)
-    check_steps(where, T, tau, max_steps)
-    lam = _number(where, "scenario", "lambda", head.get("lambda", 4.0), nonneg=True)
-    kappa = _number(where, "scenario", "kappa", head.get("kappa", 0.0), nonneg=True)
-    nu_min = remark1_nu(robot)
-    nu = _number(where, "scenario", "nu", head.get("nu", nu_min), positive=True)
-    allow_small = head.get("allow_small_nu", False)
-    if not isinstance(allow_small, bool):
-        raise ValueError(f"{where}: [scenario] allow_small_nu must be true or false")
-    if nu < nu_min * (1.0 - 1e-12) and not allow_small:
-        raise ValueError(
-            f"{where}: [scenario] nu = {nu:g} is below Remark 1's bound {nu_min:.6g} "
-            "(max_i (θ̇ᵢ⁺ − θ̇ᵢ⁻)/(θᵢ⁺ − θᵢ⁻)); set allow_small_nu = true to run it anyway"
-        )
+    T, tau, lam, kappa, nu, max_steps = _scheme_values(where, head, robot)
     if "kind" not in pth:
         raise ValueError(f"{where}: [path] is missing key 'kind'")
     size = pth.get("size")

@@ -181,9 +181,9 @@ def track(
     scenario = as_scenario(scenario)
     entry = get_solver(solver) if isinstance(solver, str) else solver
     tier = _tier(entry, tier)
-    merged = load_preset(preset).settings_for(entry.name, entry.family)
-    merged.update(settings)
     spec = load_preset(preset)
+    merged = spec.settings_for(entry.name, entry.family)
+    merged.update(settings)
     t, r_d, rdot_d = reference_arrays(scenario, max_steps)
     N, n, m = t.shape[0] - 1, scenario.robot.n, scenario.robot.m
     out = loop_output(N, n, m)
@@ -200,16 +200,23 @@ def track(
         total, message = _run_python_api(
             entry.name, scenario, r_d, rdot_d, out, internal, dual, **loop_settings
         )
+    residuals, message = _checked(scenario, spec, t, r_d, rdot_d, out, dual, message)
+    run = {"scenario": scenario.name, "solver": entry.name, "preset": preset, "tier": tier}
+    traj = _trajectory(run, scenario.robot, t, r_d, out, internal, total, message)
+    traj.extras["residuals"] = residuals
+    return traj
+
+
+def _checked(scenario: Scenario, spec, t, r_d, rdot_d, out, dual, message: str):
+    """Check every step of the loop's records ``out`` that the solver labelled solved
+    (:func:`rmpbench.verify.verify_steps`, relabelling in ``out.status``); (the residuals,
+    the loop's message or the first relabelled step's)."""
     solved = out.status == Status.SOLVED
     residuals = verify_steps(
         robot_bundle(scenario.robot), scheme_bundle(scenario), out.theta, r_d, rdot_d,
         out.theta_dot, out.status, spec.feasibility_tol, spec.kkt_tol, dual,
     )  # fmt: skip
-    message = _with_check(message, t, out.status, solved, residuals, spec)
-    run = {"scenario": scenario.name, "solver": entry.name, "preset": preset, "tier": tier}
-    traj = _trajectory(run, scenario.robot, t, r_d, out, internal, total, message)
-    traj.extras["residuals"] = residuals
-    return traj
+    return residuals, _with_check(message, t, out.status, solved, residuals, spec)
 
 
 def _with_check(message: str, t, status, solved, residuals, spec) -> str:

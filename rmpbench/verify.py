@@ -50,6 +50,50 @@ def _ratio(num, den):
 
 
 @njit(cache=True)
+def _reflect(A, rhs, v, k, rows, m, alpha):
+    """Apply the Householder reflection that maps column k of A (rows k.. of ``rows``) onto
+    ``alpha`` eₖ to the columns after k and to ``rhs``; v (n,) is scratch."""
+    for r in range(k, rows):
+        v[r] = A[r, k]
+    v[k] -= alpha
+    vv = 0.0
+    for r in range(k, rows):
+        vv += v[r] * v[r]
+    if vv == 0.0:
+        return
+    for j in range(k + 1, m):
+        s = 0.0
+        for r in range(k, rows):
+            s += v[r] * A[r, j]
+        s *= 2.0 / vv
+        for r in range(k, rows):
+            A[r, j] -= s * v[r]
+    s = 0.0
+    for r in range(k, rows):
+        s += v[r] * rhs[r]
+    s *= 2.0 / vv
+    for r in range(k, rows):
+        rhs[r] -= s * v[r]
+
+
+@njit(cache=True)
+def _pivot(A, perm, k, rows, m):
+    """Swap into column k of A the remaining column of the largest norm; that norm."""
+    best, p = -1.0, k
+    for j in range(k, m):
+        s = 0.0
+        for r in range(k, rows):
+            s += A[r, j] * A[r, j]
+        if s > best:
+            best, p = s, j
+    if p != k:
+        for r in range(rows):
+            A[r, k], A[r, p] = A[r, p], A[r, k]
+        perm[k], perm[p] = perm[p], perm[k]
+    return np.sqrt(best)
+
+
+@njit(cache=True)
 def _fit_dual(J, g, free, A, rhs, v, z, perm, y):
     """y (m,) minimising ‖J[:, free]ᵀ y − g[free]‖₂: Householder QR with column pivoting of
     the (nf × m) matrix J[:, free]ᵀ in the scratch A (n, m); rhs, v (n,), z (m,), perm (m,)
@@ -69,43 +113,13 @@ def _fit_dual(J, g, free, A, rhs, v, z, perm, y):
     rank = 0
     first = 0.0
     for k in range(min(rows, m)):
-        best, p = -1.0, k
-        for j in range(k, m):
-            s = 0.0
-            for r in range(k, rows):
-                s += A[r, j] * A[r, j]
-            if s > best:
-                best, p = s, j
-        if p != k:
-            for r in range(rows):
-                A[r, k], A[r, p] = A[r, p], A[r, k]
-            perm[k], perm[p] = perm[p], perm[k]
-        norm = np.sqrt(best)
+        norm = _pivot(A, perm, k, rows, m)
         if k == 0:
             first = norm
         if norm == 0.0 or norm <= _EPS * max(rows, m) * first:
             break
         alpha = -norm if A[k, k] >= 0.0 else norm
-        vv = 0.0
-        for r in range(k, rows):
-            v[r] = A[r, k]
-        v[k] -= alpha
-        for r in range(k, rows):
-            vv += v[r] * v[r]
-        if vv > 0.0:
-            for j in range(k + 1, m):
-                s = 0.0
-                for r in range(k, rows):
-                    s += v[r] * A[r, j]
-                s *= 2.0 / vv
-                for r in range(k, rows):
-                    A[r, j] -= s * v[r]
-            s = 0.0
-            for r in range(k, rows):
-                s += v[r] * rhs[r]
-            s *= 2.0 / vv
-            for r in range(k, rows):
-                rhs[r] -= s * v[r]
+        _reflect(A, rhs, v, k, rows, m, alpha)
         A[k, k] = alpha
         rank += 1
     for k in range(rank - 1, -1, -1):
@@ -118,39 +132,31 @@ def _fit_dual(J, g, free, A, rhs, v, z, perm, y):
 
 
 @njit(cache=True)
-def answer_residuals(H, c, J, rdot, lb, ub, x, dual, use_dual, work, out):
-    """The checks of one answer x (n,) of min ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub into
-    ``out`` (5,): the scaled residuals primal, bounds, dual and kkt (their worst) of
-    :func:`rmpbench.checks.kkt_residuals`, then the absolute violation of the constraints.
+def _finite(a):
+    for v in a:
+        if not np.isfinite(v):
+            return False
+    return True
 
-    ``dual`` (m,): the equality multiplier ς (paper's sign, eq. (15)) to check with when
-    ``use_dual`` and finite; else ς is fitted on the free variables (the check from the
-    primal alone). ``work``: a :func:`residual_work` of the problem's size.
-    """
-    m, n = J.shape
-    A, rhs, v, z, perm, y, g, free = work
-    finite = True
-    for i in range(n):
-        if not np.isfinite(x[i]):
-            finite = False
-    if not finite:
-        for j in range(5):
-            out[j] = np.inf
-        return
-    x_ref = 0.0
-    for i in range(n):
-        x_ref = max(x_ref, abs(lb[i]), abs(ub[i]), abs(x[i]))
+
+@njit(cache=True)
+def _free_set(x, lb, ub, x_ref, m, free):
+    """Mark in ``free`` the variables off both bounds (all, when fewer than m are)."""
     count = 0
-    for i in range(n):
+    for i in range(x.shape[0]):
         free[i] = (x[i] - lb[i] > _FREE_MARGIN * x_ref) and (ub[i] - x[i] > _FREE_MARGIN * x_ref)
         if free[i]:
             count += 1
     if count < m:
-        for i in range(n):
+        for i in range(x.shape[0]):
             free[i] = True
-    h_max = 0.0
-    hx_max = 0.0
-    c_max = 0.0
+
+
+@njit(cache=True)
+def _gradient(H, c, x, g):
+    """g = Hx + c; (‖Hx‖∞, ‖H‖max, ‖c‖∞)."""
+    n = x.shape[0]
+    hx_max, h_max, c_max = 0.0, 0.0, 0.0
     for i in range(n):
         s = 0.0
         for j in range(n):
@@ -159,15 +165,13 @@ def answer_residuals(H, c, J, rdot, lb, ub, x, dual, use_dual, work, out):
         g[i] = s + c[i]
         hx_max = max(hx_max, abs(s))
         c_max = max(c_max, abs(c[i]))
-    usable = use_dual
-    for r in range(m):
-        if not np.isfinite(dual[r]):
-            usable = False
-    if usable:
-        for r in range(m):
-            y[r] = dual[r]
-    else:
-        _fit_dual(J, g, free, A, rhs, v, z, perm, y)
+    return hx_max, h_max, c_max
+
+
+@njit(cache=True)
+def _primal(J, rdot, x, lb, ub, x_ref):
+    """(‖Jx − rdot‖∞, its scaled residual, the worst bound violation)."""
+    m, n = J.shape
     eq, jx_max, rd_max, j_max = 0.0, 0.0, 0.0, 0.0
     for r in range(m):
         s = 0.0
@@ -180,12 +184,21 @@ def answer_residuals(H, c, J, rdot, lb, ub, x, dual, use_dual, work, out):
     box = 0.0
     for i in range(n):
         box = max(box, lb[i] - x[i], x[i] - ub[i])
+    return eq, _ratio(eq, max(jx_max, rd_max, j_max * x_ref)), box
+
+
+@njit(cache=True)
+def _dual(J, y, g, x, lb, ub, x_ref, g_parts):
+    """The scaled dual residual (stationarity, sign and complementarity) of ς = y, with
+    g = Hx + c on entry (overwritten by Hx + c − Jᵀς); g_parts: (‖Hx‖∞, ‖H‖max, ‖c‖∞)."""
+    m, n = J.shape
+    hx_max, h_max, c_max = g_parts
     jts_max = 0.0
     for i in range(n):
         s = 0.0
         for r in range(m):
             s += J[r, i] * y[r]
-        g[i] -= s  # g = Hx + c − Jᵀς
+        g[i] -= s
         jts_max = max(jts_max, abs(s))
     g_ref = max(hx_max, c_max, jts_max, h_max * x_ref)
     worst = 0.0
@@ -193,9 +206,39 @@ def answer_residuals(H, c, J, rdot, lb, ub, x, dual, use_dual, work, out):
         distance = x[i] - lb[i] if g[i] > 0.0 else ub[i] - x[i]
         per = min(_ratio(abs(g[i]), g_ref), max(distance, 0.0) / max(x_ref, 1e-300))
         worst = max(worst, per)
-    out[0] = _ratio(eq, max(jx_max, rd_max, j_max * x_ref))
+    return worst
+
+
+@njit(cache=True)
+def answer_residuals(H, c, J, rdot, lb, ub, x, dual, use_dual, work, out):
+    """The checks of one answer x (n,) of min ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub into
+    ``out`` (5,): the scaled residuals primal, bounds, dual and kkt (their worst) of
+    :func:`rmpbench.checks.kkt_residuals`, then the absolute violation of the constraints.
+
+    ``dual`` (m,): the equality multiplier ς (paper's sign, eq. (15)) to check with when
+    ``use_dual`` and finite; else ς is fitted on the free variables (the check from the
+    primal alone). ``work``: a :func:`residual_work` of the problem's size.
+    """
+    m = J.shape[0]
+    A, rhs, v, z, perm, y, g, free = work
+    if not _finite(x):
+        for j in range(5):
+            out[j] = np.inf
+        return
+    x_ref = 0.0
+    for i in range(x.shape[0]):
+        x_ref = max(x_ref, abs(lb[i]), abs(ub[i]), abs(x[i]))
+    _free_set(x, lb, ub, x_ref, m, free)
+    g_parts = _gradient(H, c, x, g)
+    if use_dual and _finite(dual):
+        for r in range(m):
+            y[r] = dual[r]
+    else:
+        _fit_dual(J, g, free, A, rhs, v, z, perm, y)
+    eq, primal, box = _primal(J, rdot, x, lb, ub, x_ref)
+    out[0] = primal
     out[1] = _ratio(box, x_ref)
-    out[2] = worst
+    out[2] = _dual(J, y, g, x, lb, ub, x_ref, g_parts)
     out[3] = max(out[0], out[1], out[2])
     out[4] = max(eq, box)
 
