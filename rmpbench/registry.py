@@ -205,7 +205,12 @@ def solve_qp(
     labelled solved that is infeasible becomes FAILED, one that is not optimal by scaled KKT
     residuals becomes INACCURATE (the residuals are in ``extras["kkt"]``), an "infeasible"
     that an LP disproves becomes FAILED. A closed loop passes ``verify=False``: it acts on
-    the solver's own verdict, as the compiled loop does.
+    the solver's own verdict, as the compiled loop does, and every step is checked the same
+    way after the loop (rmpbench.verify).
+
+    Always (``verify`` or not): an x of the wrong shape, or with NaN or infinite entries,
+    is dropped with a message naming the solver and what is wrong, and an answer labelled
+    solved with such an x becomes FAILED; a Solution without its wall time gets the call's.
 
     Settings given here override those of the preset. An answer the solver labels "solved"
     that violates Jx = rdot or the bounds by more than the preset's feasibility_tol is
