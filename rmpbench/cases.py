@@ -159,9 +159,8 @@ def stream_file(case: Case) -> str:
 
 def steps_file(case: Case) -> str:
     """The per-step arrays of a track (repeat 0) or xval case, relative to the run folder:
-    ``steps/SCENARIO__SOLVER__TIER[__POINT].npz``, ``steps/xval__SCENARIO__SOLVER[__POINT].npz``."""
-    name = case.key.removesuffix("__r0")
-    return f"steps/{name.removeprefix('track__')}.npz"
+    ``steps/KEY.npz`` (a track's key without its repeat), as unique as the keys."""
+    return f"steps/{case.key.removesuffix('__r0')}.npz"
 
 
 def case_status(status: np.ndarray) -> CaseStatus:

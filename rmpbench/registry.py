@@ -14,14 +14,18 @@ solver (a worker's start-up, ``rmpbench list scenarios``) pays nothing for them.
 from __future__ import annotations
 
 import importlib
+import math
 import time
 import warnings
 from pathlib import Path
 from typing import Any, Protocol
 
+import numpy as np
+
 from rmpbench.backends._common import initial_vector
 from rmpbench.checks import checked_status
 from rmpbench.compiled.solver import Unavailable
+from rmpbench.naming import check_name
 from rmpbench.presets import load_preset
 from rmpbench.problem import QP, Solution, SolverContractError, make_qp
 from rmpbench.settings import check_settings
@@ -133,9 +137,14 @@ def _populate() -> None:
 def register(solver: Solver, *, replace: bool = False) -> None:
     """Add ``solver`` under ``solver.name``.
 
+    The name becomes part of file names and case keys, so it must pass
+    :func:`rmpbench.naming.check_name`: no ``__`` (the key separator), ``/``, ``\\``,
+    ``..``, leading ``.``, control characters or surrounding whitespace.
+
     Raises:
         TypeError: ``solver`` lacks a string ``name`` or ``family`` or a callable ``solve``.
-        ValueError: the name is taken (pass ``replace=True``).
+        ValueError: the name is taken (pass ``replace=True``) or cannot be used
+            (:class:`rmpbench.naming.NameRefused`, saying why).
     """
     missing = [
         what
@@ -151,9 +160,8 @@ def register(solver: Solver, *, replace: bool = False) -> None:
     ]
     if missing:
         raise TypeError(f"solver: {solver!r} is not a solver: it needs {', '.join(missing)}")
+    check_name("solver", solver.name)
     _ensure()
-    if not solver.name:
-        raise ValueError("solver: the name must not be empty")
     if solver.name in _REGISTRY and not replace:
         raise ValueError(f"solver: {solver.name!r} is already registered")
     _REGISTRY[solver.name] = solver
@@ -253,7 +261,12 @@ def solve_qp(
     labelled solved that is infeasible becomes FAILED, one that is not optimal by scaled KKT
     residuals becomes INACCURATE (the residuals are in ``extras["kkt"]``), an "infeasible"
     that an LP disproves becomes FAILED. A closed loop passes ``verify=False``: it acts on
-    the solver's own verdict, as the compiled loop does.
+    the solver's own verdict, as the compiled loop does, and every step is checked the same
+    way after the loop (rmpbench.verify).
+
+    Always (``verify`` or not): an x of the wrong shape, or with NaN or infinite entries,
+    is dropped with a message naming the solver and what is wrong, and an answer labelled
+    solved with such an x becomes FAILED; a Solution without its wall time gets the call's.
 
     Settings given here override those of the preset. An answer the solver labels "solved"
     that violates Jx = rdot or the bounds by more than the preset's feasibility_tol is
@@ -284,6 +297,9 @@ def solve_qp(
         raise SolverContractError(
             f"solver {name!r} returned {type(sol).__name__}, not a rmpbench Solution"
         )
+    if not sol.wall_time >= 0.0:  # a solver that does not time itself: the call's time
+        sol.wall_time = time.perf_counter() - start
+    _check_answer(name, qp, sol)
     if not verify:
         return sol
     status, note, residuals = checked_status(qp, sol.x, sol.status, spec, sol.dual)
@@ -292,6 +308,40 @@ def solve_qp(
     if note:
         sol.status, sol.message = status, f"{note}; {sol.message}"
     return sol
+
+
+def _answer_problem(qp: QP, sol: Solution) -> str | None:
+    """What is wrong with the x of ``sol`` for ``qp`` (its shape or entries), or None; an x
+    given as another sequence of numbers is converted to a float64 array in place."""
+    x = sol.x
+    if type(x) is not np.ndarray or x.dtype.char != "d":
+        try:
+            sol.x = x = np.asarray(x, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            return f"an x that is not an array of numbers ({type(exc).__name__}: {exc})"
+    if x.shape != (qp.n,):
+        return f"an x of shape {x.shape} for a QP of n = {qp.n} variables"
+    if not all(map(math.isfinite, x.tolist())):  # a few times faster than np.isfinite here
+        bad = qp.n - int(np.isfinite(x).sum())
+        return f"an x with {bad} of its {qp.n} entries NaN or infinite"
+    return None
+
+
+def _check_answer(name: str, qp: QP, sol: Solution) -> None:
+    """Drop an x of the wrong shape or with NaN or infinite entries from ``sol`` (a solver's
+    answer to ``qp``), saying so: such an answer labelled solved becomes FAILED, so that no
+    loop acts on it and no warm start is taken from it."""
+    if sol.x is None:
+        return
+    problem = _answer_problem(qp, sol)
+    if problem is None:
+        return
+    note = f"solver {name!r} returned {problem} (m = {qp.m} equalities)"
+    sol.x, sol.U = None, None
+    if sol.status == Status.SOLVED:
+        sol.status = Status.FAILED
+        note += ", labelled solved: counted as failed"
+    sol.message = f"{note}; {sol.message}" if sol.message else note
 
 
 def solve(

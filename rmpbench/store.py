@@ -17,8 +17,9 @@ Rules:
   matches ``*.json`` or ``*.npz``), then ``os.replace``. A record is written after its arrays,
   so a record on disk means its arrays are complete. Leftover temporary files are removed
   when a run opens the folder.
-- A record that cannot be read (truncated, not JSON, arrays missing or truncated) is treated
-  as missing, with a warning naming the file: ``--resume`` runs it again. It is never a crash.
+- A record that cannot be read (truncated, not JSON, a field of the wrong type, arrays
+  missing or truncated) is treated as missing, with a warning naming the file: ``--resume``
+  runs it again. It is never a crash.
 - A record with status "error" is not finished: ``--resume`` runs it again.
 - Every record carries the settings fingerprint. A folder never holds records of two
   fingerprints: opening it with other settings raises :class:`StoreError` naming the settings
@@ -44,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from rmpbench.errors import RmpbenchError
+from rmpbench.records import record_problem
 
 try:
     import fcntl
@@ -218,9 +220,12 @@ class Store:
                 stacklevel=3,
             )
             return None
-        if not isinstance(row, dict) or "key" not in row or "kind" not in row:
+        problem = record_problem(row)
+        if problem is not None:
             warnings.warn(
-                f"{path}: not a case record; treated as missing", StoreWarning, stacklevel=3
+                f"{path}: unreadable case record ({problem}); treated as missing",
+                StoreWarning,
+                stacklevel=3,
             )
             return None
         if check_files:
@@ -335,6 +340,14 @@ class Store:
             self.close()
             raise
         return fp
+
+    def lock(self) -> None:
+        """Hold the folder's exclusive lock (as :meth:`open` does) until :meth:`close`.
+
+        Raises:
+            StoreError: the folder is in use by another rmpbench process, or unwritable.
+        """
+        self._acquire()
 
     def _acquire(self) -> None:
         if fcntl is None:

@@ -445,7 +445,8 @@ def test_a_plugin_registers_a_c_solver_and_a_numba_kernel_that_run(site, tmp_pat
     cases = pd.read_parquet(out / "results" / "cases.parquet").set_index("key")
     assert (cases.status == "ok").all(), cases[cases.status != "ok"].message.to_dict()
     steps = {
-        s: np.load(out / "steps" / f"short__{s}__compiled.npz")["theta"] for s in solvers.split(",")
+        s: np.load(out / "steps" / f"track__short__{s}__compiled.npz")["theta"]
+        for s in solvers.split(",")
     }
     for s in ("dual-newton-c", "demo-eq-numba"):
         assert np.max(np.abs(steps[s] - steps["daqp-compiled"])) <= 1e-9, s
@@ -499,7 +500,7 @@ def test_a_library_named_on_the_command_line_runs_through_rmpbench_run(library, 
     cases = pd.read_parquet(out / "results" / "cases.parquet").set_index("key")
     assert (cases.status == "ok").all(), cases[cases.status != "ok"].message.to_dict()
     ours, daqp = (
-        np.load(out / "steps" / f"short__{s}__compiled.npz")["theta"]
+        np.load(out / "steps" / f"track__short__{s}__compiled.npz")["theta"]
         for s in (NAME, "daqp-compiled")
     )
     assert np.max(np.abs(ours - daqp)) <= 1e-9

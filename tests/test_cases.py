@@ -50,7 +50,7 @@ def test_files_follow_the_keys():
     assert stream_file(c) == "streams/four_petals__lam=2.0.npz"
     assert steps_file(c) == "steps/xval__four_petals__E47__lam=2.0__tol=1e-06.npz"
     t = Case(Kind.TRACK, "four_petals", "E47", Tier.COMPILED)
-    assert steps_file(t) == "steps/four_petals__E47__compiled.npz"
+    assert steps_file(t) == "steps/track__four_petals__E47__compiled.npz"
 
 
 def test_a_loop_over_budget_runs_its_first_steps_and_a_stream_every_jth_qp():

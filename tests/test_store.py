@@ -269,7 +269,7 @@ def test_a_truncated_record_is_missing_with_a_warning_and_rerun(small_run, tmp_p
 def test_truncated_arrays_make_their_case_missing_and_rerun(small_run, tmp_path, capsys):
     toml, out = _copy(small_run, tmp_path)
     stream = out / "streams" / "short.npz"
-    steps = out / "steps" / "short__daqp__python-api.npz"
+    steps = out / "steps" / "track__short__daqp__python-api.npz"
     for path in (stream, steps):
         path.write_bytes(path.read_bytes()[:100])
     assert main(run_args(toml, out, "--quick", "--resume")) == 0

@@ -67,10 +67,12 @@ def test_the_sweep_table_has_a_row_per_case_and_the_values_of_direct_closed_loop
     for col in ("robot.n", "lam", "scenario", "solver", "drift_norm", "host", "cpu"):
         assert col in table.columns, col
     assert table[["host", "cpu", "fingerprint", "rmpbench_version"]].notna().all().all()
-    assert (table.status == "ok").all()
+    assert (table[table.solver == "daqp"].status == "ok").all()
     for _, row in table.iterrows():
         sc = with_changes(planar_scenario(int(row["robot.n"]), T=2.0, tau=0.01), lam=row.lam)
         direct = track(sc, row.solver).metrics()
+        # E47 at preset paper may leave a step whose answer fails the KKT check: the same ones
+        assert row.failed_steps == direct["failed_steps"]
         assert row.drift_norm == pytest.approx(direct["drift_norm"], rel=1e-9, abs=1e-15)
         assert row.max_position_error == pytest.approx(direct["max_position_error"], rel=1e-9)
         assert row.steps == 200

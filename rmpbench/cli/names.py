@@ -109,8 +109,13 @@ def resolve_solvers(value: str) -> list[str]:
         if name is None:
             raise UsageError(f"solver: {item} is not usable: {reason}")
         names.append(name)
+    from rmpbench.registry import UNAVAILABLE
+
     valid = available_solvers()
     bad = [n for n in names if n not in valid]
+    known = [f"{n} ({UNAVAILABLE[n]})" for n in bad if n in UNAVAILABLE]
+    if known:
+        raise UsageError(f"solver: not available here: {'; '.join(known)}")
     if bad:
         raise UsageError(
             f"solver: unknown solver(s) {', '.join(bad)}; valid solvers: "

@@ -17,7 +17,7 @@ def _steps(out: Path, scenario: str, solver: str):
     from rmpbench.store import load_npz
 
     for tier in LOOP_TIERS:
-        path = out / "steps" / f"{scenario}__{solver}__{tier}.npz"
+        path = out / "steps" / f"track__{scenario}__{solver}__{tier}.npz"
         if path.is_file():
             data = load_npz(path)  # None, with a warning, when the file is damaged
             if data is not None:
