@@ -109,7 +109,8 @@ class CaseSettings:
 class Case:
     """One case; ``key`` names its record (scenario names only, never paths).
 
-    Solver names hold no "__" and no "=", and a point's parts are ``NAME=value``: read from
+    Solver names hold no "__" and no "=" (rmpbench.naming), a point's parts are
+    ``NAME=value``, and a scenario's name has its "%" and "=" written %25 and %3D: read from
     the right, a key gives back its case, so no two cases share one.
     """
 
@@ -123,12 +124,13 @@ class Case:
 
     @property
     def key(self) -> str:
+        scenario = self.scenario.replace("%", "%25").replace("=", "%3D")
         if self.kind == Kind.STREAM:
-            parts = [self.scenario, *self.point.scenario_part().key_parts]
+            parts = [scenario, *self.point.scenario_part().key_parts]
         elif self.kind == Kind.XVAL:
-            parts = [self.scenario, self.solver, *self.point.key_parts]
+            parts = [scenario, self.solver, *self.point.key_parts]
         else:
-            parts = [self.scenario, self.solver, self.tier, *self.point.key_parts]
+            parts = [scenario, self.solver, self.tier, *self.point.key_parts]
             parts.append(f"r{self.repeat}")
         return "__".join([str(self.kind), *parts])
 

@@ -12,16 +12,13 @@ from pathlib import Path
 
 from rmpbench.scenario import ScenarioSource, scenario_source
 
-#: A character a scenario name may not hold: it separates a grid point's NAME=value parts.
-RESERVED = "="
-
 
 @dataclass
 class ScenarioSet:
     """Scenario names in order, and the file of each one given by path.
 
     Raises (on construction):
-        ValueError: two scenarios of one name from different places, or a name holding "=".
+        ValueError: two scenarios of one name from different places.
     """
 
     specs: list[str]
@@ -35,11 +32,6 @@ class ScenarioSet:
         for spec in self.specs:
             path = Path(spec)
             name, where = (path.stem, str(path.resolve())) if path.suffix == ".toml" else (spec, "")
-            if RESERVED in name:
-                raise ValueError(
-                    f"scenarios: the name {name!r} holds {RESERVED!r}, which case keys reserve "
-                    "for grid points; rename the file"
-                )
             if name in self.names:
                 if self.files.get(name, "") != where:
                     raise ValueError(

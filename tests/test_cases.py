@@ -14,8 +14,8 @@ from rmpbench.grid import Point
 from rmpbench.status import Status
 from rmpbench.words import CaseStatus, Tier
 
-#: scenario names may hold "__" (file stems), solver names may not (rmpbench.naming).
-scenarios = st.text("ab_", min_size=1, max_size=6)
+#: scenario names may hold "__", "=" and "%" (file stems); solver names not "__" (naming).
+scenarios = st.text("ab_=%", min_size=1, max_size=7)
 solvers = st.text("ab_", min_size=1, max_size=4).filter(lambda s: "__" not in s)
 points = st.sampled_from([Point(), Point.of(lam=2), Point.of(tol=1e-6, preset="high")])
 cases = st.builds(
@@ -43,6 +43,12 @@ def test_two_different_cases_never_share_a_key(batch):
     seen: dict[str, tuple] = {}
     for c in batch:
         assert seen.setdefault(c.key, _identity(c)) == _identity(c), c.key
+
+
+def test_a_scenario_named_like_a_grid_point_keeps_its_own_key():
+    named = Case(Kind.STREAM, "p__lam=2.0")
+    at_point = Case(Kind.STREAM, "p", point=Point.of(lam=2))
+    assert named.key == "stream__p__lam%3D2.0" and at_point.key == "stream__p__lam=2.0"
 
 
 def test_files_follow_the_keys():

@@ -14,10 +14,11 @@ from rmpbench.words import LOOP_TIERS, TIERS
 
 def _steps(out: Path, scenario: str, solver: str):
     """The stored per-step data of a closed loop: the compiled run where there is one."""
+    from rmpbench.cases import Case, Kind, steps_file
     from rmpbench.store import load_npz
 
     for tier in LOOP_TIERS:
-        path = out / "steps" / f"track__{scenario}__{solver}__{tier}.npz"
+        path = out / steps_file(Case(Kind.TRACK, scenario, solver, tier))
         if path.is_file():
             data = load_npz(path)  # None, with a warning, when the file is damaged
             if data is not None:
