@@ -133,6 +133,7 @@ class RunConfig:
     jobs: int = 1
     quick: bool = False
     scheduler: str | None = None
+    worker_timeout: float | None = None
     scenario_files: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -510,7 +511,10 @@ def _plan(
                     engine.provide(ref.key, {"files": {stream_file(c.scenario): stored}})
                 args = (*args, ref)
             after = all_warm if c.timed else ()  # no compiling beside a timed case
-            tasks.append(Task(c.key, run_case, args, timed=c.timed, after=after, info=c))
+            limit = config.case_time_limit
+            tasks.append(
+                Task(c.key, run_case, args, timed=c.timed, after=after, info=c, time_limit=limit)
+            )
     return tasks
 
 
@@ -528,13 +532,15 @@ class _Recorder:
         self.rows: list[dict] = []
 
     def __call__(self, task: Any, result: Any) -> None:
-        from rmpbench.engine import TaskFailed
+        from rmpbench.engine import TaskFailed, TaskTimedOut
+        from rmpbench.words import CaseStatus
 
         case: Case | None = task.info
         if isinstance(result, TaskFailed):
             if case is None:  # a warm-up: the timed cases compile for themselves
                 return
-            row = {"status": "error", "message": str(result), **case.fields()}
+            status = CaseStatus.TIME_LIMIT if isinstance(result, TaskTimedOut) else "error"
+            row = {"status": str(status), "message": str(result), **case.fields()}
             files: dict = {}
         else:
             row, files = dict(result["row"]), result.get("files", {})
@@ -585,6 +591,7 @@ def execute(
         resume=resume,
         progress=progress,
         announce=announce,
+        worker_timeout=config.worker_timeout,
     )
 
 
@@ -601,6 +608,8 @@ def run_in_store(
     resume: bool,
     progress: Callable | None,
     announce: Callable[[str], None] | None,
+    need_timing: bool = True,
+    worker_timeout: float | None = None,
 ) -> list[dict]:
     """What a run and a sweep share: check the solver names, open the store of ``out`` with
     the settings fingerprint (refusing other settings), and run the cases not finished on
@@ -623,7 +632,7 @@ def run_in_store(
     try:
         done = store.done_keys(fp) if resume else set()
         todo = [c for c in cases if c.key not in done]
-        with Engine(jobs=jobs, scheduler=scheduler) as engine:
+        with Engine(jobs, scheduler, need_timing, worker_timeout) as engine:
             if announce:
                 announce(engine.describe())
             tasks = plan(todo, done, store, engine)

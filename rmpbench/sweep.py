@@ -126,6 +126,7 @@ class SweepSpec:
     out: str = "reports/sweep"
     jobs: int = 1
     scheduler: str | None = None
+    worker_timeout: float | None = None
     scenario_files: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -437,9 +438,10 @@ def execute_sweep(
             tasks, after = warm_up_tasks(first, [c.solver for c in todo], spec.preset)
         for c in todo:
             args = (spec, c, sources[c.scenario])
-            timed = spec.timed
+            timed, limit = spec.timed, spec.case_time_limit
+            after_warm = after if timed else ()
             tasks.append(
-                Task(c.key, run_sweep_case, args, timed=timed, after=after if timed else (), info=c)
+                Task(c.key, run_sweep_case, args, timed, after_warm, info=c, time_limit=limit)
             )
         return tasks
 
@@ -455,6 +457,8 @@ def execute_sweep(
         resume=resume,
         progress=progress,
         announce=announce,
+        need_timing=spec.timed,
+        worker_timeout=spec.worker_timeout,
     )
 
 

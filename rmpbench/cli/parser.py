@@ -36,6 +36,14 @@ def _engine_options(p: argparse.ArgumentParser) -> None:
         help="run on an existing dask cluster instead (timed cases need workers started with "
         "`--nthreads 1 --resources timing=1`, one per host; see README)",
     )
+    p.add_argument(
+        "--worker-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="with --scheduler: seconds the cluster may lack the workers the cases need "
+        "(a timing worker for timed cases) before the run stops (default: 60)",
+    )
 
 
 def _run(sub) -> None:

@@ -109,6 +109,15 @@ def _check_engine(args: argparse.Namespace) -> None:
         raise UsageError("--jobs: must be ≥ 1")
     if args.repeats is not None and args.repeats < 1:
         raise UsageError("--repeats: must be ≥ 1")
+    if args.worker_timeout is not None and not args.worker_timeout > 0:
+        raise UsageError("--worker-timeout: must be > 0 seconds")
+    if args.scheduler:  # before anything is made under --out
+        from rmpbench.engine import check_address
+
+        try:
+            args.scheduler = check_address(args.scheduler)
+        except ValueError as exc:
+            raise UsageError(f"--scheduler: {exc}") from None
 
 
 def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
@@ -135,6 +144,7 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
             out=out,
             jobs=args.jobs,
             scheduler=args.scheduler,
+            worker_timeout=args.worker_timeout,
             quick=args.quick,
             track_solvers=[s for s in solvers if get_solver(s).family in families],
             **settings,
@@ -183,7 +193,14 @@ def _sweep_spec(args: argparse.Namespace, out: str):
     if args.untimed:
         spec_kw["timed"] = False
     try:
-        return SweepSpec(grid=grid, out=out, jobs=args.jobs, scheduler=args.scheduler, **spec_kw)
+        return SweepSpec(
+            grid=grid,
+            out=out,
+            jobs=args.jobs,
+            scheduler=args.scheduler,
+            worker_timeout=args.worker_timeout,
+            **spec_kw,
+        )
     except (TypeError, ValueError) as exc:
         raise UsageError(str(exc)) from None
 

@@ -1,0 +1,306 @@
+"""The :class:`Engine`: a dask client on the engine's own local cluster or on an existing
+scheduler, and the loop that runs a list of tasks over a :class:`Schedule`."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from rmpbench.engine.cluster import LocalWorkers, WorkerView, check_address, connect, valid_timeout
+from rmpbench.engine.interrupts import HeldSignals
+from rmpbench.engine.schedule import Flight, Schedule
+from rmpbench.engine.task import TIMING, EngineError, Ref, Task, TaskFailed, TaskTimedOut
+from rmpbench.engine.worker import run_task, stop_worker_process
+
+#: Seconds an existing cluster may be without the workers the waiting tasks need (timing
+#: workers for timed tasks, any worker for the others) before the run stops (--worker-timeout).
+WORKER_TIMEOUT = 60.0
+#: Seconds between two looks at the cluster while nothing finishes (a pace, not a limit).
+POLL_SECONDS = 1.0
+#: Seconds closing the client may take before it is dropped (closing never fails a run).
+CLOSE_SECONDS = 10.0
+
+
+class Engine:
+    """A dask client on a local cluster (``jobs`` worker processes) or on ``scheduler``.
+
+    ``need_timing``: wait at the start for a worker with the timing resource (False for work
+    with no timed task, e.g. an untimed sweep). ``worker_timeout``: seconds an existing
+    cluster may lack the workers the work needs, at the start and during the run, before
+    the run stops with an :class:`EngineError` (default :data:`WORKER_TIMEOUT`); the
+    engine's own local cluster has no such limit: it waits for its workers as long as they
+    are starting, and stops only when one cannot start (:mod:`rmpbench.engine.cluster`).
+    """
+
+    def __init__(
+        self,
+        jobs: int = 1,
+        scheduler: str | None = None,
+        need_timing: bool = True,
+        worker_timeout: float | None = None,
+    ) -> None:
+        if jobs < 1:
+            raise ValueError(f"jobs: must be ≥ 1, got {jobs!r}")
+        self.jobs = jobs
+        self.scheduler = check_address(scheduler) if scheduler else None
+        self.need_timing = need_timing
+        timeout = valid_timeout(worker_timeout, "worker_timeout")
+        self.worker_timeout = WORKER_TIMEOUT if timeout is None else timeout
+        self.client: Any = None
+        self.local: LocalWorkers | None = None
+        self._values: dict[str, Any] = {}
+        self._data: dict[str, Any] = {}  # key -> future of a scattered value or a result
+        self._hostnames: dict[str, str] = {}  # worker address -> host name its tasks gave
+        self._signals = HeldSignals()
+        self._custom: dict | None = None
+        self._had_workers = time.monotonic()
+
+    # ------------------------------------------------------------------------ lifecycle
+
+    def __enter__(self) -> Engine:
+        for name in ("distributed", "tornado", "bokeh"):
+            logging.getLogger(name).setLevel(logging.ERROR)
+        self._signals.install()
+        try:
+            if self.scheduler:
+                self.client = connect(self.scheduler, self.worker_timeout)
+            else:
+                from distributed import Client
+
+                self.local = LocalWorkers(self.jobs)
+                self.client = Client(self.local.start())
+            self._wait_for_workers()
+        except BaseException:
+            self.close()
+            self._signals.release()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+        self._signals.release()
+
+    def close(self) -> None:
+        """Close the client and a local cluster (what still runs is dropped)."""
+        with contextlib.suppress(Exception):
+            if self.client is not None:
+                self.client.close(timeout=CLOSE_SECONDS)
+        if self.local is not None:
+            self.local.close()
+        self.client = self.local = None
+
+    def _wait_for_workers(self) -> None:
+        """Until the work can start: a timing worker (or, without ``need_timing``, any)."""
+        self._had_workers = time.monotonic()
+        while True:
+            view = self._view()
+            if view.timing or (view.workers and not self.need_timing):
+                view.check_timing_hosts()
+                return
+            self._give_up_after_timeout(wanted_timing=self.need_timing)
+            time.sleep(0.2)
+
+    def _view(self) -> WorkerView:
+        """The workers now (a local cluster's dead workers started again first)."""
+        self._signals.check()
+        if self.local is not None:
+            self.local.supervise()
+        info = self.client.scheduler_info(n_workers=-1)["workers"]
+        return WorkerView.of(info, self._hostnames)
+
+    def _give_up_after_timeout(self, wanted_timing: bool) -> None:
+        """An existing cluster without the workers the work needs for ``worker_timeout``."""
+        if self.local is not None:
+            return  # the local cluster's own workers are started again until they cannot
+        lacking = time.monotonic() - self._had_workers
+        if lacking <= self.worker_timeout:
+            return
+        where = self.scheduler
+        if wanted_timing:
+            raise EngineError(
+                f"scheduler: no worker of {where} has had the '{TIMING}' resource for "
+                f"{self.worker_timeout:g} s (--worker-timeout); the finished cases are stored; "
+                f"start one per host with `dask worker {where} --nthreads 1 --resources "
+                f"{TIMING}=1` (and resume)"
+            )
+        raise EngineError(
+            f"scheduler: {where} has had no worker for {self.worker_timeout:g} s "
+            f"(--worker-timeout); start workers with `dask worker {where} --nthreads 1`"
+        )
+
+    def workers(self) -> tuple[list[str], list[str]]:
+        """Addresses of the workers with the timing resource and of the others."""
+        view = self._view()
+        return list(view.timing), list(view.other)
+
+    def describe(self) -> str:
+        """One line: where the work runs."""
+        timed, other = self.workers()
+        where = self.scheduler or f"a local cluster of {self.jobs} worker process(es)"
+        return f"{where}: {len(timed)} timing worker(s), {len(other)} for untimed work"
+
+    # ---------------------------------------------------------------------------- running
+
+    def provide(self, key: str, value: Any) -> None:
+        """A result known without running a task (e.g. read from the store) for :class:`Ref`
+        arguments; it is sent to the cluster once, when a task first needs it."""
+        self._values[key] = value
+
+    def run(
+        self,
+        tasks: Iterable[Task],
+        on_done: Callable[[Task, dict | TaskFailed], None],
+        custom_solvers: dict | None = None,
+    ) -> None:
+        """Run ``tasks`` (in their order, as their dependencies allow) and call
+        ``on_done(task, result)`` in the client as each finishes; ``result`` is the task's dict
+        or a :class:`TaskFailed` (a :class:`TaskTimedOut` past the task's time limit).
+        Ctrl-C cancels what is in flight and re-raises."""
+        plan, self._custom = Schedule(tasks, provided=self._values), custom_solvers
+        try:
+            while not plan.over:
+                view = self._refresh(plan)
+                for task, on_timing in plan.place(len(view.timing), len(view.other)):
+                    plan.start(self._submit(task, on_timing, view), task, on_timing)
+                # results are handed over (and stored) once the next tasks are on their way,
+                # so that the workers do not wait for the client's writes
+                for task, result in plan.reports():
+                    on_done(task, result)
+                if plan.inflight:
+                    self._collect(plan, self._wait(plan))
+                elif not plan.abandon():  # ready tasks wait for workers (e.g. restarting)
+                    self._pause()
+        except BaseException:
+            with contextlib.suppress(Exception):
+                self.client.cancel([*plan.inflight, *self._data.values()], force=True)
+            raise
+        finally:
+            self._data.clear()
+
+    def _refresh(self, plan: Schedule) -> WorkerView:
+        """The workers now, checked (one timing worker per host; workers for the waiting
+        work), and the tasks past their time limit stopped."""
+        view = self._view()
+        view.check_timing_hosts()
+        wants_timing = plan.wants_timing
+        if view.timing or (view.workers and not wants_timing):
+            self._had_workers = time.monotonic()
+        else:
+            self._give_up_after_timeout(wants_timing)
+        self._stop_overdue(plan, view)
+        return view
+
+    def _submit(self, task: Task, on_timing: bool, view: WorkerView) -> Any:
+        args = [self._data_for(a.key) if isinstance(a, Ref) else a for a in task.args]
+        opts: dict[str, Any] = {"pure": False, "key": f"{task.key}-{os.urandom(4).hex()}"}
+        if task.timed:
+            opts["resources"] = {TIMING: 1}
+        else:
+            where = view.timing if on_timing else view.other
+            if where:
+                opts["workers"] = list(where)
+                opts["allow_other_workers"] = True
+        return self.client.submit(run_task, task.fn, tuple(args), self._custom, **opts)
+
+    def _data_for(self, key: str) -> Any:
+        if key not in self._data:
+            self._data[key] = self.client.scatter(self._values[key], hash=False)
+        return self._data[key]
+
+    def _wait(self, plan: Schedule) -> list[Any]:
+        """The futures in flight that are done (or cancelled) after at most a poll."""
+        from distributed import wait
+        from distributed.client import FuturesCancelledError
+
+        futures = list(plan.inflight)
+        with contextlib.suppress(TimeoutError, FuturesCancelledError):
+            wait(futures, timeout=POLL_SECONDS, return_when="FIRST_COMPLETED")
+        self._signals.check()
+        return [f for f in futures if f.done()]
+
+    def _pause(self) -> None:
+        """Nothing in flight, tasks waiting for workers: look again after a poll."""
+        time.sleep(POLL_SECONDS)
+        self._signals.check()
+
+    def _collect(self, plan: Schedule, done: list[Any]) -> None:
+        for fut in done:
+            if fut.status == "cancelled":
+                self._retry(plan, fut)
+                continue
+            try:
+                result: dict | TaskFailed = fut.result()
+            except Exception as exc:
+                result = TaskFailed(_describe_failure(exc))
+            else:
+                worker = result.get("worker", {}) if isinstance(result, dict) else {}
+                if worker.get("worker") and worker.get("host"):
+                    self._hostnames[worker["worker"]] = worker["host"]
+            task = plan.collect(fut, result)
+            if plan.needed[task.key] > 0:
+                self._data[task.key] = fut
+        while plan.unneeded:
+            self._data.pop(plan.unneeded.pop(), None)
+
+    def _retry(self, plan: Schedule, fut: Any) -> None:
+        """A future the scheduler cancelled: its task runs again once, with its provided
+        data sent anew; it fails when a computed result it needs is lost."""
+        task = plan.inflight[fut].task
+        lost = [
+            k
+            for k in task.refs
+            if k not in self._values and (k not in self._data or self._data[k].status != "finished")
+        ]
+        if plan.cancelled(fut, lost) is not None:
+            for k in task.refs:
+                if k in self._values:
+                    self._data.pop(k, None)
+
+    def _stop_overdue(self, plan: Schedule, view: WorkerView) -> None:
+        """Stop the tasks that have run longer than their time limit: cancel each, restart
+        its worker process (the only way to end compiled code that holds the GIL), report a
+        :class:`TaskTimedOut` (never retried)."""
+        limited = [h for h, f in plan.inflight.items() if f.task.time_limit is not None]
+        if not limited:
+            return
+        where = {k: addr for addr, keys in self.client.processing().items() for k in keys}
+        now = time.monotonic()
+        for fut in limited:
+            plan.running(fut, where.get(fut.key), now)
+        for fut, flight in plan.overdue(now):
+            if fut.done():
+                continue  # it finished meanwhile: collected next
+            self.client.cancel([fut], force=True)
+            note = self._restart_worker(flight, view)
+            plan.collect(fut, TaskTimedOut(flight.task.key, flight.task.time_limit, note))
+
+    def _restart_worker(self, flight: Flight, view: WorkerView) -> str:
+        """Kill the process of the worker running ``flight`` (a local cluster, or a nanny
+        starts it again); what could not be done, as a note for the message."""
+        addr = flight.worker or ""
+        if self.local is not None:
+            self.local.kill(view.name.get(addr, ""))
+            return ""
+        if not view.nanny.get(addr):
+            return f"worker {addr} has no nanny: it could not be restarted and runs on"
+        try:
+            self.client.run(stop_worker_process, workers=[addr], nanny=True)
+        except Exception as exc:
+            return f"restarting worker {addr} failed ({type(exc).__name__}: {exc})"
+        return ""
+
+
+def _describe_failure(exc: BaseException) -> str:
+    name = type(exc).__name__
+    if name == "KilledWorker":
+        return (
+            "the worker running this case died, and died again when the case was retried "
+            f"(KilledWorker: {exc})"
+        )
+    if name == "CancelledError":
+        return "cancelled"
+    return f"{name}: {exc}"

@@ -1,0 +1,151 @@
+"""The worker side: the preload of rmpbench's workers (:func:`dask_setup`), the wrapper every
+task runs in (:func:`run_task`: the worker's host, CPU, pid, JIT and CPU seconds with the
+result) and the numba compile clock (:data:`JIT`).
+
+This module imports only the standard library at import time, so that a worker's start-up
+(the preload) costs nothing beyond what its tasks import.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable
+from functools import cache
+from typing import Any
+
+#: Environment variable holding the pid of the process whose death ends a local worker.
+PARENT_PID = "RMPBENCH_PARENT_PID"
+
+
+class _JitClock:
+    """Seconds numba spent compiling in this process (the ``numba:compile`` event)."""
+
+    def __init__(self) -> None:
+        self.total = 0.0
+        self._lock = threading.Lock()
+        self._installed = False
+
+    def install(self) -> None:
+        with self._lock:
+            if self._installed:
+                return
+            from numba.core import event
+
+            clock = self
+
+            class Listener(event.Listener):
+                def __init__(self) -> None:
+                    self._depth = 0
+                    self._start = 0.0
+
+                def on_start(self, ev: Any) -> None:
+                    if self._depth == 0:
+                        self._start = time.perf_counter()
+                    self._depth += 1
+
+                def on_end(self, ev: Any) -> None:
+                    self._depth -= 1
+                    if self._depth == 0:
+                        clock.total += time.perf_counter() - self._start
+
+            event.register("numba:compile", Listener())
+            self._installed = True
+
+
+JIT = _JitClock()
+
+
+@cache
+def host_info() -> dict[str, Any]:
+    """This process's host name, CPU model, cores and numba cache folder."""
+    from rmpbench.environment import cpu_model, package_versions
+
+    try:
+        import numba
+
+        cache_dir = numba.config.CACHE_DIR or "(numba's default: __pycache__ beside the code)"
+    except Exception:  # pragma: no cover - numba is a dependency
+        cache_dir = ""
+    return {
+        "host": socket.gethostname(),
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
+        "numba_cache_dir": cache_dir,
+        "versions": dict(package_versions()),
+    }
+
+
+def _worker_address() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except Exception:
+        return f"pid {os.getpid()}"
+
+
+def run_task(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None = None) -> dict:
+    """Run ``fn(*args)`` on a worker: register ``custom_solvers`` (solvers registered in the
+    client from outside rmpbench) when the worker lacks them, and add to the result a
+    ``"worker"`` entry: host, CPU, worker address, pid, JIT seconds, the task's seconds and
+    the worker process's CPU seconds during it."""
+    JIT.install()
+    if custom_solvers:
+        from rmpbench.registry import available_solvers, register
+
+        have = set(available_solvers())
+        for name, solver in custom_solvers.items():
+            if name not in have:
+                register(solver)
+    jit0 = JIT.total
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn(*args)
+    out["worker"] = {
+        **host_info(),
+        "worker": _worker_address(),
+        "pid": os.getpid(),
+        "jit_seconds": JIT.total - jit0,
+        "task_seconds": time.perf_counter() - t0,
+        # CPU seconds of the worker process during the task: with other load on the host,
+        # task_seconds grows and this does not
+        "cpu_seconds": time.process_time() - c0,
+    }
+    return out
+
+
+def _die_with_parent() -> None:
+    """Linux: have the kernel SIGKILL this process when its parent (the client) dies."""
+    parent = os.environ.get(PARENT_PID)
+    if not sys.platform.startswith("linux") or not parent:
+        return
+    with contextlib.suppress(Exception):
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    if os.getppid() != int(parent):  # the parent died before prctl
+        os._exit(1)
+
+
+def dask_setup(worker: Any) -> None:
+    """Preload of rmpbench's local workers (``--preload rmpbench.engine``): die with the
+    client and leave Ctrl-C to it. Nothing else: numba and the JIT clock are loaded by the
+    first task (:func:`run_task`), so that a worker starts fast."""
+    _die_with_parent()
+    with contextlib.suppress(ValueError):  # only possible in the main thread
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def stop_worker_process(dask_worker: Any) -> int | None:
+    """Run on a worker's nanny (``Client.run(..., nanny=True)``): SIGKILL the worker process
+    it watches, which the nanny then starts anew; the pid killed, or None."""
+    pid = dask_worker.pid
+    if pid:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    return pid
