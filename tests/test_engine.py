@@ -1,45 +1,127 @@
-"""The engine's recovery from a task the scheduler cancels (e.g. "lost dependencies")."""
+"""The engine's schedule (placement, dependencies, retries, time limits) through its public
+:class:`rmpbench.engine.Schedule`, and the retry of a task the scheduler cancels through
+:meth:`rmpbench.engine.Engine.run` on a real local cluster."""
 
 from __future__ import annotations
 
-from rmpbench.engine import Engine, Ref, Task, TaskFailed
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+from rmpbench.engine import Engine, Ref, Schedule, Task, TaskFailed
 
 
-class _Future:
-    def __init__(self, status: str) -> None:
-        self.status = status
+def _start(plan, placed):
+    """Hand the placed tasks to a pretend cluster (their keys are their handles)."""
+    for t, on_timing in placed:
+        plan.start(t.key, t, on_timing)
+    return [(t.key, on_timing) for t, on_timing in placed]
 
 
-def _engine() -> Engine:
-    engine = Engine.__new__(Engine)  # no cluster: only the bookkeeping is under test
-    engine._values = {"stream": {"files": {}}}
-    engine._requeued = set()
-    return engine
+def test_timed_tasks_take_timing_slots_and_untimed_ones_fill_only_what_no_timed_task_wants():
+    tasks = [Task("t1", dict), Task("u1", dict, timed=False), Task("t2", dict)]
+    tasks.append(Task("u2", dict, timed=False))
+    plan = Schedule(tasks)
+    # one timing slot, one other: t1 on timing, u1 on the other; t2 waits, and so u2 may
+    # not take a timing slot away from it
+    assert _start(plan, plan.place(1, 1)) == [("t1", True), ("u1", False)]
+    assert plan.place(1, 1) == [], "both slots are in flight"
+    plan.collect("t1", {})
+    assert _start(plan, plan.place(1, 1)) == [("t2", True)]
+    plan.collect("t2", {})
+    plan.collect("u1", {})
+    # no timed task left: the untimed one may take the timing slot
+    assert _start(plan, plan.place(1, 0)) == [("u2", True)]
+    plan.collect("u2", {})
+    assert [t.key for t, _ in plan.reports()] == ["t1", "t2", "u1", "u2"]
+    assert plan.over
 
 
-def test_a_cancelled_task_runs_again_once_with_its_provided_data_sent_anew():
-    engine = _engine()
-    task = Task("xval", dict, (Ref("stream"),))
-    futures = {"stream": _Future("finished")}
-    needed, finished, reported = {"stream": 1}, {}, []
-    inflight = {_Future("cancelled"): (task, True), _Future("pending"): (Task("t", dict), True)}
-    again = engine._requeue(inflight, futures, needed, finished, lambda t, r: reported.append(r))
-    assert again == [task] and reported == []
-    assert "stream" not in futures  # scattered again at the next submit
-    assert [t.key for t, _ in inflight.values()] == ["t"]  # the running one is left alone
-    # cancelled a second time: recorded as failed, not retried for ever
-    inflight = {_Future("cancelled"): (task, True)}
-    again = engine._requeue(inflight, futures, needed, finished, lambda t, r: reported.append(r))
-    assert again == [] and finished["xval"] is False
-    assert len(reported) == 1 and isinstance(reported[0], TaskFailed)
-    assert needed["stream"] == 0
+def test_a_failed_dependency_fails_its_dependents_and_tasks_keep_their_order():
+    a, b = Task("a", dict), Task("b", dict, (Ref("a"),))
+    c, d = Task("c", dict, after=("b",)), Task("d", dict)
+    plan = Schedule([a, b, c, d])
+    assert _start(plan, plan.place(2, 0)) == [("a", True), ("d", True)]
+    plan.collect("a", TaskFailed("a: boom"))
+    assert plan.place(2, 0) == []  # b fails with a, then c with b
+    reported = {t.key: r for t, r in plan.reports()}
+    assert isinstance(reported["a"], TaskFailed)
+    assert "a task it needs failed" in str(reported["b"])
+    assert "a task it needs failed" in str(reported["c"])
+    assert plan.unneeded == ["a"], "a's result is needed by no waiting task"
 
 
-def test_a_cancelled_task_whose_computed_input_is_lost_fails():
-    engine = _engine()
-    task = Task("xval", dict, (Ref("computed"),))
-    futures = {"computed": _Future("lost")}
-    needed, finished, reported = {"computed": 1}, {}, []
-    inflight = {_Future("cancelled"): (task, True)}
-    again = engine._requeue(inflight, futures, needed, finished, lambda t, r: reported.append(r))
-    assert again == [] and finished["xval"] is False and isinstance(reported[0], TaskFailed)
+def test_ready_tasks_without_a_free_slot_wait_and_unreachable_ones_fail():
+    waits = Task("waits", dict)
+    plan = Schedule([waits])
+    assert plan.place(0, 0) == []  # no worker yet (e.g. restarting)
+    assert plan.abandon() is False and plan.pending == [waits], "it waits for a worker"
+    orphan = Task("orphan", dict, after=("never-given",))
+    plan = Schedule([orphan])
+    assert plan.place(1, 1) == []
+    assert plan.abandon() is True and plan.over is False
+    ((task, result),) = plan.reports()
+    assert task is orphan and "its dependencies never ran" in str(result)
+    assert plan.over
+
+
+def test_a_cancelled_task_runs_again_once_then_fails_and_lost_computed_input_fails_it():
+    x = Task("x", dict, (Ref("stream"),))
+    plan = Schedule([x], provided=["stream"])
+    assert _start(plan, plan.place(1, 0)) == [("x", True)]
+    assert plan.cancelled("x", lost=[]) is x, "run again once"
+    assert _start(plan, plan.place(1, 0)) == [("x", True)]
+    assert plan.cancelled("x", lost=[]) is None, "not retried for ever"
+    ((_, result),) = plan.reports()
+    assert isinstance(result, TaskFailed) and "cancelled by the scheduler" in str(result)
+    y = Task("y", dict, (Ref("computed"),))
+    plan = Schedule([Task("computed", dict), y])
+    _start(plan, plan.place(1, 0))
+    plan.collect("computed", {})
+    assert _start(plan, plan.place(1, 0)) == [("y", True)]
+    assert plan.cancelled("y", lost=["computed"]) is None, "its input is gone"
+    assert isinstance(plan.reports()[-1][1], TaskFailed)
+
+
+def test_only_a_task_seen_running_longer_than_its_limit_is_overdue():
+    limited, free = Task("limited", dict, time_limit=5.0), Task("free", dict)
+    plan = Schedule([limited, free])
+    _start(plan, plan.place(2, 0))
+    assert plan.overdue(now=1e9) == [], "not seen on a worker: its clock has not started"
+    plan.running("limited", "tcp://w:1", now=100.0)
+    plan.running("free", "tcp://w:2", now=100.0)
+    assert plan.overdue(now=105.0) == []
+    ((handle, flight),) = plan.overdue(now=105.5)
+    assert handle == "limited" and flight.worker == "tcp://w:1"
+    with pytest.raises(ValueError, match="time_limit"):
+        Task("bad", dict, time_limit=0.0)
+
+
+@pytest.mark.slow
+def test_a_cancelled_task_runs_again_once_with_its_provided_data_sent_anew(tmp_path):
+    # one worker: the provided value lives on it, and is lost with it when the task kills
+    # the worker; the scheduler then cancels the task ("lost dependencies")
+    def die(marker: str, times: int, value: dict) -> dict:
+        """Kill this worker the first ``times`` calls (counted in ``marker``)."""
+        path = Path(marker)
+        calls = len(path.read_text().split()) if path.exists() else 0
+        with open(path, "a") as fh:
+            fh.write(f"{os.getpid()}\n")
+        if calls < times:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return {"v": value["v"]}
+
+    once, always = tmp_path / "once", tmp_path / "always"
+    results = {}
+    with Engine(jobs=1) as engine:
+        engine.provide("stream", {"v": 42})
+        for key, marker, times in (("once", once, 1), ("always", always, 9)):
+            task = Task(key, die, (str(marker), times, Ref("stream")))
+            engine.run([task], lambda t, r: results.setdefault(t.key, r))
+    assert results["once"]["v"] == 42, "ran again, with the provided value scattered anew"
+    assert len(once.read_text().split()) == 2
+    assert isinstance(results["always"], TaskFailed)
+    assert "cancelled by the scheduler" in str(results["always"])
+    assert len(always.read_text().split()) == 2, "once again, not for ever"

@@ -207,8 +207,9 @@ class Engine:
         return self.client.submit(run_task, task.fn, tuple(args), self._custom, **opts)
 
     def _data_for(self, key: str) -> Any:
-        if key not in self._data:
-            self._data[key] = self.client.scatter(self._values[key], hash=False)
+        if key not in self._data:  # in a list: a dict would be scattered item by item,
+            # under its own keys ("files"), which two provided values would share
+            (self._data[key],) = self.client.scatter([self._values[key]], hash=False)
         return self._data[key]
 
     def _wait(self, plan: Schedule) -> list[Any]:

@@ -1,0 +1,390 @@
+"""Hostile cases of the engine (issue 19 items 4, 8, 13, 17, 24, 26; issue 22's slow machine):
+each one broke a run, hung it or printed a traceback before the engine was rebuilt.
+
+Slow machines are simulated, not waited for: a ``sitecustomize`` module on the workers'
+PYTHONPATH makes a worker process sleep (or fail) while it starts, as a loaded or broken
+machine would; external clusters are started with the documented ``dask`` commands.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from rmpbench.cli import main
+from rmpbench.engine import Engine, EngineError, Ref, Task, TaskFailed, TaskTimedOut
+
+#: A generous bound for waits on processes this module starts (never reached on a sound run;
+#: it turns a hang into a failure).
+PATIENCE = 600.0
+
+_SITECUSTOMIZE = '''
+"""Written by tests/test_hostile_engine.py: a worker process that starts slowly or not at all."""
+import os, sys, time
+_how = os.environ.get("RMPBENCH_TEST_WORKER_START")
+_cmd = " ".join(getattr(sys, "orig_argv", sys.argv))
+if _how and ("spawn_main" in _cmd or " worker " in _cmd):  # a dask worker process
+    _folder, _free, _what = _how.split(os.pathsep)
+    _starts = len(os.listdir(_folder))
+    open(os.path.join(_folder, f"start-{os.getpid()}"), "w").close()
+    if _starts >= int(_free):
+        if _what == "fail":
+            sys.stderr.write("ImportError: this worker cannot start (a broken environment)\\n")
+            sys.stderr.flush()
+            os._exit(3)
+        time.sleep(float(_what))
+'''
+
+
+def _worker_start(monkeypatch, tmp_path: Path, free: int, what: str) -> Path:
+    """From the ``free``-th start on, each worker process sleeps ``what`` seconds while it
+    starts, or fails (``what="fail"``). Returns the folder counting the starts."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(_SITECUSTOMIZE)
+    starts = tmp_path / "starts"
+    starts.mkdir()
+    path = os.pathsep.join([str(site), *filter(None, [os.environ.get("PYTHONPATH")])])
+    monkeypatch.setenv("PYTHONPATH", path)
+    monkeypatch.setenv(
+        "RMPBENCH_TEST_WORKER_START", os.pathsep.join([str(starts), str(free), what])
+    )
+    return starts
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _dask(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "dask", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    for p in procs:
+        p.wait()
+
+
+def _timing_workers(address: str) -> int:
+    from distributed import Client
+
+    with Client(address, timeout=PATIENCE) as client:
+        info = client.scheduler_info(n_workers=-1)["workers"]
+    return sum(bool((w.get("resources") or {}).get("timing")) for w in info.values())
+
+
+def _until(condition, procs: list[subprocess.Popen]) -> None:
+    """Wait while ``procs`` live until ``condition()`` holds."""
+    deadline = time.monotonic() + PATIENCE
+    while not condition():
+        assert all(p.poll() is None for p in procs), "a dask process ended"
+        assert time.monotonic() < deadline, "waited too long"
+        time.sleep(0.1)
+
+
+@pytest.fixture
+def cluster():
+    """A `dask scheduler` on loopback: (address, start_worker(*options), processes)."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [_dask("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
+
+    def reachable() -> bool:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            return True
+        except OSError:
+            return False
+
+    def start_worker(*options: str) -> None:
+        common = ["--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1"]
+        procs.append(_dask("worker", address, *common, *options))
+
+    try:
+        _until(reachable, procs)
+        yield address, start_worker, procs
+    finally:
+        _stop(procs)
+
+
+QUICK_RUN = ["run", "--scenarios", "four_petals", "--solvers", "daqp", "--quick"]
+
+
+# --------------------------------------------------------------- issue 19, item 4: one per host
+
+
+@pytest.mark.slow
+def test_two_timing_workers_on_one_host_are_refused(cluster, tmp_path, capsys):
+    address, start_worker, procs = cluster
+    start_worker("--resources", "timing=1", "--name", "t1")
+    start_worker("--resources", "timing=1", "--name", "t2")
+    _until(lambda: _timing_workers(address) == 2, procs)
+    out = tmp_path / "run"
+    assert main([*QUICK_RUN, "--scheduler", address, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "2 workers with the 'timing' resource on host 127.0.0.1" in err
+    assert not list(out.glob("cases/*.json")), "no case was timed beside another"
+
+
+@pytest.mark.slow
+def test_a_second_timing_worker_joining_during_the_run_stops_it(cluster, tmp_path):
+    address, start_worker, procs = cluster
+    start_worker("--resources", "timing=1", "--name", "t1")
+    _until(lambda: _timing_workers(address) == 1, procs)
+    flag = tmp_path / "go"
+
+    def hold(flag: str) -> dict:
+        while not os.path.exists(flag):  # until the second timing worker is there
+            time.sleep(0.05)
+        return {}
+
+    reported = []
+    with Engine(scheduler=address) as engine:
+
+        def second_worker() -> None:
+            start_worker("--resources", "timing=1", "--name", "t2")
+            _until(lambda: len(engine.workers()[0]) == 2, procs)
+            flag.touch()
+
+        threading.Thread(target=second_worker, daemon=True).start()
+        with pytest.raises(EngineError, match="2 workers with the 'timing' resource"):
+            engine.run([Task("held", hold, (str(flag),))], lambda t, r: reported.append(r))
+    assert reported == [], "a time taken beside a second timing worker is not reported"
+
+
+# ------------------------------------------------------------ issue 19, item 8: time limits
+
+
+@pytest.mark.slow
+def test_a_task_past_its_time_limit_is_ended_even_in_compiled_code_and_not_retried(tmp_path):
+    attempts = tmp_path / "attempts"
+
+    def spin(attempts: str) -> dict:
+        import numba
+
+        with open(attempts, "a") as fh:
+            fh.write(f"{os.getpid()}\n")
+
+        @numba.njit
+        def endless(n):  # compiled, holds the GIL: nothing in the process can stop it
+            x = 0.0
+            for i in range(n):
+                x += (i % 7) * 1e-12
+            return x
+
+        return {"x": endless(2**62)}
+
+    def pid() -> dict:
+        return {"pid": os.getpid()}
+
+    results = {}
+    with Engine(jobs=1) as engine:
+        tasks = [Task("spin", spin, (str(attempts),), time_limit=2.0), Task("next", pid)]
+        engine.run(tasks, lambda t, r: results.setdefault(t.key, r))
+    assert isinstance(results["spin"], TaskTimedOut) and results["spin"].limit == 2.0
+    assert isinstance(results["spin"], TaskFailed)
+    assert "time limit of 2 s" in str(results["spin"])
+    ran = attempts.read_text().split()
+    assert len(ran) == 1, "a timed-out task is not retried"
+    assert isinstance(results["next"], dict), "the run goes on"
+    assert results["next"]["pid"] != int(ran[0]), "on a new worker process"
+
+
+@pytest.mark.slow
+def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
+    from rmpbench.runner import Case, run_in_store
+    from rmpbench.store import Store
+
+    case = Case("xval", "somewhere", "never-returns")
+
+    def never_returns() -> dict:
+        time.sleep(3600)
+        return {"row": {"status": "ok"}, "files": {}}
+
+    def plan(todo, done, store, engine):
+        return [Task(c.key, never_returns, info=c, time_limit=2.0) for c in todo]
+
+    run_in_store(
+        str(tmp_path),
+        {"test": "time limit"},
+        {},
+        [],
+        [case],
+        1,
+        None,
+        plan,
+        resume=False,
+        progress=None,
+        announce=None,
+    )
+    (record,) = Store(tmp_path).records()
+    assert record["key"] == case.key and record["status"] == "time_limit"
+    assert "time limit of 2 s" in record["message"]
+
+
+# ------------------------------------------------------------ issue 19, item 13: a bad address
+
+
+def test_a_scheduler_address_that_is_not_one_is_refused_before_anything_is_made(tmp_path, capsys):
+    out = tmp_path / "run"
+    for bad in ("not a url", "tcp://127.0.0.1", "tcp://127.0.0.1:99999", "http://x:1"):
+        assert main([*QUICK_RUN, "--scheduler", bad, "--out", str(out)]) == 2, bad
+        err = capsys.readouterr().err
+        assert "--scheduler" in err and "Traceback" not in err, err
+        assert not out.exists(), f"{bad}: --out was created"
+    sweep = ["sweep", "--grid", "lam=0,1", "--scheduler", "not a url", "--out", str(out)]
+    assert main(sweep) == 2 and "--scheduler" in capsys.readouterr().err
+    assert not out.exists()
+
+
+# ------------------------------------------------- issue 19, item 17: untimed needs no timing
+
+
+@pytest.mark.slow
+def test_an_untimed_sweep_runs_on_a_cluster_without_a_timing_worker(cluster, tmp_path):
+    address, start_worker, procs = cluster
+    start_worker("--name", "untimed")
+
+    def one_worker() -> bool:
+        from distributed import Client
+
+        with Client(address, timeout=PATIENCE) as client:
+            return len(client.scheduler_info(n_workers=-1)["workers"]) == 1
+
+    _until(one_worker, procs)
+    out = tmp_path / "sweep"
+    args = ["sweep", "--scenarios", "five_star", "--solvers", "daqp", "--untimed"]
+    args += ["--grid", "lam=0,4", "--grid", "tau=0.02", "--scheduler", address, "--out", str(out)]
+    assert main(args) == 0
+    table = pd.read_parquet(out / "results" / "sweep.parquet")
+    assert sorted(table["lam"]) == [0, 4] and (table["status"] == "ok").all()
+
+
+# --------------------------------------------------------------- issue 19, item 24: Ctrl-C
+
+_CTRL_C = """
+import os, signal, sys, threading, time
+from rmpbench.engine import Engine, Task
+
+def nap(seconds):
+    time.sleep(seconds)
+    return {}
+
+if __name__ == "__main__":
+    with Engine(jobs=1) as engine:
+        def on_done(task, result):
+            # the client's event loop busy for 3 s, and Ctrl-C 1.5 s from now: the engine's
+            # next dask call waits behind the busy loop when the interrupt comes
+            engine.client.loop.add_callback(time.sleep, 3.0)
+            threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+        try:
+            engine.run([Task("quick", nap, (0,)), Task("long", nap, (600,))], on_done)
+        except KeyboardInterrupt:
+            print("interrupted cleanly", file=sys.stderr)
+"""
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_the_client_is_busy_prints_no_dask_traceback(tmp_path):
+    script = tmp_path / "ctrl_c.py"
+    script.write_text(textwrap.dedent(_CTRL_C))
+    res = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=PATIENCE
+    )
+    assert "interrupted cleanly" in res.stderr, res.stderr[-3000:]
+    assert "Traceback" not in res.stderr and "NameError" not in res.stderr, res.stderr[-3000:]
+
+
+# ------------------------------------------------------------ issue 19, item 26: refused port
+
+
+def test_a_refused_scheduler_port_fails_at_once_saying_so():
+    address = f"tcp://127.0.0.1:{_free_port()}"  # nothing listens there
+    with pytest.raises(EngineError, match="refused") as caught, Engine(scheduler=address):
+        pass
+    assert "Timed out" not in str(caught.value), "it did not wait for a timeout"
+
+
+# ------------------------------------------------------------------ issue 22: a slow machine
+
+
+@pytest.mark.slow
+def test_a_local_worker_slower_to_restart_than_the_old_limits_is_waited_for(tmp_path, monkeypatch):
+    # the first start is quick; every later one takes 25 s (the old engine replaced a
+    # worker missing for 20 s, and gave up after 60 s without a timing worker)
+    _worker_start(monkeypatch, tmp_path, free=1, what="25")
+    died = tmp_path / "died"
+
+    def die_once(died: str) -> dict:
+        if not os.path.exists(died):
+            Path(died).write_text(str(os.getpid()))
+            os.kill(os.getpid(), signal.SIGKILL)
+        return {"pid": os.getpid()}
+
+    results = []
+    with Engine(jobs=1) as engine:
+        engine.run([Task("case", die_once, (str(died),))], lambda t, r: results.append(r))
+    assert isinstance(results[0], dict), results[0]
+    assert results[0]["pid"] != int(died.read_text()), "it ran again on the restarted worker"
+
+
+@pytest.mark.slow
+def test_a_local_worker_that_cannot_start_stops_the_run_with_its_error(tmp_path, monkeypatch):
+    starts = _worker_start(monkeypatch, tmp_path, free=0, what="fail")
+    with pytest.raises(EngineError) as caught, Engine(jobs=1):
+        pass
+    message = str(caught.value)
+    assert "the timing worker (rmpbench-0) died 3 times while starting" in message
+    assert "ImportError: this worker cannot start (a broken environment)" in message
+    assert len(os.listdir(starts)) == 3, "three starts, then the engine gave up"
+
+
+def test_an_external_cluster_without_workers_stops_after_the_worker_timeout(cluster):
+    address, _, _ = cluster
+    with (
+        pytest.raises(EngineError, match=r"--worker-timeout"),
+        Engine(scheduler=address, worker_timeout=1.0),
+    ):
+        pass
+
+
+# ----------------------- found on the way: provided values of one shape shared one dask key
+
+
+@pytest.mark.slow
+def test_provided_values_of_the_same_shape_each_reach_their_own_task():
+    # a resume provides every stored stream as {"files": {...}}; scattered as a dict, each
+    # went to the dask key "files", so every cross-validation got the first stream
+    def show(value: dict) -> dict:
+        return {"got": value}
+
+    got = {}
+    with Engine(jobs=1) as engine:
+        engine.provide("stream__a", {"files": {"streams/a.npz": 1}})
+        engine.provide("stream__b", {"files": {"streams/b.npz": 2}})
+        tasks = [Task(f"xval__{s}", show, (Ref(f"stream__{s}"),)) for s in "ab"]
+        engine.run(tasks, lambda t, r: got.setdefault(t.key, r["got"]))
+    assert got == {
+        "xval__a": {"files": {"streams/a.npz": 1}},
+        "xval__b": {"files": {"streams/b.npz": 2}},
+    }
