@@ -1,5 +1,9 @@
 """dask.distributed: a scheduler and two workers started here with the documented commands, on
-loopback; a worker killed mid-run; a solver that kills its worker (issue 11, items 1, 2, 8)."""
+loopback; a worker killed mid-run; a solver that kills its worker (issue 11, items 1, 2, 8); a
+task past its time limit ended through its worker's nanny.
+
+Waits are on progress (a process alive, a file written), bounded only by :data:`PATIENCE`,
+which turns a hang into a failure and is never reached by a sound run, however slow."""
 
 from __future__ import annotations
 
@@ -16,6 +20,10 @@ import pytest
 
 import rmpbench
 from rmpbench.cli import main
+
+pytestmark = pytest.mark.slow
+#: Seconds a wait on a process started here may last before the test fails as hung.
+PATIENCE = 600.0
 
 RUN = ["--scenarios", "four_petals", "--solvers", "E47,daqp", "--quick"]
 SWEEP = ["--scenarios", "five_star", "--solvers", "E47,daqp", "--grid", "lam=0,4"]
@@ -57,25 +65,23 @@ def cluster():
     procs.append(_dask("worker", address, *common, "--resources", "timing=1", "--name", "t"))
     procs.append(_dask("worker", address, *common, "--name", "u"))
     try:
-        deadline = time.monotonic() + 60
-        while True:
+        deadline = time.monotonic() + PATIENCE
+        while True:  # until the scheduler answers and both workers joined
+            assert all(p.poll() is None for p in procs), "a dask process ended"
+            assert time.monotonic() < deadline, "the cluster did not start"
             try:
                 with Client(address, timeout="5s") as client:
-                    client.wait_for_workers(2, timeout=60)
-                break
+                    if len(client.scheduler_info(n_workers=-1)["workers"]) == 2:
+                        break
             except OSError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.5)
+                pass
+            time.sleep(0.5)
         yield address
     finally:
         for p in procs:
-            os.killpg(p.pid, signal.SIGTERM)
+            os.killpg(p.pid, signal.SIGKILL)
         for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +132,7 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
 ):
     from distributed import Client
 
-    with Client(cluster, timeout="10s") as client:
+    with Client(cluster, timeout=PATIENCE) as client:
         info = client.scheduler_info(n_workers=-1)["workers"]
         timing = next(a for a, w in info.items() if w.get("resources", {}).get("timing"))
         timing_pid = client.run(os.getpid, workers=[timing])[timing]
@@ -137,12 +143,12 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 120
-    while not list(out.glob("cases/track__*.json")):
+    deadline = time.monotonic() + PATIENCE
+    while not list(out.glob("cases/track__*.json")):  # while the run lives
         assert time.monotonic() < deadline and proc.poll() is None
         time.sleep(0.02)
     os.kill(timing_pid, signal.SIGKILL)  # its nanny starts a new one
-    _, err = proc.communicate(timeout=300)
+    _, err = proc.communicate(timeout=PATIENCE)
     assert proc.returncode == 0, err
     cases = pd.read_parquet(out / "results" / "cases.parquet")
     expected = pd.read_parquet(local / "run" / "results" / "cases.parquet")
@@ -175,3 +181,36 @@ def test_a_solver_that_kills_its_worker_is_retried_then_recorded_and_the_run_goe
         assert "died again when the case was retried" in cases.loc[key, "message"]
     ok = cases[cases.solver == "E47"]
     assert len(ok) >= 3 and (ok.status == "ok").all()
+
+
+def test_a_task_past_its_time_limit_is_ended_through_its_workers_nanny(cluster, tmp_path):
+    from rmpbench.engine import Engine, Task, TaskTimedOut
+
+    attempts = tmp_path / "attempts"
+
+    def spin(attempts: str) -> dict:
+        import numba
+
+        with open(attempts, "a") as fh:
+            fh.write(f"{os.getpid()}\n")
+
+        @numba.njit
+        def endless(n):  # compiled, holding the GIL
+            x = 0.0
+            for i in range(n):
+                x += (i % 7) * 1e-12
+            return x
+
+        return {"x": endless(2**62)}
+
+    def pid() -> dict:
+        return {"pid": os.getpid()}
+
+    results = {}
+    with Engine(scheduler=cluster) as engine:
+        tasks = [Task("spin", spin, (str(attempts),), time_limit=2.0), Task("next", pid)]
+        engine.run(tasks, lambda t, r: results.setdefault(t.key, r))
+    assert isinstance(results["spin"], TaskTimedOut), results["spin"]
+    ran = attempts.read_text().split()
+    assert len(ran) == 1, "not retried"
+    assert results["next"]["pid"] != int(ran[0]), "the nanny started a new worker process"

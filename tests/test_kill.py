@@ -1,5 +1,8 @@
 """A real `rmpbench run` process killed with SIGKILL at a random point, then resumed; no
-orphans; Ctrl-C (issue 10, items 4 and 9)."""
+orphans; Ctrl-C (issue 10, items 4 and 9).
+
+Waits are on progress (a process alive, a record stored), bounded only by :data:`PATIENCE`,
+which turns a hang into a failure and is never reached by a sound run, however slow."""
 
 from __future__ import annotations
 
@@ -16,6 +19,13 @@ import pytest
 
 from rmpbench.cli import main
 from rmpbench.results import META_COLUMNS
+
+pytestmark = pytest.mark.slow
+#: Seconds a wait on a process started here may last before the test fails as hung.
+PATIENCE = 600.0
+#: Seconds killed processes get to end (they end within milliseconds; this bound decides
+#: only how long a test that finds an orphan takes to fail).
+DEATH_SECONDS = 60.0
 
 ARGS = ["--scenarios", "four_petals,five_star", "--solvers", "E47,daqp,osqp", "--quick"]
 SEED = 20261214
@@ -60,18 +70,19 @@ def alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def wait_for_first_case(out: Path, proc: subprocess.Popen, timeout: float = 180.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if (out / "cases").is_dir() and any((out / "cases").glob("*.json")):
-            return
+def wait_for_records(out: Path, proc: subprocess.Popen, count: int = 1) -> None:
+    """Wait while ``proc`` runs until ``out`` holds ``count`` case records."""
+    deadline = time.monotonic() + PATIENCE
+    while len(list(out.glob("cases/*.json"))) < count:
         assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no progress"
         time.sleep(0.02)
-    raise AssertionError("no case was stored")
 
 
-def wait_dead(pids: set[int], timeout: float = 15.0) -> set[int]:
-    deadline = time.monotonic() + timeout
+def wait_dead(pids: set[int]) -> set[int]:
+    """The processes of ``pids`` still alive after :data:`DEATH_SECONDS` (none as soon as
+    they have all ended)."""
+    deadline = time.monotonic() + DEATH_SECONDS
     while time.monotonic() < deadline:
         left = {p for p in pids if alive(p)}
         if not left:
@@ -118,26 +129,26 @@ def test_sigkill_at_a_random_point_then_resume_gives_the_uninterrupted_tables(
         stderr=subprocess.PIPE,
         start_new_session=True,
     )
-    wait_for_first_case(out, proc)
-    time.sleep(random.Random(SEED).uniform(0.0, 1.5))
+    total = len(list((uninterrupted / "cases").glob("*.json")))
+    # killed at a random point: after a random number of stored cases (not a random time,
+    # which on a fast machine could fall after the end and on a slow one before the start)
+    wait_for_records(out, proc, random.Random(SEED).randint(1, total - 1))
     kids = descendants(proc.pid)
     assert len(kids) >= 2, "the run's worker processes"
     os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=30)
+    proc.wait()
     proc.stderr.close()
     # item 4: its workers end with it, and nothing is written after its death
-    assert wait_dead(kids) == set(), "orphaned workers"
     stored = sorted(p.name for p in out.rglob("*") if p.is_file())
-    time.sleep(1.0)
+    assert wait_dead(kids) == set(), "orphaned workers"
     assert sorted(p.name for p in out.rglob("*") if p.is_file()) == stored
     records = list((out / "cases").glob("*.json"))
-    total = len(list((uninterrupted / "cases").glob("*.json")))
     assert 0 < len(records) < total, "killed part-way"
     res = subprocess.run(
         _cli("run", *ARGS, "--jobs", "2", "--out", str(out), "--resume"),
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=PATIENCE,
     )
     assert res.returncode == 0, res.stderr
     want, got = _tables(uninterrupted), _tables(out)
@@ -156,10 +167,10 @@ def test_ctrl_c_stops_everything_and_says_how_to_resume(tmp_path):
         text=True,
         start_new_session=True,
     )
-    wait_for_first_case(out, proc)
+    wait_for_records(out, proc)
     kids = descendants(proc.pid)
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends to its foreground group
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=PATIENCE)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "--resume" in err and str(out) in err
     assert "Traceback" not in err
