@@ -171,7 +171,8 @@ def test_a_solver_that_kills_its_worker_is_retried_then_recorded_and_the_run_goe
 
     rmpbench.register(Suicidal())
     try:
-        args = ["run", "--scenarios", "four_petals", "--solvers", "suicidal,E47", "--quick"]
+        # daqp beside it: a solver with no compiled kernel, so no JIT warm-up to wait for
+        args = ["run", "--scenarios", "four_petals", "--solvers", "suicidal,daqp", "--quick"]
         assert main([*args, "--jobs", "2", "--out", str(tmp_path)]) == 0
     finally:
         rmpbench.registry.unregister("suicidal")
@@ -179,8 +180,8 @@ def test_a_solver_that_kills_its_worker_is_retried_then_recorded_and_the_run_goe
     for key in ("track__four_petals__suicidal__python-api__r0", "xval__four_petals__suicidal"):
         assert cases.loc[key, "status"] == "error"
         assert "died again when the case was retried" in cases.loc[key, "message"]
-    ok = cases[cases.solver == "E47"]
-    assert len(ok) >= 3 and (ok.status == "ok").all()
+    ok = cases[cases.solver == "daqp"]
+    assert len(ok) == 2 and (ok.status == "ok").all(), "its closed loop and cross-validation"
 
 
 def test_a_task_past_its_time_limit_is_ended_through_its_workers_nanny(cluster, tmp_path):

@@ -211,6 +211,27 @@ def test_a_task_past_its_time_limit_is_ended_even_in_compiled_code_and_not_retri
 
 
 @pytest.mark.slow
+def test_numba_compiling_on_a_slow_machine_does_not_count_against_the_time_limit():
+    limit = 2.0
+
+    def compile_a_while(limit: float) -> dict:
+        import numba
+
+        start = time.perf_counter()
+        while time.perf_counter() - start < 3 * limit:  # compile for 3 limits' worth
+            numba.njit(lambda x: x + 1.0)(1.0)  # a new function: compiled anew
+        return {}
+
+    results = {}
+    with Engine(jobs=1) as engine:
+        warm = Task("import numba", lambda: __import__("numba") and {})
+        task = Task("compiles", compile_a_while, (limit,), time_limit=limit)
+        engine.run([warm, task], lambda t, r: results.setdefault(t.key, r))
+    assert isinstance(results["compiles"], dict), results["compiles"]
+    assert results["compiles"]["worker"]["jit_seconds"] > limit, "it did compile past the limit"
+
+
+@pytest.mark.slow
 def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
     from rmpbench.runner import Case, run_in_store
     from rmpbench.store import Store

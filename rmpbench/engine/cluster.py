@@ -85,8 +85,8 @@ def connect(address: str, timeout: float) -> Any:
 @dataclass(frozen=True)
 class WorkerView:
     """The workers at one moment: addresses with and without the timing resource, and each
-    worker's host (its host name where a task reported it, else its address's host), name
-    and nanny (None: started with ``--no-nanny``)."""
+    worker's host (the IP address it serves on), name and nanny (None: started with
+    ``--no-nanny``)."""
 
     timing: tuple[str, ...]
     other: tuple[str, ...]
@@ -95,13 +95,13 @@ class WorkerView:
     nanny: dict[str, str | None]
 
     @classmethod
-    def of(cls, info: dict[str, dict], hostnames: dict[str, str]) -> WorkerView:
-        """From ``Client.scheduler_info()["workers"]`` and host names learned from tasks."""
+    def of(cls, info: dict[str, dict]) -> WorkerView:
+        """From ``Client.scheduler_info()["workers"]``."""
         timing = tuple(a for a, w in info.items() if (w.get("resources") or {}).get(TIMING, 0) > 0)
         return cls(
             timing=timing,
             other=tuple(a for a in info if a not in timing),
-            host={a: hostnames.get(a) or str(w.get("host", a)) for a, w in info.items()},
+            host={a: str(w.get("host", a)) for a, w in info.items()},
             name={a: str(w.get("name", a)) for a, w in info.items()},
             nanny={a: w.get("nanny") for a, w in info.items()},
         )

@@ -14,7 +14,7 @@ from rmpbench.engine.cluster import LocalWorkers, WorkerView, check_address, con
 from rmpbench.engine.interrupts import HeldSignals
 from rmpbench.engine.schedule import Flight, Schedule
 from rmpbench.engine.task import TIMING, EngineError, Ref, Task, TaskFailed, TaskTimedOut
-from rmpbench.engine.worker import run_task, stop_worker_process
+from rmpbench.engine.worker import JIT_TOPIC, run_task, stop_worker_process
 
 #: Seconds an existing cluster may be without the workers the waiting tasks need (timing
 #: workers for timed tasks, any worker for the others) before the run stops (--worker-timeout).
@@ -54,7 +54,8 @@ class Engine:
         self.local: LocalWorkers | None = None
         self._values: dict[str, Any] = {}
         self._data: dict[str, Any] = {}  # key -> future of a scattered value or a result
-        self._hostnames: dict[str, str] = {}  # worker address -> host name its tasks gave
+        self._jit: dict[str, tuple[float, float | None]] = {}  # dask key -> compile seconds,
+        # and since when (the engine's clock) it compiles now
         self._signals = HeldSignals()
         self._custom: dict | None = None
         self._had_workers = time.monotonic()
@@ -73,6 +74,7 @@ class Engine:
 
                 self.local = LocalWorkers(self.jobs)
                 self.client = Client(self.local.start())
+            self.client.subscribe_topic(JIT_TOPIC, self._on_jit)
             self._wait_for_workers()
         except BaseException:
             self.close()
@@ -93,6 +95,17 @@ class Engine:
             self.local.close()
         self.client = self.local = None
 
+    def _on_jit(self, event: tuple[float, dict]) -> None:
+        """A task's compile seconds so far (in the client's event loop)."""
+        msg = event[1]
+        since = time.monotonic() if msg.get("compiling") else None
+        self._jit[str(msg["key"])] = (float(msg["seconds"]), since)
+
+    def _compiling(self, key: str, now: float) -> float:
+        """Seconds task ``key`` has spent compiling, as far as its worker told."""
+        seconds, since = self._jit.get(key, (0.0, None))
+        return seconds + (now - since if since is not None else 0.0)
+
     def _wait_for_workers(self) -> None:
         """Until the work can start: a timing worker (or, without ``need_timing``, any)."""
         self._had_workers = time.monotonic()
@@ -110,7 +123,7 @@ class Engine:
         if self.local is not None:
             self.local.supervise()
         info = self.client.scheduler_info(n_workers=-1)["workers"]
-        return WorkerView.of(info, self._hostnames)
+        return WorkerView.of(info)
 
     def _give_up_after_timeout(self, wanted_timing: bool) -> None:
         """An existing cluster without the workers the work needs for ``worker_timeout``."""
@@ -237,11 +250,8 @@ class Engine:
                 result: dict | TaskFailed = fut.result()
             except Exception as exc:
                 result = TaskFailed(_describe_failure(exc))
-            else:
-                worker = result.get("worker", {}) if isinstance(result, dict) else {}
-                if worker.get("worker") and worker.get("host"):
-                    self._hostnames[worker["worker"]] = worker["host"]
             task = plan.collect(fut, result)
+            self._jit.pop(fut.key, None)
             if plan.needed[task.key] > 0:
                 self._data[task.key] = fut
         while plan.unneeded:
@@ -271,11 +281,12 @@ class Engine:
         where = {k: addr for addr, keys in self.client.processing().items() for k in keys}
         now = time.monotonic()
         for fut in limited:
-            plan.running(fut, where.get(fut.key), now)
+            plan.running(fut, where.get(fut.key), now, self._compiling(fut.key, now))
         for fut, flight in plan.overdue(now):
             if fut.done():
                 continue  # it finished meanwhile: collected next
             self.client.cancel([fut], force=True)
+            self._jit.pop(fut.key, None)
             note = self._restart_worker(flight, view)
             plan.collect(fut, TaskTimedOut(flight.task.key, flight.task.time_limit, note))
 

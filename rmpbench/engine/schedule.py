@@ -20,13 +20,15 @@ from rmpbench.engine.task import Task, TaskFailed
 
 @dataclass
 class Flight:
-    """A task handed to the cluster: on a timing slot or not, and since when (the engine's
-    clock, seconds) it runs on a worker, and which (None: not seen running yet)."""
+    """A task handed to the cluster: on a timing slot or not, since when (the engine's clock,
+    seconds) it runs on a worker, and which (None: not seen running yet), and the seconds of
+    that not counted against its time limit (numba compiling)."""
 
     task: Task
     on_timing: bool
     started: float | None = None
     worker: str | None = None
+    excluded: float = 0.0
 
 
 class Schedule:
@@ -99,20 +101,27 @@ class Schedule:
         """``task`` was handed to the cluster as ``handle``."""
         self.inflight[handle] = Flight(task, on_timing)
 
-    def running(self, handle: Hashable, worker: str | None, now: float) -> None:
-        """``handle`` runs on ``worker`` (None: not yet, as far as the scheduler says)."""
+    def running(
+        self, handle: Hashable, worker: str | None, now: float, excluded: float = 0.0
+    ) -> None:
+        """``handle`` runs on ``worker`` (None: not yet, as far as the scheduler says), and
+        ``excluded`` seconds of it so far do not count against its time limit."""
         flight = self.inflight.get(handle)
-        if flight is not None and worker is not None and flight.started is None:
+        if flight is None:
+            return
+        if worker is not None and flight.started is None:
             flight.started, flight.worker = now, worker
+        flight.excluded = excluded
 
     def overdue(self, now: float) -> list[tuple[Hashable, Flight]]:
-        """The tasks in flight that have run on a worker longer than their time limit."""
+        """The tasks in flight that have run on a worker longer than their time limit (the
+        excluded seconds not counted)."""
         return [
             (h, f)
             for h, f in self.inflight.items()
             if f.task.time_limit is not None
             and f.started is not None
-            and now - f.started > f.task.time_limit
+            and now - f.started - f.excluded > f.task.time_limit
         ]
 
     def collect(self, handle: Hashable, result: dict | TaskFailed) -> Task:

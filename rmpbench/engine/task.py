@@ -31,7 +31,10 @@ class TaskTimedOut(TaskFailed):
 
     def __init__(self, key: str, limit: float, note: str = "") -> None:
         self.key, self.limit = key, limit
-        message = f"{key}: stopped at its time limit of {limit:g} s (its worker was restarted)"
+        message = (
+            f"{key}: stopped at its time limit of {limit:g} s (numba compilation not counted; "
+            "its worker was restarted)"
+        )
         super().__init__(f"{message}; {note}" if note else message)
 
 
@@ -53,7 +56,8 @@ class Task:
         after: keys of tasks that must have finished first (their results are not passed).
         info: anything the caller wants back with the result.
         time_limit: seconds the task may run on its worker (from when the scheduler hands it
-            to the worker); past it the engine restarts that worker and reports a
+            to the worker, numba compilation not counted: it depends on the machine and its
+            cache); past it the engine restarts that worker and reports a
             :class:`TaskTimedOut`. None: no limit.
     """
 

@@ -24,13 +24,26 @@ from typing import Any
 PARENT_PID = "RMPBENCH_PARENT_PID"
 
 
+#: Event topic on which a task tells the engine how long numba has compiled during it (time
+#: limits do not count compilation: it depends on the machine and its cache, not the case).
+JIT_TOPIC = "rmpbench-jit"
+
+
 class _JitClock:
-    """Seconds numba spent compiling in this process (the ``numba:compile`` event)."""
+    """Seconds numba spent compiling in this process (the ``numba:compile`` event), and
+    since the current task began (:meth:`begin`); each compilation's start and end is told
+    to the engine (:data:`JIT_TOPIC`) when the process is a dask worker."""
 
     def __init__(self) -> None:
         self.total = 0.0
+        self.mark = 0.0
         self._lock = threading.Lock()
         self._installed = False
+
+    def begin(self) -> None:
+        """A task begins: its compile seconds count from here."""
+        self.install()
+        self.mark = self.total
 
     def install(self) -> None:
         with self._lock:
@@ -48,15 +61,30 @@ class _JitClock:
                 def on_start(self, ev: Any) -> None:
                     if self._depth == 0:
                         self._start = time.perf_counter()
+                        clock.tell(compiling=True)
                     self._depth += 1
 
                 def on_end(self, ev: Any) -> None:
                     self._depth -= 1
                     if self._depth == 0:
                         clock.total += time.perf_counter() - self._start
+                        clock.tell(compiling=False)
 
             event.register("numba:compile", Listener())
             self._installed = True
+
+    def tell(self, compiling: bool) -> None:
+        """Tell the engine this task's compile seconds so far, and whether it compiles now."""
+        try:
+            from distributed import get_worker
+
+            worker = get_worker()
+            key = worker.get_current_task()
+        except Exception:  # not in a dask task
+            return
+        if key is not None:
+            message = {"key": str(key), "seconds": self.total - self.mark, "compiling": compiling}
+            worker.log_event(JIT_TOPIC, message)
 
 
 JIT = _JitClock()
@@ -96,7 +124,7 @@ def run_task(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None =
     client from outside rmpbench) when the worker lacks them, and add to the result a
     ``"worker"`` entry: host, CPU, worker address, pid, JIT seconds, the task's seconds and
     the worker process's CPU seconds during it."""
-    JIT.install()
+    JIT.begin()
     if custom_solvers:
         from rmpbench.registry import available_solvers, register
 
