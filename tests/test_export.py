@@ -141,6 +141,7 @@ def test_optima_agree_with_an_independent_solver(test_set, optima):
         assert max(ref.primal_residual(), ref.dual_residual(), ref.duality_gap()) <= 1e-9
 
 
+@pytest.mark.slow
 @needs_qpbenchmark
 def test_qpbenchmark_runs_the_export_with_two_solvers(test_set, tmp_path):
     import qpbenchmark
@@ -170,6 +171,7 @@ def test_qpbenchmark_runs_the_export_with_two_solvers(test_set, tmp_path):
     assert "| daqp |" in text and "| osqp |" in text
 
 
+@pytest.mark.slow
 @needs_qpbenchmark
 def test_the_test_set_file_runs_as_a_qpbenchmark_script(export, tmp_path):
     """`python rmp_streams.py run`: qpbenchmark's own command line, in a copy of the export."""

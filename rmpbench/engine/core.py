@@ -107,11 +107,16 @@ class Engine:
         return seconds + (now - since if since is not None else 0.0)
 
     def _wait_for_workers(self) -> None:
-        """Until the work can start: a timing worker (or, without ``need_timing``, any)."""
+        """Until the work can start: every worker of a local cluster; on an existing one, a
+        timing worker (or, without ``need_timing``, any worker)."""
         self._had_workers = time.monotonic()
         while True:
             view = self._view()
-            if view.timing or (view.workers and not self.need_timing):
+            if self.local is not None:
+                ready = len(view.workers) >= self.jobs  # the plan sees what a run will have
+            else:
+                ready = bool(view.timing or (view.workers and not self.need_timing))
+            if ready:
                 view.check_timing_hosts()
                 return
             self._give_up_after_timeout(wanted_timing=self.need_timing)
@@ -125,24 +130,26 @@ class Engine:
         info = self.client.scheduler_info(n_workers=-1)["workers"]
         return WorkerView.of(info)
 
-    def _give_up_after_timeout(self, wanted_timing: bool) -> None:
-        """An existing cluster without the workers the work needs for ``worker_timeout``."""
+    def _give_up_after_timeout(self, wanted_timing: bool, running: bool = False) -> None:
+        """An existing cluster without the workers the work needs for ``worker_timeout``
+        (at the start, or ``running``)."""
         if self.local is not None:
             return  # the local cluster's own workers are started again until they cannot
-        lacking = time.monotonic() - self._had_workers
-        if lacking <= self.worker_timeout:
+        if time.monotonic() - self._had_workers <= self.worker_timeout:
             return
-        where = self.scheduler
-        if wanted_timing:
+        where, waited = self.scheduler, f"{self.worker_timeout:g} s (--worker-timeout)"
+        start = f"`dask worker {where} --nthreads 1"
+        if not wanted_timing:
+            raise EngineError(f"scheduler: {where} has had no worker for {waited}; start {start}`")
+        if running:
             raise EngineError(
-                f"scheduler: no worker of {where} has had the '{TIMING}' resource for "
-                f"{self.worker_timeout:g} s (--worker-timeout); the finished cases are stored; "
-                f"start one per host with `dask worker {where} --nthreads 1 --resources "
-                f"{TIMING}=1` (and resume)"
+                f"scheduler: no worker with the '{TIMING}' resource for {waited} (the cluster "
+                "lost its timing workers); the finished cases are stored: start a timing "
+                "worker and resume"
             )
         raise EngineError(
-            f"scheduler: {where} has had no worker for {self.worker_timeout:g} s "
-            f"(--worker-timeout); start workers with `dask worker {where} --nthreads 1`"
+            f"scheduler: no worker of {where} has the '{TIMING}' resource (waited {waited}); "
+            f"start one per host with {start} --resources {TIMING}=1`"
         )
 
     def workers(self) -> tuple[list[str], list[str]]:
@@ -203,7 +210,7 @@ class Engine:
         if view.timing or (view.workers and not wants_timing):
             self._had_workers = time.monotonic()
         else:
-            self._give_up_after_timeout(wants_timing)
+            self._give_up_after_timeout(wants_timing, running=True)
         self._stop_overdue(plan, view)
         return view
 
