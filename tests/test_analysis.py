@@ -91,6 +91,7 @@ def test_planar_scaling_scenario_tracks():
     assert tr.theta.shape == (201, 8)
 
 
+@pytest.mark.slow
 def test_analyze_cli_writes_the_section_into_a_run_report(tmp_path):
     assert (
         main(

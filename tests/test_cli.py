@@ -28,6 +28,7 @@ def quick_run(tmp_path_factory):
     return code, out
 
 
+@pytest.mark.slow
 def test_quick_run_writes_report_tables_and_figures(quick_run):
     code, out = quick_run
     assert code == 0
@@ -44,6 +45,7 @@ def test_quick_run_writes_report_tables_and_figures(quick_run):
     assert env["packages"]["numba"] and env["cores"] >= 1
 
 
+@pytest.mark.slow
 def test_reported_drift_and_error_equal_a_direct_track_call(quick_run):
     _, out = quick_run
     tracking = pd.read_csv(out / "results" / "tracking.csv")
@@ -55,6 +57,7 @@ def test_reported_drift_and_error_equal_a_direct_track_call(quick_run):
         assert row.max_position_error == pytest.approx(direct["max_position_error"], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_cross_validation_agrees_with_independent_solves_of_the_stored_stream(quick_run):
     import qpsolvers
 
@@ -108,6 +111,7 @@ def _stable(out):
     return a, b
 
 
+@pytest.mark.slow
 def test_resume_computes_only_the_rest_and_gives_identical_tables(tmp_path):
     full = tmp_path / "full"
     execute(_config(full))
@@ -131,6 +135,7 @@ def test_resume_computes_only_the_rest_and_gives_identical_tables(tmp_path):
         pd.testing.assert_frame_equal(a, b)
 
 
+@pytest.mark.slow
 def test_a_raising_solver_is_reported_and_the_run_goes_on(tmp_path):
     class Exploding:
         name = "exploding"

@@ -13,6 +13,8 @@ import pytest
 from rmpbench.cli import main
 from rmpbench.compare import compare_runs, load_run, parse_thresholds
 
+pytestmark = pytest.mark.slow  # every test uses two real runs (the `runs` fixture)
+
 RUN = ["run", "--scenarios", "five_star", "--solvers", "E47,daqp", "--quick"]
 #: the tables of a run made before rmpbench had timing tiers (its committed reference run then)
 REFERENCE = Path(__file__).resolve().parent / "data" / "run_without_tiers"

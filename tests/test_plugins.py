@@ -72,6 +72,7 @@ print(json.dumps({"plugins": PLUGINS, "errors": errors,
     assert any("'broken-one'" in w and "not loaded" in w for w in out["warnings"])
 
 
+@pytest.mark.slow
 def test_list_and_run_treat_the_plugin_like_any_other_solver(site, tmp_path):
     listing = _python(site, "", "-m", "rmpbench.cli", "list", "solvers")
     assert listing.returncode == 0, listing.stderr[-2000:]

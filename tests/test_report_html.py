@@ -152,6 +152,7 @@ def test_write_html_beside_report_md(tiny_report):
 # --------------------------------------------------------------------------- a run's page
 
 
+@pytest.mark.slow
 def test_run_writes_self_contained_report_html(quick_run):
     md = (quick_run / "report.md").read_text()
     html_path = quick_run / "report.html"
@@ -184,6 +185,7 @@ def _browser() -> tuple[str, str]:
     return browser, driver
 
 
+@pytest.mark.slow
 def test_report_html_in_headless_chromium(quick_run, tmp_path):
     browser, driver_path = _browser()
     webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed")

@@ -141,6 +141,7 @@ def test_the_fingerprint_covers_package_versions(monkeypatch):
     assert any(d.startswith("version numpy:") for d in differences(base, other))
 
 
+@pytest.mark.slow
 def test_every_record_carries_the_fingerprint_of_the_folder(small_run):
     _, out = small_run
     stored = json.loads((out / "settings.json").read_text())
@@ -157,6 +158,7 @@ def test_every_record_carries_the_fingerprint_of_the_folder(small_run):
         (["--quick", "--repeats", "2"], "run repeats: 1 there, 2 here"),
     ],
 )
+@pytest.mark.slow
 def test_other_settings_are_refused_with_exit_2_naming_them_folder_untouched(
     small_run, tmp_path, capsys, extra, named
 ):
@@ -168,6 +170,7 @@ def test_other_settings_are_refused_with_exit_2_naming_them_folder_untouched(
     assert snapshot(out) == before
 
 
+@pytest.mark.slow
 def test_records_without_a_fingerprint_are_refused(small_run, tmp_path, capsys):
     toml, out = _copy(small_run, tmp_path)
     (out / "settings.json").unlink()
@@ -184,6 +187,7 @@ def test_records_without_a_fingerprint_are_refused(small_run, tmp_path, capsys):
 # ------------------------------------------------------------------------- item 2: paths
 
 
+@pytest.mark.slow
 def test_scenarios_by_path_in_subfolders_with_odd_names_run_and_write_only_into_out(
     tmp_path, monkeypatch
 ):
@@ -219,6 +223,7 @@ def test_two_files_with_one_name_are_a_usage_error(tmp_path, capsys):
 # ------------------------------------------------------- item 3: the store survives anything
 
 
+@pytest.mark.slow
 def test_leftover_temporary_files_never_count_and_are_cleaned_at_start(small_run, tmp_path):
     toml, out = _copy(small_run, tmp_path)
     junk = [
@@ -236,6 +241,7 @@ def test_leftover_temporary_files_never_count_and_are_cleaned_at_start(small_run
     assert not any(p.exists() for p in junk)
 
 
+@pytest.mark.slow
 def test_a_truncated_record_is_missing_with_a_warning_and_rerun(small_run, tmp_path, capsys):
     toml, out = _copy(small_run, tmp_path)
     expected = _stable_tables(out)
@@ -251,6 +257,7 @@ def test_a_truncated_record_is_missing_with_a_warning_and_rerun(small_run, tmp_p
         pd.testing.assert_frame_equal(a, b)
 
 
+@pytest.mark.slow
 def test_truncated_arrays_make_their_case_missing_and_rerun(small_run, tmp_path, capsys):
     toml, out = _copy(small_run, tmp_path)
     stream = out / "streams" / "short.npz"
@@ -266,6 +273,7 @@ def test_truncated_arrays_make_their_case_missing_and_rerun(small_run, tmp_path,
         assert data["theta"].shape == (151, 6)
 
 
+@pytest.mark.slow
 def test_cases_that_ended_in_error_are_retried_on_resume(small_run, tmp_path):
     toml, out = _copy(small_run, tmp_path)
     rec = out / "cases" / "xval__short__daqp.json"
@@ -277,6 +285,7 @@ def test_cases_that_ended_in_error_are_retried_on_resume(small_run, tmp_path):
     assert again["status"] == "ok" and again["success_rate"] == 1.0
 
 
+@pytest.mark.slow
 def test_a_read_only_folder_exits_2_with_a_message(small_run, tmp_path, capsys, monkeypatch):
     toml, out = _copy(small_run, tmp_path)
     for path in [out, *out.rglob("*")]:
@@ -301,6 +310,7 @@ def test_a_read_only_folder_exits_2_with_a_message(small_run, tmp_path, capsys, 
     assert "rmpbench: error: cannot write" in err and "permission denied" in err
 
 
+@pytest.mark.slow
 def test_a_full_disk_exits_2_with_a_message(small_run, tmp_path, capsys, monkeypatch):
     toml, out = _copy(small_run, tmp_path)
 
@@ -313,6 +323,7 @@ def test_a_full_disk_exits_2_with_a_message(small_run, tmp_path, capsys, monkeyp
     assert not list(out.rglob(".tmp-*"))
 
 
+@pytest.mark.slow
 def test_a_folder_in_use_is_refused(small_run, tmp_path, capsys):
     toml, out = _copy(small_run, tmp_path)
     other = Store(out)
@@ -327,6 +338,7 @@ def test_a_folder_in_use_is_refused(small_run, tmp_path, capsys):
 # --------------------------------------------------------- item 5 (--quick) and 8 (the CLI)
 
 
+@pytest.mark.slow
 def test_quick_never_gives_a_scenario_without_steps(tmp_path):
     toml = short_toml(tmp_path, "brief", T=0.015)
     cfg = RunConfig(scenarios=[str(toml)], solvers=["E47"], tau=0.02, min_steps=20, quick=True)

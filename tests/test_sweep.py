@@ -78,6 +78,7 @@ def planar_sweep(tmp_path_factory):
     return toml, out, args
 
 
+@pytest.mark.slow
 def test_the_sweep_table_has_a_row_per_case_and_the_values_of_direct_closed_loops(
     planar_sweep,
 ):
@@ -102,6 +103,7 @@ def test_the_sweep_table_has_a_row_per_case_and_the_values_of_direct_closed_loop
         assert (out / "figures" / f"sweep_{param}.png").stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_a_sweep_resumes_and_refuses_another_grid(planar_sweep, capsys):
     _, out, args = planar_sweep
     before = {p.name: p.stat().st_mtime_ns for p in (out / "cases").glob("*.json")}
@@ -112,6 +114,7 @@ def test_a_sweep_resumes_and_refuses_another_grid(planar_sweep, capsys):
     assert "grid:" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_an_untimed_sweep_reports_no_times(tmp_path):
     out = tmp_path / "out"
     args = ["sweep", "--solvers", "E47", "--grid", "tau=0.02", "--untimed", "--out", str(out)]
