@@ -395,17 +395,16 @@ def test_an_external_cluster_without_workers_stops_after_the_worker_timeout(clus
 @pytest.mark.slow
 def test_provided_values_of_the_same_shape_each_reach_their_own_task():
     # a resume provides every stored stream as {"files": {...}}; scattered as a dict, each
-    # went to the dask key "files", so every cross-validation got the first stream
-    def show(value: dict) -> dict:
-        return {"got": value}
+    # went to the dask key "files", so two provided values alive at once were one: here a
+    # task that needs two; in a run, cross-validations of two scenarios in flight together
+    # (several timing hosts, on a resume), where it is a race
+    def show(a: dict, b: dict) -> dict:
+        return {"got": [a, b]}
 
-    got = {}
+    got = []
     with Engine(jobs=1) as engine:
         engine.provide("stream__a", {"files": {"streams/a.npz": 1}})
         engine.provide("stream__b", {"files": {"streams/b.npz": 2}})
-        tasks = [Task(f"xval__{s}", show, (Ref(f"stream__{s}"),)) for s in "ab"]
-        engine.run(tasks, lambda t, r: got.setdefault(t.key, r["got"]))
-    assert got == {
-        "xval__a": {"files": {"streams/a.npz": 1}},
-        "xval__b": {"files": {"streams/b.npz": 2}},
-    }
+        task = Task("xval", show, (Ref("stream__a"), Ref("stream__b")))
+        engine.run([task], lambda t, r: got.append(r["got"]))
+    assert got == [[{"files": {"streams/a.npz": 1}}, {"files": {"streams/b.npz": 2}}]]
