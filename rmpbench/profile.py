@@ -103,6 +103,7 @@ def run_config(
     front: bool = True,
     jobs: int = 1,
     scheduler: str | None = None,
+    worker_timeout: float | None = None,
 ) -> RunConfig:
     """The RunConfig of ``rmpbench run``: the run's own case set, then the paper's
     comparison (unless ``paper`` is False or the run is at preset "paper"), then the
@@ -135,6 +136,7 @@ def run_config(
         verdict_success=run.get("verdict_success", 0.99),
         jobs=jobs,
         scheduler=scheduler,
+        worker_timeout=worker_timeout,
         scenario_files=chosen.scenario_files,
     )
 

@@ -105,8 +105,9 @@ class RunConfig:
 
     ``scenarios`` are names from the catalogue or paths of .toml files (see
     :class:`rmpbench.scenario_set.ScenarioSet`). ``jobs``, ``scheduler`` say where the cases
-    run (a local cluster of ``jobs`` workers, or an existing dask scheduler); they do not
-    change the results.
+    run (a local cluster of ``jobs`` workers, or an existing dask scheduler), and
+    ``worker_timeout`` how long an existing cluster may lack the workers the cases need;
+    they do not change the results.
     """
 
     scenarios: list[str]
@@ -118,6 +119,7 @@ class RunConfig:
     grid: dict[str, list] | None = None
     jobs: int = 1
     scheduler: str | None = None
+    worker_timeout: float | None = None
     scenario_files: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -208,9 +210,9 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
                     stored = store.load_stream(c.stream_key.removeprefix("stream__"))
                     engine.provide(c.stream_key, {"files": {stream_file(c): stored}})
                 args = (*args, Ref(c.stream_key))
-            tasks.append(
-                Task(c.key, run_case, args, timed=c.timed, after=after if c.timed else (), info=c)
-            )
+            limit = config.settings.case_time_limit
+            wait = after if c.timed else ()
+            tasks.append(Task(c.key, run_case, args, c.timed, wait, info=c, time_limit=limit))
         return tasks
 
     return plan
@@ -249,13 +251,13 @@ class Recorder:
         self.rows: list[dict] = []
 
     def __call__(self, task: Any, result: Any) -> None:
-        from rmpbench.engine import TaskFailed
+        from rmpbench.engine import TaskFailed, TaskTimedOut
 
         case: Case | None = task.info
         if isinstance(result, TaskFailed):
             if case is None:  # a warm-up: the timed cases compile for themselves
                 return
-            timed_out = type(result).__name__ == "TaskTimedOut"
+            timed_out = isinstance(result, TaskTimedOut)
             status = CaseStatus.TIME_LIMIT if timed_out else CaseStatus.ERROR
             row = {"status": str(status), "message": str(result), **case.fields()}
             files: dict = {}
@@ -324,7 +326,8 @@ def execute(
     try:
         done = store.done_keys(fp) if resume else set()
         todo = [c for c in config.cases() if c.key not in done]
-        with Engine(jobs=config.jobs, scheduler=config.scheduler) as engine:
+        need_timing = any(c.timed for c in todo)
+        with Engine(config.jobs, config.scheduler, need_timing, config.worker_timeout) as engine:
             if announce:
                 announce(engine.describe())
             tasks = _plan(config, sources)(todo, done, store, engine)

@@ -118,6 +118,7 @@ class SweepSpec:
     out: str = "reports/sweep"
     jobs: int = 1
     scheduler: str | None = None
+    worker_timeout: float | None = None
     scenario_files: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -183,6 +184,7 @@ class SweepSpec:
             kind="sweep",
             jobs=self.jobs,
             scheduler=self.scheduler,
+            worker_timeout=self.worker_timeout,
             grid={k: list(v) for k, v in self.grid.items()},
         )
 

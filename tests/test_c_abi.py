@@ -453,13 +453,6 @@ def test_a_plugin_registers_a_c_solver_and_a_numba_kernel_that_run(site, tmp_pat
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="Engine.run fails every timed task when a warm-up it waits for (`after`) failed, "
-    "and the crashing solver's warm-up dies first: E47's cases become 'a task it needs "
-    "failed' and the report then raises KeyError 'internal_total' (fix in engine.py: only "
-    "a failed `refs` dependency fails its dependants)",
-)
 def test_a_segfaulting_solver_is_recorded_as_an_error_and_the_run_completes(site, tmp_path):
     crash = tiny(tmp_path, "crash", "*(volatile int *)0 = 1; return 0;")
     (site / "rmpbench_crash.py").write_text(

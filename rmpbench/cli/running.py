@@ -109,6 +109,15 @@ def _check_engine(args: argparse.Namespace) -> None:
         raise UsageError("--jobs: must be ≥ 1")
     if args.repeats is not None and args.repeats < 1:
         raise UsageError("--repeats: must be ≥ 1")
+    if args.worker_timeout is not None and not args.worker_timeout > 0:
+        raise UsageError("--worker-timeout: must be > 0 seconds")
+    if args.scheduler:  # before anything is made under --out
+        from rmpbench.engine import check_address
+
+        try:
+            args.scheduler = check_address(args.scheduler)
+        except ValueError as exc:
+            raise UsageError(f"--scheduler: {exc}") from None
 
 
 def _execute(config, args, argv, command: str) -> bool:
@@ -145,7 +154,7 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
         config = run_config(
             scenarios, solvers, out=out, preset=preset, quick=args.quick,
             repeats=args.repeats, paper=not args.no_paper, front=not args.no_front,
-            jobs=args.jobs, scheduler=args.scheduler,
+            jobs=args.jobs, scheduler=args.scheduler, worker_timeout=args.worker_timeout,
         )  # fmt: skip
     except ValueError as exc:
         raise UsageError(str(exc)) from None
@@ -193,7 +202,14 @@ def _sweep_spec(args: argparse.Namespace, out: str):
     if args.accuracy:
         spec_kw["accuracy"] = True
     try:
-        return SweepSpec(grid=grid, out=out, jobs=args.jobs, scheduler=args.scheduler, **spec_kw)
+        return SweepSpec(
+            grid=grid,
+            out=out,
+            jobs=args.jobs,
+            scheduler=args.scheduler,
+            worker_timeout=args.worker_timeout,
+            **spec_kw,
+        )
     except (TypeError, ValueError) as exc:
         raise UsageError(str(exc)) from None
 
@@ -206,7 +222,8 @@ def _front_config(args: argparse.Namespace, out: str):
     solvers = resolve_solvers(args.solvers or "all")
     preset = resolve_preset(args.preset) if args.preset else None
     config = run_config(scenarios, solvers, out=out, preset=preset, paper=False,
-                        jobs=args.jobs, scheduler=args.scheduler)  # fmt: skip
+                        jobs=args.jobs, scheduler=args.scheduler,
+                        worker_timeout=args.worker_timeout)  # fmt: skip
     config.case_sets = [s for s in config.case_sets if s.name == "front"] or config.case_sets[:1]
     config.kind = "front"
     return config
