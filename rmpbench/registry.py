@@ -105,9 +105,12 @@ def _populate() -> None:
     from rmpbench.backends.qpsolvers_backend import QpsolversBackend, installed_backends
     from rmpbench.plpe.methods import METHODS
     from rmpbench.plpe.solver import plpe_solver
+    from rmpbench.structured import make_solver as structured_solver
 
     for method in METHODS:
         _REGISTRY[method] = plpe_solver(method)
+    structured = structured_solver()  # the exact structured method, beside the six
+    _REGISTRY[structured.name] = structured
     _compiled_adapters()
     for name in installed_backends():
         _REGISTRY[name] = QpsolversBackend(name)

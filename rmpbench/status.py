@@ -21,7 +21,10 @@ class Status(IntEnum):
     - FAILED: a breakdown, an error, or a point that violates the constraints;
     - INACCURATE: the solver said solved, but the scaled KKT residuals exceed the preset's
       tolerance (the residuals are kept with the answer);
-    - NOT_RUN: the step was never attempted (a closed loop stopped at its time limit).
+    - NOT_RUN: the step was never attempted (a closed loop stopped at its time limit);
+    - NOT_APPLICABLE: the solver does not apply to the problem (a structured method on a
+      dense H), refused before solving; its label is "n/a" (as
+      :attr:`rmpbench.words.CaseStatus.NOT_APPLICABLE`), never a failure.
     """
 
     SOLVED = 0
@@ -31,11 +34,13 @@ class Status(IntEnum):
     FAILED = 4
     INACCURATE = 5
     NOT_RUN = 6
+    NOT_APPLICABLE = 7
 
     @property
     def label(self) -> str:
-        """The lower-case name used in tables and messages ("solved", "max_iter", …)."""
-        return self.name.lower()
+        """The lower-case name used in tables and messages ("solved", "max_iter", …; "n/a"
+        for NOT_APPLICABLE)."""
+        return "n/a" if self is Status.NOT_APPLICABLE else self.name.lower()
 
     def __str__(self) -> str:
         return self.label
@@ -46,6 +51,8 @@ class Status(IntEnum):
         if isinstance(value, cls):
             return value
         if isinstance(value, str):
+            if value == Status.NOT_APPLICABLE.label:
+                return Status.NOT_APPLICABLE
             try:
                 return cls[value.upper()]
             except KeyError:

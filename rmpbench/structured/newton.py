@@ -1,0 +1,221 @@
+"""The kernel of dual-newton: exact generalized Newton on the m multipliers of the RMP QP.
+
+The QP min ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub (eqs. (11)-(13)) with H = diag(h) > 0
+has the dual (14)-(16). For the multipliers y = ς of the m equality rows, the minimiser of
+the Lagrangian over the box is explicit,
+
+    x(y) = clip(H⁻¹(Jᵀy − c), lb, ub),
+
+and the dual function g(y) = min over the box of ½xᵀHx + cᵀx − yᵀ(Jx − rdot) is concave,
+piecewise quadratic and C¹, with ∇g(y) = −F(y), F(y) = J x(y) − rdot. F is affine on each
+*piece* (a fixed status, lower / free / upper, of every variable), with Jacobian
+J D H⁻¹ Jᵀ, D the 0/1 diagonal of the free variables.
+
+**Exactness.** At every y, x(y) lies in the box and satisfies stationarity (15) with
+℘⁻ − ℘⁺ = Hx + c − Jᵀy, dual feasibility (16) and complementarity, by construction; only
+Jx = rdot is open, and it is F(y) = 0 (an answer with F(y) = f is the exact optimum of the
+problem with rdot + f). The generalized Newton step (J D H⁻¹ Jᵀ) Δ = −F lands on the zero
+of the current piece's affine F: where the free set at y + Δ repeats, F vanishes there to
+rounding. The kernel stops when every |F_r| ≤ rounding·(|rdot_r| + Σⱼ|J_rj xⱼ|), checks the
+bounds and complementarity of (x, y) once more (:func:`kkt_holds`) and only then answers
+SOLVED, with U = [x; y] in the paper's sign Hx + c = Jᵀς + ℘⁻ − ℘⁺. From the previous
+step's y (warm), one step is exact whenever the free set has not changed.
+
+**Globalization.** A full Newton step is kept when it solves the problem or raises g by at
+least ``armijo`` × its slope; otherwise, and after every regularized step, the exact line
+search of :mod:`rmpbench.structured.linesearch` on the concave dual takes the step. Both
+are counted (info[2] per solve, ``state.counts`` over a state's solves).
+
+**Degenerate free sets.** Where J D H⁻¹ Jᵀ has a pivot ratio under ``rcond`` (fewer than m
+free variables, every variable at a bound, J rank-deficient) it gets δI, δ =
+``regularization`` × the largest diagonal of J H⁻¹ Jᵀ (1 when J = 0), and the step goes
+through the line search: Δ is an ascent direction, and a step along the null space of
+J D H⁻¹ Jᵀ either finds the optimum or shows the dual unbounded. Whatever the path, the
+answer is only SOLVED when F vanishes to rounding at the x(y) returned.
+
+**Infeasibility.** When φ' stays positive along a direction (the dual unbounded), or after
+``max_steps`` for d = −F, a direction d with dᵀrdot − max over the box of dᵀJx above
+rounding is a Farkas certificate: status INFEASIBLE, d in ``state.certificate``. An
+infeasible problem never reaches SOLVED (F cannot vanish).
+
+iterations = the Newton directions computed (0 when the warm start is already optimal).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from rmpbench.status import Status
+from rmpbench.structured.evaluation import dual_value, evaluate, rounding_floor, same_piece
+from rmpbench.structured.linesearch import LS_NO_ASCENT, LS_UNBOUNDED, certify, line_search
+from rmpbench.structured.spd import factor, solve, solve3
+
+_SOLVED = int(Status.SOLVED)
+_MAX_ITER = int(Status.MAX_ITER)
+_INFEASIBLE = int(Status.INFEASIBLE)
+_FAILED = int(Status.FAILED)
+_INACCURATE = int(Status.INACCURATE)
+
+
+@njit(cache=True, inline="always")
+def newton_matrix(state, qp, b, shift):
+    """state.M (lower triangle) ← J D H⁻¹ Jᵀ + shift·I, D the free variables of X[b]
+    (lbᵢ < xᵢ < ubᵢ)."""
+    J = qp.J
+    lb = qp.lb
+    ub = qp.ub
+    m, n = J.shape
+    M = state.M
+    d = state.size  # scratch: D H⁻¹
+    for i in range(n):
+        x = state.X[b, i]
+        d[i] = state.hinv[i] if lb[i] < x < ub[i] else 0.0
+    for p in range(m):
+        for q in range(p + 1):
+            s = 0.0
+            for i in range(n):
+                s += J[p, i] * d[i] * J[q, i]
+            M[p, q] = s
+        M[p, p] += shift
+
+
+@njit(cache=True, inline="always")
+def _direction3(state, qp, b):
+    """For m = 3: J D H⁻¹ Jᵀ summed in scalars and Δ = −M⁻¹F by its adjugate; False when
+    the matrix is singular to rcond (then the generic path regularizes it)."""
+    J = qp.J
+    lb = qp.lb
+    ub = qp.ub
+    X = state.X
+    m00 = 0.0
+    m10 = 0.0
+    m11 = 0.0
+    m20 = 0.0
+    m21 = 0.0
+    m22 = 0.0
+    for i in range(X.shape[1]):
+        x = X[b, i]
+        if lb[i] < x < ub[i]:
+            d = state.hinv[i]
+            j0 = J[0, i]
+            j1 = J[1, i]
+            j2 = J[2, i]
+            d0 = d * j0
+            d1 = d * j1
+            d2 = d * j2
+            m00 += d0 * j0
+            m10 += d1 * j0
+            m11 += d1 * j1
+            m20 += d2 * j0
+            m21 += d2 * j1
+            m22 += d2 * j2
+    delta = state.delta
+    delta[0] = state.F[b, 0]
+    delta[1] = state.F[b, 1]
+    delta[2] = state.F[b, 2]
+    return solve3(m00, m10, m11, m20, m21, m22, state.rcond, delta)
+
+
+@njit(cache=True, inline="always")
+def _shift(state, qp):
+    """δ = regularization × the largest diagonal of J H⁻¹ Jᵀ (1 when J = 0)."""
+    J = qp.J
+    m, n = J.shape
+    scale = 0.0
+    for p in range(m):
+        s = 0.0
+        for i in range(n):
+            s += J[p, i] * J[p, i] * state.hinv[i]
+        scale = max(scale, s)
+    return state.regularization * scale if scale > 0.0 else 1.0
+
+
+@njit(cache=True, inline="always")
+def newton_direction(state, qp, b):
+    """state.delta ← Δ solving (J D H⁻¹ Jᵀ [+ δI]) Δ = −F(Y[b]).
+
+    Returns 0 (the exact Newton step), 1 (regularized: the matrix's pivot ratio was under
+    rcond), or −1 (no factor even with δ: non-finite data).
+    """
+    m = qp.J.shape[0]
+    if m == 3 and _direction3(state, qp, b):
+        return 0
+    code = 0
+    newton_matrix(state, qp, b, 0.0)
+    if not factor(state.M, m, state.rcond):
+        newton_matrix(state, qp, b, _shift(state, qp))
+        if not factor(state.M, m, 0.0):
+            return -1
+        code = 1
+    for r in range(m):
+        state.delta[r] = -state.F[b, r]
+    solve(state.M, m, state.delta)
+    return code
+
+
+@njit(cache=True, inline="always")
+def step_to(state, b, t, tau):
+    """Y[t] ← Y[b] + tau·Δ."""
+    for r in range(state.Y.shape[1]):
+        state.Y[t, r] = state.Y[b, r] + tau * state.delta[r]
+
+
+@njit(cache=True, inline="always")
+def sufficient_ascent(state, qp, b, t):
+    """The full step from Y[b] to Y[t] raised g by ≥ armijo × its slope −F(Y[b])ᵀΔ."""
+    slope = 0.0
+    for r in range(state.Y.shape[1]):
+        slope -= state.F[b, r] * state.delta[r]
+    gain = dual_value(state, qp, t) - dual_value(state, qp, b)
+    return slope > 0.0 and gain >= state.armijo * slope
+
+
+@njit(cache=True, inline="always")
+def iterate(state, qp):
+    """Newton from y = Y[0] (see the module docstring).
+
+    Returns (status, steps, b, searches, regularized, residual): b the buffer of the last
+    iterate, searches the line searches, regularized the regularized steps, residual the
+    relative ‖F‖ at the last iterate.
+    """
+    floor = rounding_floor(qp.c.shape[0], qp.rdot.shape[0])
+    b = 0
+    res = evaluate(state, qp, b)
+    steps = 0
+    searches = 0
+    regularized = 0
+    done = res <= floor
+    while not done:
+        if steps >= state.max_steps:
+            status = _INFEASIBLE if certify(state, qp, b, False) else _MAX_ITER
+            return status, steps, b, searches, regularized, res
+        code = newton_direction(state, qp, b)
+        if code < 0:
+            return _FAILED, steps, b, searches, regularized, res
+        steps += 1
+        t = 1 - b
+        if code == 0:
+            step_to(state, b, t, 1.0)
+            res_t = evaluate(state, qp, t)
+            # exact: the step stayed on its piece, so F vanished to the solve's rounding
+            done = res_t <= floor or (res_t <= state.rounding and same_piece(state, qp, b, t))
+            if done or sufficient_ascent(state, qp, b, t):
+                b = t
+                res = res_t
+                continue
+        else:
+            regularized += 1
+        searches += 1
+        outcome, tau = line_search(state, qp, b)
+        if outcome == LS_NO_ASCENT:
+            return _INACCURATE, steps, b, searches, regularized, res
+        if outcome == LS_UNBOUNDED:
+            if certify(state, qp, b, True):
+                return _INFEASIBLE, steps, b, searches, regularized, res
+            if not tau > 0.0:
+                return _INACCURATE, steps, b, searches, regularized, res
+        step_to(state, b, t, tau)
+        res = evaluate(state, qp, t)
+        b = t
+        done = res <= floor
+    return _SOLVED, steps, b, searches, regularized, res
