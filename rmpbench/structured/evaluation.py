@@ -87,7 +87,7 @@ def _evaluate3(state, qp, b):
     return worst
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _evaluate_rows(state, qp, b):
     """:func:`evaluate` for any m (row-wise passes, T = state.size the sizes of the xⱼ)."""
     J = qp.J
@@ -161,7 +161,7 @@ def same_piece(state, qp, b, t):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def dual_value(state, qp, b):
     """g(Y[b]) = ½xᵀHx + cᵀx − yᵀ(Jx − rdot) at x = X[b] = Σᵢ xᵢ(½hᵢxᵢ − aᵢ) + yᵀrdot."""
     g = 0.0

@@ -81,7 +81,7 @@ def _breakpoints(state, qp, b):
     return k
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def line_search(state, qp, b):
     """The exact maximiser of φ(t) = g(Y[b] + t·δ) on [0, ∞) (see the module docstring).
 
@@ -125,7 +125,7 @@ def line_search(state, qp, b):
     return LS_STEP, t_lo + d_lo * (t_hi - t_lo) / (d_lo - d_hi)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def certify(state, qp, b, use_delta):
     """Whether d (state.delta if ``use_delta``, else −F(Y[b])), scaled to ‖d‖∞ = 1, is a
     Farkas certificate: dᵀrdot − max over the box of dᵀJx > rounding × (Σ|d_r rdot_r| +

@@ -48,7 +48,7 @@ from numba import njit
 from rmpbench.status import Status
 from rmpbench.structured.evaluation import dual_value, evaluate, rounding_floor, same_piece
 from rmpbench.structured.linesearch import LS_NO_ASCENT, LS_UNBOUNDED, certify, line_search
-from rmpbench.structured.spd import factor, solve, solve3
+from rmpbench.structured.spd import factor, pivoted_solve, solve, solve3
 
 _SOLVED = int(Status.SOLVED)
 _MAX_ITER = int(Status.MAX_ITER)
@@ -58,25 +58,25 @@ _INACCURATE = int(Status.INACCURATE)
 
 
 @njit(cache=True, inline="always")
-def newton_matrix(state, qp, b, shift):
-    """state.M (lower triangle) ← J D H⁻¹ Jᵀ + shift·I, D the free variables of X[b]
-    (lbᵢ < xᵢ < ubᵢ)."""
+def newton_matrix(state, qp, b, weight):
+    """state.M (full) ← J W Jᵀ, W = H⁻¹ on the free variables of X[b] (lbᵢ < xᵢ < ubᵢ) and
+    ``weight`` × H⁻¹ on the others: J D H⁻¹ Jᵀ for weight 0."""
     J = qp.J
     lb = qp.lb
     ub = qp.ub
     m, n = J.shape
     M = state.M
-    d = state.size  # scratch: D H⁻¹
+    d = state.size  # scratch: W
     for i in range(n):
         x = state.X[b, i]
-        d[i] = state.hinv[i] if lb[i] < x < ub[i] else 0.0
+        d[i] = state.hinv[i] if lb[i] < x < ub[i] else weight * state.hinv[i]
     for p in range(m):
         for q in range(p + 1):
             s = 0.0
             for i in range(n):
                 s += J[p, i] * d[i] * J[q, i]
             M[p, q] = s
-        M[p, p] += shift
+            M[q, p] = s
 
 
 @njit(cache=True, inline="always")
@@ -116,41 +116,37 @@ def _direction3(state, qp, b):
     return solve3(m00, m10, m11, m20, m21, m22, state.rcond, delta)
 
 
-@njit(cache=True, inline="always")
-def _shift(state, qp):
-    """δ = regularization × the largest diagonal of J H⁻¹ Jᵀ (1 when J = 0)."""
-    J = qp.J
-    m, n = J.shape
-    scale = 0.0
-    for p in range(m):
-        s = 0.0
-        for i in range(n):
-            s += J[p, i] * J[p, i] * state.hinv[i]
-        scale = max(scale, s)
-    return state.regularization * scale if scale > 0.0 else 1.0
+@njit(cache=True)
+def _direction_rows(state, qp, b):
+    """:func:`newton_direction` where m ≠ 3 or the 3×3 solve found J D H⁻¹ Jᵀ singular
+    (compiled on its own: the hot path of m = 3 stays small)."""
+    m = qp.J.shape[0]
+    delta = state.delta
+    if m != 3:
+        newton_matrix(state, qp, b, 0.0)
+        if factor(state.M, m, state.rcond):
+            for r in range(m):
+                delta[r] = -state.F[b, r]
+            solve(state.M, m, delta)
+            return 0
+    for r in range(m):
+        delta[r] = state.F[b, r]
+    newton_matrix(state, qp, b, state.regularization)
+    pivoted_solve(state.M, m, state.perm, state.rcond, delta, state.zm)
+    return 1
 
 
 @njit(cache=True, inline="always")
 def newton_direction(state, qp, b):
-    """state.delta ← Δ solving (J D H⁻¹ Jᵀ [+ δI]) Δ = −F(Y[b]).
-
-    Returns 0 (the exact Newton step), 1 (regularized: the matrix's pivot ratio was under
-    rcond), or −1 (no factor even with δ: non-finite data).
-    """
-    m = qp.J.shape[0]
-    if m == 3 and _direction3(state, qp, b):
+    """state.delta ← Δ for y = Y[b]: the Newton step (J D H⁻¹ Jᵀ) Δ = −F(y) (returns 0),
+    or, where J D H⁻¹ Jᵀ has a pivot ratio ≤ rcond, the basic solution of
+    (J D H⁻¹ Jᵀ + δ J (I − D) H⁻¹ Jᵀ) Δ = −F, δ = regularization, by the pivoted solve that
+    drops the directions under rcond (returns 1): the variables at a bound count with
+    weight δ, so that Δ also moves y where no free variable answers, and no step is taken
+    along a null space of J D H⁻¹ Jᵀ + δ·(…) (J rank-deficient: rounding only)."""
+    if qp.J.shape[0] == 3 and _direction3(state, qp, b):
         return 0
-    code = 0
-    newton_matrix(state, qp, b, 0.0)
-    if not factor(state.M, m, state.rcond):
-        newton_matrix(state, qp, b, _shift(state, qp))
-        if not factor(state.M, m, 0.0):
-            return -1
-        code = 1
-    for r in range(m):
-        state.delta[r] = -state.F[b, r]
-    solve(state.M, m, state.delta)
-    return code
+    return _direction_rows(state, qp, b)
 
 
 @njit(cache=True, inline="always")
@@ -160,7 +156,7 @@ def step_to(state, b, t, tau):
         state.Y[t, r] = state.Y[b, r] + tau * state.delta[r]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def sufficient_ascent(state, qp, b, t):
     """The full step from Y[b] to Y[t] raised g by ≥ armijo × its slope −F(Y[b])ᵀΔ."""
     slope = 0.0
@@ -208,7 +204,11 @@ def iterate(state, qp):
         searches += 1
         outcome, tau = line_search(state, qp, b)
         if outcome == LS_NO_ASCENT:
-            return _INACCURATE, steps, b, searches, regularized, res
+            # no ascent left from y: F has vanished to rounding, or it is a certificate
+            if res <= state.rounding:
+                return _SOLVED, steps, b, searches, regularized, res
+            status = _INFEASIBLE if certify(state, qp, b, False) else _INACCURATE
+            return status, steps, b, searches, regularized, res
         if outcome == LS_UNBOUNDED:
             if certify(state, qp, b, True):
                 return _INFEASIBLE, steps, b, searches, regularized, res
@@ -216,6 +216,6 @@ def iterate(state, qp):
                 return _INACCURATE, steps, b, searches, regularized, res
         step_to(state, b, t, tau)
         res = evaluate(state, qp, t)
+        done = res <= floor or (res <= state.rounding and same_piece(state, qp, b, t))
         b = t
-        done = res <= floor
     return _SOLVED, steps, b, searches, regularized, res

@@ -82,3 +82,66 @@ def solve3(m00, m10, m11, m20, m21, m22, rcond, v):
     v[1] = s * (c01 * f0 + c11 * f1 + c12 * f2)
     v[2] = s * (c02 * f0 + c12 * f1 + c22 * f2)
     return True
+
+
+@njit(cache=True, inline="always")
+def pivoted_solve(M, m, perm, tol, v, z):
+    """v ← Δ, a basic solution of M Δ = −v, for a symmetric positive semidefinite M (full
+    storage, overwritten) by LDLᵀ with complete symmetric pivoting, stopped where the
+    largest remaining pivot is ≤ ``tol`` × the largest diagonal entry: the directions it
+    drops (a null space of M, rounding included) get no step. ``perm`` (m,) int64 and
+    ``z`` (m,) are scratch. Returns the rank kept."""
+    scale = 0.0
+    for i in range(m):
+        perm[i] = i
+        if M[i, i] > scale:
+            scale = M[i, i]
+    k = 0
+    for j in range(m):
+        p = j
+        best = M[j, j]
+        for i in range(j + 1, m):
+            if M[i, i] > best:
+                best = M[i, i]
+                p = i
+        if not (scale > 0.0 and best > tol * scale):
+            break
+        if p != j:
+            for q in range(m):
+                t = M[j, q]
+                M[j, q] = M[p, q]
+                M[p, q] = t
+            for q in range(m):
+                t = M[q, j]
+                M[q, j] = M[q, p]
+                M[q, p] = t
+            i_j = perm[j]
+            perm[j] = perm[p]
+            perm[p] = i_j
+        d = M[j, j]
+        for i in range(j + 1, m):
+            M[i, j] /= d
+        for i in range(j + 1, m):
+            for q in range(j + 1, m):
+                M[i, q] -= M[i, j] * M[q, j] * d
+        k += 1
+    # P M Pᵀ = L D Lᵀ on the kept rank: L D Lᵀ z = −P v there, z = 0 beyond, Δ = Pᵀ z
+    for i in range(m):
+        z[i] = -v[perm[i]]
+    for i in range(k):
+        s = z[i]
+        for q in range(i):
+            s -= M[i, q] * z[q]
+        z[i] = s
+    for i in range(k):
+        z[i] /= M[i, i]
+    for i in range(k - 1, -1, -1):
+        s = z[i]
+        for q in range(i + 1, k):
+            s -= M[q, i] * z[q]
+        z[i] = s
+    for i in range(k, m):
+        z[i] = 0.0
+    for i in range(m):
+        v[perm[i]] = z[i]
+    return k

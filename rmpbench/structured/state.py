@@ -38,7 +38,7 @@ DUAL_NEWTON_SPEC: dict[str, SettingSpec] = {
         float,
         0.0,
         strict=True,
-        doc="δ added to a singular J D H⁻¹ Jᵀ, relative to the largest diagonal of J H⁻¹ Jᵀ",
+        doc="where J D H⁻¹ Jᵀ is singular, the bounded variables count with this weight δ",
     ),
     "armijo": SettingSpec(
         float,
@@ -100,6 +100,8 @@ class DualNewtonState(NamedTuple):
     X: np.ndarray
     F: np.ndarray
     size: np.ndarray
+    perm: np.ndarray
+    zm: np.ndarray
     M: np.ndarray
     delta: np.ndarray
     w: np.ndarray
@@ -178,6 +180,8 @@ def make_state(
         X=np.zeros((2, n)),
         F=np.zeros((2, m)),
         size=np.zeros(n),
+        perm=np.zeros(m, dtype=np.int64),
+        zm=np.zeros(m),
         M=np.zeros((m, m)),
         delta=np.zeros(m),
         w=np.zeros(n),
