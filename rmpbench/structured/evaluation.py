@@ -139,8 +139,10 @@ def evaluate(state, qp, b):
     """From y = Y[b]: A[b] = Jᵀy − c, X[b] = x(y), F[b] = F(y).
 
     Returns the relative residual maxᵣ |F_r| / S_r, S_r = |rdot_r| + Σⱼ |J_rj| Tⱼ the size
-    of what F_r is computed from: Tⱼ = |xⱼ| at a bound, (|cⱼ| + Σᵣ|J_rj y_r|)/hⱼ for a free
-    xⱼ (the terms whose difference is xⱼ); NaN with a NaN anywhere.
+    of what F_r is computed from: Tⱼ = |xⱼ| at a bound and (|cⱼ| + Σᵣ|J_rj y_r|)/hⱼ for a
+    free xⱼ = (Σᵣ J_rj y_r − cⱼ)/hⱼ (the terms whose difference it is; the capped
+    regularized steps keep y from the far ends of an unbounded set of dual optima, where
+    this would excuse a lot); NaN with a NaN anywhere.
     """
     if qp.J.shape[0] == 3:
         return _evaluate3(state, qp, b)

@@ -31,20 +31,23 @@ LS_NO_ASCENT = 2
 
 
 @njit(cache=True, inline="always")
-def slope(state, qp, b, t, rdelta):
-    """φ'(t) for y = Y[b] (its a = Jᵀy − c in A[b]) along state.delta (w = Jᵀδ in state.w,
-    rdelta = rdotᵀδ)."""
+def slope(state, qp, b, t, rdelta, rsize):
+    """(φ'(t), the size of its terms) for y = Y[b] (its a = Jᵀy − c in A[b]) along
+    state.delta (w = Jᵀδ in state.w, rdelta = rdotᵀδ, rsize = Σ|rdot_r δ_r|): a slope
+    within rounding × that size is zero to rounding."""
     lb = qp.lb
     ub = qp.ub
     A = state.A
     w = state.w
     hinv = state.hinv
     s = rdelta
+    size = rsize
     for i in range(w.shape[0]):
         v = (A[b, i] + t * w[i]) * hinv[i]
         x = lb[i] if v < lb[i] else (ub[i] if v > ub[i] else v)
         s -= w[i] * x
-    return s
+        size += abs(w[i] * x)
+    return s, size
 
 
 @njit(cache=True, inline="always")
@@ -83,26 +86,30 @@ def _breakpoints(state, qp, b):
 
 @njit(cache=True)
 def line_search(state, qp, b):
-    """The exact maximiser of φ(t) = g(Y[b] + t·δ) on [0, ∞) (see the module docstring).
+    """The exact maximiser of φ(t) = g(Y[b] + t·δ) on [0, ∞) (see the module docstring),
+    a slope within rounding × the size of its terms counting as zero.
 
-    Returns (code, t): LS_STEP and t* > 0 with φ'(t*) = 0; LS_UNBOUNDED and the last
+    Returns (code, t): LS_STEP and t* > 0 where φ' reaches zero; LS_UNBOUNDED and the last
     breakpoint (0 if none), φ' staying positive beyond it; LS_NO_ASCENT and 0 when
-    φ'(0) ≤ 0 (δ is no ascent direction: F is at the level of rounding).
+    φ'(0) is not positive (δ is no ascent direction: F is at the level of rounding).
     """
     J = qp.J
     m, n = J.shape
     delta = state.delta
     w = state.w
     rdelta = 0.0
+    rsize = 0.0
     for r in range(m):
         rdelta += qp.rdot[r] * delta[r]
+        rsize += abs(qp.rdot[r] * delta[r])
     for i in range(n):
         s = 0.0
         for r in range(m):
             s += J[r, i] * delta[r]
         w[i] = s
-    d_lo = slope(state, qp, b, 0.0, rdelta)
-    if not d_lo > 0.0:
+    rounding = state.rounding
+    d_lo, size = slope(state, qp, b, 0.0, rdelta, rsize)
+    if not d_lo > rounding * size:
         return LS_NO_ASCENT, 0.0
     k = _breakpoints(state, qp, b)
     breaks = state.breaks
@@ -111,8 +118,8 @@ def line_search(state, qp, b):
     d_hi = 0.0
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        d_mid = slope(state, qp, b, breaks[mid], rdelta)
-        if d_mid > 0.0:
+        d_mid, size = slope(state, qp, b, breaks[mid], rdelta, rsize)
+        if d_mid > rounding * size:
             lo = mid
             d_lo = d_mid
         else:
@@ -122,6 +129,8 @@ def line_search(state, qp, b):
     if hi == k:
         return LS_UNBOUNDED, t_lo
     t_hi = breaks[hi]
+    if not d_hi < 0.0:
+        return LS_STEP, t_hi  # φ' at zero to rounding from t_hi on
     return LS_STEP, t_lo + d_lo * (t_hi - t_lo) / (d_lo - d_hi)
 
 

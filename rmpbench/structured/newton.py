@@ -59,8 +59,9 @@ _INACCURATE = int(Status.INACCURATE)
 
 @njit(cache=True, inline="always")
 def newton_matrix(state, qp, b, weight):
-    """state.M (full) ← J W Jᵀ, W = H⁻¹ on the free variables of X[b] (lbᵢ < xᵢ < ubᵢ) and
-    ``weight`` × H⁻¹ on the others: J D H⁻¹ Jᵀ for weight 0."""
+    """state.M (full) ← J W Jᵀ, W = H⁻¹ on the free variables of X[b] (lbᵢ < xᵢ < ubᵢ),
+    ``weight`` × H⁻¹ on the others with lbᵢ < ubᵢ, 0 on fixed ones: J D H⁻¹ Jᵀ for weight
+    0."""
     J = qp.J
     lb = qp.lb
     ub = qp.ub
@@ -69,7 +70,10 @@ def newton_matrix(state, qp, b, weight):
     d = state.size  # scratch: W
     for i in range(n):
         x = state.X[b, i]
-        d[i] = state.hinv[i] if lb[i] < x < ub[i] else weight * state.hinv[i]
+        if lb[i] < x < ub[i]:
+            d[i] = state.hinv[i]
+        else:  # a fixed variable (lb = ub) never moves: no weight
+            d[i] = weight * state.hinv[i] if lb[i] < ub[i] else 0.0
     for p in range(m):
         for q in range(p + 1):
             s = 0.0
@@ -117,7 +121,7 @@ def _direction3(state, qp, b):
 
 
 @njit(cache=True)
-def _direction_rows(state, qp, b):
+def _direction_rows(state, qp, b, res):
     """:func:`newton_direction` where m ≠ 3 or the 3×3 solve found J D H⁻¹ Jᵀ singular
     (compiled on its own: the hot path of m = 3 stays small)."""
     m = qp.J.shape[0]
@@ -131,22 +135,23 @@ def _direction_rows(state, qp, b):
             return 0
     for r in range(m):
         delta[r] = state.F[b, r]
-    newton_matrix(state, qp, b, state.regularization)
+    newton_matrix(state, qp, b, max(state.regularization, res))
     pivoted_solve(state.M, m, state.perm, state.rcond, delta, state.zm)
     return 1
 
 
 @njit(cache=True, inline="always")
-def newton_direction(state, qp, b):
+def newton_direction(state, qp, b, res):
     """state.delta ← Δ for y = Y[b]: the Newton step (J D H⁻¹ Jᵀ) Δ = −F(y) (returns 0),
     or, where J D H⁻¹ Jᵀ has a pivot ratio ≤ rcond, the basic solution of
-    (J D H⁻¹ Jᵀ + δ J (I − D) H⁻¹ Jᵀ) Δ = −F, δ = regularization, by the pivoted solve that
-    drops the directions under rcond (returns 1): the variables at a bound count with
-    weight δ, so that Δ also moves y where no free variable answers, and no step is taken
-    along a null space of J D H⁻¹ Jᵀ + δ·(…) (J rank-deficient: rounding only)."""
+    (J D H⁻¹ Jᵀ + δ J (I − D) H⁻¹ Jᵀ) Δ = −F, δ = max(regularization, res), res the
+    relative ‖F(y)‖, by the pivoted solve that drops the directions under rcond (returns
+    1): the variables at a bound count with weight δ, so that Δ also moves y where no free
+    variable answers, by a step that shrinks with F (as Levenberg–Marquardt's), and no
+    step is taken along a null space of the matrix (J rank-deficient: rounding only)."""
     if qp.J.shape[0] == 3 and _direction3(state, qp, b):
         return 0
-    return _direction_rows(state, qp, b)
+    return _direction_rows(state, qp, b, res)
 
 
 @njit(cache=True, inline="always")
@@ -166,9 +171,43 @@ def sufficient_ascent(state, qp, b, t):
     return slope > 0.0 and gain >= state.armijo * slope
 
 
+@njit(cache=True)
+def _searched(state, qp, b, res, capped):
+    """The exact line search from Y[b] along Δ: (−1, the step length, at most 1 when
+    ``capped``: a regularized direction), or (the status to stop with, 0): SOLVED where no
+    ascent is left and F has vanished to rounding, INFEASIBLE with a certificate (Δ, or
+    −F), else INACCURATE."""
+    outcome, tau = line_search(state, qp, b)
+    if capped and outcome != LS_NO_ASCENT:
+        if outcome == LS_UNBOUNDED and certify(state, qp, b, True):
+            return _INFEASIBLE, 0.0
+        return -1, min(tau, 1.0) if tau > 0.0 else 1.0
+    if outcome == LS_NO_ASCENT:
+        if res <= state.rounding:
+            return _SOLVED, 0.0
+        return (_INFEASIBLE if certify(state, qp, b, False) else _INACCURATE), 0.0
+    if outcome == LS_UNBOUNDED:
+        if certify(state, qp, b, True):
+            return _INFEASIBLE, 0.0
+        if not tau > 0.0:
+            return _INACCURATE, 0.0
+    return -1, tau
+
+
+@njit(cache=True)
+def _exhausted(state, qp, b):
+    """The status after max_steps: INFEASIBLE when −F(Y[b]) is a certificate, else
+    MAX_ITER."""
+    return _INFEASIBLE if certify(state, qp, b, False) else _MAX_ITER
+
+
 @njit(cache=True, inline="always")
 def iterate(state, qp):
     """Newton from y = Y[0] (see the module docstring).
+
+    Each pass takes a step from Y[b] to Y[t]: the full Newton step, kept when it is exact
+    (F vanished and the free set repeated, or F at the floor of its own rounding) or
+    raises g enough; else (and after a regularized direction) the exact line search's.
 
     Returns (status, steps, b, searches, regularized, residual): b the buffer of the last
     iterate, searches the line searches, regularized the regularized steps, residual the
@@ -176,46 +215,45 @@ def iterate(state, qp):
     """
     floor = rounding_floor(qp.c.shape[0], qp.rdot.shape[0])
     b = 0
+    t = 1
     res = evaluate(state, qp, b)
     steps = 0
     searches = 0
     regularized = 0
+    status = _SOLVED
+    search = False
+    capped = False
     done = res <= floor
     while not done:
-        if steps >= state.max_steps:
-            status = _INFEASIBLE if certify(state, qp, b, False) else _MAX_ITER
-            return status, steps, b, searches, regularized, res
-        code = newton_direction(state, qp, b)
-        if code < 0:
-            return _FAILED, steps, b, searches, regularized, res
-        steps += 1
-        t = 1 - b
-        if code == 0:
-            step_to(state, b, t, 1.0)
-            res_t = evaluate(state, qp, t)
-            # exact: the step stayed on its piece, so F vanished to the solve's rounding
-            done = res_t <= floor or (res_t <= state.rounding and same_piece(state, qp, b, t))
-            if done or sufficient_ascent(state, qp, b, t):
-                b = t
-                res = res_t
-                continue
-        else:
-            regularized += 1
-        searches += 1
-        outcome, tau = line_search(state, qp, b)
-        if outcome == LS_NO_ASCENT:
-            # no ascent left from y: F has vanished to rounding, or it is a certificate
-            if res <= state.rounding:
-                return _SOLVED, steps, b, searches, regularized, res
-            status = _INFEASIBLE if certify(state, qp, b, False) else _INACCURATE
-            return status, steps, b, searches, regularized, res
-        if outcome == LS_UNBOUNDED:
-            if certify(state, qp, b, True):
-                return _INFEASIBLE, steps, b, searches, regularized, res
-            if not tau > 0.0:
-                return _INACCURATE, steps, b, searches, regularized, res
+        if not search:
+            if steps >= state.max_steps:
+                status = _exhausted(state, qp, b)
+                break
+            code = newton_direction(state, qp, b, res)
+            if code < 0:
+                status = _FAILED
+                break
+            steps += 1
+            capped = code != 0
+            if capped:
+                regularized += 1
+                search = True
+        tau = 1.0
+        if search:
+            searches += 1
+            status, tau = _searched(state, qp, b, res, capped)
+            if status >= 0:
+                break
+            status = _SOLVED
         step_to(state, b, t, tau)
-        res = evaluate(state, qp, t)
-        done = res <= floor or (res <= state.rounding and same_piece(state, qp, b, t))
-        b = t
-    return _SOLVED, steps, b, searches, regularized, res
+        res_t = evaluate(state, qp, t)
+        # exact: the step stayed on its piece, so F vanished to the solve's rounding
+        done = res_t <= floor or (res_t <= state.rounding and same_piece(state, qp, b, t))
+        if done or search or sufficient_ascent(state, qp, b, t):
+            b = t
+            t = 1 - b
+            res = res_t
+            search = False
+        else:
+            search = True  # the full step is not kept: search along the same Δ
+    return status, steps, b, searches, regularized, res
