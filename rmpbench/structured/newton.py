@@ -43,6 +43,7 @@ iterations = the Newton directions computed (0 when the warm start is already op
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from rmpbench.status import Status
@@ -172,33 +173,77 @@ def sufficient_ascent(state, qp, b, t):
 
 
 @njit(cache=True)
-def _searched(state, qp, b, res, capped):
-    """The exact line search from Y[b] along Δ: (−1, the step length, at most 1 when
-    ``capped``: a regularized direction), or (the status to stop with, 0): SOLVED where no
-    ascent is left and F has vanished to rounding, INFEASIBLE with a certificate (Δ, or
-    −F), else INACCURATE."""
+def _probe(state, qp, b):
+    """state.delta ← −(J W Jᵀ + εI)⁻¹F(Y[b]), W as the regularized direction's and
+    ε = √(rcond·regularization) × the largest diagonal of J H⁻¹ Jᵀ: a direction that
+    also reaches what the pivoted solve drops (the null space of Jᵀ, where an rdot out
+    of J's range shows); False when even that has no factor."""
+    J = qp.J
+    m, n = J.shape
+    scale = 0.0
+    for p in range(m):
+        s = 0.0
+        for i in range(n):
+            s += J[p, i] * J[p, i] * state.hinv[i]
+        scale = max(scale, s)
+    eps = np.sqrt(state.rcond * state.regularization) * (scale if scale > 0.0 else 1.0)
+    newton_matrix(state, qp, b, state.regularization)
+    for r in range(m):
+        state.M[r, r] += eps
+        state.delta[r] = -state.F[b, r]
+    if not factor(state.M, m, 0.0):
+        return False
+    solve(state.M, m, state.delta)
+    return True
+
+
+@njit(cache=True)
+def _no_ascent(state, qp, b, res):
+    """Where Δ is no ascent direction: (SOLVED, 0) when F has vanished to rounding, else
+    the probe's line search: (INFEASIBLE, 0) with a certificate, (−1, its step) to go on
+    from, (INACCURATE, 0) when it finds nothing either."""
+    if res <= state.rounding:
+        return _SOLVED, 0.0
+    if certify(state, qp, b, False):
+        return _INFEASIBLE, 0.0
+    if not _probe(state, qp, b):
+        return _INACCURATE, 0.0
     outcome, tau = line_search(state, qp, b)
-    if capped and outcome != LS_NO_ASCENT:
-        if outcome == LS_UNBOUNDED and certify(state, qp, b, True):
-            return _INFEASIBLE, 0.0
-        return -1, min(tau, 1.0) if tau > 0.0 else 1.0
-    if outcome == LS_NO_ASCENT:
-        if res <= state.rounding:
-            return _SOLVED, 0.0
-        return (_INFEASIBLE if certify(state, qp, b, False) else _INACCURATE), 0.0
-    if outcome == LS_UNBOUNDED:
-        if certify(state, qp, b, True):
-            return _INFEASIBLE, 0.0
-        if not tau > 0.0:
-            return _INACCURATE, 0.0
+    if outcome == LS_UNBOUNDED and certify(state, qp, b, True):
+        return _INFEASIBLE, 0.0
+    if outcome == LS_NO_ASCENT or not tau > 0.0:
+        return _INACCURATE, 0.0
     return -1, tau
 
 
 @njit(cache=True)
+def _searched(state, qp, b, res, reach):
+    """The exact line search from Y[b] along Δ: (−1, the step length, at most ``reach``:
+    finite for a regularized direction), or (the status to stop with, 0): INFEASIBLE with
+    a certificate (Δ, or −F), or what :func:`_no_ascent` finds where Δ is no ascent."""
+    outcome, tau = line_search(state, qp, b)
+    if outcome == LS_NO_ASCENT:
+        return _no_ascent(state, qp, b, res)
+    if outcome == LS_UNBOUNDED:
+        if certify(state, qp, b, True):
+            return _INFEASIBLE, 0.0
+        if not tau > 0.0:
+            return (-1, reach) if np.isfinite(reach) else _no_ascent(state, qp, b, res)
+        tau = np.inf  # φ' stays positive: as far as the reach allows
+    return -1, min(tau, reach)
+
+
+@njit(cache=True)
 def _exhausted(state, qp, b):
-    """The status after max_steps: INFEASIBLE when −F(Y[b]) is a certificate, else
-    MAX_ITER."""
-    return _INFEASIBLE if certify(state, qp, b, False) else _MAX_ITER
+    """The status after max_steps: INFEASIBLE when −F(Y[b]) or the probe's direction
+    (:func:`_probe`) is a certificate, else MAX_ITER."""
+    if certify(state, qp, b, False):
+        return _INFEASIBLE
+    if _probe(state, qp, b):
+        outcome, _ = line_search(state, qp, b)
+        if outcome == LS_UNBOUNDED and certify(state, qp, b, True):
+            return _INFEASIBLE
+    return _MAX_ITER
 
 
 @njit(cache=True, inline="always")
@@ -207,7 +252,10 @@ def iterate(state, qp):
 
     Each pass takes a step from Y[b] to Y[t]: the full Newton step, kept when it is exact
     (F vanished and the free set repeated, or F at the floor of its own rounding) or
-    raises g enough; else (and after a regularized direction) the exact line search's.
+    raises g enough; else (and after a regularized direction) the exact line search's, a
+    regularized one no longer than a reach that grows ×4 while it binds (so that y
+    travels no further than it must along a ridge of the dual, where x(y) would lose
+    digits, and still as far as an unbounded dual needs).
 
     Returns (status, steps, b, searches, regularized, residual): b the buffer of the last
     iterate, searches the line searches, regularized the regularized steps, residual the
@@ -223,6 +271,7 @@ def iterate(state, qp):
     status = _SOLVED
     search = False
     capped = False
+    reach = 1.0  # the longest regularized step, ×4 each time it binds, back to 1 if not
     done = res <= floor
     while not done:
         if not search:
@@ -241,10 +290,12 @@ def iterate(state, qp):
         tau = 1.0
         if search:
             searches += 1
-            status, tau = _searched(state, qp, b, res, capped)
+            status, tau = _searched(state, qp, b, res, reach if capped else np.inf)
             if status >= 0:
                 break
             status = _SOLVED
+            if capped:
+                reach = 4.0 * reach if tau == reach else 1.0
         step_to(state, b, t, tau)
         res_t = evaluate(state, qp, t)
         # exact: the step stayed on its piece, so F vanished to the solve's rounding
