@@ -497,3 +497,23 @@ def test_a_library_named_on_the_command_line_runs_through_rmpbench_run(library, 
         for s in (NAME, "daqp-compiled")
     )
     assert np.max(np.abs(ours - daqp)) <= 1e-9
+
+
+@pytest.mark.slow
+def test_a_plugin_state_leaves_the_shared_numba_cache_usable_without_the_plugin(site, tmp_path):
+    cache = tmp_path / "numba-cache"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    code = (
+        "from rmpbench.tracking import track\n"
+        "r = track('four_petals', {name!r}, preset='high', max_steps=50)\n"
+        "assert not r.failed, r.message\n"
+    )
+    with_plugin = dict(env, PYTHONPATH=os.pathsep.join([str(site), *sys.path]))
+    for name, process_env in (("demo-eq-numba", with_plugin), ("E47", env)):
+        run = subprocess.run([sys.executable, "-c", code.format(name=name)], env=process_env,
+                             capture_output=True, text=True, check=False)  # fmt: skip
+        assert run.returncode == 0, (name, run.stderr[-3000:])
+    # the plug-in's state class is named in no index of the cache the package's loops share
+    indexes = [p for p in cache.rglob("*.nbi")]
+    assert any("closed_loop" in p.name for p in indexes)
+    assert not any(b"rmpbench_demo_plugin" in p.read_bytes() for p in indexes)

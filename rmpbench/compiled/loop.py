@@ -94,7 +94,7 @@ _solve_sequence_for = with_kernel(_solve_sequence)
 
 
 @njit(cache=True)
-def closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock):
+def _closed_loop_cached(robot, scheme, state, r_d, rdot_d, out, work, clock):
     """Track r_d in closed loop: per step FK, Jacobian, the QP (eqs. (9)-(13)), the solve and
     the Euler step θ_{k+1} = θ_k + τθ̇_k, all compiled, with no Python per step.
 
@@ -111,7 +111,7 @@ def closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock):
 
 
 @njit(cache=True, nogil=True)
-def solve_sequence(
+def _solve_sequence_cached(
     state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
 ):
     """Solve the stacked QPs k = 0..K−1 in order (arrays (K, …) in StepQP's field names).
@@ -128,6 +128,39 @@ def solve_sequence(
         state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
         Uk, ts,
     )  # fmt: skip
+
+
+#: Uncached twins of the cached entries, compiled on first use, for state classes from
+#: outside the package: numba's on-disk index of a cached function lists every
+#: specialisation, and a process that cannot import a plug-in's state class (another
+#: worker, another run) would fail to load the index that names it.
+_UNCACHED: dict = {}
+
+
+def _entry(cached, state):
+    """``cached`` for the package's own state classes, else its uncached twin."""
+    if type(state).__module__.split(".")[0] == "rmpbench":
+        return cached
+    twin = _UNCACHED.get(cached)
+    if twin is None:
+        twin = _UNCACHED[cached] = njit(cache=False, nogil=True)(cached.py_func)
+    return twin
+
+
+def closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock) -> None:
+    """The compiled closed loop (see :func:`_closed_loop_cached`), cached on disk for the
+    package's solver states and compiled per process for a plug-in's."""
+    _entry(_closed_loop_cached, state)(robot, scheme, state, r_d, rdot_d, out, work, clock)
+
+
+def solve_sequence(
+    state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
+) -> None:
+    """The compiled pass over stacked QPs (see :func:`_solve_sequence_cached`), cached on
+    disk for the package's solver states and compiled per process for a plug-in's."""
+    _entry(_solve_sequence_cached, state)(
+        state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
+    )
 
 
 def solve_parallel(states, H, c, J, rdot, lb, ub, U, status, iterations) -> None:
