@@ -227,7 +227,7 @@ def efficiency(name: str = "four_petals", tau: float | None = None, repeats: int
 
     sc = load_scenario(name, **({} if tau is None else {"tau": tau}))
     stream = subproblems(sc)
-    solvers = [s for s in ("E47", "daqp-compiled") if s in available_solvers()]
+    solvers = [s for s in ("E47", "daqp-compiled", "dual-newton") if s in available_solvers()]
     fixed = fixed_cost(sc, repeats)["median"]
     per = ns_per_iteration(stream, "E47", repeats, sample=10)
     rows = {
@@ -292,9 +292,14 @@ def run_analysis(scenarios: list[str], *, quick: bool = False, progress=print) -
     example = theorem3_counterexample()
     progress("M3's readings on the paper's paths (preset paper)")
     m3 = m3_readings(quick, presets=("paper",))
+    progress("the structured floor: dual-newton's Newton steps on the bench's streams")
+    from rmpbench.bench.structured import STREAMS, structured_study
+
+    floor = structured_study({n: subproblems(_scenario(n, quick)) for n in STREAMS})
     progress("efficiency: E47 against DAQP, compiled tier")
     tables = {
         "efficiency": efficiency(tau=tau),
+        "structured": floor,
         "m3_readings": m3,
         "convergence": pd.concat(conv_rows, ignore_index=True),
         "theorem3": pd.concat(thm_rows, ignore_index=True),

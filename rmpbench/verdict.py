@@ -181,12 +181,35 @@ def verdict_lines(
             nxt = [f"`{x.solver}` (×{_ratio(x.x_best)})" for x in ranked.iloc[1:3].itertuples()]
             if nxt:
                 line += ", then " + ", ".join(nxt)
+            line += _floor_words(ranked, families)
         if not rest.empty:
             shown = ", ".join(f"`{x.solver}` ({x.reason})" for x in rest.iloc[:3].itertuples())
             more = f", and {len(rest) - 3} more (see the rankings)" if len(rest) > 3 else ""
             line += f". Not ranked: {shown}{more}"
         lines.append(line + ".")
     return lines
+
+
+def structured_floor(ranked: pd.DataFrame, families: dict[str, str]) -> float:
+    """The shifted geometric mean [µs per step] of the fastest ranked structured method of
+    a tier (the floor the others are read against), NaN if none is ranked."""
+    floor = ranked[[families.get(s) == Family.STRUCTURED for s in ranked["solver"]]]
+    return float(floor["sgm_us"].min()) if not floor.empty else math.nan
+
+
+def _floor_words(ranked: pd.DataFrame, families: dict[str, str]) -> str:
+    """How the fastest general solver reads against the structured floor ("" without one)."""
+    floor = structured_floor(ranked, families)
+    general = ranked[[families.get(s) != Family.STRUCTURED for s in ranked["solver"]]]
+    if not math.isfinite(floor) or general.empty:
+        return ""
+    best = general.iloc[0]
+    if ranked.iloc[0].solver == best.solver:
+        return f"; the structured method takes ×{_ratio(floor / best.sgm_us)} its time"
+    return (
+        f"; the fastest general solver is `{best.solver}` at {best.sgm_us:.3g} µs per step, "
+        f"×{_ratio(best.sgm_us / floor)} the structured floor"
+    )
 
 
 def _ratio(x: float) -> str:

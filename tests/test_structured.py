@@ -138,3 +138,19 @@ def test_the_closed_loop_equals_daqp_compiled():
         assert ours.tier == daqp.tier == "compiled"
         assert not ours.failed and not daqp.failed, (ours.message, daqp.message)
         assert np.max(np.abs(ours.theta - daqp.theta)) <= 1e-9, scenario
+
+
+def test_the_studys_counts_agree_with_the_per_qp_iterations():
+    from rmpbench.bench.structured import HISTOGRAM_MAX, newton_counts
+
+    stream = subproblems(load_scenario("five_star_joint5_limit", tau=0.01), stride=3)
+    counts = newton_counts(stream)
+    along = solve_along(stream, NAME, "high", warm=True)
+    assert counts["QPs"] == len(along.iterations)
+    assert counts["Newton steps"] == int(along.iterations.sum())
+    hist = [counts[f"QPs with {k} steps"] for k in range(HISTOGRAM_MAX)]
+    hist.append(counts[f"QPs with ≥ {HISTOGRAM_MAX} steps"])
+    assert hist == [int(np.sum(along.iterations == k)) for k in range(HISTOGRAM_MAX)] + [
+        int(np.sum(along.iterations >= HISTOGRAM_MAX))
+    ]
+    assert 0 <= counts["line searches"] <= counts["Newton steps"]

@@ -94,3 +94,17 @@ def test_the_verdict_says_when_no_solver_meets_the_accuracy():
     t, tr, xv = _tables({"a": (0.2, {"s1": 0.1})})
     (line,) = verdict_lines({"compiled": ranking(t, tr, xv, "compiled", ACC)}, ACC, 7)
     assert "no solver of this tier meets that accuracy" in line and "`a`" in line
+
+
+def test_general_solvers_are_read_against_the_structured_floor():
+    t, tr, xv = _tables({"floor": (0.2, {}), "general": (0.5, {}), "other": (1.0, {})})
+    r = ranking(t, tr, xv, "compiled", ACC)
+    families = {"floor": "structured", "general": "c-library", "other": "c-library"}
+    (line,) = verdict_lines({"compiled": r}, ACC, len(SCENARIOS), families)
+    assert "the fastest is `floor` (structured" in line
+    # SGM with shift 1 µs of a constant time is that time: 0.5 / 0.2 = 2.5
+    assert "the fastest general solver is `general` at 0.5 µs per step, ×2.5 the structured" in line
+    # a structured method that is not the fastest is named beside the winner
+    t, tr, xv = _tables({"floor": (0.8, {}), "general": (0.4, {})})
+    (line,) = verdict_lines({"compiled": ranking(t, tr, xv, "compiled", ACC)}, ACC, 7, families)
+    assert line.endswith("then `floor` (×2); the structured method takes ×2 its time.")

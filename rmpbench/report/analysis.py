@@ -49,6 +49,28 @@ def plot_lambda(df: pd.DataFrame, path: Path) -> Path:
     return save(fig, path)
 
 
+def _histogram_columns(table: pd.DataFrame) -> list[str]:
+    return [c for c in table.columns if c.startswith("QPs with ") and "steps" in c]
+
+
+def plot_newton_steps(table: pd.DataFrame, path: Path) -> Path:
+    """dual-newton's Newton steps per QP: the share of each stream's QPs per count."""
+    cols = _histogram_columns(table)
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    width = 0.8 / max(len(table), 1)
+    for i, r in enumerate(table.itertuples(index=False)):
+        row = dict(zip(table.columns, r, strict=True))
+        share = np.array([row[c] for c in cols], dtype=float) / max(row["QPs"], 1)
+        ax.bar(np.arange(len(cols)) + i * width, share, width, label=row["stream"])
+    ax.set_xticks(np.arange(len(cols)) + 0.4 - width / 2)
+    ax.set_xticklabels([c.removeprefix("QPs with ").removesuffix(" steps") for c in cols])
+    ax.set_yscale("log")
+    ax.set_xlabel("Newton steps per QP (warm)")
+    ax.set_ylabel("share of the stream's QPs")
+    ax.legend(fontsize=7)
+    return save(fig, path)
+
+
 def write_analysis(result: dict, out: str | Path) -> Path:
     """Write :func:`rmpbench.analysis.run_analysis`'s ``result`` into out/analysis: the
     tables as CSV, the figures, counterexample.md, meta.json and analysis.md; the path of
@@ -62,6 +84,8 @@ def write_analysis(result: dict, out: str | Path) -> Path:
     for name in result["meta"]["scenarios"]:
         plot_convergence(conv[conv.scenario == name], name, folder / f"convergence_{name}.png")
     plot_lambda(tables["drift_vs_lambda"], folder / "drift_vs_lambda.png")
+    if "structured" in tables:
+        plot_newton_steps(tables["structured"], folder / "newton_steps.png")
     (folder / "counterexample.md").write_text(counterexample_markdown(result["counterexample"]))
     for key, table in tables.items():
         table.drop(columns=[c for c in ("trace",) if c in table]).to_csv(
@@ -90,6 +114,7 @@ def analysis_section(folder: Path, heading: str = "##", image_prefix: str = "") 
         + (f" (quick: τ = {1e3 * meta['tau']:g} ms)" if meta.get("tau") else "")
         + ".\n",
         _efficiency(read.get("efficiency"), hh),
+        _structured(read.get("structured"), hh, image_prefix),
         _convergence(read["convergence"], meta, hh, image_prefix),
         _theorem3(read["theorem3"], folder, hh),
         _m3(read.get("m3_readings"), hh),
@@ -123,6 +148,37 @@ def _efficiency(table: pd.DataFrame | None, hh: str) -> str:
         )
     lines.append(_md(table))
     return "\n".join(lines)
+
+
+def _structured(table: pd.DataFrame | None, hh: str, prefix: str) -> str:
+    if table is None or table.empty:
+        return ""
+    t = table.set_index("stream")
+    steps = (t["Newton steps"] / t["QPs"]).round(3)
+    words = ", ".join(f"{s}: {v:g}" for s, v in steps.items())
+    worst = t["dual-newton worst ‖x−x*‖∞"].max()
+    ratio = (t["dual-newton ns/QP"] / t["daqp-compiled ns/QP"]).round(2)
+    e47 = (t["E47 ns/QP"] / t["dual-newton ns/QP"]).round(1)
+    return "\n".join(
+        [
+            f"{hh} The structured floor: why dual-newton is exact and fast\n",
+            "dual-newton solves the same dual (14)-(16) as the six PLPE methods: the optimum "
+            "is x(y) = clip(H⁻¹(Jᵀy − c), lb, ub) at the m = 3 multipliers y where "
+            "F(y) = J x(y) − ṙ vanishes. Where the PLPE methods take projection–contraction "
+            "steps on (x, y), it takes generalized Newton steps (J D H⁻¹ Jᵀ) Δ = −F on y "
+            "alone (D: the free variables), an m × m solve; from the previous QP's y, one "
+            "step lands on the optimum whenever the free set has not changed, and it stops "
+            "only when F vanishes to rounding and the bounds and complementarity hold.\n",
+            f"Newton steps per QP (warm, mean): {words}; worst ‖x − x*‖∞ {worst:.1e}. "
+            f"Its ns per QP is ×{', ×'.join(f'{v:g}' for v in ratio)} daqp-compiled's and "
+            f"E47 takes ×{', ×'.join(f'{v:g}' for v in e47)} its time on the same QPs "
+            f"(streams in the table's order). A line search runs only where a full step "
+            f"does not raise the concave dual enough; regularized steps only where "
+            "J D H⁻¹ Jᵀ is singular (the counts are in the table).\n",
+            _md(table),
+            f"![Newton steps per QP]({prefix}newton_steps.png)\n",
+        ]
+    )
 
 
 def _convergence(conv: pd.DataFrame, meta: dict, hh: str, prefix: str) -> str:

@@ -22,6 +22,7 @@ from rmpbench.verdict import (
     front_points,
     main_point,
     ranking,
+    structured_floor,
     verdict_lines,
 )
 from rmpbench.words import TIERS
@@ -79,12 +80,14 @@ def overview(results: Results) -> Overview:
 
 def ranking_table(ov: Overview, tier: str) -> pd.DataFrame:
     """One tier's ranking as a table: µs per step on each scenario (✗: charged, †: the
-    loop's first steps only), the charged shifted geometric mean, × best, and why a
-    solver is not ranked."""
+    loop's first steps only), the charged shifted geometric mean, × best, × floor (relative
+    to the tier's ranked structured method, where there is one) and why a solver is not
+    ranked."""
     r = ov.rankings.get(tier)
     if r is None or r.empty:
         return pd.DataFrame()
     scenarios = list(dict.fromkeys(sc for us in r["us"] for sc in us))
+    floor = structured_floor(r[r["ranked"]], ov.families)
     rows = []
     for x in r.itertuples():
         row = {"solver": x.solver + ("ˢ" if family_note(ov.families.get(x.solver)) else "")}
@@ -95,6 +98,8 @@ def ranking_table(ov: Overview, tier: str) -> pd.DataFrame:
             row[short_name(sc)] = "–" if not np.isfinite(us) else f"{us:.3g}{mark}"
         row["SGM µs/step"] = f"{x.sgm_us:.3g}"
         row["× best"] = f"{x.x_best:.3g}" if np.isfinite(x.x_best) else "–"
+        if np.isfinite(floor):
+            row["× floor"] = f"{x.sgm_us / floor:.3g}" if x.ranked else "–"
         row["ranked"] = "yes" if x.ranked else f"no: {x.reason}"
         rows.append(row)
     return pd.DataFrame(rows)
@@ -130,5 +135,6 @@ def legend(ov: Overview) -> str:
         "1 µs); those not ranked follow, with the reason. †: the loop was projected past the "
         "run's time budget and ran its first steps only (the µs per step of those steps). "
         "ˢ: a structured method (it uses the RMP QP's diagonal H, bounds and m equality "
-        "rows), labelled so that no one takes it for an off-the-shelf solver."
+        "rows), labelled so that no one takes it for an off-the-shelf solver; × floor reads each "
+        "solver against it."
     )
