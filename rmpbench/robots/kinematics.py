@@ -1,8 +1,9 @@
 """Compiled forward kinematics and position Jacobian of a revolute DH chain.
 
 A chain is a :class:`Chain`: the (n, 4) DH rows (d, a, α, θ offset) [m, m, rad, rad] with
-cos α and sin α computed once (they are constant), the convention, the base position and the
-task axes.
+cos α and sin α computed once (they are constant; a value within 1e-15 of 0 is taken as 0:
+α a multiple of π/2, for which cos(fl(π/2)) = 6.1e-17 is the rounding of the argument, not
+the geometry), the convention, the base position and the task axes.
 
 - standard DH:  Tᵢ = Rz(θᵢ) Tz(dᵢ) Tx(aᵢ) Rx(αᵢ); joint i turns about z of frame i−1.
 - modified DH (Craig): Tᵢ = Rx(αᵢ₋₁) Tx(aᵢ₋₁) Rz(θᵢ) Tz(dᵢ); joint i turns about z of frame i.
@@ -38,13 +39,21 @@ class Chain(NamedTuple):
     axes: np.ndarray
 
 
+#: |cos α|, |sin α| at or below this are 0 (α a multiple of π/2 up to its rounding).
+_ZERO_TRIG = 1e-15
+
+
+def _snapped(values: np.ndarray) -> np.ndarray:
+    return np.where(np.abs(values) <= _ZERO_TRIG, 0.0, values)
+
+
 def make_chain(dh: np.ndarray, modified: bool, base: np.ndarray, axes: np.ndarray) -> Chain:
     """A :class:`Chain` from DH rows (float64 copies, C-contiguous)."""
     dh = np.ascontiguousarray(dh, dtype=np.float64)
     return Chain(
         dh=dh,
-        cos_alpha=np.cos(dh[:, 2]),
-        sin_alpha=np.sin(dh[:, 2]),
+        cos_alpha=_snapped(np.cos(dh[:, 2])),
+        sin_alpha=_snapped(np.sin(dh[:, 2])),
         modified=bool(modified),
         base=np.ascontiguousarray(base, dtype=np.float64),
         axes=np.ascontiguousarray(axes, dtype=np.int64),
@@ -52,100 +61,176 @@ def make_chain(dh: np.ndarray, modified: bool, base: np.ndarray, axes: np.ndarra
 
 
 @njit(cache=True, inline="always")
-def _compose(W, o, ct, st, d, a, ca, sa, modified):
-    """Apply one DH transform to the running frame in place: rotation R = W[o:o+3, 0:3],
-    position p = W[o+3, 0:3] (addressed by index: a view would cost more than the math)."""
-    # columns of the running rotation
-    if modified:
-        # Rx(α) Tx(a) first
-        W[o + 3, 0] += a * W[o + 0, 0]
-        W[o + 3, 1] += a * W[o + 1, 0]
-        W[o + 3, 2] += a * W[o + 2, 0]
-        for r in range(3):
-            y = W[o + r, 1]
-            z = W[o + r, 2]
-            W[o + r, 1] = ca * y + sa * z
-            W[o + r, 2] = -sa * y + ca * z
-        # then Rz(θ) Tz(d)
-        for r in range(3):
-            x = W[o + r, 0]
-            y = W[o + r, 1]
-            W[o + r, 0] = ct * x + st * y
-            W[o + r, 1] = -st * x + ct * y
-        W[o + 3, 0] += d * W[o + 0, 2]
-        W[o + 3, 1] += d * W[o + 1, 2]
-        W[o + 3, 2] += d * W[o + 2, 2]
+def _turn_z(R, ct, st):
+    """R times Rz(θ): its x and y axes turned by θ."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    return (
+        ct * r00 + st * r01,
+        -st * r00 + ct * r01,
+        r02,
+        ct * r10 + st * r11,
+        -st * r10 + ct * r11,
+        r12,
+        ct * r20 + st * r21,
+        -st * r20 + ct * r21,
+        r22,
+    )
+
+
+@njit(cache=True, inline="always")
+def _turn_x(R, ca, sa):
+    """R times Rx(α): its y and z axes turned by α; nothing for α = 0, an exchange with a
+    sign for cos α = 0 (the same values as the products with 1, 0 and ±1)."""
+    if sa == 0.0 and ca == 1.0:
+        return R
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    if ca == 0.0:
+        return (r00, sa * r02, -sa * r01, r10, sa * r12, -sa * r11, r20, sa * r22, -sa * r21)
+    return (
+        r00,
+        ca * r01 + sa * r02,
+        -sa * r01 + ca * r02,
+        r10,
+        ca * r11 + sa * r12,
+        -sa * r11 + ca * r12,
+        r20,
+        ca * r21 + sa * r22,
+        -sa * r21 + ca * r22,
+    )
+
+
+@njit(cache=True, inline="always")
+def _standard(R, p, ct, st, d, a, ca, sa):
+    """The running frame (R: the nine entries, R[3r + k] = component r of axis k; p: the
+    position) times Rz(θ) Tz(d) Tx(a) Rx(α), in the order of operations of the frame
+    product: the x, y axes turned by θ, then p += d·z + a·x (a term that is 0 left out),
+    then the y, z axes by α."""
+    R = _turn_z(R, ct, st)
+    px, py, pz = p
+    if a == 0.0:
+        if d != 0.0:
+            px += d * R[2]
+            py += d * R[5]
+            pz += d * R[8]
+    elif d == 0.0:
+        px += a * R[0]
+        py += a * R[3]
+        pz += a * R[6]
     else:
-        for r in range(3):
-            x = W[o + r, 0]
-            y = W[o + r, 1]
-            W[o + r, 0] = ct * x + st * y
-            W[o + r, 1] = -st * x + ct * y
-        W[o + 3, 0] += d * W[o + 0, 2] + a * W[o + 0, 0]
-        W[o + 3, 1] += d * W[o + 1, 2] + a * W[o + 1, 0]
-        W[o + 3, 2] += d * W[o + 2, 2] + a * W[o + 2, 0]
-        for r in range(3):
-            y = W[o + r, 1]
-            z = W[o + r, 2]
-            W[o + r, 1] = ca * y + sa * z
-            W[o + r, 2] = -sa * y + ca * z
+        px += d * R[2] + a * R[0]
+        py += d * R[5] + a * R[3]
+        pz += d * R[8] + a * R[6]
+    return _turn_x(R, ca, sa), (px, py, pz)
+
+
+@njit(cache=True, inline="always")
+def _modified(R, p, ct, st, d, a, ca, sa):
+    """The running frame times Rx(α) Tx(a) Rz(θ) Tz(d) (modified DH), in the order of
+    operations of the frame product: p += a·x, the y, z axes turned by α, the x, y axes by
+    θ, then p += d·z."""
+    px, py, pz = p
+    if a != 0.0:
+        px += a * R[0]
+        py += a * R[3]
+        pz += a * R[6]
+    R = _turn_z(_turn_x(R, ca, sa), ct, st)
+    if d != 0.0:
+        px += d * R[2]
+        py += d * R[5]
+        pz += d * R[8]
+    return R, (px, py, pz)
 
 
 @njit(cache=True, inline="always")
 def fk_jacobian(chain, q, pos, jac, work):
     """End-effector position and position Jacobian at joint angles q [rad].
 
+    The running frame lives in scalars (registers), and each joint's axis zᵢ and origin pᵢ
+    are kept in ``work`` for the Jacobian columns zᵢ × (p_e − pᵢ). cos θ and sin θ are
+    computed once per joint, and not at all for the last joint where it cannot move the
+    end effector (modified DH always; standard DH when its a = 0: p_e = p + d·z there, and
+    z is not turned by θ). The arithmetic is that of the frame product, operation for
+    operation, so the results are those of composing the DH transforms one by one.
+
     Args:
         chain: the :class:`Chain` (its frame 0 is translated by ``chain.base``).
         q: (n,) joint angles [rad].
         pos: out, (len(chain.axes),) position [m].
         jac: out, (len(axes), n) position Jacobian [m/rad].
-        work: scratch, (n + 4, 6): joint axes and origins, then the running frame.
+        work: scratch, (n + 4, 6) (rows 0..n−1: the joint axes and origins).
     """
     dh = chain.dh
     modified = chain.modified
     base = chain.base
     axes = chain.axes
+    cos_alpha = chain.cos_alpha
+    sin_alpha = chain.sin_alpha
     n = dh.shape[0]
-    o = n  # the running frame lives in rows n..n+3 of work
-    for r in range(3):
-        for k in range(3):
-            work[o + r, k] = 1.0 if r == k else 0.0
-        work[o + 3, r] = base[r]
+    # θ of the last joint turns nothing the position depends on (modified DH; standard
+    # DH with a = 0: there p_e = p + d·z, and z is not turned by θ)
+    last_turns = not modified and dh[n - 1, 1] != 0.0
+    # cos θ and sin θ first, into the rows the joint axes take later: the chain below then
+    # makes no call, and its running frame stays in registers
+    for i in range(n if last_turns else n - 1):
+        th = q[i] + dh[i, 3]
+        work[i, 0] = np.cos(th)
+        work[i, 1] = np.sin(th)
+    R = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    p = (base[0], base[1], base[2])
     for i in range(n):
         d = dh[i, 0]
         a = dh[i, 1]
-        ca = chain.cos_alpha[i]
-        sa = chain.sin_alpha[i]
-        th = q[i] + dh[i, 3]
+        ca = cos_alpha[i]
+        sa = sin_alpha[i]
+        ct = work[i, 0]
+        st = work[i, 1]
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+        px, py, pz = p
         if modified:
             # the joint axis is z after Rx(α) Tx(a)
-            px = work[o + 3, 0] + a * work[o + 0, 0]
-            py = work[o + 3, 1] + a * work[o + 1, 0]
-            pz = work[o + 3, 2] + a * work[o + 2, 0]
-            work[i, 0] = -sa * work[o + 0, 1] + ca * work[o + 0, 2]
-            work[i, 1] = -sa * work[o + 1, 1] + ca * work[o + 1, 2]
-            work[i, 2] = -sa * work[o + 2, 1] + ca * work[o + 2, 2]
+            work[i, 0] = -sa * r01 + ca * r02
+            work[i, 1] = -sa * r11 + ca * r12
+            work[i, 2] = -sa * r21 + ca * r22
+            work[i, 3] = px + a * r00
+            work[i, 4] = py + a * r10
+            work[i, 5] = pz + a * r20
+        else:
+            work[i, 0] = r02
+            work[i, 1] = r12
+            work[i, 2] = r22
             work[i, 3] = px
             work[i, 4] = py
             work[i, 5] = pz
+        if i == n - 1 and not last_turns:
+            if modified:
+                if a != 0.0:
+                    px += a * r00
+                    py += a * r10
+                    pz += a * r20
+                zx, zy, zz = work[i, 0], work[i, 1], work[i, 2]
+            else:
+                zx, zy, zz = r02, r12, r22
+            if d != 0.0:
+                px += d * zx
+                py += d * zy
+                pz += d * zz
+            p = (px, py, pz)
+            break
+        if modified:
+            R, p = _modified(R, p, ct, st, d, a, ca, sa)
         else:
-            work[i, 0] = work[o + 0, 2]
-            work[i, 1] = work[o + 1, 2]
-            work[i, 2] = work[o + 2, 2]
-            work[i, 3] = work[o + 3, 0]
-            work[i, 4] = work[o + 3, 1]
-            work[i, 5] = work[o + 3, 2]
-        _compose(work, o, np.cos(th), np.sin(th), d, a, ca, sa, modified)
+            R, p = _standard(R, p, ct, st, d, a, ca, sa)
+    px, py, pz = p
     for r in range(axes.shape[0]):
-        pos[r] = work[o + 3, axes[r]]
+        ax = axes[r]
+        pos[r] = px if ax == 0 else (py if ax == 1 else pz)
     for i in range(n):
         zx = work[i, 0]
         zy = work[i, 1]
         zz = work[i, 2]
-        dx = work[o + 3, 0] - work[i, 3]
-        dy = work[o + 3, 1] - work[i, 4]
-        dz = work[o + 3, 2] - work[i, 5]
+        dx = px - work[i, 3]
+        dy = py - work[i, 4]
+        dz = pz - work[i, 5]
         cx = zy * dz - zz * dy
         cy = zz * dx - zx * dz
         cz = zx * dy - zy * dx
