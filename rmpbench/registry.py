@@ -277,11 +277,7 @@ def solve_qp(
     """
     solver = get_solver(name)
     spec = load_preset(preset)
-    merged = spec.settings_for(name)
-    merged.update(settings)
-    spec_of = getattr(solver, "spec", None)
-    if spec_of is not None:
-        merged = check_settings(name, spec_of, merged)
+    merged = _merged_settings(name, solver, spec, settings)
     if warm_start is not None:
         initial_vector(qp, warm_start)  # a ValueError for a warm start of the wrong shape
     start = time.perf_counter()
@@ -311,6 +307,15 @@ def solve_qp(
     if note:
         sol.status, sol.message = status, f"{note}; {sol.message}"
     return sol
+
+
+def _merged_settings(name: str, solver: Solver, spec: Any, settings: dict) -> dict:
+    """The preset's settings of ``name`` with ``settings`` over them, checked against the
+    solver's spec where it has one."""
+    merged = spec.settings_for(name)
+    merged.update(settings)
+    spec_of = getattr(solver, "spec", None)
+    return merged if spec_of is None else check_settings(name, spec_of, merged)
 
 
 def _answer_problem(qp: QP, sol: Solution) -> str | None:

@@ -21,14 +21,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from rmpbench.c_abi.abi import ABI_VERSION, HEADER
+
 if TYPE_CHECKING:
     from rmpbench.c_abi.solver import CSolver
 
-#: The ABI version this rmpbench speaks (RMPBENCH_ABI_VERSION of the header).
-ABI_VERSION = 1
-
-#: The header, shipped in the package.
-HEADER = Path(__file__).with_name("rmpbench_solver.h")
+__all__ = ["ABI_VERSION", "HEADER", "c_solver", "header_path"]
 
 
 def header_path() -> Path:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rmpbench.backends.c_library import Struct, load_cdll, struct, symbol_addresses
-from rmpbench.c_abi import ABI_VERSION
+from rmpbench.c_abi.abi import ABI_VERSION
 from rmpbench.compiled.solver import Unavailable
 
 #: The status codes of the header (enum rmpbench_status).

@@ -142,6 +142,71 @@ def _modified(R, p, ct, st, d, a, ca, sa):
 
 
 @njit(cache=True, inline="always")
+def _joint_axis(work, i, R, p, a, ca, sa, modified):
+    """Joint i's axis zᵢ and origin pᵢ into work[i] from the running frame before joint i
+    (modified DH: after Rx(α) Tx(a))."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    px, py, pz = p
+    if modified:
+        work[i, 0] = -sa * r01 + ca * r02
+        work[i, 1] = -sa * r11 + ca * r12
+        work[i, 2] = -sa * r21 + ca * r22
+        work[i, 3] = px + a * r00
+        work[i, 4] = py + a * r10
+        work[i, 5] = pz + a * r20
+    else:
+        work[i, 0] = r02
+        work[i, 1] = r12
+        work[i, 2] = r22
+        work[i, 3] = px
+        work[i, 4] = py
+        work[i, 5] = pz
+
+
+@njit(cache=True, inline="always")
+def _last_joint(R, p, work, i, d, a, modified):
+    """The end-effector position past a last joint i whose θ cannot move it: p + a·x
+    (modified DH) then + d·zᵢ, terms that are 0 left out."""
+    px, py, pz = p
+    if modified:
+        if a != 0.0:
+            px += a * R[0]
+            py += a * R[3]
+            pz += a * R[6]
+        zx, zy, zz = work[i, 0], work[i, 1], work[i, 2]
+    else:
+        zx, zy, zz = R[2], R[5], R[8]
+    if d != 0.0:
+        px += d * zx
+        py += d * zy
+        pz += d * zz
+    return (px, py, pz)
+
+
+@njit(cache=True, inline="always")
+def _position_and_columns(p, axes, n, work, pos, jac):
+    """The end-effector position p_e on the task axes, and the Jacobian's columns
+    zᵢ × (p_e − pᵢ) from the joint axes and origins in work."""
+    px, py, pz = p
+    for r in range(axes.shape[0]):
+        ax = axes[r]
+        pos[r] = px if ax == 0 else (py if ax == 1 else pz)
+    for i in range(n):
+        zx = work[i, 0]
+        zy = work[i, 1]
+        zz = work[i, 2]
+        dx = px - work[i, 3]
+        dy = py - work[i, 4]
+        dz = pz - work[i, 5]
+        cx = zy * dz - zz * dy
+        cy = zz * dx - zx * dz
+        cz = zx * dy - zy * dx
+        for r in range(axes.shape[0]):
+            ax = axes[r]
+            jac[r, i] = cx if ax == 0 else (cy if ax == 1 else cz)
+
+
+@njit(cache=True, inline="always")
 def fk_jacobian(chain, q, pos, jac, work):
     """End-effector position and position Jacobian at joint angles q [rad].
 
@@ -184,56 +249,12 @@ def fk_jacobian(chain, q, pos, jac, work):
         sa = sin_alpha[i]
         ct = work[i, 0]
         st = work[i, 1]
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-        px, py, pz = p
-        if modified:
-            # the joint axis is z after Rx(α) Tx(a)
-            work[i, 0] = -sa * r01 + ca * r02
-            work[i, 1] = -sa * r11 + ca * r12
-            work[i, 2] = -sa * r21 + ca * r22
-            work[i, 3] = px + a * r00
-            work[i, 4] = py + a * r10
-            work[i, 5] = pz + a * r20
-        else:
-            work[i, 0] = r02
-            work[i, 1] = r12
-            work[i, 2] = r22
-            work[i, 3] = px
-            work[i, 4] = py
-            work[i, 5] = pz
+        _joint_axis(work, i, R, p, a, ca, sa, modified)
         if i == n - 1 and not last_turns:
-            if modified:
-                if a != 0.0:
-                    px += a * r00
-                    py += a * r10
-                    pz += a * r20
-                zx, zy, zz = work[i, 0], work[i, 1], work[i, 2]
-            else:
-                zx, zy, zz = r02, r12, r22
-            if d != 0.0:
-                px += d * zx
-                py += d * zy
-                pz += d * zz
-            p = (px, py, pz)
+            p = _last_joint(R, p, work, i, d, a, modified)
             break
         if modified:
             R, p = _modified(R, p, ct, st, d, a, ca, sa)
         else:
             R, p = _standard(R, p, ct, st, d, a, ca, sa)
-    px, py, pz = p
-    for r in range(axes.shape[0]):
-        ax = axes[r]
-        pos[r] = px if ax == 0 else (py if ax == 1 else pz)
-    for i in range(n):
-        zx = work[i, 0]
-        zy = work[i, 1]
-        zz = work[i, 2]
-        dx = px - work[i, 3]
-        dy = py - work[i, 4]
-        dz = pz - work[i, 5]
-        cx = zy * dz - zz * dy
-        cy = zz * dx - zx * dz
-        cz = zx * dy - zy * dx
-        for r in range(axes.shape[0]):
-            ax = axes[r]
-            jac[r, i] = cx if ax == 0 else (cy if ax == 1 else cz)
+    _position_and_columns(p, axes, n, work, pos, jac)

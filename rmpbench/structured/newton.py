@@ -262,12 +262,9 @@ def iterate(state, qp):
     relative ‖F‖ at the last iterate.
     """
     floor = rounding_floor(qp.c.shape[0], qp.rdot.shape[0])
-    b = 0
-    t = 1
+    b, t = 0, 1
     res = evaluate(state, qp, b)
-    steps = 0
-    searches = 0
-    regularized = 0
+    steps = searches = regularized = 0
     status = _SOLVED
     search = False
     capped = False
