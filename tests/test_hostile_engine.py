@@ -412,3 +412,39 @@ def test_provided_values_of_the_same_shape_each_reach_their_own_task():
         task = Task("xval", show, (Ref("stream__a"), Ref("stream__b")))
         engine.run([task], lambda t, r: got.append(r["got"]))
     assert got == [[{"files": {"streams/a.npz": 1}}, {"files": {"streams/b.npz": 2}}]]
+
+
+@pytest.mark.slow
+def test_a_task_its_workers_cannot_import_fails_with_the_reason_and_the_run_ends(
+    tmp_path, monkeypatch
+):
+    # the client imports the task's module; the file is gone before a worker reads the task,
+    # so each worker that receives it dies unpickling it (and is started again)
+    (tmp_path / "gone_module.py").write_text("def work():\n    return {'ok': True}\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import gone_module
+
+    (tmp_path / "gone_module.py").unlink()
+    results = []
+    with Engine(jobs=1) as engine:
+        engine.run([Task("gone", gone_module.work, ())], lambda t, r: results.append(r))
+    (result,) = results
+    assert isinstance(result, TaskFailed)
+    assert "left the cluster twice" in str(result) or "died" in str(result), result
+    sys.modules.pop("gone_module", None)
+
+
+def test_local_workers_import_what_the_client_imports(tmp_path, monkeypatch):
+    (tmp_path / "here_module.py").write_text(
+        "import os\n\ndef work():\n    return {'pid': os.getpid()}\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import here_module
+
+    results = []
+    with Engine(jobs=1) as engine:
+        engine.run([Task("here", here_module.work, ())], lambda t, r: results.append(r))
+    (result,) = results
+    assert not isinstance(result, TaskFailed), result
+    assert result["pid"] != os.getpid()
+    sys.modules.pop("here_module", None)

@@ -233,7 +233,7 @@ class LocalWorkers:
         command += ["--local-directory", str(self._dir / proc.name)]
         if proc.timed:
             command += ["--resources", f"{TIMING}=1"]
-        env = {**os.environ, PARENT_PID: str(os.getpid())}
+        env = {**os.environ, PARENT_PID: str(os.getpid()), "PYTHONPATH": client_path()}
         with open(proc.log, "wb") as log:
             proc.popen = subprocess.Popen(
                 command,
@@ -291,6 +291,18 @@ class LocalWorkers:
                 pass
             self._scheduler = None
         shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def client_path() -> str:
+    """PYTHONPATH for a local worker: the folders on this process's sys.path outside the
+    Python installation (its script's folder, the working directory, PYTHONPATH, a test
+    runner's additions), then PYTHONPATH as it is, so that a worker imports every module a
+    task's function or argument comes from, as the client does."""
+    own = (sys.prefix, sys.base_prefix)
+    folders = [os.path.abspath(p or os.curdir) for p in sys.path]
+    folders = [p for p in folders if os.path.isdir(p) and not p.startswith(own)]
+    extra = os.environ.get("PYTHONPATH", "")
+    return os.pathsep.join(dict.fromkeys([*folders, *([extra] if extra else [])]))
 
 
 def _last_error(log: Path, returncode: int | None) -> str:

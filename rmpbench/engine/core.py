@@ -59,6 +59,7 @@ class Engine:
         self._signals = HeldSignals()
         self._custom: dict | None = None
         self._had_workers = time.monotonic()
+        self._pins: dict[Any, frozenset[str]] = {}  # future → the workers it was placed on
 
     # ------------------------------------------------------------------------ lifecycle
 
@@ -212,6 +213,7 @@ class Engine:
         else:
             self._give_up_after_timeout(wants_timing, running=True)
         self._stop_overdue(plan, view)
+        self._unpin_stranded(plan, view)
         return view
 
     def _submit(self, task: Task, on_timing: bool, view: WorkerView) -> Any:
@@ -224,7 +226,22 @@ class Engine:
             if where:
                 opts["workers"] = list(where)
                 opts["allow_other_workers"] = True
-        return self.client.submit(run_task, task.fn, tuple(args), self._custom, **opts)
+        fut = self.client.submit(run_task, task.fn, tuple(args), self._custom, **opts)
+        if "workers" in opts:
+            self._pins[fut] = frozenset(opts["workers"])
+        return fut
+
+    def _unpin_stranded(self, plan: Schedule, view: WorkerView) -> None:
+        """Tasks placed on workers that have all left (died, restarted): the scheduler keeps
+        them waiting for those addresses even with other workers allowed, so each is
+        cancelled and submitted again, once; a second time it fails, with the reason."""
+        for fut, pins in list(self._pins.items()):
+            if fut not in plan.inflight or fut.done():
+                self._pins.pop(fut, None)
+            elif not pins & set(view.workers):
+                self._pins.pop(fut, None)
+                self.client.cancel([fut], force=True)
+                plan.cancelled(fut, [], STRANDED)
 
     def _data_for(self, key: str) -> Any:
         if key not in self._data:  # in a list: a dict would be scattered item by item,
@@ -311,6 +328,13 @@ class Engine:
         except Exception as exc:
             return f"restarting worker {addr} failed ({type(exc).__name__}: {exc})"
         return ""
+
+
+#: Why a task fails whose workers left twice before it ran.
+STRANDED = (
+    "the workers it was placed on left the cluster twice before it ran (a worker that dies "
+    "on receiving it: e.g. a function or argument its workers cannot import)"
+)
 
 
 def _describe_failure(exc: BaseException) -> str:

@@ -132,14 +132,19 @@ class Schedule:
         self._finish(task, result)
         return task
 
-    def cancelled(self, handle: Hashable, lost: Iterable[str]) -> Task | None:
+    def cancelled(
+        self,
+        handle: Hashable,
+        lost: Iterable[str],
+        why: str = "cancelled by the scheduler (lost data)",
+    ) -> Task | None:
         """The scheduler dropped ``handle`` (e.g. "lost dependencies": the data it needed went
         with a worker). It runs again, once, first of the pending tasks, unless ``lost``
         names data it needs whose result is gone for good: then it fails. Returns the task
         to run again, or None."""
         task = self.inflight.pop(handle).task
         if task.key in self.retried or list(lost):
-            self._finish(task, TaskFailed(f"{task.key}: cancelled by the scheduler (lost data)"))
+            self._finish(task, TaskFailed(f"{task.key}: {why}"))
             return None
         self.retried.add(task.key)
         self.pending.insert(0, task)
