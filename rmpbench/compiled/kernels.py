@@ -54,13 +54,12 @@ the same form as the built-in ones, from a plug-in package (an entry point of th
         return CompiledSolver("my-kernel", Family.NUMBA_PLUGIN, {}, make_state)
 
 The state class must be importable by name (a module-level NamedTuple of the plug-in
-module): numba's cache of the closed loop and the stream keys on it, and a cluster's
-workers import the plug-in and register its kernel themselves. It must stay importable
-wherever that cache was written with it: numba reads a function's whole cache index at
-once, so an index holding a state class whose module is gone (a plug-in uninstalled, or
-absent from a process's path) makes every compiled closed loop of that process fail with
-ModuleNotFoundError until the cache is cleared (NUMBA_CACHE_DIR, or the ``__pycache__`` of
-``rmpbench/compiled``). ``examples/plugin/`` of
+module): a cluster's workers import the plug-in and register its kernel themselves. The
+closed loop and the stream pass are compiled for a state class from outside the package in
+each process and not written to numba's on-disk cache (:func:`rmpbench.compiled.loop._entry`):
+numba reads a function's whole cache index at once, and an index naming a class whose
+module a process cannot import would make every compiled loop of that process fail.
+``examples/plugin/`` of
 rmpbench's repository is a complete plug-in package holding a numba kernel and a C-ABI
 solver.
 """
