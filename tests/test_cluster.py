@@ -56,6 +56,16 @@ def _dask(*args: str) -> subprocess.Popen:
 @pytest.fixture(scope="module")
 def cluster():
     """`dask scheduler` and two `dask worker`s (one with the timing resource) on loopback."""
+    yield from _cluster()
+
+
+@pytest.fixture
+def fresh_cluster():
+    """A cluster of its own for one test (none of its workers killed before)."""
+    yield from _cluster()
+
+
+def _cluster():
     from distributed import Client
 
     port = _free_port()
@@ -114,7 +124,8 @@ def test_a_run_on_the_cluster_gives_the_tables_of_a_local_run(cluster, local, tm
         else:
             pd.testing.assert_frame_equal(_not_times(local / "run", name), _not_times(out, name))
     cases = pd.read_parquet(out / "results" / "cases.parquet")
-    timed = cases[cases.kind.isin(["track", "xval"])]
+    timed = cases[cases.timed.astype(bool)]
+    assert set(timed.kind) == {"track", "xval"}
     assert timed.worker.nunique() == 1, "timed cases all on the timing worker"
     warm = cases[cases.kind == "warmup"]
     assert len(warm) and set(warm.worker).isdisjoint(timed.worker), "untimed work elsewhere"
@@ -181,10 +192,13 @@ def test_a_solver_that_kills_its_worker_is_retried_then_recorded_and_the_run_goe
         assert cases.loc[key, "status"] == "error"
         assert "died again when the case was retried" in cases.loc[key, "message"]
     ok = cases[cases.solver == "daqp"]
-    assert len(ok) == 2 and (ok.status == "ok").all(), "its closed loop and cross-validation"
+    main_set = {"track__four_petals__daqp__python-api__r0", "xval__four_petals__daqp"}
+    assert main_set <= set(ok.index), "its closed loop and cross-validation"
+    assert (ok.status == "ok").all(), ok.message.to_dict()  # the front's cases too
 
 
-def test_a_task_past_its_time_limit_is_ended_through_its_workers_nanny(cluster, tmp_path):
+def test_a_task_past_its_time_limit_is_ended_through_its_workers_nanny(fresh_cluster, tmp_path):
+    cluster = fresh_cluster
     from rmpbench.engine import Engine, Task, TaskTimedOut
 
     attempts = tmp_path / "attempts"

@@ -248,6 +248,7 @@ def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
             time.sleep(3600)
 
     text = scenario_source("four_petals").data.decode().replace("T = 15.0", "T = 0.2")
+    text = text.replace("size = 0.1 ", f"size = {0.1 * 0.2 / 15} ")  # the path's speed kept
     toml = tmp_path / "brief.toml"
     toml.write_text(text)
     rmpbench.register(NeverReturns(), replace=True)
@@ -263,7 +264,7 @@ def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
         rmpbench.registry.unregister("never-returns")
     records = {r["key"]: r for r in Store(tmp_path / "run").records()}
     hung = records["xval__brief__never-returns"]
-    assert hung["status"] == "time_limit" and "time limit of 2 s" in hung["message"]
+    assert hung["status"] == "time_limit" and "time limit of 2 s" in hung["message"], hung["message"]
     assert records["xval__brief__daqp"]["status"] == "ok"
 
 

@@ -186,7 +186,8 @@ class Engine:
             while not plan.over:
                 view = self._refresh(plan)
                 for task, on_timing in plan.place(len(view.timing), len(view.other)):
-                    plan.start(self._submit(task, on_timing, view), task, on_timing)
+                    needs = plan.needed[task.key]
+                    plan.start(self._submit(task, on_timing, view, needs), task, on_timing)
                 # results are handed over (and stored) once the next tasks are on their way,
                 # so that the workers do not wait for the client's writes
                 for task, result in plan.reports():
@@ -216,12 +217,15 @@ class Engine:
         self._unpin_stranded(plan, view)
         return view
 
-    def _submit(self, task: Task, on_timing: bool, view: WorkerView) -> Any:
+    def _submit(self, task: Task, on_timing: bool, view: WorkerView, plan_needs: int) -> Any:
         args = [self._data_for(a.key) if isinstance(a, Ref) else a for a in task.args]
         opts: dict[str, Any] = {"pure": False, "key": f"{task.key}-{os.urandom(4).hex()}"}
         if task.timed:
             opts["resources"] = {TIMING: 1}
-        else:
+        elif plan_needs == 0:
+            # placed where the plan counted it; a result other tasks need is not pinned:
+            # the scheduler would compute it again, once lost with its worker, only on the
+            # workers it was pinned to (a wait for gone addresses, other workers allowed)
             where = view.timing if on_timing else view.other
             if where:
                 opts["workers"] = list(where)
