@@ -232,6 +232,9 @@ def front_points(
         if "point" not in df:
             df["point"] = ""
         df["point"] = df["point"].fillna("")
+    if "x_error_p99" in x:  # a stream whose p99 is inf (answers dropped as failed) is not
+        # exact because the few answers kept were: its worst is at least its p99
+        x["x_error_worst"] = np.maximum(x["x_error_worst"], x["x_error_p99"])
     loops = tracking[tracking["scenario"].isin(scenarios)] if not tracking.empty else tracking
     clean = {(r.scenario, r.solver, r.tier, r.point): r.status == "ok" for r in loops.itertuples()}
     acc = x.groupby(["solver", "point"]).agg(

@@ -264,7 +264,8 @@ def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
         rmpbench.registry.unregister("never-returns")
     records = {r["key"]: r for r in Store(tmp_path / "run").records()}
     hung = records["xval__brief__never-returns"]
-    assert hung["status"] == "time_limit" and "time limit of 2 s" in hung["message"], hung["message"]
+    assert hung["status"] == "time_limit", hung["message"]
+    assert "time limit of 2 s" in hung["message"]
     assert records["xval__brief__daqp"]["status"] == "ok"
 
 

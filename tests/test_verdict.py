@@ -108,3 +108,46 @@ def test_general_solvers_are_read_against_the_structured_floor():
     t, tr, xv = _tables({"floor": (0.8, {}), "general": (0.4, {})})
     (line,) = verdict_lines({"compiled": ranking(t, tr, xv, "compiled", ACC)}, ACC, 7, families)
     assert line.endswith("then `floor` (×2); the structured method takes ×2 its time.")
+
+
+def test_a_point_whose_answers_were_mostly_dropped_is_not_exact_on_the_front():
+    from rmpbench.verdict import front_points
+
+    scenarios = ["a"]
+    timing = pd.DataFrame(
+        [
+            {
+                "scenario": "a",
+                "solver": "loose",
+                "tier": "compiled",
+                "point": "tol=0.01",
+                "us_per_step": 0.1,
+            },
+            {
+                "scenario": "a",
+                "solver": "exact",
+                "tier": "compiled",
+                "point": "",
+                "us_per_step": 1.0,
+            },
+        ]
+    )
+    tracking = pd.DataFrame(
+        [
+            {"scenario": "a", "solver": s, "tier": "compiled", "point": p, "status": "ok"}
+            for s, p in (("loose", "tol=0.01"), ("exact", ""))
+        ]
+    )
+    # 1 of 1500 answers kept (worst 0 over it), the rest failed: its p99 is inf
+    xval = pd.DataFrame(
+        [
+            {"scenario": "a", "solver": "loose", "point": "tol=0.01", "x_error_worst": 0.0,
+             "x_error_p99": np.inf, "success_rate": 1 / 1500},
+            {"scenario": "a", "solver": "exact", "point": "", "x_error_worst": 1e-15,
+             "x_error_p99": 1e-15, "success_rate": 1.0},
+        ]
+    )  # fmt: skip
+    f = front_points(timing, tracking, xval, scenarios).set_index("solver")
+    assert f.loc["loose", "err_worst"] == np.inf
+    assert not f.loc["loose", "on_front"]  # no accuracy to offer
+    assert f.loc["exact", "on_front"]
