@@ -84,7 +84,7 @@ def test_random_diagonal_qps_satisfy_the_kkt_conditions(seed, n, m):
     sol = solve_qp(NAME, qp, preset="high")
     assert sol.status == Status.SOLVED, sol.message
     res = kkt_residuals(qp, sol.x, sol.dual)
-    assert max(res.values()) <= 1e-9, res
+    assert max(res.values()) <= 1e-12, res
     ref = reference_qp(qp)
     assert _x_error(sol, ref) <= 1e-8
 
