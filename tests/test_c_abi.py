@@ -475,7 +475,9 @@ def test_a_segfaulting_solver_is_recorded_as_an_error_and_the_run_completes(site
     crashed = cases[cases.solver == "crash-c"]
     assert len(crashed) >= 3 and (crashed.status == "error").all()
     assert crashed.message.str.contains("died").all(), crashed.message.to_dict()
-    ok = cases[(cases.solver == "E47") & (cases.kind != "warmup")]
+    # E47's cases of the main set (the front's loose tolerances may fail on their own)
+    main_set = (cases.solver == "E47") & (cases.kind != "warmup") & (cases.point.fillna("") == "")
+    ok = cases[main_set]
     assert len(ok) >= 3 and (ok.status == "ok").all(), ok.message.to_dict()
 
 
