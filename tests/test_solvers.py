@@ -65,6 +65,12 @@ def test_every_solved_answer_matches_the_reference_at_high(solver, family, reque
             solved += 1
             cmp = compare(sol, ref, tol=1e-6)
             assert cmp.passed, f"{solver}: solved but ‖x − x*‖∞ = {cmp.x_error:.3g}"
+    if rmpbench.get_solver(solver).family == "structured" and family == "random_problems":
+        # a dense H: refused as not applicable, never solved (tests/test_structured.py
+        # solves these problems with H made diagonal)
+        assert solved == 0
+        assert solve_qp(solver, problems[0], preset="high").status == rmpbench.Status.NOT_APPLICABLE
+        return
     floor = FLOORS.get(solver, FULL)[0 if family == "rmp_problems" else 1]
     assert solved >= floor, f"{solver} solved {solved}/{len(problems)}, floor {floor}"
 

@@ -39,7 +39,12 @@ def fig_front(points: pd.DataFrame, families: dict[str, str], tier: str, path: P
     1e-14); the front's members joined by a step line and named. Points whose loop had
     unsolved steps are crossed out."""
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
-    sub = points[np.isfinite(points["err_worst"])]
+    sub = points[np.isfinite(points["err_worst"]) & (points["us"] > 0)]
+    if sub.empty:  # nothing to draw on log axes: every point's answers were dropped
+        ax.text(0.5, 0.5, "no point with a finite error and time", ha="center",
+                transform=ax.transAxes)  # fmt: skip
+        ax.set_title(f"tier {tier}: the time–accuracy front", fontsize=9)
+        return save(fig, path)
     worst = np.maximum(sub["err_worst"].to_numpy(float), EXACT)
     p99 = np.maximum(sub["err_p99"].to_numpy(float), EXACT)
     colours = [_colour(families.get(s)) for s in sub["solver"]]
