@@ -31,7 +31,6 @@ from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.loop import solve_one
 from rmpbench.compiled.solver import Unavailable
 from rmpbench.problem import make_qp
-from rmpbench.reference import reference_qp
 from rmpbench.registry import UNAVAILABLE, register_c_solver, solve_qp, unregister
 from rmpbench.scenario import load_scenario, scenario_source
 from rmpbench.status import Status
@@ -130,11 +129,6 @@ def _step(qp) -> StepQP:
     return StepQP(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)
 
 
-def _diagonal(problems) -> list:
-    """The problems with H replaced by its diagonal (the class the example solves)."""
-    return [make_qp(np.diag(np.diag(qp.H)), qp.c, qp.J, qp.rdot, qp.lb, qp.ub) for qp in problems]
-
-
 def _assert_matches(x, dual, ref, what: str) -> None:
     x_err = float(np.max(np.abs(x - ref.x)))
     d_err = float(np.max(np.abs(dual - ref.dual), initial=0.0))
@@ -190,12 +184,9 @@ def test_status_codes_map_to_rmpbench_statuses():
 # -- the example against the reference -----------------------------------------------------
 
 
-@pytest.mark.parametrize("family", ["rmp_problems", "random_problems"])
+@pytest.mark.parametrize("family", ["rmp_problems", "random_diagonal_problems"])
 def test_the_example_matches_the_verified_reference_cold(solver, family, request):
     problems, refs = request.getfixturevalue(family)
-    if family == "random_problems":
-        problems = _diagonal(problems[:80])
-        refs = [reference_qp(qp) for qp in problems]
     for k, (qp, ref) in enumerate(zip(problems, refs, strict=True)):
         sol = solve_qp(NAME, qp, preset="high")
         assert sol.status == Status.SOLVED, (k, sol.message)

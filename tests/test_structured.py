@@ -25,11 +25,6 @@ NAME = "dual-newton"
 X_TOL = 1e-9  # ‖x − x*‖∞ [rad/s]
 
 
-def _diagonal(problems) -> list:
-    """The problems with H replaced by its diagonal (the class dual-newton solves)."""
-    return [make_qp(np.diag(np.diag(qp.H)), qp.c, qp.J, qp.rdot, qp.lb, qp.ub) for qp in problems]
-
-
 def _x_error(sol, ref) -> float:
     return float(np.max(np.abs(sol.x - ref.x)))
 
@@ -40,12 +35,9 @@ def test_it_is_labelled_structured_and_compiled():
     assert "diagonal" in entry.description
 
 
-@pytest.mark.parametrize("family", ["rmp_problems", "random_problems"])
+@pytest.mark.parametrize("family", ["rmp_problems", "random_diagonal_problems"])
 def test_cold_answers_match_the_verified_reference(family, request):
     problems, refs = request.getfixturevalue(family)
-    if family == "random_problems":
-        problems = _diagonal(problems[:80])
-        refs = [reference_qp(qp) for qp in problems]
     for k, (qp, ref) in enumerate(zip(problems, refs, strict=True)):
         sol = solve_qp(NAME, qp, preset="high")
         assert sol.status == Status.SOLVED, (k, sol.message)
