@@ -85,14 +85,16 @@ def connect(address: str, timeout: float) -> Any:
 @dataclass(frozen=True)
 class WorkerView:
     """The workers at one moment: addresses with and without the timing resource, and each
-    worker's host (the IP address it serves on), name and nanny (None: started with
-    ``--no-nanny``)."""
+    worker's host (the IP address it serves on), name, nanny (None: started with
+    ``--no-nanny``) and when the scheduler last heard from it (its heartbeat, on the
+    scheduler's clock, seconds)."""
 
     timing: tuple[str, ...]
     other: tuple[str, ...]
     host: dict[str, str]
     name: dict[str, str]
     nanny: dict[str, str | None]
+    last_seen: dict[str, float]
 
     @classmethod
     def of(cls, info: dict[str, dict]) -> WorkerView:
@@ -104,6 +106,7 @@ class WorkerView:
             host={a: str(w.get("host", a)) for a, w in info.items()},
             name={a: str(w.get("name", a)) for a, w in info.items()},
             nanny={a: w.get("nanny") for a, w in info.items()},
+            last_seen={a: float(w.get("last_seen") or 0.0) for a, w in info.items()},
         )
 
     @property

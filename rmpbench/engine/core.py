@@ -60,6 +60,8 @@ class Engine:
         self._custom: dict | None = None
         self._had_workers = time.monotonic()
         self._pins: dict[Any, frozenset[str]] = {}  # future → the workers it was placed on
+        self._heard: dict[str, tuple[float, float]] = {}  # worker → its last heartbeat (the
+        # scheduler's clock) and when the engine first saw that heartbeat (the engine's clock)
 
     # ------------------------------------------------------------------------ lifecycle
 
@@ -102,10 +104,28 @@ class Engine:
         since = time.monotonic() if msg.get("compiling") else None
         self._jit[str(msg["key"])] = (float(msg["seconds"]), since)
 
-    def _compiling(self, key: str, now: float) -> float:
-        """Seconds task ``key`` has spent compiling, as far as its worker told."""
+    def _compiling(self, key: str, now: float, worker: str | None) -> float:
+        """Seconds task ``key`` has spent compiling, as far as its worker told.
+
+        A compilation under way counts only up to the worker's last heartbeat: a worker
+        that compiles is heard from (compiling is Python code, which lets the worker's
+        event loop run); one whose task entered compiled code that holds the GIL is not,
+        and its "compiling" would otherwise never end (the message that it ended cannot
+        leave the process)."""
         seconds, since = self._jit.get(key, (0.0, None))
-        return seconds + (now - since if since is not None else 0.0)
+        if since is None:
+            return seconds
+        heard = self._heard.get(worker or "", (0.0, now))[1]
+        return seconds + max(0.0, min(now, heard) - since)
+
+    def _hear(self, view: WorkerView) -> None:
+        """Note, on the engine's clock, each worker's heartbeats that are new."""
+        now = time.monotonic()
+        for addr, seen in view.last_seen.items():
+            if self._heard.get(addr, (None,))[0] != seen:
+                self._heard[addr] = (seen, now)
+        for addr in set(self._heard) - set(view.last_seen):
+            del self._heard[addr]
 
     def _wait_for_workers(self) -> None:
         """Until the work can start: every worker of a local cluster; on an existing one, a
@@ -208,6 +228,7 @@ class Engine:
         work), and the tasks past their time limit stopped."""
         view = self._view()
         view.check_timing_hosts()
+        self._hear(view)
         wants_timing = plan.wants_timing
         if view.timing or (view.workers and not wants_timing):
             self._had_workers = time.monotonic()
@@ -309,7 +330,8 @@ class Engine:
         where = {k: addr for addr, keys in self.client.processing().items() for k in keys}
         now = time.monotonic()
         for fut in limited:
-            plan.running(fut, where.get(fut.key), now, self._compiling(fut.key, now))
+            worker = where.get(fut.key)
+            plan.running(fut, worker, now, self._compiling(fut.key, now, worker))
         for fut, flight in plan.overdue(now):
             if fut.done():
                 continue  # it finished meanwhile: collected next
