@@ -11,17 +11,20 @@
 - Constraint-active scenarios: which methods still match the reference, how their
   iterations grow, and whether any trajectory violates a joint or velocity limit.
 
-Results go to ``analysis/`` in the output folder (CSV, PNG, analysis.md); a run folder that
-holds them gets the analysis section in its report.md.
+How much of each study runs is an :class:`AnalysisPlan` (solvers/run/analysis.toml, in
+full and with ``--quick``). Results go to ``analysis/`` in the output folder (CSV, PNG,
+analysis.md); a run folder that holds them gets the analysis section in its report.md.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from rmpbench.data import data_dir, read_toml
 from rmpbench.plpe.form import dense_rule, plpe_form
 from rmpbench.plpe.methods import METHODS
 from rmpbench.presets import load_preset
@@ -33,9 +36,44 @@ from rmpbench.stream import SubproblemStream, solve_along, subproblems
 from rmpbench.sweep import SweepSpec, sweep_frame
 from rmpbench.tracking import track
 
+#: Error levels ‖e(U)‖ at which the convergence table counts iterations.
 LEVELS = (1e-3, 1e-6, 1e-9)
-PAPER_PATHS = ("four_petals", "five_star")
-LAMBDAS = (0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+
+
+@dataclass(frozen=True)
+class AnalysisPlan:
+    """How much of each study :func:`run_analysis` runs (a table of
+    solvers/run/analysis.toml; the file's comments give the units)."""
+
+    representative_steps: int
+    convergence_iterations: int
+    theorem3_iterations: int
+    paper_paths: tuple[str, ...]
+    lambdas: tuple[float, ...]
+    accuracy_tols: tuple[float, ...]
+    accuracy_taus: tuple[float, ...]
+    accuracy_kappas: tuple[float, ...]
+    stress_solvers: tuple[str, ...]
+    stress_stride: int
+    m3_repeats: int
+    structured_streams: tuple[str, ...]
+    efficiency_repeats: int
+
+
+def analysis_plan(quick: bool = False) -> AnalysisPlan:
+    """The ``[full]`` or ``[quick]`` table of solvers/run/analysis.toml.
+
+    Raises:
+        ValueError: the table lacks a key or has one it should not (named with the file).
+    """
+    path = data_dir("solvers") / "run" / "analysis.toml"
+    table = "quick" if quick else "full"
+    raw = read_toml(path).get(table, {})
+    names = {f.name for f in fields(AnalysisPlan)}
+    if set(raw) != names:
+        missing, unknown = sorted(names - set(raw)), sorted(set(raw) - names)
+        raise ValueError(f"{path}: [{table}] missing {missing}, unknown {unknown}")
+    return AnalysisPlan(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
 
 
 def representative(stream: SubproblemStream, count: int = 3) -> list[int]:
@@ -259,46 +297,52 @@ def _scenario(name: str, quick: bool):
     return quick_scenario(sc) if quick else sc
 
 
-def run_analysis(scenarios: list[str], *, quick: bool = False, progress=print) -> dict[str, Any]:
-    """Run every study on ``scenarios``: the tables (DataFrames; ``convergence`` keeps each
-    trace), the exact counterexample to Theorem 3 and what was run (``meta``); see
-    :func:`rmpbench.report.analysis.write_analysis` for the files."""
+def run_analysis(
+    scenarios: list[str],
+    *,
+    quick: bool = False,
+    plan: AnalysisPlan | None = None,
+    progress=print,
+) -> dict[str, Any]:
+    """Run every study on ``scenarios``, as much of each as ``plan`` says (default: the
+    full or ``quick`` plan of solvers/run/analysis.toml): the tables (DataFrames;
+    ``convergence`` keeps each trace), the exact counterexample to Theorem 3 and what was
+    run (``meta``); see :func:`rmpbench.report.analysis.write_analysis` for the files."""
     from rmpbench.fidelity import m3_readings, theorem3_counterexample
 
-    tau = quick_scenario(load_scenario(PAPER_PATHS[0])).tau if quick else None
+    plan = plan or analysis_plan(quick)
+    paths = list(plan.paper_paths)
+    tau = quick_scenario(load_scenario(paths[0])).tau if quick else None
     conv_rows, thm_rows = [], []
     for name in scenarios:
         progress(f"convergence and Theorem 3: {name}")
         stream = subproblems(_scenario(name, quick))
-        steps = representative(stream, 2 if quick else 3)
-        conv = convergence(stream, steps, 5000 if quick else 20000)
+        steps = representative(stream, plan.representative_steps)
+        conv = convergence(stream, steps, plan.convergence_iterations)
         conv.insert(0, "scenario", name)
         conv_rows.append(conv)
-        thm = theorem3(stream, steps, 300 if quick else 2000)
+        thm = theorem3(stream, steps, plan.theorem3_iterations)
         thm.insert(0, "scenario", name)
         thm_rows.append(thm)
     progress("drift against lambda")
-    lam = drift_vs_lambda(PAPER_PATHS, LAMBDAS, tau)
+    lam = drift_vs_lambda(paths, plan.lambdas, tau)
     progress("accuracy against tol, tau, kappa")
-    acc = accuracy_vs_settings(
-        PAPER_PATHS, LEVELS, (0.01, 0.001) if quick else (0.01, 0.001, 0.0001), (0.0, 10.0)
-    )
+    acc = accuracy_vs_settings(paths, plan.accuracy_tols, plan.accuracy_taus, plan.accuracy_kappas)
     progress("constraint-active scenarios")
-    stressed = [n for n in scenarios if n not in PAPER_PATHS and "no_drift" not in n]
-    st = stress(
-        ["four_petals", *stressed], [*METHODS, "daqp"], "paper", tau, stride=10 if quick else 5
-    )
+    stressed = [n for n in scenarios if n not in paths and "no_drift" not in n]
+    st = stress([paths[0], *stressed], list(plan.stress_solvers), "paper", tau, plan.stress_stride)
     progress("Theorem 3's smallest counterexample (exact arithmetic)")
     example = theorem3_counterexample()
     progress("M3's readings on the paper's paths (preset paper)")
-    m3 = m3_readings(quick, presets=("paper",))
+    m3 = m3_readings(quick, repeats=plan.m3_repeats, presets=("paper",), paths=paths)
     progress("the structured floor: dual-newton's Newton steps on the bench's streams")
-    from rmpbench.bench.structured import STREAMS, structured_study
+    from rmpbench.bench.structured import structured_study
 
-    floor = structured_study({n: subproblems(_scenario(n, quick)) for n in STREAMS})
+    streams = {n: subproblems(_scenario(n, quick)) for n in plan.structured_streams}
+    floor = structured_study(streams)
     progress("efficiency: E47 against DAQP, compiled tier")
     tables = {
-        "efficiency": efficiency(tau=tau),
+        "efficiency": efficiency(paths[0], tau=tau, repeats=plan.efficiency_repeats),
         "structured": floor,
         "m3_readings": m3,
         "convergence": pd.concat(conv_rows, ignore_index=True),

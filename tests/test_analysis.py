@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from rmpbench.analysis import convergence, linear_rate, representative, theorem3
+from rmpbench.analysis import (
+    analysis_plan,
+    convergence,
+    linear_rate,
+    representative,
+    theorem3,
+)
 from rmpbench.bench import fit_exponents, planar_scenario
 from rmpbench.cli import main
 from rmpbench.plpe.form import dense_rule, plpe_form
@@ -92,7 +100,27 @@ def test_planar_scaling_scenario_tracks():
 
 
 @pytest.mark.slow
-def test_analyze_cli_writes_the_section_into_a_run_report(tmp_path):
+def test_analyze_cli_writes_the_section_into_a_run_report(tmp_path, monkeypatch):
+    """The command's path end to end, each study on a smaller plan than --quick's (the
+    studies' values are checked above and in test_fidelity and test_structured)."""
+    import rmpbench.analysis
+
+    small = replace(
+        analysis_plan(quick=True),
+        representative_steps=1,
+        convergence_iterations=500,
+        theorem3_iterations=50,
+        paper_paths=("four_petals",),
+        lambdas=(0.0, 4.0),
+        accuracy_tols=(1e-3,),
+        accuracy_taus=(0.02,),
+        accuracy_kappas=(0.0,),
+        stress_solvers=("E47", "daqp"),
+        m3_repeats=1,
+        structured_streams=("four_petals",),
+        efficiency_repeats=1,
+    )
+    monkeypatch.setattr(rmpbench.analysis, "analysis_plan", lambda quick=False: small)
     assert (
         main(
             [
@@ -103,6 +131,7 @@ def test_analyze_cli_writes_the_section_into_a_run_report(tmp_path):
                 "E47",
                 "--quick",
                 "--no-front",
+                "--no-paper",
                 "--out",
                 str(tmp_path),
             ]
@@ -119,3 +148,11 @@ def test_analyze_cli_writes_the_section_into_a_run_report(tmp_path):
     assert "Analysis: the paper's claims against the data" in report
     assert "Theorem 3" in report
     assert (tmp_path / "analysis" / "convergence_five_star_joint5_limit.png").is_file()
+
+
+def test_the_analysis_plans_are_read_whole_and_quick_is_the_smaller():
+    full, quick = analysis_plan(), analysis_plan(quick=True)
+    assert full.convergence_iterations > quick.convergence_iterations
+    assert full.theorem3_iterations > quick.theorem3_iterations
+    assert set(quick.accuracy_taus) < set(full.accuracy_taus)
+    assert full.paper_paths == ("four_petals", "five_star")

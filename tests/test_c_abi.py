@@ -431,7 +431,7 @@ def test_a_plugin_registers_a_c_solver_and_a_numba_kernel_that_run(site, tmp_pat
     scenario = short_scenario(tmp_path)
     solvers = "dual-newton-c,demo-eq-numba,daqp-compiled"
     run = _rmpbench(site, "run", "--scenarios", str(scenario), "--solvers", solvers, "--quick",
-                    "--out", str(out))  # fmt: skip
+                    "--no-front", "--no-paper", "--out", str(out))  # fmt: skip
     assert run.returncode == 0, run.stderr[-3000:]
     cases = pd.read_parquet(out / "results" / "cases.parquet").set_index("key")
     assert (cases.status == "ok").all(), cases[cases.status != "ok"].message.to_dict()
@@ -458,7 +458,7 @@ def test_a_segfaulting_solver_is_recorded_as_an_error_and_the_run_completes(site
     scenario = short_scenario(tmp_path)
     try:
         run = _rmpbench(site, "run", "--scenarios", str(scenario), "--solvers", "crash-c,E47",
-                        "--quick", "--out", str(out))  # fmt: skip
+                        "--quick", "--no-front", "--no-paper", "--out", str(out))  # fmt: skip
     finally:
         shutil.rmtree(info)
     assert run.returncode == 0, run.stderr[-3000:]
@@ -466,9 +466,7 @@ def test_a_segfaulting_solver_is_recorded_as_an_error_and_the_run_completes(site
     crashed = cases[cases.solver == "crash-c"]
     assert len(crashed) >= 3 and (crashed.status == "error").all()
     assert crashed.message.str.contains("died").all(), crashed.message.to_dict()
-    # E47's cases of the main set (the front's loose tolerances may fail on their own)
-    main_set = (cases.solver == "E47") & (cases.kind != "warmup") & (cases.point.fillna("") == "")
-    ok = cases[main_set]
+    ok = cases[(cases.solver == "E47") & (cases.kind != "warmup")]
     assert len(ok) >= 3 and (ok.status == "ok").all(), ok.message.to_dict()
 
 
@@ -476,7 +474,8 @@ def test_a_segfaulting_solver_is_recorded_as_an_error_and_the_run_completes(site
 def test_a_library_named_on_the_command_line_runs_through_rmpbench_run(library, tmp_path):
     out = tmp_path / "run"
     scenario = short_scenario(tmp_path)
-    args = ["run", "--scenarios", str(scenario), "--quick", "--out", str(out)]
+    args = ["run", "--scenarios", str(scenario), "--quick", "--no-front", "--no-paper"]
+    args += ["--out", str(out)]
     registered = NAME in rmpbench.available_solvers()  # by the module's fixture
     try:
         assert main([*args, "--solvers", f"c:{library}:dual_newton,daqp-compiled"]) == 0

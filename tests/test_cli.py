@@ -147,6 +147,8 @@ def test_a_raising_solver_is_reported_and_the_run_goes_on(tmp_path):
                 "--solvers",
                 "exploding,E47",
                 "--quick",
+                "--no-front",
+                "--no-paper",
                 "--out",
                 str(tmp_path),
             ]

@@ -26,6 +26,7 @@ pytestmark = pytest.mark.slow
 PATIENCE = 600.0
 
 RUN = ["--scenarios", "four_petals", "--solvers", "E47,daqp", "--quick"]
+RUN += ["--no-front", "--no-paper"]  # the main set: the subject is where it runs
 SWEEP = ["--scenarios", "five_star", "--solvers", "E47,daqp", "--grid", "lam=0,4"]
 SWEEP += ["--grid", "tau=0.02"]
 
@@ -184,6 +185,7 @@ def test_a_solver_that_kills_its_worker_is_retried_then_recorded_and_the_run_goe
     try:
         # daqp beside it: a solver with no compiled kernel, so no JIT warm-up to wait for
         args = ["run", "--scenarios", "four_petals", "--solvers", "suicidal,daqp", "--quick"]
+        args += ["--no-front", "--no-paper"]  # the subject is the main set's two cases
         assert main([*args, "--jobs", "2", "--out", str(tmp_path)]) == 0
     finally:
         rmpbench.registry.unregister("suicidal")
@@ -194,7 +196,7 @@ def test_a_solver_that_kills_its_worker_is_retried_then_recorded_and_the_run_goe
     ok = cases[cases.solver == "daqp"]
     main_set = {"track__four_petals__daqp__python-api__r0", "xval__four_petals__daqp"}
     assert main_set <= set(ok.index), "its closed loop and cross-validation"
-    assert (ok.status == "ok").all(), ok.message.to_dict()  # the front's cases too
+    assert (ok.status == "ok").all(), ok.message.to_dict()
 
 
 def test_a_task_past_its_time_limit_is_ended_through_its_workers_nanny(fresh_cluster, tmp_path):

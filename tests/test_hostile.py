@@ -562,6 +562,10 @@ def test_item09_the_limit_is_overridden_in_the_scenario_file(tmp_path):
 # ------------------------------------------------------------ a tiny run, shared below
 
 
+#: The tiny run is the main set alone: its subjects are names, folders and workers.
+TINY_RUN_PARTS = ["--no-front", "--no-paper"]
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory) -> Path:
     """A ``--quick`` run of the issue's tiny scenario under a name that is HTML
@@ -570,7 +574,7 @@ def tiny_run(tmp_path_factory) -> Path:
     scenario = tiny_toml(root, "<img src=x onerror=alert(1)>")
     out = root / "run"
     args = ["run", "--scenarios", str(scenario), "--solvers", "daqp", "--quick", "--jobs", "1"]
-    assert main([*args, "--out", str(out)]) == 0
+    assert main([*args, *TINY_RUN_PARTS, "--out", str(out)]) == 0
     return out
 
 
@@ -718,7 +722,7 @@ def test_item25_the_workers_table_after_a_resume_that_ran_cases(tiny_run, tmp_pa
     scenario = next(iter(config["scenario_files"].values()))
     (next((folder / "cases").glob("xval__*.json"))).unlink()
     args = ["run", "--scenarios", scenario, "--solvers", "daqp", "--quick", "--jobs", "1"]
-    assert main([*args, "--out", str(folder), "--resume"]) == 0
+    assert main([*args, *TINY_RUN_PARTS, "--out", str(folder), "--resume"]) == 0
     out = capsys.readouterr().out
     table = out.split("workers (JIT: seconds numba spent compiling):", 1)[1]
     rows = [line for line in table.splitlines() if line.startswith("| ") and "pid" in line]

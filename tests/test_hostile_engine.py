@@ -313,6 +313,9 @@ _CTRL_C = """
 import os, signal, sys, threading, time
 from rmpbench.engine import Engine, Task
 
+# Ctrl-C as in a terminal's foreground job (a shell's background job starts with it ignored)
+signal.signal(signal.SIGINT, signal.default_int_handler)
+
 def nap(seconds):
     time.sleep(seconds)
     return {}

@@ -28,6 +28,7 @@ PATIENCE = 600.0
 DEATH_SECONDS = 60.0
 
 ARGS = ["--scenarios", "four_petals,five_star", "--solvers", "E47,daqp,osqp", "--quick"]
+ARGS += ["--no-front", "--no-paper"]  # the main set's cases are enough to interrupt
 SEED = 20261214
 TRACKING = ["scenario", "solver", "tier", "status", "drift_norm", "max_position_error"]
 TRACKING += ["iterations_mean", "iterations_max", "failed_steps"]
@@ -158,6 +159,12 @@ def test_sigkill_at_a_random_point_then_resume_gives_the_uninterrupted_tables(
         )
 
 
+def _as_in_a_terminal() -> None:
+    """Ctrl-C's default in the child, as in a terminal's foreground job (a shell's background
+    job, e.g. a CI script's, starts its children with SIGINT ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_stops_everything_and_says_how_to_resume(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(
@@ -166,6 +173,7 @@ def test_ctrl_c_stops_everything_and_says_how_to_resume(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=_as_in_a_terminal,
     )
     wait_for_records(out, proc)
     kids = descendants(proc.pid)

@@ -92,6 +92,8 @@ def test_list_and_run_treat_the_plugin_like_any_other_solver(site, tmp_path):
         "--solvers",
         "scipy-slsqp",
         "--quick",
+        "--no-front",
+        "--no-paper",
         "--out",
         str(tmp_path / "run"),
     )

@@ -44,9 +44,15 @@ def _timed(sc: Scenario, method: str, preset: str, repeats: int) -> tuple[Trajec
 
 
 def m3_readings(
-    quick: bool = False, *, repeats: int = 3, presets=PRESETS, progress=None
+    quick: bool = False,
+    *,
+    repeats: int = 3,
+    presets=PRESETS,
+    paths=PAPER_PATHS,
+    progress=None,
 ) -> pd.DataFrame:
-    """Closed-loop tracking of four_petals and five_star (τ = 1 ms; quick: rmpbench.quick) at
+    """Closed-loop tracking of ``paths`` (the paper's four_petals and five_star; τ = 1 ms;
+    quick: rmpbench.quick) at
     presets "paper" and "high" with each M3 reading, E47 and the paper's other methods.
 
     One row per (scenario, preset, method): kind ("reading" or "method"), denominator (of
@@ -56,7 +62,7 @@ def m3_readings(
     preset), drift_norm ‖θ(T) − θ(0)‖ [rad] and max_position_error [m].
     """
     rows = []
-    for name in PAPER_PATHS:
+    for name in paths:
         sc = quick_scenario(load_scenario(name)) if quick else load_scenario(name)
         for preset in presets:
             block = []
