@@ -98,6 +98,30 @@ def test_repeated_and_dependent_rows_are_solved():
     assert np.max(np.abs(sol.x - corner)) <= X_TOL
 
 
+def test_a_warm_start_onto_a_zero_optimum_is_solved_in_one_step():
+    """A path's corner: rdot = 0 and c = 0, so x* = 0 and ς* = 0 (x = 0 is feasible and
+    ½xᵀHx > 0 elsewhere); from the previous step's multipliers the Newton step lands on
+    y of the size of its rounding, where F is no difference of larger terms (its relative
+    residual by F's own sizes stays near 1 at every further step: the closed loop of
+    five_star_no_drift_criterion ended "inaccurate" at each of the star's corners)."""
+    J = np.array([[0.6, -0.3, 0.2, 0.05, 0.1, 0.0], [0.1, 0.5, -0.4, 0.02, 0.0, 0.0]])
+    J = np.vstack([J, [0.3, 0.2, 0.1, -0.6, 0.05, 1e-17]])
+    before = make_qp(np.eye(6), np.zeros(6), J, np.array([1e-4, -3e-4, 4e-5]), *_box(6))
+    warm = solve_qp(NAME, before, preset="high")
+    assert warm.status == Status.SOLVED and np.abs(warm.dual).max() > 1e-5
+    corner = make_qp(np.eye(6), np.zeros(6), J, np.zeros(3), *_box(6))
+    sol = solve_qp(NAME, corner, preset="high", warm_start=warm)
+    assert sol.status == Status.SOLVED, sol.message
+    assert sol.iterations == 1
+    assert np.max(np.abs(sol.x)) <= 1e-15 * np.max(np.abs(warm.x))
+    track_ = track("five_star_no_drift_criterion", NAME, preset="high", max_steps=3001)
+    assert track_.n_failed_steps == 0, track_.message
+
+
+def _box(n: int) -> tuple[np.ndarray, np.ndarray]:
+    return -1.5 * np.ones(n), 1.5 * np.ones(n)
+
+
 def test_an_infeasible_qp_gets_a_farkas_certificate_that_an_lp_confirms():
     # x₁ + x₂ = 5 and x₂ − x₃ = 0 with |x| ≤ 1
     J = np.array([[1.0, 1.0, 0.0], [0.0, 1.0, -1.0]])

@@ -149,6 +149,44 @@ def evaluate(state, qp, b):
     return _evaluate_rows(state, qp, b)
 
 
+@njit(cache=True)
+def step_residual(state, qp, b, t):
+    """The relative residual of F[t] against the sizes of the step that made Y[t] from
+    Y[b]: as :func:`evaluate`'s, with |y_t,s| + |y_b,s| for |y_t,s| in the free xⱼ's sizes.
+
+    y_t = y_b + τΔ carries a rounding error of about u·(|y_b| + |τΔ|), and F(y_t) that
+    error times J D H⁻¹ Jᵀ, however small F's own terms are. Where the optimum is y* = 0
+    (rdot = 0 and c = 0: the corner of a path), a warm start's step lands on y of the size
+    of that error, F is no difference of larger terms, and its relative residual by
+    :func:`evaluate` stays near 1 at every step, though x(y) is exact to u·|x_b|."""
+    J = qp.J
+    c = qp.c
+    lb = qp.lb
+    ub = qp.ub
+    rdot = qp.rdot
+    m, n = J.shape
+    X = state.X
+    T = state.size
+    for i in range(n):
+        x = X[t, i]
+        if x == lb[i] or x == ub[i]:
+            T[i] = abs(x)
+        else:
+            s = abs(c[i])
+            for r in range(m):
+                s += abs(J[r, i]) * (abs(state.Y[t, r]) + abs(state.Y[b, r]))
+            T[i] = s * state.hinv[i]
+    worst = 0.0
+    for r in range(m):
+        size = abs(rdot[r])
+        for i in range(n):
+            size += abs(J[r, i]) * T[i]
+        e = _relative(state.F[t, r], size)
+        if not e <= worst:
+            worst = e
+    return worst
+
+
 @njit(cache=True, inline="always")
 def same_piece(state, qp, b, t):
     """Every variable has the same status (lower, free or upper) at X[b] and at X[t]."""

@@ -47,7 +47,13 @@ import numpy as np
 from numba import njit
 
 from rmpbench.status import Status
-from rmpbench.structured.evaluation import dual_value, evaluate, rounding_floor, same_piece
+from rmpbench.structured.evaluation import (
+    dual_value,
+    evaluate,
+    rounding_floor,
+    same_piece,
+    step_residual,
+)
 from rmpbench.structured.linesearch import LS_NO_ASCENT, LS_UNBOUNDED, certify, line_search
 from rmpbench.structured.spd import factor, pivoted_solve, solve, solve3
 
@@ -296,7 +302,11 @@ def iterate(state, qp):
         step_to(state, b, t, tau)
         res_t = evaluate(state, qp, t)
         # exact: the step stayed on its piece, so F vanished to the solve's rounding
-        done = res_t <= floor or (res_t <= state.rounding and same_piece(state, qp, b, t))
+        # (measured against the step's own sizes where F's are smaller: a zero optimum)
+        done = res_t <= floor or (
+            same_piece(state, qp, b, t)
+            and (res_t <= state.rounding or step_residual(state, qp, b, t) <= state.rounding)
+        )
         if done or search or sufficient_ascent(state, qp, b, t):
             b = t
             t = 1 - b
