@@ -66,8 +66,7 @@ class Engine:
     # ------------------------------------------------------------------------ lifecycle
 
     def __enter__(self) -> Engine:
-        for name in ("distributed", "tornado", "bokeh"):
-            logging.getLogger(name).setLevel(logging.ERROR)
+        _quiet_dask(logging.ERROR)
         self._signals.install()
         try:
             if self.scheduler:
@@ -90,7 +89,10 @@ class Engine:
         self._signals.release()
 
     def close(self) -> None:
-        """Close the client and a local cluster (what still runs is dropped)."""
+        """Close the client and a local cluster (what still runs is dropped); what dask
+        logs from here on is not shown: closing never fails a run, and a connection that a
+        closing worker drops is logged by dask as an error with its traceback."""
+        _quiet_dask(logging.CRITICAL)
         with contextlib.suppress(Exception):
             if self.client is not None:
                 self.client.close(timeout=CLOSE_SECONDS)
@@ -217,6 +219,7 @@ class Engine:
                 elif not plan.abandon():  # ready tasks wait for workers (e.g. restarting)
                     self._pause()
         except BaseException:
+            _quiet_dask(logging.CRITICAL)  # the run ends: dropped connections are expected
             with contextlib.suppress(Exception):
                 self.client.cancel([*plan.inflight, *self._data.values()], force=True)
             raise
@@ -361,6 +364,12 @@ STRANDED = (
     "the workers it was placed on left the cluster twice before it ran (a worker that dies "
     "on receiving it: e.g. a function or argument its workers cannot import)"
 )
+
+
+def _quiet_dask(level: int) -> None:
+    """Show only what dask, tornado and bokeh log at ``level`` or above."""
+    for name in ("distributed", "tornado", "bokeh"):
+        logging.getLogger(name).setLevel(level)
 
 
 def _describe_failure(exc: BaseException) -> str:
