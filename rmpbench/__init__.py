@@ -8,20 +8,60 @@ behind one :func:`solve` interface, with a KKT-verified :func:`reference` to che
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+# numpy's modules, imported now: ``reference`` (and ``compare``) must be the functions, not
+# the submodules of those names that a later import would otherwise put in their place
 from rmpbench.presets import available_presets, load_preset
 from rmpbench.problem import QP, Solution, make_qp
 from rmpbench.reference import Comparison, Reference, ReferenceFailure, compare, reference
-from rmpbench.registry import (
-    available_solvers,
-    get_solver,
-    register,
-    register_c_solver,
-    solve,
-    solve_qp,
-)
 from rmpbench.status import Status
+
+if TYPE_CHECKING:  # the registry's names are imported on first use (:func:`__getattr__`)
+    from rmpbench.registry import (
+        available_solvers,
+        get_solver,
+        register,
+        register_c_solver,
+        solve,
+        solve_qp,
+    )
+
+#: The registry's public names: importing the package does not import the registry (its
+#: backends import scipy and numba), so a dask worker that imports ``rmpbench.engine``
+#: starts without them.
+_EXPORTS = {
+    name: "registry"
+    for name in (
+        "available_solvers",
+        "get_solver",
+        "register",
+        "register_c_solver",
+        "solve",
+        "solve_qp",
+    )
+}
+
+
+def __getattr__(name: str) -> Any:
+    """A public name from its module, or a submodule (``rmpbench.registry``), on first use."""
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f"rmpbench.{_EXPORTS[name]}"), name)
+        globals()[name] = value
+        return value
+    try:
+        return importlib.import_module(f"rmpbench.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"rmpbench.{name}":
+            raise
+        raise AttributeError(f"module 'rmpbench' has no attribute {name!r}") from None
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})
+
 
 __version__ = "0.1.0"
 

@@ -252,6 +252,16 @@ def _exhausted(state, qp, b):
     return _MAX_ITER
 
 
+@njit(cache=True)
+def _exact_step(state, qp, b, t, res_t):
+    """The step from Y[b] to Y[t] stayed on its piece, so F vanished to the solve's
+    rounding: measured by F's own sizes, or by the step's where they are smaller (a zero
+    optimum, :func:`step_residual`)."""
+    if not same_piece(state, qp, b, t):
+        return False
+    return res_t <= state.rounding or step_residual(state, qp, b, t) <= state.rounding
+
+
 @njit(cache=True, inline="always")
 def iterate(state, qp):
     """Newton from y = Y[0] (see the module docstring).
@@ -301,12 +311,7 @@ def iterate(state, qp):
                 reach = 4.0 * reach if tau == reach else 1.0
         step_to(state, b, t, tau)
         res_t = evaluate(state, qp, t)
-        # exact: the step stayed on its piece, so F vanished to the solve's rounding
-        # (measured against the step's own sizes where F's are smaller: a zero optimum)
-        done = res_t <= floor or (
-            same_piece(state, qp, b, t)
-            and (res_t <= state.rounding or step_residual(state, qp, b, t) <= state.rounding)
-        )
+        done = res_t <= floor or _exact_step(state, qp, b, t, res_t)
         if done or search or sufficient_ascent(state, qp, b, t):
             b = t
             t = 1 - b
