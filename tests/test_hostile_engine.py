@@ -235,6 +235,7 @@ def test_numba_compiling_on_a_slow_machine_does_not_count_against_the_time_limit
 def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
     """A cross-validation whose solver never returns is ended at the case time limit (its
     worker restarted) and stored as "time_limit"; the run goes on and stores the rest."""
+    limit = 20.0
     import rmpbench
     from rmpbench.cases import CaseSettings
     from rmpbench.run import CaseSet, RunConfig, execute
@@ -256,7 +257,9 @@ def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
         config = RunConfig(
             scenarios=[str(toml)],
             case_sets=[CaseSet("run", ("brief",), (), ("never-returns", "daqp"))],
-            settings=CaseSettings(preset="paper", case_time_limit=2.0),
+            # far above what the other cases take on a slow, busy machine (a first task
+            # imports the solvers; 2 s stopped the stream there): only the hang reaches it
+            settings=CaseSettings(preset="paper", case_time_limit=limit),
             out=str(tmp_path / "run"),
         )
         execute(config)
@@ -265,7 +268,7 @@ def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
     records = {r["key"]: r for r in Store(tmp_path / "run").records()}
     hung = records["xval__brief__never-returns"]
     assert hung["status"] == "time_limit", hung["message"]
-    assert "time limit of 2 s" in hung["message"]
+    assert f"time limit of {limit:g} s" in hung["message"]
     assert records["xval__brief__daqp"]["status"] == "ok"
 
 
