@@ -100,6 +100,28 @@ def test_only_a_task_seen_running_longer_than_its_limit_is_overdue():
         Task("bad", dict, time_limit=0.0)
 
 
+def test_a_compilation_under_way_counts_only_up_to_its_workers_last_heartbeat(monkeypatch):
+    """A worker said "compiling" at t = 10 s (the engine's clock) and then went silent (its
+    task in compiled code that holds the GIL: "compiling ended" can never be sent): from its
+    last heartbeat, seen at t = 12 s, the task's time counts against its limit again."""
+    from rmpbench.engine.cluster import WorkerView
+
+    engine = Engine()  # not entered: no cluster, only the bookkeeping
+    engine._jit["k"] = (1.5, 10.0)  # 1.5 s of finished compilations, one under way since 10
+    clock = iter([12.0, 13.0, 14.0])
+    monkeypatch.setattr("rmpbench.engine.core.time.monotonic", lambda: next(clock))
+    view = WorkerView((), ("w",), {"w": "h"}, {"w": "w"}, {"w": None}, last_seen={"w": 5.0})
+    engine._hear(view)  # t = 12: a heartbeat the engine has not seen before
+    engine._hear(view)  # t = 13: the same heartbeat, no news
+    engine._hear(view)  # t = 14: still none
+    assert engine._compiling("k", 20.0, "w") == pytest.approx(1.5 + 2.0)
+    # a worker that is heard from compiles up to now
+    engine._heard["w"] = (6.0, 19.5)
+    assert engine._compiling("k", 20.0, "w") == pytest.approx(1.5 + 9.5)
+    engine._jit["k"] = (1.5, None)  # its compilations are over: only what it reported
+    assert engine._compiling("k", 20.0, "w") == pytest.approx(1.5)
+
+
 @pytest.mark.slow
 def test_a_cancelled_task_runs_again_once_with_its_provided_data_sent_anew(tmp_path):
     # one worker: the provided value lives on it, and is lost with it when the task kills
