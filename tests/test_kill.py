@@ -27,7 +27,9 @@ PATIENCE = 600.0
 #: only how long a test that finds an orphan takes to fail).
 DEATH_SECONDS = 60.0
 
-ARGS = ["--scenarios", "four_petals,five_star", "--solvers", "E47,daqp,osqp", "--quick"]
+# solvers whose Python loops fit the loop budget many times over: a loop over it is sampled,
+# and a sampled loop has no drift (osqp's was sampled in one of two runs on a busy machine)
+ARGS = ["--scenarios", "four_petals,five_star", "--solvers", "E47,daqp", "--quick"]
 ARGS += ["--no-front", "--no-paper"]  # the main set's cases are enough to interrupt
 SEED = 20261214
 TRACKING = ["scenario", "solver", "tier", "status", "drift_norm", "max_position_error"]
