@@ -56,6 +56,7 @@ class AnalysisPlan:
     stress_solvers: tuple[str, ...]
     stress_stride: int
     m3_repeats: int
+    m3_methods: tuple[str, ...]
     structured_streams: tuple[str, ...]
     efficiency_repeats: int
 
@@ -334,7 +335,9 @@ def run_analysis(
     progress("Theorem 3's smallest counterexample (exact arithmetic)")
     example = theorem3_counterexample()
     progress("M3's readings on the paper's paths (preset paper)")
-    m3 = m3_readings(quick, repeats=plan.m3_repeats, presets=("paper",), paths=paths)
+    m3 = m3_readings(
+        quick, repeats=plan.m3_repeats, presets=("paper",), paths=paths, methods=plan.m3_methods
+    )
     progress("the structured floor: dual-newton's Newton steps on the bench's streams")
     from rmpbench.bench.structured import structured_study
 

@@ -9,6 +9,32 @@ from rmpbench.families import random_family, rmp_family
 from rmpbench.problem import make_qp
 from rmpbench.reference import reference_qp
 
+#: The test files that take longest (seconds of one run on 2 cores, numba's cache empty at
+#: the start: c_abi 183, solvers 144, settings_and_checks 137, analysis 106, hostile_engine
+#: 87, cluster 82, fidelity 81, store 60), run first: the suite runs one file per process
+#: (``--dist loadfile``), and a long file handed out last keeps one core busy alone. The
+#: order changes nothing but the suite's wall time.
+LONGEST_FIRST = (
+    "test_c_abi.py",
+    "test_solvers.py",
+    "test_settings_and_checks.py",
+    "test_analysis.py",
+    "test_hostile_engine.py",
+    "test_cluster.py",
+    "test_fidelity.py",
+    "test_store.py",
+    "test_hostile.py",
+    "test_kill.py",
+    "test_compare.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The files of :data:`LONGEST_FIRST` first, in that order, then the rest as collected
+    (a stable sort: each file's tests keep their order)."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
 
 @pytest.fixture(scope="session")
 def rmp_problems():

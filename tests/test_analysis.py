@@ -16,6 +16,8 @@ from rmpbench.analysis import (
 )
 from rmpbench.bench import fit_exponents, planar_scenario
 from rmpbench.cli import main
+from rmpbench.fidelity.m3_study import OTHERS, m3_readings
+from rmpbench.fidelity.readings import M3_READINGS
 from rmpbench.plpe.form import dense_rule, plpe_form
 from rmpbench.plpe.methods import METHODS
 from rmpbench.problem import make_qp
@@ -117,6 +119,7 @@ def test_analyze_cli_writes_the_section_into_a_run_report(tmp_path, monkeypatch)
         accuracy_kappas=(0.0,),
         stress_solvers=("E47", "daqp"),
         m3_repeats=1,
+        m3_methods=("M3-literal", "E47"),
         structured_streams=("four_petals",),
         efficiency_repeats=1,
     )
@@ -156,3 +159,12 @@ def test_the_analysis_plans_are_read_whole_and_quick_is_the_smaller():
     assert full.theorem3_iterations > quick.theorem3_iterations
     assert set(quick.accuracy_taus) < set(full.accuracy_taus)
     assert full.paper_paths == ("four_petals", "five_star")
+    # M3's study ranks each reading among the paper's other five methods in both plans
+    for plan in (full, quick):
+        assert set(plan.m3_methods) == set(M3_READINGS) | set(OTHERS)
+
+
+@pytest.mark.parametrize("methods", [("M3-literal",), ("E47", "M7"), ()])
+def test_m3_readings_refuses_methods_it_cannot_rank(methods):
+    with pytest.raises(ValueError, match="methods: expected E47"):
+        m3_readings(quick=True, methods=methods)

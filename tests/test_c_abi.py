@@ -18,6 +18,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import numba
 import numpy as np
 import pandas as pd
 import pytest
@@ -386,7 +387,7 @@ def short_scenario(folder: Path, T: float = 1.0) -> Path:
 def site(tmp_path_factory, library):
     """A folder on sys.path holding examples/plugin as an installed distribution (its module,
     the example's library beside it, a .dist-info with its entry points, one more entry for
-    a library that is missing), and an empty numba cache for the processes run on it."""
+    a library that is missing)."""
     root = tmp_path_factory.mktemp("site")
     shutil.copy(PLUGIN / "rmpbench_demo_plugin.py", root)
     shutil.copy(library, root / "libdual_newton.so")
@@ -404,15 +405,14 @@ def site(tmp_path_factory, library):
     lines = [f"{name} = {target}" for name, target in entries.items()]
     lines.append("missing-c = rmpbench_missing_lib:make")
     (info / "entry_points.txt").write_text("[rmpbench.solvers]\n" + "\n".join(lines) + "\n")
-    (root / "numba-cache").mkdir()
     return root
 
 
 def _rmpbench(site: Path, *args: str) -> subprocess.CompletedProcess:
-    """`python -m rmpbench.cli ARGS` with ``site`` on the path and its own numba cache (a
-    plug-in's state class in the checkout's cache would break processes without it)."""
+    """`python -m rmpbench.cli ARGS` with ``site`` on the path, on the suite's numba cache: a
+    plug-in's loops are compiled per process and never written to it (the test below
+    checks that the cache stays usable without the plug-in)."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), *sys.path]))
-    env["NUMBA_CACHE_DIR"] = str(site / "numba-cache")
     cmd = [sys.executable, "-m", "rmpbench.cli", *args]
     return subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
 
@@ -493,7 +493,8 @@ def test_a_library_named_on_the_command_line_runs_through_rmpbench_run(library, 
 
 @pytest.mark.slow
 def test_a_plugin_state_leaves_the_shared_numba_cache_usable_without_the_plugin(site, tmp_path):
-    cache = tmp_path / "numba-cache"
+    # the suite's own cache where it has a known folder (tox gives it one), else a new one
+    cache = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else tmp_path / "numba-cache"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
     code = (
         "from rmpbench.tracking import track\n"

@@ -16,6 +16,8 @@ from rmpbench.tracking import Trajectory, track
 
 #: The methods timed for the ranking besides the readings (the paper's other five).
 OTHERS = ("94LVI", "E47", "M4", "M5", "M6")
+#: Everything the study tracks: the readings, then the other methods.
+METHODS = (*M3_READINGS, *OTHERS)
 PAPER_PATHS = ("four_petals", "five_star")
 PRESETS = ("paper", "high")
 
@@ -49,24 +51,33 @@ def m3_readings(
     repeats: int = 3,
     presets=PRESETS,
     paths=PAPER_PATHS,
+    methods=METHODS,
     progress=None,
 ) -> pd.DataFrame:
     """Closed-loop tracking of ``paths`` (the paper's four_petals and five_star; τ = 1 ms;
     quick: rmpbench.quick) at
-    presets "paper" and "high" with each M3 reading, E47 and the paper's other methods.
+    presets "paper" and "high" with ``methods``: each M3 reading, E47 and the paper's other
+    methods (any of them, E47 among them: the times are read against E47's).
 
     One row per (scenario, preset, method): kind ("reading" or "method"), denominator (of
     ρ, for a reading), total_iterations, iterations_mean, failed_steps, time_s (median of
     ``repeats`` runs after a warm-up, more for short runs: see :data:`MIN_TIMED`), runs (how
     many were timed), time_vs_E47 (time over E47's on the same path and
     preset), drift_norm ‖θ(T) − θ(0)‖ [rad] and max_position_error [m].
+
+    Raises:
+        ValueError: ``methods`` names one that is neither a reading nor in :data:`OTHERS`,
+            or lacks E47.
     """
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or "E47" not in methods:
+        raise ValueError(f"methods: expected E47 and any of {list(METHODS)}, got {list(methods)}")
     rows = []
     for name in paths:
         sc = quick_scenario(load_scenario(name)) if quick else load_scenario(name)
         for preset in presets:
             block = []
-            for method in (*M3_READINGS, *OTHERS):
+            for method in methods:
                 if progress:
                     progress(f"{name} {preset} {method}")
                 traj, seconds, runs = _timed(sc, method, preset, repeats)
