@@ -14,7 +14,6 @@ from rmpbench.structured.solver import DESCRIPTION, DualNewtonSolver
 from rmpbench.structured.state import (
     DUAL_NEWTON_SPEC,
     NAME,
-    DualNewtonDiagState,
     DualNewtonState,
     NotApplicable,
     make_state,
@@ -24,7 +23,6 @@ __all__ = [
     "DESCRIPTION",
     "DUAL_NEWTON_SPEC",
     "NAME",
-    "DualNewtonDiagState",
     "DualNewtonSolver",
     "DualNewtonState",
     "NotApplicable",

@@ -1,6 +1,6 @@
 """The kernel of dual-newton (the compiled-tier contract of
 :mod:`rmpbench.compiled.kernels`): the checks around the Newton iteration of
-:mod:`rmpbench.structured.newton`, registered for both state classes when this module is
+:mod:`rmpbench.structured.newton`, registered for its state class when this module is
 imported.
 """
 
@@ -22,7 +22,6 @@ from rmpbench.structured.state import (
     COUNT_STEPS,
     INFO_LINE_SEARCHES,
     INFO_REGULARIZED,
-    DualNewtonDiagState,
     DualNewtonState,
 )
 
@@ -110,33 +109,28 @@ def record(state, status, steps, searches, regularized, residual):
         counts[COUNT_OTHER] += 1
 
 
-def dual_newton_kernel(diagonal: bool):
-    """The kernel for H = I (``diagonal`` False: H is never read) or for a diagonal H read
-    from each QP (``diagonal`` True: NOT_APPLICABLE, touching nothing, for a dense H)."""
-
-    @njit(inline="always")
-    def kernel(state, qp, U):
-        n = state.X.shape[1]
-        m = state.Y.shape[1]
-        if qp.c.shape[0] != n or qp.rdot.shape[0] != m or U.shape[0] != n + m:
-            return np.int64(_FAILED), np.int64(0)
-        if diagonal and not read_diagonal(state, qp):
-            state.info[INFO_RESIDUAL] = np.nan
-            return np.int64(_NOT_APPLICABLE), np.int64(0)
-        start(state, U)
-        status, steps, b, searches, regularized, residual = iterate(state, qp)
-        if status == _SOLVED and not kkt_holds(state, qp, b):
-            status = _FAILED
-        if status == _SOLVED:
-            for i in range(n):
-                U[i] = state.X[b, i]
-            for r in range(m):
-                U[n + r] = state.Y[b, r]
-        record(state, status, steps, searches, regularized, residual)
-        return np.int64(status), np.int64(steps)
-
-    return kernel
+@njit(inline="always")
+def dual_newton_kernel(state, qp, U):
+    """The kernel: for H = I (``state.read_h`` False: H is never read) or for a diagonal H
+    read from each QP (NOT_APPLICABLE, touching nothing, for a dense H)."""
+    n = state.X.shape[1]
+    m = state.Y.shape[1]
+    if qp.c.shape[0] != n or qp.rdot.shape[0] != m or U.shape[0] != n + m:
+        return np.int64(_FAILED), np.int64(0)
+    if state.read_h and not read_diagonal(state, qp):
+        state.info[INFO_RESIDUAL] = np.nan
+        return np.int64(_NOT_APPLICABLE), np.int64(0)
+    start(state, U)
+    status, steps, b, searches, regularized, residual = iterate(state, qp)
+    if status == _SOLVED and not kkt_holds(state, qp, b):
+        status = _FAILED
+    if status == _SOLVED:
+        for i in range(n):
+            U[i] = state.X[b, i]
+        for r in range(m):
+            U[n + r] = state.Y[b, r]
+    record(state, status, steps, searches, regularized, residual)
+    return np.int64(status), np.int64(steps)
 
 
-register_kernel(DualNewtonState, dual_newton_kernel(False))
-register_kernel(DualNewtonDiagState, dual_newton_kernel(True))
+register_kernel(DualNewtonState, dual_newton_kernel)

@@ -1,10 +1,14 @@
 """The state of dual-newton: its settings and every buffer its kernel writes.
 
-Two state classes, one kernel source (see :mod:`rmpbench.structured.newton`):
+One state class, :class:`DualNewtonState`, for either Hessian (see
+:mod:`rmpbench.structured.newton`):
 
-- :class:`DualNewtonState`: H = I (the RMP scheme, eq. (11)); the kernel never reads H;
-- :class:`DualNewtonDiagState`: any diagonal H > 0; the kernel reads H's diagonal from each
-  QP and answers NOT_APPLICABLE, touching nothing, when H has an entry off its diagonal.
+- H = I (the RMP scheme, eq. (11)): ``read_h`` False, and the kernel never reads H;
+- any diagonal H > 0: ``read_h`` True, and the kernel reads H's diagonal from each QP and
+  answers NOT_APPLICABLE, touching nothing, when H has an entry off its diagonal.
+
+(A flag read once per solve, not a second class: numba compiles a loop once per state
+class, and dual-newton's kernel is a large compilation.)
 
 :func:`make_state` refuses a dense H with :class:`NotApplicable` before anything is solved.
 """
@@ -69,11 +73,12 @@ class NotApplicable(RmpbenchError, ValueError):
 
 
 class DualNewtonState(NamedTuple):
-    """Settings and workspace of dual-newton for n variables and m equality rows (H = I).
+    """Settings and workspace of dual-newton for n variables and m equality rows.
 
     Attributes:
         max_steps, rounding, rcond, regularization, armijo: the settings (DUAL_NEWTON_SPEC).
         warm: start from the multipliers in U (else from y = 0 at every solve).
+        read_h: read H's diagonal from each QP into h and hinv (else H = I: h = hinv = 1).
         h, hinv: the diagonal of H and its reciprocal (n,).
         Y (2, m), A (2, n), X (2, n), F (2, m): two evaluation buffers (current and trial)
             of y, a = Jᵀy − c, x(y) = clip(H⁻¹a, lb, ub) and F(y) = J x(y) − rdot.
@@ -93,6 +98,7 @@ class DualNewtonState(NamedTuple):
     regularization: float
     armijo: float
     warm: bool
+    read_h: bool
     h: np.ndarray
     hinv: np.ndarray
     Y: np.ndarray
@@ -109,12 +115,6 @@ class DualNewtonState(NamedTuple):
     certificate: np.ndarray
     counts: np.ndarray
     info: np.ndarray
-
-
-class DualNewtonDiagState(DualNewtonState):
-    """The state of dual-newton for a diagonal H > 0 other than I (read from each QP)."""
-
-    __slots__ = ()
 
 
 def diagonal_of(H: np.ndarray | None, n: int) -> np.ndarray | None:
@@ -164,15 +164,15 @@ def make_state(
     if missing:
         raise ValueError(f"{NAME}: missing setting(s) {missing} (see [backends.{NAME}])")
     d = diagonal_of(H, n)
-    cls = DualNewtonState if d is None else DualNewtonDiagState
     h = np.ones(n) if d is None else d
-    return cls(
+    return DualNewtonState(
         max_steps=int(settings["max_steps"]),
         rounding=float(settings["rounding"]),
         rcond=float(settings["rcond"]),
         regularization=float(settings["regularization"]),
         armijo=float(settings["armijo"]),
         warm=bool(warm),
+        read_h=d is not None,
         h=h,
         hinv=1.0 / h,
         Y=np.zeros((2, m)),
