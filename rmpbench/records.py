@@ -26,8 +26,9 @@ _TEXT_FIELDS = frozenset(
      "numba_cache_dir", "traceback"}
 )  # fmt: skip
 _INTEGER_FIELDS = frozenset(
-    {"repeat", "pid", "cores", "steps", "problems", "failed_steps", "iterations_max"}
-)
+    {"repeat", "pid", "cores", "steps", "problems", "failed_steps", "inaccurate_steps",
+     "iterations_max"}
+)  # fmt: skip
 _NUMBER_FIELDS = frozenset(
     {"drift_norm", "max_position_error", "final_position_error", "joint_limit_violation",
      "velocity_limit_violation", "iterations_mean", "total_time", "tau", "success_rate",

@@ -141,6 +141,7 @@ def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
         "latency_p99",
         "latency_max",
         "failed_steps",
+        "inaccurate_steps",
         "joint_limit_violation",
         "velocity_limit_violation",
         "message",

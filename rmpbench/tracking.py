@@ -81,6 +81,7 @@ class Trajectory:
     qd_max: np.ndarray
     failed: bool = False
     message: str = ""
+    inaccurate_steps: int = 0
     extras: dict = field(default_factory=dict)
 
     @property
@@ -90,7 +91,8 @@ class Trajectory:
 
     @property
     def n_failed_steps(self) -> int:
-        """Steps whose status was not SOLVED."""
+        """Steps whose status was not SOLVED (``inaccurate_steps`` of them were applied:
+        the solver said solved, the check found the answer inaccurate)."""
         return int(np.count_nonzero(self.status != Status.SOLVED))
 
     def error(self) -> np.ndarray:
@@ -118,6 +120,7 @@ class Trajectory:
             "joint_limit_violation": q_viol,
             "velocity_limit_violation": qd_viol,
             "failed_steps": self.n_failed_steps,
+            "inaccurate_steps": self.inaccurate_steps,
             "iterations_mean": float(np.mean(known)) if known.size else float("nan"),
             "iterations_max": int(np.max(known)) if known.size else -1,
             "total_time": self.total_time,
@@ -200,9 +203,11 @@ def track(
         total, message = _run_python_api(
             entry.name, scenario, r_d, rdot_d, out, internal, dual, **loop_settings
         )
+    labelled = out.status == Status.SOLVED  # what the loop applied as solved
     residuals, message = _checked(scenario, spec, t, r_d, rdot_d, out, dual, message)
     run = {"scenario": scenario.name, "solver": entry.name, "preset": preset, "tier": tier}
     traj = _trajectory(run, scenario.robot, t, r_d, out, internal, total, message)
+    traj.inaccurate_steps = int(np.count_nonzero(labelled & (out.status == Status.INACCURATE)))
     traj.extras["residuals"] = residuals
     return traj
 

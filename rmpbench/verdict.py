@@ -1,47 +1,43 @@
-"""Which solver, at which accuracy: rankings that charge inaccurate answers, the verdict, and
-the time–accuracy front. Data in, data out (``rmpbench.report`` renders them).
+"""The verdict of a run, as data: which solver, at which accuracy, on which host.
 
-**A time is worth only as much as its answer** (qpbenchmark's rule, applied per scenario):
-a solver's µs per closed-loop step on a scenario counts only when
+**A time is worth only as much as its answer** (qpbenchmark's rule, applied per scenario).
+Every scenario of the run counts for every solver of a tier: a solver's µs per closed-loop
+step on a scenario counts only when
 
-- its closed loop solved every step (tracking status "ok"), and
-- at least ``threshold`` (e.g. 99 %) of the scenario's stream QPs were answered within the
+- its closed loop has a record and a time, no step failed, and the steps it applied
+  although the check found them inaccurate stay within the same share as the stream's
+  (at most 1 − ``share`` of the steps);
+- at least ``share`` (e.g. 99 %) of the scenario's stream QPs were answered within the
   preset's ``success_tol`` of the verified optimum (cross-validation);
+- in the solver-internal tier, the time is the solver's own clock (not a wrapper's).
 
-otherwise the scenario is marked ✗ and charged :data:`FAIL_US`. Solvers with every
+Otherwise the scenario is marked ✗, with its reason, and charged :data:`FAIL_US`: a missing
+record, an error, a failed loop or a missing time is never dropped. Solvers with every
 scenario accepted are ranked by the shifted geometric mean of their per-step time over the
-scenarios; the others follow, each with its reason. A ranking never crosses tiers or hosts.
+scenarios; the others follow, each with its reason. A ranking never crosses tiers or hosts:
+its timing, closed-loop and cross-validation rows all come from the one host it names.
 
-**The front**: each solver at several accuracies (its points: tol for the PLPE methods,
-the presets for the others), x = µs per step (shifted geometric mean over the front's
-scenarios), y = the worst (and the p99) of ‖x − x*‖∞ over their streams. A point is on the
-front when no other point is at least as fast and at least as accurate; errors below
-:data:`EXACT` count as exact (their differences are rounding).
+:func:`verdict` computes all of it from a run's tables; :mod:`rmpbench.report` renders it.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
+from rmpbench.front import front_points
 from rmpbench.metrics import shifted_geometric_mean
-from rmpbench.words import TIERS, Family, Tier
+from rmpbench.words import TIERS, CaseStatus, Clock, Family, Tier
 
-#: µs per step charged to a scenario whose answers miss the accuracy (or loop failed).
+#: µs per step charged to a scenario that does not count.
 FAIL_US = 1e5
-#: Shift of the shifted geometric mean [µs].
+#: Shift of the shifted geometric mean of the rankings [µs].
 SHIFT_US = 1.0
-#: ‖x − x*‖∞ below which two answers are equally exact (rounding) on the front.
-EXACT = 1e-14
-
-_TIER_WORDS = {
-    Tier.COMPILED: "no Python per step",
-    Tier.SOLVER_INTERNAL: "by the solver's own clock",
-    Tier.PYTHON_API: "through a Python API",
-}
+#: Why a solver-internal time by a wrapper's clock is not ranked.
+_WRAPPER = "times by a wrapper's clock, not the solver's own"
 
 
 def main_point(table: pd.DataFrame) -> pd.DataFrame:
@@ -56,42 +52,80 @@ def loop_tier(tier: str) -> str:
     return Tier.PYTHON_API if tier == Tier.SOLVER_INTERNAL else tier
 
 
+def share_words(rate: float) -> str:
+    """A share as a percentage rounded down to 0.1 %, so that it never reads as meeting a
+    threshold it misses: 0.989 → "98.9%", 0.95 → "95%", 0.99999 → "99.9%"."""
+    tenths = math.floor(rate * 1000 + 1e-9) / 10
+    return f"{tenths:.1f}".removesuffix(".0") + "%"
+
+
 @dataclass(frozen=True)
 class Accuracy:
     """What a ranking demands of an answer: ‖x − x*‖∞ ≤ ``tol`` on at least ``share`` of a
-    scenario's QPs, and a closed loop with every step solved."""
+    scenario's QPs, and a closed loop with no failed step."""
 
     tol: float
     share: float
 
     def words(self, scenarios: int) -> str:
-        """ "‖x − x*‖∞ ≤ 1e-06 on ≥ 99 % of the QPs of each of the 7 scenarios"."""
-        share = "every QP" if self.share >= 1 else f"≥ {self.share:.0%} of the QPs"
+        """ "‖x − x*‖∞ ≤ 1e-06 on ≥ 99% of the QPs of each of the 7 scenarios"."""
+        share = "every QP" if self.share >= 1 else f"≥ {share_words(self.share)} of the QPs"
         where = "of the scenario" if scenarios == 1 else f"of each of the {scenarios} scenarios"
         return f"‖x − x*‖∞ ≤ {self.tol:.0e} on {share} {where}"
 
+    def loop_words(self) -> str:
+        """The closed-loop rule: "no step failed and ≤ 1% of the steps inaccurate"."""
+        return f"no step failed and ≤ {share_words(1 - self.share)} of the steps inaccurate"
 
-def _checks(tracking: pd.DataFrame, xval: pd.DataFrame, tier: str, acc: Accuracy) -> dict:
-    """(scenario, solver) → "" when the scenario counts, else why it does not."""
-    loops = tracking[tracking["tier"] == loop_tier(tier)] if not tracking.empty else tracking
-    status = {(r.scenario, r.solver): r for r in loops.itertuples()}
-    success = {(r.scenario, r.solver): r.success_rate for r in xval.itertuples()}
-    out = {}
-    for key in set(status) | set(success):
-        loop = status.get(key)
-        rate = success.get(key, math.nan)
-        if loop is not None and loop.status != "ok":
-            failed = getattr(loop, "failed_steps", math.nan)
-            out[key] = f"closed loop {loop.status}" + (
-                f" ({int(failed)} steps unsolved)" if np.isfinite(failed) and failed > 0 else ""
-            )
-        elif not np.isfinite(rate):
-            out[key] = "no cross-validation"
-        elif rate < acc.share:
-            out[key] = f"{rate:.0%} of answers within {acc.tol:.0e}"
-        else:
-            out[key] = ""
+
+def _count(row, name: str) -> int:
+    value = getattr(row, name, 0)
+    return int(value) if value is not None and np.isfinite(value) else 0
+
+
+def loop_reason(loop, acc: Accuracy) -> str:
+    """Why a closed loop's scenario does not count ("" when it does); ``loop``: its row of
+    the tracking table (None: no record)."""
+    if loop is None:
+        return "no closed-loop record"
+    status = str(loop.status)
+    if status == CaseStatus.NOT_APPLICABLE:
+        return "n/a"
+    if status in (CaseStatus.ERROR, CaseStatus.TIME_LIMIT):
+        message = str(getattr(loop, "message", "") or "")
+        return f"closed loop {status}" + (f": {message[:120]}" if message else "")
+    unsolved, inaccurate = _count(loop, "failed_steps"), _count(loop, "inaccurate_steps")
+    steps = max(1, _count(loop, "steps"))
+    if unsolved > inaccurate:
+        return f"closed loop failed ({unsolved - inaccurate} steps unsolved)"
+    if inaccurate / steps > 1 - acc.share + 1e-12:
+        return f"closed loop: {inaccurate} of {steps} steps inaccurate"
+    if status not in (CaseStatus.OK, CaseStatus.FAILED):
+        return f"closed loop {status}"
+    return ""
+
+
+def _by_cell(table: pd.DataFrame) -> dict:
+    """(scenario, solver) → the table's (first) row of that cell."""
+    out: dict = {}
+    for r in table.itertuples() if not table.empty else ():
+        out.setdefault((r.scenario, r.solver), r)
     return out
+
+
+def _success(xval: pd.DataFrame) -> dict:
+    """(scenario, solver) → the least success rate of its cross-validation rows."""
+    if xval.empty:
+        return {}
+    return xval.groupby(["scenario", "solver"])["success_rate"].min().to_dict()
+
+
+def _clocks(timing: pd.DataFrame) -> dict[str, str]:
+    """solver → its clock in ``timing`` ("wrapper" if any of its rows is a wrapper's)."""
+    if timing.empty or "clock" not in timing:
+        return {}
+    wrapper = timing[timing["clock"] == Clock.WRAPPER]["solver"]
+    return dict.fromkeys(wrapper, str(Clock.WRAPPER))
 
 
 def ranking(
@@ -100,34 +134,40 @@ def ranking(
     xval: pd.DataFrame,
     tier: str,
     acc: Accuracy,
+    scenarios: list[str] | None = None,
+    solvers: list[str] | None = None,
 ) -> pd.DataFrame:
     """One tier's ranking at accuracy ``acc``: one row per solver with its µs per step on
-    each scenario (``us``), what each scenario counts (``reasons``, "" where it counts), the
-    charged shifted geometric mean ``sgm_us``, ``ranked`` (every scenario counts), ``x_best``
-    (relative to the fastest ranked solver) and ``reason`` for those not ranked. Ranked
-    solvers first, by ``sgm_us``; then the others, fewest failing scenarios first."""
+    each scenario (``us``, NaN where it has none), what each scenario counts (``reasons``,
+    "" where it counts), the charged shifted geometric mean ``sgm_us``, ``ranked`` (every
+    scenario counts), ``x_best`` (relative to the fastest ranked solver) and ``reason``.
+
+    ``scenarios``: every scenario of the run (default: those in the tables); ``solvers``:
+    solvers of the tier beyond those with a row in it (e.g. from the run's case matrix).
+    Ranked solvers first, by ``sgm_us``; then the others, fewest failing scenarios first.
+    """
     t = timing[timing["tier"] == tier] if not timing.empty else timing
-    if t.empty:
+    loops = tracking[tracking["tier"] == loop_tier(tier)] if not tracking.empty else tracking
+    names = list(t["solver"]) if not t.empty else []
+    if tier != Tier.SOLVER_INTERNAL:  # a loop without the solver's clock has no such time
+        names += list(loops["solver"]) if not loops.empty else []
+    names = list(dict.fromkeys(names + list(solvers or [])))
+    if not names:
         return pd.DataFrame()
-    checks = _checks(tracking, xval, tier, acc)
+    if scenarios is None:
+        scenarios = list(dict.fromkeys([*t.get("scenario", []), *loops.get("scenario", [])]))
+    times = {k: r.us_per_step for k, r in _by_cell(t).items()}
+    loop_rows, success = _by_cell(loops), _success(xval)
+    clocks = _clocks(t)
     rows = []
-    for solver, sub in t.groupby("solver", sort=False):
-        us = dict(zip(sub["scenario"], sub["us_per_step"], strict=True))
-        reasons = {sc: checks.get((sc, solver), "no cross-validation") for sc in us}
-        reasons = {sc: r or ("" if np.isfinite(us[sc]) else "no time") for sc, r in reasons.items()}
-        charged = [us[sc] if not reasons[sc] else FAIL_US for sc in us]
-        failing = [sc for sc in us if reasons[sc]]
-        rows.append(
-            {
-                "solver": solver,
-                "us": us,
-                "reasons": reasons,
-                "sgm_us": shifted_geometric_mean(np.array(charged) * 1e-6, SHIFT_US * 1e-6) * 1e6,
-                "ranked": not failing,
-                "failing": len(failing),
-                "reason": _reason(reasons, failing),
-            }
-        )
+    for solver in names:
+        us = {sc: float(times.get((sc, solver), math.nan)) for sc in scenarios}
+        reasons = {sc: _cell(loop_rows.get((sc, solver)), us[sc], success.get((sc, solver)),
+                             acc) for sc in scenarios}  # fmt: skip
+        clock = clocks.get(solver, str(Clock.SOLVER))
+        if clock == Clock.WRAPPER:
+            reasons = dict.fromkeys(scenarios, _WRAPPER)
+        rows.append(_row(solver, us, reasons, clock))
     out = pd.DataFrame(rows).sort_values(
         ["ranked", "failing", "sgm_us"], ascending=[False, True, True]
     )
@@ -136,58 +176,44 @@ def ranking(
     return out.reset_index(drop=True)
 
 
+def _cell(loop, us: float, success: float | None, acc: Accuracy) -> str:
+    """Why one (scenario, solver) does not count, "" when it does."""
+    why = loop_reason(loop, acc)
+    if why:
+        return why
+    if not np.isfinite(us):
+        return "no time"
+    if success is None or not np.isfinite(success):
+        return "no cross-validation"
+    if success < acc.share:
+        return f"{share_words(success)} of answers within {acc.tol:.0e}"
+    return ""
+
+
+def _row(solver: str, us: dict, reasons: dict, clock: str) -> dict:
+    charged = [us[sc] if not reasons[sc] else FAIL_US for sc in us]
+    failing = [sc for sc in us if reasons[sc]]
+    return {
+        "solver": solver,
+        "us": us,
+        "reasons": reasons,
+        "sgm_us": shifted_geometric_mean(np.array(charged) * 1e-6, SHIFT_US * 1e-6) * 1e6,
+        "ranked": not failing,
+        "failing": len(failing),
+        "reason": _reason(reasons, failing),
+        "clock": clock,
+    }
+
+
 def _reason(reasons: dict[str, str], failing: list[str]) -> str:
     """ "2 of 7 scenarios miss it; five_star: 76% of answers within 1e-06" ("" if none)."""
     if not failing:
         return ""
+    if set(reasons.values()) == {_WRAPPER}:
+        return _WRAPPER
     return (
         f"{len(failing)} of {len(reasons)} scenarios miss it; {failing[0]}: {reasons[failing[0]]}"
     )
-
-
-def family_note(family: str | None) -> str:
-    """A label for families a reader must not take for off-the-shelf solvers."""
-    if family == Family.STRUCTURED:
-        return " (structured: uses diagonal H, bounds and the m equality rows)"
-    return ""
-
-
-def verdict_lines(
-    rankings: dict[str, pd.DataFrame],
-    acc: Accuracy,
-    scenarios: int,
-    families: dict[str, str] | None = None,
-) -> list[str]:
-    """One sentence per tier: the accuracy it holds at, the fastest ranked solver with its
-    time, the next ones with their ratios, and the solvers not ranked with the first
-    reason."""
-    families = families or {}
-    lines = []
-    for tier in TIERS:
-        r = rankings.get(tier)
-        if r is None or r.empty:
-            continue
-        head = f"**{tier}** ({_TIER_WORDS[tier]}): at {acc.words(scenarios)}, with every "
-        head += "closed-loop step solved, "
-        ranked, rest = r[r["ranked"]], r[~r["ranked"]]
-        if ranked.empty:
-            line = head + "no solver of this tier meets that accuracy on every scenario"
-        else:
-            best = ranked.iloc[0]
-            line = (
-                head + f"the fastest is `{best.solver}`{family_note(families.get(best.solver))} at "
-                f"{best.sgm_us:.3g} µs per step"
-            )
-            nxt = [f"`{x.solver}` (×{_ratio(x.x_best)})" for x in ranked.iloc[1:3].itertuples()]
-            if nxt:
-                line += ", then " + ", ".join(nxt)
-            line += _floor_words(ranked, families)
-        if not rest.empty:
-            shown = ", ".join(f"`{x.solver}` ({x.reason})" for x in rest.iloc[:3].itertuples())
-            more = f", and {len(rest) - 3} more (see the rankings)" if len(rest) > 3 else ""
-            line += f". Not ranked: {shown}{more}"
-        lines.append(line + ".")
-    return lines
 
 
 def structured_floor(ranked: pd.DataFrame, families: dict[str, str]) -> float:
@@ -197,88 +223,128 @@ def structured_floor(ranked: pd.DataFrame, families: dict[str, str]) -> float:
     return float(floor["sgm_us"].min()) if not floor.empty else math.nan
 
 
-def _floor_words(ranked: pd.DataFrame, families: dict[str, str]) -> str:
-    """How the fastest general solver reads against the structured floor ("" without one)."""
-    floor = structured_floor(ranked, families)
+@dataclass(frozen=True)
+class TierVerdict:
+    """One tier's verdict: the fastest ranked solver and its time, the next two with their
+    ratios, how the fastest general solver reads against the structured floor, and the
+    solvers not ranked with their first reason."""
+
+    tier: str
+    ranking: pd.DataFrame
+    fastest: tuple[str, float] | None  # (solver, µs per step)
+    runners_up: tuple[tuple[str, float], ...]  # (solver, × the fastest)
+    floor: tuple[str, float, float] | None  # (general solver, µs per step, × the floor)
+    unranked: tuple[tuple[str, str], ...]  # (solver, reason)
+
+
+def tier_verdict(tier: str, r: pd.DataFrame, families: dict[str, str]) -> TierVerdict:
+    """The verdict of one tier's ranking ``r``."""
+    ranked, rest = r[r["ranked"]], r[~r["ranked"]]
+    fastest = (ranked.iloc[0].solver, float(ranked.iloc[0].sgm_us)) if len(ranked) else None
+    runners = tuple((x.solver, float(x.x_best)) for x in ranked.iloc[1:3].itertuples())
+    floor_us = structured_floor(ranked, families)
     general = ranked[[families.get(s) != Family.STRUCTURED for s in ranked["solver"]]]
-    if not math.isfinite(floor) or general.empty:
-        return ""
-    best = general.iloc[0]
-    if ranked.iloc[0].solver == best.solver:
-        return f"; the structured method takes ×{_ratio(floor / best.sgm_us)} its time"
-    return (
-        f"; the fastest general solver is `{best.solver}` at {best.sgm_us:.3g} µs per step, "
-        f"×{_ratio(best.sgm_us / floor)} the structured floor"
-    )
+    floor = None
+    if math.isfinite(floor_us) and not general.empty:
+        g = general.iloc[0]
+        floor = (g.solver, float(g.sgm_us), float(g.sgm_us / floor_us))
+    unranked = tuple((x.solver, x.reason) for x in rest.itertuples())
+    return TierVerdict(tier, r, fastest, runners, floor, unranked)
 
 
-def _ratio(x: float) -> str:
-    """1.37 → "1.4", 13.7 → "14", 248 → "248"."""
-    return f"{x:.2g}" if x < 100 else f"{x:.0f}"
+@dataclass(frozen=True)
+class Verdict:
+    """What a run says, computed once from its tables (:func:`verdict`)."""
+
+    accuracy: Accuracy
+    host: str | None  # the host whose rows every ranking uses (None: no host recorded)
+    hosts: tuple[str, ...]  # every host of the run's times
+    scenarios: tuple[str, ...]  # the run's scenarios: each counts for every solver
+    tiers: dict[str, TierVerdict]
+    front: pd.DataFrame
+    front_scenarios: tuple[str, ...]
+    families: dict[str, str] = field(default_factory=dict)
+    sampled: dict[tuple[str, str, str], str] = field(default_factory=dict)
+
+    @property
+    def rankings(self) -> dict[str, pd.DataFrame]:
+        """tier → its ranking table (see :func:`ranking`)."""
+        return {tier: tv.ranking for tier, tv in self.tiers.items()}
 
 
-def front_points(
-    timing: pd.DataFrame, tracking: pd.DataFrame, xval: pd.DataFrame, scenarios: list[str]
-) -> pd.DataFrame:
-    """Every (tier, solver, point) measured on all of ``scenarios``: ``us`` (shifted
-    geometric mean of µs per step over them), ``err_worst`` and ``err_p99`` (the largest
-    over them of the stream's worst and p99 ‖x − x*‖∞), ``success`` (the least share
-    within success_tol) and ``clean`` (every closed-loop step solved)."""
-    if timing.empty or xval.empty:
-        return pd.DataFrame()
-    t = timing[timing["scenario"].isin(scenarios)].copy()
-    x = xval[xval["scenario"].isin(scenarios)].copy()
-    for df in (t, x, tracking):
-        if "point" not in df:
-            df["point"] = ""
-        df["point"] = df["point"].fillna("")
-    if "x_error_p99" in x:  # a stream whose p99 is inf (answers dropped as failed) is not
-        # exact because the few answers kept were: its worst is at least its p99
-        x["x_error_worst"] = np.maximum(x["x_error_worst"], x["x_error_p99"])
-    loops = tracking[tracking["scenario"].isin(scenarios)] if not tracking.empty else tracking
-    clean = {(r.scenario, r.solver, r.tier, r.point): r.status == "ok" for r in loops.itertuples()}
-    acc = x.groupby(["solver", "point"]).agg(
-        err_worst=("x_error_worst", "max"),
-        err_p99=("x_error_p99", "max") if "x_error_p99" in x else ("x_error_worst", "max"),
-        success=("success_rate", "min"),
-        n_acc=("scenario", "nunique"),
-    )
-    rows = []
-    for (tier, solver, point), sub in t.groupby(["tier", "solver", "point"]):
-        if sub["scenario"].nunique() < len(scenarios) or (solver, point) not in acc.index:
-            continue
-        a = acc.loc[(solver, point)]
-        if a.n_acc < len(scenarios):
-            continue
-        ok = all(clean.get((sc, solver, loop_tier(tier), point), True) for sc in sub.scenario)
-        us = shifted_geometric_mean(sub["us_per_step"].to_numpy() * 1e-6, SHIFT_US * 1e-6) * 1e6
-        rows.append({"tier": tier, "solver": solver, "point": point, "us": us,
-                     "err_worst": a.err_worst, "err_p99": a.err_p99, "success": a.success,
-                     "clean": ok})  # fmt: skip
-    out = pd.DataFrame(rows)
-    if out.empty:
-        return out
-    out["on_front"] = False
-    for _, sub in out.groupby("tier"):
-        out.loc[sub.index, "on_front"] = pareto(sub["us"].to_numpy(), sub["err_worst"].to_numpy(),
-                                                sub["clean"].to_numpy())  # fmt: skip
-    return out.sort_values(["tier", "us"]).reset_index(drop=True)
+def families_of(cases: pd.DataFrame) -> dict[str, str]:
+    """solver → family, as the case records name it."""
+    if cases.empty or "family" not in cases:
+        return {}
+    return cases.dropna(subset=["family"]).groupby("solver")["family"].first().to_dict()
 
 
-def pareto(us: np.ndarray, err: np.ndarray, usable: np.ndarray | None = None) -> np.ndarray:
-    """Which points are on the time–accuracy front: usable (a clean loop and a finite
-    error) and not dominated, i.e. no other usable point has ``us`` ≤ and ``err`` ≤ with one
-    strictly smaller. Errors below :data:`EXACT` are taken as EXACT."""
-    us = np.asarray(us, dtype=float)
-    err = np.maximum(np.asarray(err, dtype=float), EXACT)
-    ok = np.isfinite(us) & np.isfinite(err)
-    if usable is not None:
-        ok &= np.asarray(usable, dtype=bool)
-    on = np.zeros(us.shape, dtype=bool)
-    for i in np.flatnonzero(ok):
-        others = ok.copy()
-        others[i] = False
-        le = (us <= us[i]) & (err <= err[i]) & others
-        strict = (us < us[i]) | (err < err[i])
-        on[i] = not np.any(le & strict)
-    return on
+def _host(timing: pd.DataFrame) -> tuple[str | None, tuple[str, ...]]:
+    """The host with the most timing rows (a merged run ranks one host's rows), and all."""
+    if timing.empty or "host" not in timing or timing["host"].isna().all():
+        return None, ()
+    counts = timing["host"].value_counts()
+    return str(counts.index[0]), tuple(str(h) for h in counts.index)
+
+
+def on_host(table: pd.DataFrame, host: str | None) -> pd.DataFrame:
+    """The rows of ``table`` computed on ``host`` (all rows without a host column)."""
+    if host is None or table.empty or "host" not in table:
+        return table
+    return table[table["host"] == host]
+
+
+def _run_set(config: dict) -> dict:
+    sets = [s for s in config.get("case_sets", []) if s.get("name") == "run"]
+    return sets[0] if sets else {}
+
+
+def verdict(results) -> Verdict:
+    """The verdict of a run (a :class:`rmpbench.results.Results`): the accuracy, the host,
+    the ranking of every tier over every scenario of the run, the front."""
+    acc = Accuracy(_success_tol(results), float(results.config.get("verdict_success", 0.99)))
+    timing_all = main_point(results["timing"])
+    host, hosts = _host(timing_all)
+    timing = on_host(timing_all, host)
+    tracking = on_host(main_point(results["tracking"]), host)
+    xval = on_host(main_point(results["xval"]), host)
+    run_set = _run_set(results.config)
+    scenarios = list(run_set.get("scenarios") or results.scenarios)
+    if not scenarios and not timing.empty:
+        scenarios = list(dict.fromkeys(timing["scenario"]))
+    loop_solvers = {Tier.PYTHON_API: list(run_set.get("loop_solvers", []))}
+    families = families_of(results["cases"])
+    tiers = {}
+    for tier in TIERS:
+        r = ranking(timing, tracking, xval, tier, acc, scenarios, loop_solvers.get(tier))
+        if not r.empty:
+            tiers[tier] = tier_verdict(tier, r, families)
+    where = _front_scenarios(results)
+    front = front_points(on_host(results["timing"], host), on_host(results["tracking"], host),
+                         on_host(results["xval"], host), where)  # fmt: skip
+    return Verdict(acc, host, hosts, tuple(scenarios), tiers, front, tuple(where), families,
+                   _sampled(timing))  # fmt: skip
+
+
+def _front_scenarios(results) -> list[str]:
+    front_sets = [s for s in results.config.get("case_sets", []) if s.get("name") == "front"]
+    return list(front_sets[0]["scenarios"]) if front_sets else results.scenarios[:1]
+
+
+def _sampled(timing: pd.DataFrame) -> dict[tuple[str, str, str], str]:
+    """(tier, solver, scenario) → "steps of steps_total" for loops that ran their first
+    steps only."""
+    if timing.empty or "sampled" not in timing:
+        return {}
+    rows = timing[timing["sampled"].fillna(False).astype(bool)]
+    return {(r.tier, r.solver, r.scenario): f"{int(r.steps)} of {int(r.steps_total)}"
+            for r in rows.itertuples()}  # fmt: skip
+
+
+def _success_tol(results) -> float:
+    xval = main_point(results["xval"])
+    if not xval.empty and "success_tol" in xval and xval["success_tol"].notna().any():
+        return float(xval["success_tol"].dropna().iloc[0])
+    from rmpbench.presets import load_preset
+
+    return load_preset(results.config.get("preset", "paper")).success_tol

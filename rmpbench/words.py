@@ -79,3 +79,15 @@ class CaseStatus(StrEnum):
     TIME_LIMIT = "time_limit"
     ERROR = "error"
     NOT_APPLICABLE = "n/a"
+
+
+class Clock(StrEnum):
+    """Whose clock a solver-internal time is.
+
+    - SOLVER: the solver's own solve time (e.g. Clarabel's ``solve_time``);
+    - WRAPPER: a timer around the solver's call (qpsolvers' or rmpbench's), for a solver
+      that reports none; never ranked beside the solvers' own clocks.
+    """
+
+    SOLVER = "solver"
+    WRAPPER = "wrapper"

@@ -8,10 +8,21 @@ import pandas as pd
 import pytest
 
 from rmpbench.metrics import shifted_geometric_mean
-from rmpbench.verdict import FAIL_US, SHIFT_US, Accuracy, pareto, ranking, verdict_lines
+from rmpbench.front import pareto
+from rmpbench.report.overview import sentence
+from rmpbench.verdict import FAIL_US, SHIFT_US, Accuracy, Verdict, ranking, tier_verdict
 
 ACC = Accuracy(tol=1e-6, share=0.99)
 SCENARIOS = [f"s{i}" for i in range(7)]
+
+
+def verdict_lines(rankings, acc, scenarios, families=None) -> list[str]:
+    """The verdict sentences of made-up rankings (tier → ranking)."""
+    families = families or {}
+    tiers = {t: tier_verdict(t, r, families) for t, r in rankings.items()}
+    v = Verdict(acc, None, (), tuple(f"s{i}" for i in range(scenarios)), tiers,
+                pd.DataFrame(), (), families)  # fmt: skip
+    return [sentence(v, tv) for tv in tiers.values()]
 
 
 def _tables(solvers: dict[str, tuple[float, dict[str, float]]], tier="compiled"):
@@ -111,7 +122,7 @@ def test_general_solvers_are_read_against_the_structured_floor():
 
 
 def test_a_point_whose_answers_were_mostly_dropped_is_not_exact_on_the_front():
-    from rmpbench.verdict import front_points
+    from rmpbench.front import front_points
 
     scenarios = ["a"]
     timing = pd.DataFrame(
@@ -151,3 +162,114 @@ def test_a_point_whose_answers_were_mostly_dropped_is_not_exact_on_the_front():
     assert f.loc["loose", "err_worst"] == np.inf
     assert not f.loc["loose", "on_front"]  # no accuracy to offer
     assert f.loc["exact", "on_front"]
+
+
+# ------------------------------------------- every scenario counts for every solver (#26)
+
+
+def test_a_failed_loop_without_a_time_is_charged_not_dropped():
+    """The fastest solver on s0..s5 whose loop failed on s6 (so: no internal time there) is
+    not crowned: s6 is charged with the loop's reason."""
+    t, tr, xv = _tables({"liar": (0.1, {}), "honest": (0.3, {})}, tier="solver-internal")
+    tr["tier"] = "python-api"
+    t = t[~((t.solver == "liar") & (t.scenario == "s6"))]
+    tr.loc[(tr.solver == "liar") & (tr.scenario == "s6"), ["status", "failed_steps"]] = [
+        "failed",
+        3,
+    ]
+    r = ranking(t, tr, xv, "solver-internal", ACC, SCENARIOS).set_index("solver")
+    liar = r.loc["liar"]
+    assert not liar.ranked and r.loc["honest"].ranked
+    assert np.isnan(liar.us["s6"]) and liar.reasons["s6"] == "closed loop failed (3 steps unsolved)"
+    charged = shifted_geometric_mean(np.array([0.1] * 6 + [FAIL_US]) * 1e-6, SHIFT_US * 1e-6)
+    assert liar.sgm_us == pytest.approx(charged * 1e6)
+    (line,) = verdict_lines({"solver-internal": r.reset_index()}, ACC, 7)
+    assert "the fastest is `honest`" in line
+
+
+def test_a_missing_record_or_an_error_is_charged():
+    t, tr, xv = _tables({"dual-newton": (0.1, {}), "E47": (0.2, {}), "daqp": (0.5, {})})
+    # dual-newton's repeat-0 record of s2 is gone (its timing from the other repeats stays)
+    tr = tr[~((tr.solver == "dual-newton") & (tr.scenario == "s2"))]
+    # E47's case on s4 ended in error (a worker that died twice): no time, an error row
+    t = t[~((t.solver == "E47") & (t.scenario == "s4"))]
+    err = (tr.solver == "E47") & (tr.scenario == "s4")
+    tr.loc[err, "status"] = "error"
+    tr.loc[err, "message"] = "KilledWorker: the worker died twice"
+    r = ranking(t, tr, xv, "compiled", ACC, SCENARIOS, ["osqp"]).set_index("solver")
+    assert r.loc["dual-newton"].reasons["s2"] == "no closed-loop record"
+    assert r.loc["E47"].reasons["s4"] == "closed loop error: KilledWorker: the worker died twice"
+    # a solver of the tier with no row anywhere is charged on every scenario
+    assert set(r.loc["osqp"].reasons.values()) == {"no closed-loop record"}
+    assert list(r.index[r.ranked]) == ["daqp"]
+    assert list(r.index) == ["daqp", "dual-newton", "E47", "osqp"]
+
+
+def test_a_scenario_absent_from_every_table_still_counts():
+    t, tr, xv = _tables({"a": (0.1, {})})
+    r = ranking(t, tr, xv, "compiled", ACC, [*SCENARIOS, "s7"]).iloc[0]
+    assert not r.ranked and r.reasons["s7"] == "no closed-loop record" and np.isnan(r.us["s7"])
+
+
+@pytest.mark.parametrize(
+    ("failed", "inaccurate", "why"),
+    [
+        (10, 10, ""),  # 10 of 2000 applied but inaccurate: 0.5 % ≤ 1 %
+        (20, 20, ""),  # exactly 1 %
+        (30, 30, "closed loop: 30 of 2000 steps inaccurate"),
+        (11, 10, "closed loop failed (1 steps unsolved)"),
+    ],
+)
+def test_inaccurate_steps_follow_the_streams_share_and_failed_steps_never(failed, inaccurate, why):
+    t, tr, xv = _tables({"a": (0.1, {})})
+    tr["steps"] = 2000
+    tr["inaccurate_steps"] = 0
+    tr.loc[tr.scenario == "s0", ["status", "failed_steps", "inaccurate_steps"]] = [
+        "failed",
+        failed,
+        inaccurate,
+    ]
+    assert ranking(t, tr, xv, "compiled", ACC).iloc[0].reasons["s0"] == why
+
+
+def test_a_share_just_under_the_rule_never_reads_as_meeting_it():
+    t, tr, xv = _tables({"a": (0.1, {"s0": 0.989})})
+    assert ranking(t, tr, xv, "compiled", ACC).iloc[0].reasons["s0"] == (
+        "98.9% of answers within 1e-06"
+    )
+
+
+def test_a_wrapper_clock_is_not_ranked_beside_the_solvers_own():
+    t, tr, xv = _tables({"own": (0.5, {}), "wrapped": (0.1, {})}, tier="solver-internal")
+    tr["tier"] = "python-api"
+    t["clock"] = np.where(t.solver == "wrapped", "wrapper", "solver")
+    r = ranking(t, tr, xv, "solver-internal", ACC).set_index("solver")
+    assert r.loc["own"].ranked and not r.loc["wrapped"].ranked
+    assert r.loc["wrapped"].reason == "times by a wrapper's clock, not the solver's own"
+
+
+def test_a_merged_run_ranks_one_hosts_times_with_that_hosts_answers():
+    """Host vm (the most timing rows) measured daqp-compiled's answers at 50 % within tol,
+    host hostB at 100 %: the ranking of vm's times uses vm's answers."""
+    from rmpbench.results import Results
+    from rmpbench.verdict import verdict
+
+    tables = {}
+    for name, frames in zip(("timing", "tracking", "xval"), _tables({"daqp-compiled": (0.3, {}),
+                            "E47": (0.6, {})}), strict=True):  # fmt: skip
+        vm = frames.assign(host="vm")
+        other = frames.assign(host="hostB")
+        if name == "xval":
+            vm.loc[vm.solver == "daqp-compiled", "success_rate"] = 0.5
+        if name == "timing":  # vm holds the most rows: one more scenario's times
+            other = other[other.scenario != "s6"]
+        tables[name] = pd.concat([vm, other], ignore_index=True)
+    tables["xval"]["success_tol"] = ACC.tol
+    tables["cases"] = pd.DataFrame()
+    config = {"scenarios": SCENARIOS, "verdict_success": 0.99}
+    v = verdict(Results(None, config, {}, tables))
+    assert v.host == "vm" and set(v.hosts) == {"vm", "hostB"}
+    r = v.rankings["compiled"].set_index("solver")
+    assert not r.loc["daqp-compiled"].ranked
+    assert r.loc["daqp-compiled"].reasons["s0"] == "50% of answers within 1e-06"
+    assert v.tiers["compiled"].fastest[0] == "E47"

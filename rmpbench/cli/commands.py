@@ -72,7 +72,7 @@ def _rebuild(folder: Path, records: list[dict]) -> str:
         return f"sweep table ({len(table)} rows): {folder / 'results' / 'sweep.parquet'}"
     from rmpbench.report import write_report
 
-    return f"report: {write_report(folder)}"
+    return f"report: {write_report(folder).path}"
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -163,7 +163,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if Path(args.out, "cases").is_dir():
         from rmpbench.report import write_report
 
-        print(write_report(args.out))
+        print(write_report(args.out).path)
     print(md)
     return 0
 

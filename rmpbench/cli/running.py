@@ -164,18 +164,17 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
     report = write_report(out)
     print_workers(Path(out))
     print(f"\n{len(config.cases())} cases in {time.perf_counter() - start:.1f} s\n")
-    print_verdict(Path(out))
-    print(f"\nreport: {report}")
+    print_verdict(report.verdict)
+    print(f"\nreport: {report.path}")
     return 0
 
 
-def print_verdict(out: Path) -> None:
-    """The verdict lines of the run's report (the first screen, as text)."""
-    from rmpbench.report.overview import overview
-    from rmpbench.results import load
+def print_verdict(verdict) -> None:
+    """The verdict the report states (its first screen), as plain text."""
+    from rmpbench.report.overview import sentences
 
-    for line in overview(load(out)).verdict:
-        print("- " + line.replace("**", "").replace("`", ""))
+    for line in sentences(verdict, markdown=False):
+        print("- " + line)
 
 
 def _sweep_spec(args: argparse.Namespace, out: str):

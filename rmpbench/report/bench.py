@@ -13,8 +13,8 @@ from typing import Any
 
 import pandas as pd
 
+from rmpbench.front import pareto
 from rmpbench.report.plotting import plt, save
-from rmpbench.verdict import pareto
 from rmpbench.words import TIERS as _TIERS
 from rmpbench.words import Tier
 
@@ -345,7 +345,7 @@ def plot_front(rows: list[dict], path: Path) -> Path | None:
     table = front_table(rows)
     if table.empty:
         return None
-    from rmpbench.verdict import EXACT
+    from rmpbench.front import EXACT
 
     fig, ax = plt.subplots(figsize=(6.5, 4.6))
     for solver, sub in table.groupby("solver", sort=False):

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rmpbench.front import EXACT
 from rmpbench.report.plotting import plt, save
-from rmpbench.verdict import EXACT
 from rmpbench.words import TIERS
 
 _FAMILY_COLOURS = {

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
 
@@ -14,10 +15,10 @@ from rmpbench.plpe.methods import METHODS
 from rmpbench.report import figures
 from rmpbench.report.front import fig_fronts
 from rmpbench.report.html import write_html
-from rmpbench.report.overview import Overview, front_table, legend, overview, ranking_table
+from rmpbench.report.overview import code, front_table, legend, ranking_table, sentences
 from rmpbench.results import Results, load, write_results, xval_steps_table
-from rmpbench.tables import one_host, paper_comparison
-from rmpbench.verdict import main_point
+from rmpbench.tables import paper_comparison
+from rmpbench.verdict import Verdict, main_point, verdict
 from rmpbench.words import TIERS
 
 _DRIFT_PAIRS = [
@@ -115,18 +116,28 @@ def report_data(out: Path) -> RunData:
     return RunData(r.folder, r.config, r.environment, r.tables)
 
 
-def write_report(out: str | Path) -> Path:
-    """Write results/*.csv, figures/*.png, report.md and report.html under ``out``; return
-    report.md. The report opens with the verdict per tier and the time–accuracy front,
-    then the rankings (per tier: who wins where, at accuracy), the settings, the legend,
-    the streams, the paper's figures and tables beside this run's, the analysis when there
-    is one, and an appendix with the per-scenario tables."""
+@dataclass(frozen=True)
+class Written:
+    """What :func:`write_report` wrote: report.md's path and the verdict it states."""
+
+    path: Path
+    verdict: Verdict
+
+
+def write_report(out: str | Path) -> Written:
+    """Write results/*.csv, figures/*.png, report.md and report.html under ``out``.
+
+    Returns report.md's path and the verdict it states (:class:`Written`). The report opens
+    with the verdict per tier and the time–accuracy front, then the rankings (per tier: who
+    wins where, at accuracy), the settings, the legend, the streams, the paper's figures and
+    tables beside this run's, the analysis when there is one, and an appendix with the
+    per-scenario tables."""
     out = Path(out)
     run = report_data(out)
     (out / "results").mkdir(exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     tables = {k: v for k, v in run.tables.items() if k != "latency"}
-    ov = overview(run)
+    ov = verdict(run)
     if not ov.front.empty:
         tables["front"] = ov.front
     write_results(out, {**tables, "xval_steps": xval_steps_table(out)})
@@ -147,7 +158,7 @@ def write_report(out: str | Path) -> Path:
     path = out / "report.md"
     path.write_text("\n".join(s for s in sections if s) + "\n")
     write_html(path)
-    return path
+    return Written(path, ov)
 
 
 def _header(run: RunData) -> str:
@@ -161,14 +172,15 @@ def _header(run: RunData) -> str:
     )
 
 
-def _verdict(run: RunData, ov: Overview) -> str:
+def _verdict(run: RunData, ov: Verdict) -> str:
     """The verdict per tier, as sentences that state their accuracy."""
-    if not ov.verdict:
+    lines = sentences(ov)
+    if not lines:
         return "## Verdict\n\n_(no closed-loop results)_\n"
-    return "\n".join(["## Verdict\n", *[f"- {line}" for line in ov.verdict], ""])
+    return "\n".join(["## Verdict\n", *[f"- {line}" for line in lines], ""])
 
 
-def _front(run: RunData, ov: Overview) -> str:
+def _front(run: RunData, ov: Verdict) -> str:
     """The time–accuracy front: per tier its figure and its members as a table."""
     if ov.front.empty:
         return ""
@@ -193,16 +205,15 @@ def _front(run: RunData, ov: Overview) -> str:
     return "\n".join(lines)
 
 
-def _overview(run: RunData, ov: Overview) -> str:
+def _overview(run: RunData, ov: Verdict) -> str:
     """Per tier: the ranking at accuracy, and a heat map of the same."""
     if all(r.empty for r in ov.rankings.values()):
         return "## Rankings\n\n_(no closed-loop results)_\n"
     lines = ["## Rankings at accuracy\n", legend(ov) + "\n"]
-    timing = main_point(run["timing"])
-    if "host" in timing and timing["host"].nunique() > 1:
+    if len(ov.hosts) > 1:
         lines.append(
-            f"Times of {timing['host'].nunique()} hosts: the rankings use those of "
-            f"`{one_host(timing)['host'].iloc[0]}` only; the appendix lists every host's.\n"
+            f"Times of {len(ov.hosts)} hosts: the rankings use those of {code(ov.host or '')} "
+            "only (its times, closed loops and answers); the appendix lists every host's.\n"
         )
     for tier in TIERS:
         table = ranking_table(ov, tier)

@@ -1,84 +1,104 @@
-"""The report's first screen: the verdict per tier, the time–accuracy front, the rankings.
+"""The report's first screen, rendered from a :class:`rmpbench.verdict.Verdict`: the verdict
+per tier as sentences, the rankings and the time–accuracy front as tables.
 
-Everything here renders what :mod:`rmpbench.verdict` computes from a run's tables: a
-ranking charges every scenario whose answers miss the preset's success_tol (or whose closed
-loop failed), and every sentence states the accuracy it holds at.
+Nothing here decides anything: :func:`rmpbench.verdict.verdict` chose the accuracy, the host,
+the rankings and the front; this module only puts them into words.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pandas as pd
 
+from rmpbench.front import EXACT
 from rmpbench.report.figures import short_name
-from rmpbench.results import Results
-from rmpbench.tables import one_host
-from rmpbench.verdict import (
-    FAIL_US,
-    Accuracy,
-    family_note,
-    front_points,
-    main_point,
-    ranking,
-    structured_floor,
-    verdict_lines,
-)
-from rmpbench.words import TIERS
+from rmpbench.verdict import FAIL_US, SHIFT_US, TierVerdict, Verdict, structured_floor
+from rmpbench.words import TIERS, Family, Tier
+
+_TIER_WORDS = {
+    Tier.COMPILED: "no Python per step",
+    Tier.SOLVER_INTERNAL: "by the solver's own clock",
+    Tier.PYTHON_API: "through a Python API",
+}
 
 
-@dataclass
-class Overview:
-    """What the first screen shows, computed once from a run's tables."""
-
-    accuracy: Accuracy
-    rankings: dict[str, pd.DataFrame]
-    verdict: list[str]
-    front: pd.DataFrame
-    front_scenarios: list[str]
-    families: dict[str, str]
-    sampled: dict[tuple[str, str, str], str]
+def family_note(family: str | None) -> str:
+    """A label for families a reader must not take for off-the-shelf solvers."""
+    if family == Family.STRUCTURED:
+        return " (structured: uses diagonal H, bounds and the m equality rows)"
+    return ""
 
 
-def families_of(cases: pd.DataFrame) -> dict[str, str]:
-    """solver → family, as the case records name it."""
-    if cases.empty or "family" not in cases:
-        return {}
-    return cases.dropna(subset=["family"]).groupby("solver")["family"].first().to_dict()
+def code(name: str, markdown: bool = True) -> str:
+    """``name`` as a Markdown code span that no character of it can break (a backtick in
+    the name takes a longer fence; HTML in it is shown, not rendered), or as it is."""
+    if not markdown:
+        return name
+    name = " ".join(name.split())
+    runs = [len(r) for r in "".join(ch if ch == "`" else " " for ch in name).split()]
+    fence = "`" * (max(runs, default=0) + 1)
+    pad = " " if name.startswith("`") or name.endswith("`") else ""
+    return f"{fence}{pad}{name}{pad}{fence}"
 
 
-def _success_tol(results: Results) -> float:
-    xval = main_point(results["xval"])
-    if not xval.empty and "success_tol" in xval and xval["success_tol"].notna().any():
-        return float(xval["success_tol"].dropna().iloc[0])
-    from rmpbench.presets import load_preset
-
-    return load_preset(results.config.get("preset", "paper")).success_tol
+def _ratio(x: float) -> str:
+    """1.37 → "1.4", 13.7 → "14", 248 → "248"."""
+    return f"{x:.2g}" if x < 100 else f"{x:.0f}"
 
 
-def overview(results: Results) -> Overview:
-    """The verdict, the rankings and the front of a run."""
-    acc = Accuracy(_success_tol(results), float(results.config.get("verdict_success", 0.99)))
-    timing = one_host(main_point(results["timing"]))
-    tracking, xval = main_point(results["tracking"]), main_point(results["xval"])
-    if "host" in timing and "host" in tracking and not timing.empty:
-        tracking = tracking[tracking.host.isin(timing.host.unique())]
-    rankings = {tier: ranking(timing, tracking, xval, tier, acc) for tier in TIERS}
-    families = families_of(results["cases"])
-    scenarios = timing["scenario"].nunique() if not timing.empty else 0
-    front_sets = [s for s in results.config.get("case_sets", []) if s.get("name") == "front"]
-    where = list(front_sets[0]["scenarios"]) if front_sets else results.scenarios[:1]
-    front = front_points(one_host(results["timing"]), results["tracking"], results["xval"], where)
-    sampled = {}
-    if not timing.empty and "sampled" in timing:
-        for r in timing[timing["sampled"].fillna(False).astype(bool)].itertuples():
-            sampled[(r.tier, r.solver, r.scenario)] = f"{int(r.steps)} of {int(r.steps_total)}"
-    return Overview(acc, rankings, verdict_lines(rankings, acc, scenarios, families), front,
-                    where, families, sampled)  # fmt: skip
+def sentence(v: Verdict, tv: TierVerdict, markdown: bool = True) -> str:
+    """One tier's verdict as a sentence: the accuracy and the closed-loop rule it holds at,
+    the fastest ranked solver with its time, the next ones with their ratios, the
+    structured floor, and the solvers not ranked with the first reason."""
+    c = lambda name: code(name, markdown)  # noqa: E731
+    tier = f"**{tv.tier}**" if markdown else str(tv.tier)
+    head = f"{tier} ({_TIER_WORDS[tv.tier]}): at {v.accuracy.words(len(v.scenarios))}, "
+    head += f"with {v.accuracy.loop_words()} in each closed loop, "
+    if tv.fastest is None:
+        line = head + "no solver of this tier meets that accuracy on every scenario"
+    else:
+        best, us = tv.fastest
+        line = (
+            head
+            + f"the fastest is {c(best)}{family_note(v.families.get(best))} at {us:.3g} µs per step"
+        )
+        if tv.runners_up:
+            line += ", then " + ", ".join(f"{c(s)} (×{_ratio(x)})" for s, x in tv.runners_up)
+        line += _floor_words(v, tv, c)
+    if tv.unranked:
+        shown = ", ".join(f"{c(s)} ({why})" for s, why in tv.unranked[:3])
+        more = len(tv.unranked) - 3
+        line += f". Not ranked: {shown}" + (
+            f", and {more} more (see the rankings)" if more > 0 else ""
+        )
+    return line + "."
 
 
-def ranking_table(ov: Overview, tier: str) -> pd.DataFrame:
+def _floor_words(v: Verdict, tv: TierVerdict, c) -> str:
+    """How the fastest general solver reads against the structured floor ("" without one)."""
+    if tv.floor is None or tv.fastest is None:
+        return ""
+    general, us, ratio = tv.floor
+    if tv.fastest[0] == general:
+        return f"; the structured method takes ×{_ratio(1 / ratio)} its time"
+    return (
+        f"; the fastest general solver is {c(general)} at {us:.3g} µs per step, "
+        f"×{_ratio(ratio)} the structured floor"
+    )
+
+
+def sentences(v: Verdict, markdown: bool = True) -> list[str]:
+    """The verdict, one sentence per tier (Markdown, or plain text for a console); a merged
+    run's sentences first say whose rows they rank."""
+    lines = [sentence(v, v.tiers[t], markdown) for t in TIERS if t in v.tiers]
+    if len(v.hosts) > 1 and lines:
+        host = code(v.host or "", markdown)
+        hosts = f"{len(v.hosts)} hosts in this run; the appendix lists every host's"
+        lines.insert(0, f"Times, closed loops and answers of host {host} only ({hosts}).")
+    return lines
+
+
+def ranking_table(ov: Verdict, tier: str) -> pd.DataFrame:
     """One tier's ranking as a table: µs per step on each scenario (✗: charged, †: the
     loop's first steps only), the charged shifted geometric mean, × best, × floor (relative
     to the tier's ranked structured method, where there is one) and why a solver is not
@@ -95,7 +115,7 @@ def ranking_table(ov: Overview, tier: str) -> pd.DataFrame:
             us = x.us.get(sc, np.nan)
             mark = " ✗" if x.reasons.get(sc) else ""
             mark += " †" if (tier, x.solver, sc) in ov.sampled else ""
-            row[short_name(sc)] = "–" if not np.isfinite(us) else f"{us:.3g}{mark}"
+            row[short_name(sc)] = ("–" if not np.isfinite(us) else f"{us:.3g}") + mark
         row["SGM µs/step"] = f"{x.sgm_us:.3g}"
         row["× best"] = f"{x.x_best:.3g}" if np.isfinite(x.x_best) else "–"
         if np.isfinite(floor):
@@ -105,7 +125,7 @@ def ranking_table(ov: Overview, tier: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def front_table(ov: Overview, preset: str) -> pd.DataFrame:
+def front_table(ov: Verdict, preset: str) -> pd.DataFrame:
     """The members of each tier's time–accuracy front."""
     f = ov.front
     if f.empty:
@@ -124,17 +144,24 @@ def front_table(ov: Overview, preset: str) -> pd.DataFrame:
     ).reset_index(drop=True)
 
 
-def legend(ov: Overview) -> str:
+def legend(ov: Verdict) -> str:
     """How to read the rankings."""
+    acc = ov.accuracy
     return (
-        f"A scenario counts for a solver when its closed loop solved every step and at least "
-        f"{ov.accuracy.share:.0%} of the scenario's stream QPs were answered within "
-        f"‖x − x*‖∞ ≤ {ov.accuracy.tol:.0e} of the verified optimum; otherwise it is marked ✗ "
-        f"and charged {FAIL_US:g} µs (qpbenchmark's rule: an inaccurate answer is not a fast "
-        "answer). Solvers are ranked by the shifted geometric mean over the scenarios (shift "
-        "1 µs); those not ranked follow, with the reason. †: the loop was projected past the "
-        "run's time budget and ran its first steps only (the µs per step of those steps). "
-        "ˢ: a structured method (it uses the RMP QP's diagonal H, bounds and m equality "
-        "rows), labelled so that no one takes it for an off-the-shelf solver; × floor reads each "
-        "solver against it."
+        "Every scenario of the run counts for every solver of a tier. A scenario counts when "
+        f"the closed loop has a record and a time, with {acc.loop_words()} (a step the check "
+        "found inaccurate was still applied; a failed step was not), and at least "
+        f"{acc.share:.0%} of the scenario's stream QPs were answered within "
+        f"‖x − x*‖∞ ≤ {acc.tol:.0e} of the verified optimum; otherwise it is marked ✗ (– where "
+        f"there is no time: a missing record, an error or a failed loop) and charged "
+        f"{FAIL_US:g} µs (qpbenchmark's rule: an inaccurate answer is not a fast answer). "
+        f"Solvers are ranked by the shifted geometric mean over the scenarios (shift "
+        f"{SHIFT_US:g} µs); those not ranked follow, with the reason. In the solver-internal "
+        "tier a time by a wrapper's clock (qpsolvers' timer around a solver that reports no "
+        "solve time of its own) is not ranked beside the solvers' own clocks. †: the loop was "
+        "projected past the run's time budget and ran its first steps only (the µs per step of "
+        "those steps). ˢ: a structured method (it uses the RMP QP's diagonal H, bounds and m "
+        "equality rows), labelled so that no one takes it for an off-the-shelf solver; "
+        "× floor reads each solver against it. Errors below "
+        f"{EXACT:.0e} count as exact on the front."
     )
