@@ -265,7 +265,9 @@ def stream_of(result: Any, case: Case) -> SubproblemStream:
 
 
 def run_xval(s: CaseSettings, case: Case, source: ScenarioSource, stream_result: Any) -> dict:
-    """The solver over the stream, warm-started in sequence, scored against x*."""
+    """The solver over the stream, warm-started in sequence, scored against x*: every
+    answer with an x is measured, whatever its status (per QP in the steps file, x_error
+    inf where there is no x; see :meth:`rmpbench.stream.AlongResult.summary`)."""
     stream = stream_of(stream_result, case)
     preset = case.point.preset(s.preset)
     settings = case.point.solver_settings()
@@ -290,10 +292,7 @@ def run_xval(s: CaseSettings, case: Case, source: ScenarioSource, stream_result:
     row = {
         "status": CaseStatus.OK,
         "tier": along.tier,
-        **along.summary(),
-        "x_error_p99": float(np.quantile(along.x_error, 0.99, method="higher"))
-        if k.size
-        else np.nan,
+        **along.summary(),  # errors over every answer with an x; answers_missing apart
         "stream_problems": len(stream),
         "sampled": every > 1,
         "time_sgm": shifted_geometric_mean(charged, s.sgm_shift),

@@ -218,7 +218,8 @@ class Comparison:
 
     Attributes:
         status: the solver's status.
-        x_error: ‖x − x*‖∞ [rad/s] (inf when there is no x).
+        x_error: ‖x − x*‖∞ [rad/s] of the solver's x, whatever its status (inf when there
+            is no x, or it has NaN or infinite entries; so are the next three).
         objective_gap: f(x) − f(x*) (may be negative for an infeasible x).
         equality_residual: ‖Jx − rdot‖∞ [m/s].
         bound_violation: worst violation of lb ≤ x ≤ ub [rad/s].
@@ -243,12 +244,12 @@ def compare(solution: Solution, ref: Reference, tol: float = 1e-6) -> Comparison
 def compare_to_optimum(solution: Solution, qp: QP, x_star, tol: float = 1e-6) -> Comparison:
     """Compare ``solution`` with a known optimum x* of ``qp`` (e.g. a stored stream's x_ref)."""
     x_star = np.asarray(x_star, dtype=np.float64)
-    if solution.x is None:
+    x = None if solution.x is None else np.asarray(solution.x, dtype=np.float64)
+    if x is not None and x.shape != x_star.shape:
+        raise ValueError(f"solution: x has shape {x.shape}, reference has {x_star.shape}")
+    if x is None or not np.all(np.isfinite(x)):
         inf = float("inf")
         return Comparison(solution.status, inf, inf, inf, inf, False, tol)
-    x = np.asarray(solution.x, dtype=np.float64)
-    if x.shape != x_star.shape:
-        raise ValueError(f"solution: x has shape {x.shape}, reference has {x_star.shape}")
     err = float(np.max(np.abs(x - x_star)))
     return Comparison(
         status=solution.status,

@@ -141,10 +141,13 @@ class AlongResult:
             internal_s: the solver's own solve time [s] (NaN where it has none).
         kkt: the worst scaled KKT residual of each answer labelled solved by the solver
             (rmpbench.checks.kkt_residuals; NaN where there is none).
-        x_error: ‖x − x*‖∞ [rad/s] (inf without x); objective_gap: f(x) − f(x*);
-        violation: worst of ‖Jx − rdot‖∞ and the bound violation.
-        passed: status SOLVED and x_error ≤ success_tol (the preset's).
-        messages: the first failure's message, if any.
+        x_error: ‖x − x*‖∞ [rad/s] of every answer with an x, whatever its status (an
+            answer the checks relabelled inaccurate or failed keeps its measured
+            distance); inf where there is no x. objective_gap: f(x) − f(x*); violation:
+            worst of ‖Jx − rdot‖∞ and the bound violation; both inf where there is no x.
+        passed: status SOLVED and x_error ≤ success_tol (the preset's): the status (what
+            the checks decided) and the distance are separate columns.
+        message: the first failure's message, if any.
     """
 
     solver: str
@@ -165,20 +168,32 @@ class AlongResult:
     message: str = ""
 
     def summary(self) -> dict[str, Any]:
-        """Shares, worst errors and time statistics of the pass."""
-        with_x = np.isfinite(self.x_error)
+        """Shares, errors and time statistics of the pass.
 
-        def worst(a):
-            return float(np.max(np.abs(a[with_x]))) if with_x.any() else float("inf")
+        success_rate: the share passed (an answer without x is a failure);
+        answers_missing: how many QPs have no x (none returned, or NaN/inf entries);
+        x_error_median, x_error_p99 (the 0.99 quantile, "higher"), x_error_worst,
+        objective_gap_worst, violation_worst (worst |·|): over the answers that have an x,
+        whatever their status (NaN when none has).
+        """
+        with_x = np.all(np.isfinite(self.x), axis=1)
+
+        def over_x(a, stat):
+            return float(stat(np.abs(a[with_x]))) if with_x.any() else float("nan")
+
+        def p99(a):
+            return np.quantile(a, 0.99, method="higher")
 
         return {
             "problems": int(self.status.shape[0]),
             "success_rate": float(np.mean(self.passed)),
             "solved_rate": float(np.mean(self.status == Status.SOLVED)),
-            "x_error_median": float(np.median(self.x_error[with_x])) if with_x.any() else np.inf,
-            "x_error_worst": worst(self.x_error),
-            "objective_gap_worst": worst(self.objective_gap),
-            "violation_worst": worst(self.violation),
+            "answers_missing": int(np.count_nonzero(~with_x)),
+            "x_error_median": over_x(self.x_error, np.median),
+            "x_error_p99": over_x(self.x_error, p99),
+            "x_error_worst": over_x(self.x_error, np.max),
+            "objective_gap_worst": over_x(self.objective_gap, np.max),
+            "violation_worst": over_x(self.violation, np.max),
             "time_median": float(np.nanmedian(self.time_s)),
             "internal_median": float(np.nanmedian(self.internal_s))
             if np.isfinite(self.internal_s).any()
@@ -226,7 +241,10 @@ def solve_along(
 
 
 def _check_compiled(raw: dict, arrays, spec) -> None:
-    """The checks solve_qp applies to each answer, applied to a compiled pass's answers."""
+    """The checks solve_qp applies to each answer, applied to a compiled pass's answers.
+
+    They relabel a status, never drop an x: the x of QPs without an answer (``raw["given"]``
+    false) becomes NaN, every other x stays to be measured."""
     for k in np.flatnonzero(np.isin(raw["status"], (Status.SOLVED, Status.INFEASIBLE))):
         qp = QP(*(a[k] for a in arrays))
         x = raw["x"][k] if raw["status"][k] == Status.SOLVED else None
@@ -236,14 +254,14 @@ def _check_compiled(raw: dict, arrays, spec) -> None:
         raw["status"][k] = status
         raw["kkt"][k] = residuals.get("kkt", np.nan)
         raw["message"] = raw["message"] or (f"QP {k}: {note}" if note else "")
-    raw["x"][raw["status"] != Status.SOLVED] = np.nan
+    raw["x"][~raw.pop("given")] = np.nan
 
 
 def _scored(raw, arrays, x_ref, solver, preset, tier, warm, spec) -> AlongResult:
     K = raw["status"].shape[0]
     x = raw["x"]
     x_error, gap, violation = np.full(K, np.inf), np.full(K, np.inf), np.full(K, np.inf)
-    for k in np.flatnonzero(np.all(np.isfinite(x), axis=1)):
+    for k in np.flatnonzero(np.all(np.isfinite(x), axis=1)):  # every x, whatever its status
         qp = QP(*(a[k] for a in arrays))
         x_error[k] = float(np.max(np.abs(x[k] - x_ref[k])))
         gap[k] = qp.objective(x[k]) - qp.objective(x_ref[k])
@@ -289,11 +307,31 @@ def _along_compiled(entry, spec, arrays, warm, settings):
         "iterations": iterations,
         "x": U[:, :n].copy(),
         "dual": U[:, n:].copy(),
+        "given": _given(U[:, :n], status, warm),
         "time_s": step_ns * 1e-9,
         "internal_s": internal,
         "kkt": np.full(K, np.nan),
         "message": "",
     }
+
+
+#: The kernel statuses that come with an answer in U (the kernel contract: U is left as it
+#: was when there is none); the checks may relabel a SOLVED one, never drop its x.
+_WITH_ANSWER = (Status.SOLVED, Status.INACCURATE, Status.MAX_ITER)
+
+
+def _given(x: np.ndarray, status: np.ndarray, warm: bool) -> np.ndarray:
+    """Which QPs of a compiled pass have an x from the solver (bool (K,)): a finite x
+    with a kernel status of :data:`_WITH_ANSWER`, and, unless SOLVED, an x other than the
+    start point :func:`rmpbench.compiled.loop.solve_sequence` gave it (the previous answer
+    when warm and that one was solved, else zero), which a kernel with no answer leaves."""
+    start = np.zeros_like(x)
+    if warm and x.shape[0] > 1:
+        carried = status[:-1] == Status.SOLVED
+        start[1:][carried] = x[:-1][carried]
+    moved = np.any(x != start, axis=1)
+    kept = np.isin(status, _WITH_ANSWER) & ((status == Status.SOLVED) | moved)
+    return kept & np.all(np.isfinite(x), axis=1)
 
 
 def _along_python(solver, preset, stream, sel, warm, settings):
@@ -316,7 +354,7 @@ def _along_python(solver, preset, stream, sel, warm, settings):
         iterations[j] = -1 if sol.iterations is None else sol.iterations
         if sol.solve_time is not None:
             internal[j] = sol.solve_time
-        if sol.x is not None and sol.solved:
+        if sol.x is not None:  # whatever the status: solve_qp drops only a non-finite x
             x[j] = sol.x
         previous = sol if (warm and sol.solved) else None
         if not sol.solved:

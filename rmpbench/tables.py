@@ -190,7 +190,11 @@ def drift_table(df: pd.DataFrame) -> pd.DataFrame:
 def xval_table(df: pd.DataFrame) -> pd.DataFrame:
     """Cross-validation on the subproblem stream, with the shifted geometric mean of solve
     time relative to the best solver of the scenario *in the same timing tier* (``tier``:
-    how ``time_us_median`` was measured; ``internal_us_median`` is the solver's own clock)."""
+    how ``time_us_median`` was measured; ``internal_us_median`` is the solver's own clock).
+
+    ``success_rate`` counts an answer without x as a failure; ``answers_missing`` is how
+    many QPs have none; the x_error, objective_gap and violation columns are over every
+    answer with an x, whatever its status (NaN when none has)."""
     xv = _kind(df, "xval")
     if xv.empty:
         return pd.DataFrame()
@@ -204,6 +208,7 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
         "sampled",
         "success_rate",
         "success_tol",
+        "answers_missing",
         "x_error_median",
         "x_error_p99",
         "x_error_worst",
