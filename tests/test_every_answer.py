@@ -74,11 +74,12 @@ def test_94lvi_at_a_loose_tol_shows_its_true_worst_error(stream):
 
 class _Planted:
     """A Python solver answering the stream's verified optima, except: no x on MISSING,
-    a NaN x labelled solved on NAN, and x* + OFFSET labelled max_iter on OFF."""
+    a NaN x labelled solved on NAN, x* + OFFSET in x₁ labelled max_iter on OFF, and
+    x* + WRONG in x₂ labelled solved on BAD (infeasible: the checks relabel it failed)."""
 
     name = "planted"
     family = "plugin"
-    MISSING, NAN, OFF, OFFSET = (3, 10), (5,), (7,), 2e-3
+    MISSING, NAN, OFF, OFFSET, BAD, WRONG = (3, 10), (5,), (7,), 2e-3, (12,), 5e-3
 
     def __init__(self, stream):
         self.index = {self._key(stream.qp(k)): k for k in range(len(stream))}
@@ -100,6 +101,8 @@ class _Planted:
         if k in self.OFF:
             x[1] += self.OFFSET
             status = Status.MAX_ITER
+        if k in self.BAD:
+            x[2] += self.WRONG
         return Solution(self.name, status, x=x)
 
 
@@ -114,12 +117,17 @@ def test_an_answer_without_x_is_a_failure_counted_apart(tmp_path):
         unregister("planted")
     s = along.summary()
     assert s["answers_missing"] == 3  # two without x, one whose NaN x was dropped
-    assert s["success_rate"] == pytest.approx(26 / 30)  # the three, and the max_iter one
-    assert s["x_error_worst"] == pytest.approx(_Planted.OFFSET, rel=1e-12)  # the others'
-    assert s["x_error_p99"] == pytest.approx(_Planted.OFFSET, rel=1e-12)
+    assert along.status[12] == Status.FAILED  # relabelled: it violates Jx = rdot
+    assert s["success_rate"] == pytest.approx(25 / 30)  # the three, max_iter and failed
+    # worst and p99 over the 27 answers with an x: the relabelled one is the worst
+    assert s["x_error_worst"] == pytest.approx(_Planted.WRONG, rel=1e-12)
+    assert s["x_error_p99"] == pytest.approx(_Planted.WRONG, rel=1e-12)
     assert s["x_error_median"] == 0.0
     assert along.x_error[7] == pytest.approx(_Planted.OFFSET) and not along.passed[7]
     assert np.all(np.isinf(along.x_error[[3, 5, 10]])) and not along.passed[[3, 5, 10]].any()
+    qp = short.qp(12)
+    expected = float(np.max(np.abs(qp.J[:, 2]))) * _Planted.WRONG  # J x* = rdot
+    assert s["violation_worst"] == pytest.approx(expected, rel=1e-6)
     # the case row, the cross-validation table and its CSV carry the count
     row = out["row"]
     assert row["answers_missing"] == 3 and row["x_error_worst"] == s["x_error_worst"]
@@ -127,7 +135,7 @@ def test_an_answer_without_x_is_a_failure_counted_apart(tmp_path):
     table.to_csv(tmp_path / "xval.csv", index=False)
     back = pd.read_csv(tmp_path / "xval.csv")
     assert back["answers_missing"].tolist() == [3]
-    assert back["x_error_p99"].iloc[0] == pytest.approx(_Planted.OFFSET)
+    assert back["x_error_p99"].iloc[0] == pytest.approx(_Planted.WRONG)
     steps = out["files"][steps_file(case)]
     assert steps["x_error"][7] == pytest.approx(_Planted.OFFSET)
 
@@ -145,3 +153,15 @@ def test_a_compiled_pass_has_no_x_where_the_kernel_left_its_start_point():
     assert _given(x, status, warm=True).tolist() == [True, False, True, False, False, False]
     # cold, every QP starts from zero: QP 1 moved from it
     assert _given(x, status, warm=False).tolist() == [True, True, True, False, False, False]
+
+
+def test_compare_measures_any_status_and_takes_a_non_finite_x_for_none(stream):
+    from rmpbench.reference import compare_to_optimum
+
+    qp, x_star = stream.qp(0), stream.x_ref[0]
+    x = x_star.copy()
+    x[1] += 3e-4
+    off = compare_to_optimum(Solution("s", Status.INACCURATE, x=x), qp, x_star)
+    assert off.x_error == pytest.approx(3e-4) and not off.passed
+    nan = compare_to_optimum(Solution("s", Status.SOLVED, x=np.full(qp.n, np.nan)), qp, x_star)
+    assert nan.x_error == np.inf and not nan.passed
