@@ -138,6 +138,7 @@ def test_an_answer_without_x_is_a_failure_counted_apart(tmp_path):
     assert back["x_error_p99"].iloc[0] == pytest.approx(_Planted.WRONG)
     steps = out["files"][steps_file(case)]
     assert steps["x_error"][7] == pytest.approx(_Planted.OFFSET)
+    assert steps["x_error"][12] == pytest.approx(_Planted.WRONG) and not steps["passed"][12]
 
 
 def test_a_compiled_pass_has_no_x_where_the_kernel_left_its_start_point():
