@@ -44,7 +44,7 @@ def test_a_relabelled_answer_keeps_its_measured_distance(stream):
     along = solve_along(stream, "E47", "high", warm=False, tol=0.01)
     relabelled = np.flatnonzero(along.status != Status.SOLVED)
     assert relabelled.size > QPS // 2  # the loose tolerance fails most of rmpbench's checks
-    for k in relabelled[:: max(1, relabelled.size // 12)]:
+    for k in relabelled:
         qp = stream.qp(int(k))
         # the same cold solve through the Python API: the solver's own answer
         sol = solve_qp("E47", qp, preset="high", tol=0.01)
