@@ -47,14 +47,24 @@ def _accuracy(x: pd.DataFrame) -> pd.DataFrame:
     )
 
 
+def _clean(loop) -> bool:
+    """A closed loop with no failed step: every step solved, or applied although the check
+    found it inaccurate (a loose point's loop is usable; its error says how good)."""
+    if loop.status == CaseStatus.OK:
+        return True
+    inaccurate = getattr(loop, "inaccurate_steps", 0)
+    inaccurate = 0 if inaccurate is None or not np.isfinite(inaccurate) else inaccurate
+    return loop.status == CaseStatus.FAILED and loop.failed_steps <= inaccurate
+
+
 def front_points(
     timing: pd.DataFrame, tracking: pd.DataFrame, xval: pd.DataFrame, scenarios: list[str]
 ) -> pd.DataFrame:
     """Every (tier, solver, point) measured on all of ``scenarios`` (rows of one host):
     ``us`` (shifted geometric mean of µs per step over them), ``err_worst`` and ``err_p99``
     (the largest over them of the stream's worst and p99 ‖x − x*‖∞), ``success`` (the least
-    share within success_tol), ``missing`` (QPs answered with no x) and ``clean`` (every
-    closed-loop step solved), and ``on_front``."""
+    share within success_tol), ``missing`` (QPs answered with no x), ``clean`` (no
+    closed-loop step failed: see :func:`_clean`) and ``on_front``."""
     if timing.empty or xval.empty or "x_error_worst" not in xval:
         return pd.DataFrame()
     t = _with_point(timing[timing["scenario"].isin(scenarios)])
@@ -64,8 +74,7 @@ def front_points(
         if not tracking.empty
         else tracking
     )
-    clean = {(r.scenario, r.solver, r.tier, r.point): r.status == CaseStatus.OK
-             for r in loops.itertuples()}  # fmt: skip
+    clean = {(r.scenario, r.solver, r.tier, r.point): _clean(r) for r in loops.itertuples()}
     rows = []
     for (tier, solver, point), sub in t.groupby(["tier", "solver", "point"]):
         if sub["scenario"].nunique() < len(scenarios) or (solver, point) not in acc.index:

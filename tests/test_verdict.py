@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rmpbench.metrics import shifted_geometric_mean
 from rmpbench.front import pareto
+from rmpbench.metrics import shifted_geometric_mean
 from rmpbench.report.overview import sentence
 from rmpbench.verdict import FAIL_US, SHIFT_US, Accuracy, Verdict, ranking, tier_verdict
 
@@ -273,3 +273,30 @@ def test_a_merged_run_ranks_one_hosts_times_with_that_hosts_answers():
     assert not r.loc["daqp-compiled"].ranked
     assert r.loc["daqp-compiled"].reasons["s0"] == "50% of answers within 1e-06"
     assert v.tiers["compiled"].fastest[0] == "E47"
+
+
+def test_the_front_places_a_loose_point_at_its_measured_error():
+    """A loose point (answers far off, but every answer measured, and its loop applied
+    them: inaccurate, not failed) is drawn at its worst error and is on the front as the
+    fastest; a point with an answer missing or a failed step is drawn but never on it."""
+    from rmpbench.front import front_points
+
+    pts = {  # solver: (µs, worst error, failed steps, inaccurate steps, answers missing)
+        "loose": (0.1, 4e-2, 900, 900, 0),
+        "exact": (1.0, 1e-15, 0, 0, 0),
+        "holey": (0.05, 1e-9, 0, 0, 3),
+        "broken": (0.07, 1e-9, 5, 4, 0),
+    }
+    timing = pd.DataFrame([{"scenario": "a", "solver": s, "tier": "compiled", "point": "",
+                            "us_per_step": p[0]} for s, p in pts.items()])  # fmt: skip
+    tracking = pd.DataFrame([{"scenario": "a", "solver": s, "tier": "compiled", "point": "",
+                              "status": "failed" if p[2] else "ok", "failed_steps": p[2],
+                              "inaccurate_steps": p[3]} for s, p in pts.items()])  # fmt: skip
+    xval = pd.DataFrame([{"scenario": "a", "solver": s, "point": "", "x_error_worst": p[1],
+                          "x_error_p99": p[1], "success_rate": 0.5, "answers_missing": p[4]}
+                         for s, p in pts.items()])  # fmt: skip
+    f = front_points(timing, tracking, xval, ["a"]).set_index("solver")
+    assert f.loc["loose", "err_worst"] == 4e-2 and f.loc["loose", "on_front"]
+    assert f.loc["exact", "on_front"]
+    assert f.loc["holey", "missing"] == 3 and not f.loc["holey", "on_front"]
+    assert not f.loc["broken", "clean"] and not f.loc["broken", "on_front"]
