@@ -379,12 +379,15 @@ _LEGEND = """\
 - **drift_norm**: ‖θ(T) − θ(0)‖₂ [rad] (Tables III, IV). **max_position_error**: max over t of
   ‖r_d(t) − f(θ(t))‖₂ [m] (Figs. 4, 6). **iterations_mean/max**: per control step, warm-started
   from the previous step. **us_p50/us_p99/us_max**: per-step solve latency [µs] in the tier.
-- **status** `ok`: every step solved; `failed`: some step was not solved (it then holds still,
-  θ̇ = 0, and the count is in failed_steps); `time_limit`: stopped at the case time limit.
+- **status** `ok`: every step solved; `failed`: some step was not solved (failed_steps counts
+  them; a step the solver did not solve holds still, θ̇ = 0, while inaccurate_steps of them
+  were applied: the solver said solved, the check found the answer inaccurate);
+  `time_limit`: stopped at the case time limit.
 - **Cross-validation**: each solver on the identical QPs along the reference trajectory (the
   loop driven by the verified optimum), warm-started from its previous answer. success_rate:
   share with status solved and ‖x − x*‖∞ ≤ the preset's success_tol; x_error: ‖x − x*‖∞
-  [rad/s]; violation: worst ‖Jx − ṙ‖∞ or bound violation; time_us_median: per-QP solve time
+  [rad/s] of every answer with an x, whatever its status (answers_missing: QPs answered with
+  no x, failures of their own); violation: worst ‖Jx − ṙ‖∞ or bound violation; time_us_median: per-QP solve time
   in the row's tier (compiled: the kernel alone; python-api: the whole call);
   internal_us_median: the solver's own clock; sgm_ratio: shifted geometric mean of the time
   relative to the best solver of the same scenario and tier.
