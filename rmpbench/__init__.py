@@ -12,12 +12,17 @@ import importlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from rmpbench.jit_cache import key_numba_cache
+
 # numpy's modules, imported now: ``reference`` (and ``compare``) must be the functions, not
 # the submodules of those names that a later import would otherwise put in their place
 from rmpbench.presets import available_presets, load_preset
 from rmpbench.problem import QP, Solution, make_qp
 from rmpbench.reference import Comparison, Reference, ReferenceFailure, compare, reference
 from rmpbench.status import Status
+
+key_numba_cache()  # before any of rmpbench's kernels is compiled or loaded (none of the above
+# imports numba)
 
 if TYPE_CHECKING:  # the registry's names are imported on first use (:func:`__getattr__`)
     from rmpbench.registry import (
