@@ -27,6 +27,7 @@ import numpy as np
 
 from rmpbench.grid import Point
 from rmpbench.metrics import percentiles, shifted_geometric_mean
+from rmpbench.naming import KEY_SEPARATOR, key_part
 from rmpbench.quick import quick
 from rmpbench.registry import get_solver
 from rmpbench.scenario import Scenario, ScenarioSource, with_changes
@@ -109,9 +110,11 @@ class CaseSettings:
 class Case:
     """One case; ``key`` names its record (scenario names only, never paths).
 
-    Solver names hold no "__" and no "=" (rmpbench.naming), a point's parts are
-    ``NAME=value``, and a scenario's name has its "%" and "=" written %25 and %3D: read from
-    the right, a key gives back its case, so no two cases share one.
+    Each name of the key (scenario, solver, a point's text value) is written with
+    :func:`rmpbench.naming.key_part`: no ``__``, no ``=``, no ``_`` at either end, so the
+    key splits at ``__`` into its parts and a point's ``NAME=value`` is the only part that
+    holds ``=``: a key gives back its case, so no two cases share one (format
+    :data:`rmpbench.naming.KEY_FORMAT`, in the fingerprint).
     """
 
     kind: Kind
@@ -124,15 +127,15 @@ class Case:
 
     @property
     def key(self) -> str:
-        scenario = self.scenario.replace("%", "%25").replace("=", "%3D")
+        scenario = key_part(self.scenario)
         if self.kind == Kind.STREAM:
-            parts = [scenario, *self.point.scenario_part().key_parts]
+            parts = [scenario, *_point_parts(self.point.scenario_part())]
         elif self.kind == Kind.XVAL:
-            parts = [scenario, self.solver, *self.point.key_parts]
+            parts = [scenario, key_part(self.solver), *_point_parts(self.point)]
         else:
-            parts = [scenario, self.solver, self.tier, *self.point.key_parts]
-            parts.append(f"r{self.repeat}")
-        return "__".join([str(self.kind), *parts])
+            parts = [scenario, key_part(self.solver), key_part(self.tier)]
+            parts += [*_point_parts(self.point), f"r{self.repeat}"]
+        return KEY_SEPARATOR.join([str(self.kind), *parts])
 
     @property
     def stream_key(self) -> str:
@@ -154,6 +157,16 @@ class Case:
         return out
 
 
+def _point_parts(point: Point) -> list[str]:
+    """A point's parts of a key: ``NAME=value``, the value written with key_part (a
+    number's text is unchanged by it)."""
+    out = []
+    for part in point.key_parts:
+        name, _, value = part.partition("=")
+        out.append(f"{name}={key_part(value)}")
+    return out
+
+
 def stream_file(case: Case) -> str:
     """The file of the stream ``case`` reads or writes, relative to the run folder."""
     return f"streams/{case.stream_key.removeprefix('stream__')}.npz"
@@ -162,7 +175,8 @@ def stream_file(case: Case) -> str:
 def steps_file(case: Case) -> str:
     """The per-step arrays of a track (repeat 0) or xval case, relative to the run folder:
     ``steps/KEY.npz`` (a track's key without its repeat), as unique as the keys."""
-    return f"steps/{case.key.removesuffix('__r0')}.npz"
+    key = case.key
+    return f"steps/{key.removesuffix('__r0') if case.kind == Kind.TRACK else key}.npz"
 
 
 def case_status(status: np.ndarray) -> CaseStatus:

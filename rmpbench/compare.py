@@ -1,6 +1,8 @@
 """``rmpbench compare A B``: run B against run A, per scenario, solver and timing tier.
 
-For every (scenario, solver, tier) in either run: the time ratio B/A of the median
+For every (scenario, solver, tier, grid point) in either run (the point: "" for a run's own
+settings, "preset=paper" or "tol=1e-06" for the paper's comparison and the front; a table
+of an older rmpbench without points is read as the run's own): the time ratio B/A of the median
 trajectory time (only between rows of the same tier measured on the same CPU model, the
 "host class"; otherwise no ratio is given), drift ‖θ(T) − θ(0)‖, max position error, the
 cross-validation's success rate, worst error ‖x − x*‖∞ and status, and the closed loop's
@@ -12,8 +14,9 @@ status. These are regressions, each flagged in the table (the flag ends in "!"):
 - success: B's success rate below A's by more than the threshold (default 0.01), or NaN in
   B where A had one (B's cross-validation ended in an error or is missing);
 - status, xval status: "ok" in A, anything else in B;
-- missing in B: a (scenario, solver, tier) of A that B does not have: a solver, a scenario
-  or a case B lost (a row only in B is flagged, not a regression).
+- missing in B: a (scenario, solver, tier, point) of A that B does not have: a solver, a
+  scenario or a case B lost, at any point; the rows of another point never stand in for it
+  (a row only in B is flagged, not a regression).
 
 ``--fail-on-regression`` makes the command exit 1 on any of them (for CI). The table is
 printed and written as Markdown.
@@ -89,6 +92,15 @@ def _with_tier(df: pd.DataFrame, notes: list[str], what: str) -> pd.DataFrame:
     return out
 
 
+def _with_point(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with a ``point`` column of text ("" for the run's own settings)."""
+    if df.empty:
+        return df
+    out = df.copy()
+    out["point"] = out["point"].fillna("").astype(str) if "point" in out else ""
+    return out
+
+
 def _with_cpu(df: pd.DataFrame, cpu: str | None) -> pd.DataFrame:
     if df.empty:
         return df
@@ -121,8 +133,9 @@ def load_run(path: str | Path) -> Run:
         except (OSError, ValueError):
             cpu = None
     notes: list[str] = []
-    timing = _with_cpu(_with_tier(timing, notes, str(path)), cpu)
-    tracking = _with_tier(tracking, [], str(path))
+    timing = _with_point(_with_cpu(_with_tier(timing, notes, str(path)), cpu))
+    tracking = _with_point(_with_tier(tracking, [], str(path)))
+    xval = _with_point(xval)
     settings = None
     if (path / "settings.json").is_file():
         try:
@@ -145,7 +158,9 @@ def settings_notes(a: Run, b: Run) -> list[str]:
     return ["the runs' settings differ (A there, B here): " + "; ".join(lines)]
 
 
-_KEYS = ["scenario", "solver", "tier"]
+_KEYS = ["scenario", "solver", "tier", "point"]
+#: What identifies a cross-validation (the same in every tier of a solver).
+_XVAL_KEYS = ["scenario", "solver", "point"]
 #: The tier of a solver that ran on the stream only (no closed loop, e.g. cvxpy).
 STREAM_ONLY = "(stream only)"
 _QUALITY = ["drift_norm", "max_position_error", "status"]
@@ -153,26 +168,24 @@ _XVAL = ["success_rate", "x_error_worst", "xval_status"]
 
 
 def _quality(run: Run) -> pd.DataFrame:
-    """Per (scenario, solver, tier): the closed loop's drift, max error and status, and the
+    """Per (scenario, solver, tier, point): the closed loop's drift, max error and status, and the
     solver's cross-validation success rate, worst error and status (the same in every tier
     of a solver; a solver on the stream only has tier STREAM_ONLY)."""
     tr = run.tracking
     t = run.timing
     if not tr.empty and not t.empty and "tier" in tr and (t["tier"] == "solver-internal").any():
         # the solver-internal tier is the solver's clock in the python-api loop: same loop
-        clocked = t.loc[t["tier"] == "solver-internal", ["scenario", "solver"]].drop_duplicates()
-        inner = tr[tr["tier"] == "python-api"].merge(clocked, on=["scenario", "solver"])
+        clocked = t.loc[t["tier"] == "solver-internal", _XVAL_KEYS].drop_duplicates()
+        inner = tr[tr["tier"] == "python-api"].merge(clocked, on=_XVAL_KEYS)
         tr = pd.concat([tr, inner.assign(tier="solver-internal")], ignore_index=True)
     if tr.empty:
         q = pd.DataFrame(columns=[*_KEYS, *_QUALITY])
     else:
         q = tr.drop_duplicates(_KEYS).reindex(columns=[*_KEYS, *_QUALITY])
     if not run.xval.empty:
-        xv = run.xval.drop_duplicates(["scenario", "solver"]).rename(
-            columns={"status": "xval_status"}
-        )
-        xv = xv.reindex(columns=["scenario", "solver", *_XVAL])
-        q = q.merge(xv, on=["scenario", "solver"], how="outer")
+        xv = run.xval.drop_duplicates(_XVAL_KEYS).rename(columns={"status": "xval_status"})
+        xv = xv.reindex(columns=[*_XVAL_KEYS, *_XVAL])
+        q = q.merge(xv, on=_XVAL_KEYS, how="outer")
     else:
         q = q.assign(**dict.fromkeys(_XVAL, np.nan))
     q["tier"] = q["tier"].fillna(STREAM_ONLY)
@@ -256,8 +269,9 @@ def _quality_flags(row: dict, r: pd.Series | None, th: dict[str, float]) -> list
 
 
 def compare_runs(a: Run, b: Run, thresholds: dict[str, float] | None = None) -> pd.DataFrame:
-    """One row per (scenario, solver, tier) present in either run, with A's and B's values,
-    the time ratio (same tier and CPU model only), the flags and whether it regressed.
+    """One row per (scenario, solver, tier, point) present in either run, with A's and B's
+    values, the time ratio (same tier and CPU model only), the flags and whether it
+    regressed.
 
     Regressions (their flags end in "!"): a row of A missing from B (a solver, scenario or
     case B lost), a slowdown, a rise in drift, max position error or the cross-validation's
@@ -274,7 +288,7 @@ def compare_runs(a: Run, b: Run, thresholds: dict[str, float] | None = None) -> 
     in_b = _key_set(_quality(b), tb)
     rows = []
     for k in pd.concat([q[_KEYS], anyt[_KEYS]]).drop_duplicates().itertuples(index=False):
-        key = (k.scenario, k.solver, k.tier)
+        key = (k.scenario, k.solver, k.tier, k.point)
         r = _row_of(q, key)
         row: dict[str, Any] = dict(zip(_KEYS, key, strict=True))
         flags = _time_flags(row, _row_of_frame(same, key), _row_of_frame(anyt, key), th["time"])
@@ -288,7 +302,7 @@ def compare_runs(a: Run, b: Run, thresholds: dict[str, float] | None = None) -> 
         rows.append(row)
     out = pd.DataFrame(rows)
     if not out.empty:
-        out = out.sort_values(["scenario", "tier", "solver"]).reset_index(drop=True)
+        out = out.sort_values(["scenario", "tier", "solver", "point"]).reset_index(drop=True)
     return out
 
 
@@ -298,8 +312,9 @@ def _key_set(quality: pd.DataFrame, times: pd.DataFrame) -> set[tuple]:
 
 
 def _row_of_frame(df: pd.DataFrame, key: tuple) -> pd.DataFrame:
-    scenario, solver, tier = key
-    return df[(df.scenario == scenario) & (df.solver == solver) & (df.tier == tier)]
+    scenario, solver, tier, point = key
+    sel = (df.scenario == scenario) & (df.solver == solver) & (df.tier == tier)
+    return df[sel & (df.point == point)]
 
 
 def _row_of(q: pd.DataFrame, key: tuple) -> pd.Series | None:

@@ -10,9 +10,14 @@ ValueError) that says what it names and why, when it
 - holds a path separator ``/`` or ``\\``, or ``..``, or starts with ``.`` (a hidden file);
 - is longer than :data:`MAX_NAME_BYTES` bytes in UTF-8 (a key joins several names, and a
   file name has at most 255 bytes);
-- holds the key separator ``__``, for every name but a scenario's: the README lets a
-  scenario file be named ``p__q.toml``. With no ``__`` in a solver's name, a key's parts
-  are found again from the right, so no two cases can share a key.
+- holds ``__``, for every name but a scenario's (the README lets a scenario file be named
+  ``p__q.toml``).
+
+A key does not rest on these rules: each of its names is written with :func:`key_part`, an
+injective encoding whose output never holds ``__`` or ``=`` and never starts or ends with
+``_``, so the parts of a key are found again by splitting it at ``__``, and a name's part
+(no ``=``) is never taken for a grid point's ``NAME=value``. No two cases share a key,
+whatever names were accepted.
 """
 
 from __future__ import annotations
@@ -23,8 +28,33 @@ from rmpbench.errors import RmpbenchError
 
 #: The separator of a case key's parts.
 KEY_SEPARATOR = "__"
-#: The longest name, in bytes of UTF-8 (a case key joins a scenario's and a solver's).
+#: The longest name, in bytes of UTF-8 as written in a key (:func:`key_part`; a case key
+#: joins a scenario's and a solver's).
 MAX_NAME_BYTES = 80
+#: The version of the case keys' format, in every run's settings fingerprint: a folder
+#: written with other keys is refused by ``--resume`` rather than half redone. 2: every name
+#: written with :func:`key_part` (1: names as they were, a scenario's ``%`` and ``=``
+#: escaped).
+KEY_FORMAT = 2
+#: Characters :func:`key_part` always escapes: the escape itself and the point's "=".
+_ESCAPED = frozenset("%=")
+
+
+def key_part(name: str) -> str:
+    """``name`` as a part of a case key (and so of file names): ``%``, ``=`` and every ``_``
+    that starts or ends the name or touches another ``_`` written ``%XX`` (hex of its code
+    point), so the part holds no ``__`` and no ``=``, and does not start or end with ``_``.
+    Injective: ``urllib.parse.unquote`` gives ``name`` back; "" is written "%" (no other
+    name's part is "%").
+    """
+    if not name:
+        return "%"
+    last = len(name) - 1
+    out = []
+    for i, ch in enumerate(name):
+        edge = ch == "_" and (i in (0, last) or name[i - 1] == "_" or name[i + 1] == "_")
+        out.append(f"%{ord(ch):02X}" if ch in _ESCAPED or edge else ch)
+    return "".join(out)
 
 
 class NameRefused(RmpbenchError, ValueError):
@@ -51,9 +81,9 @@ def _problem(name: str, *, separator_allowed: bool) -> str | None:
         return "it starts with '.'"
     if not separator_allowed and KEY_SEPARATOR in name:
         return f"it holds {KEY_SEPARATOR!r}, the separator of the parts of a case key"
-    size = len(name.encode("utf-8"))
+    size = len(key_part(name).encode("utf-8"))
     if size > MAX_NAME_BYTES:
-        return f"it is {size} bytes long in UTF-8, more than {MAX_NAME_BYTES}"
+        return f"it is {size} bytes long in UTF-8 as part of a case key, more than {MAX_NAME_BYTES}"
     return None
 
 
@@ -78,4 +108,12 @@ def check_scenario_name(name: object) -> str:
     return check_name("scenario", name, separator_allowed=True)
 
 
-__all__ = ["KEY_SEPARATOR", "MAX_NAME_BYTES", "NameRefused", "check_name", "check_scenario_name"]
+__all__ = [
+    "KEY_FORMAT",
+    "KEY_SEPARATOR",
+    "MAX_NAME_BYTES",
+    "NameRefused",
+    "check_name",
+    "check_scenario_name",
+    "key_part",
+]

@@ -85,8 +85,9 @@ def _parquet_bytes(table: pd.DataFrame) -> bytes:
 
 
 def xval_steps_table(out: str | Path) -> pd.DataFrame:
-    """One row per QP of every cross-validation case: scenario, solver, tier, host, then
-    the case's per-QP arrays (k, status, passed, x_error, …)."""
+    """One row per QP of every cross-validation case: scenario, solver, tier, point (the
+    case's grid point, "" for the run's own settings), host, then the case's per-QP arrays
+    (k, status, passed, x_error, …)."""
     frames = []
     for row in Store(out).records():
         if row.get("kind") != "xval" or row.get("status") == "error":
@@ -96,8 +97,9 @@ def xval_steps_table(out: str | Path) -> pd.DataFrame:
             if arrays is None:
                 continue
             frame = pd.DataFrame(arrays)
-            for pos, col in enumerate(("scenario", "solver", "tier", "host")):
-                frame.insert(pos, col, row.get(col))
+            for pos, col in enumerate(("scenario", "solver", "tier", "point", "host")):
+                value = (row.get(col) or "") if col == "point" else row.get(col)
+                frame.insert(pos, col, value)
             frames.append(frame)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
@@ -193,17 +195,35 @@ class Results:
         return list(self.config.get("track_solvers", []))
 
 
+def _case_rows(folder: Path) -> pd.DataFrame:
+    """The folder's case records, else its results/cases table (a committed run keeps its
+    tables, not its cases/ folder)."""
+    from rmpbench.tables import cases_frame
+
+    rows = Store(folder).records()
+    if rows:
+        return cases_frame(rows)
+    table = read_table(folder, "cases")
+    if table.empty or "kind" not in table.columns:
+        raise ValueError(
+            f"{folder}: no finished cases: no readable case record under {folder}/cases and "
+            f"no table {folder}/results/cases.parquet (or .csv); is it a run folder?"
+        )
+    return table
+
+
 def load(folder: str | Path) -> Results:
     """Read a run (or sweep) folder's stored cases into tables: the way to read results in
-    a notebook (``rmpbench.results.load("reports/reference")["xval"]``).
+    a notebook (``rmpbench.results.load("reports/reference")["xval"]``). The cases are its
+    records (cases/*.json), else, for a folder without them (a committed run), its table
+    results/cases, from which the same tables follow.
 
     Raises:
-        ValueError: the folder holds no readable case record.
+        ValueError: the folder holds neither a readable case record nor a cases table.
     """
     import json
 
     from rmpbench.tables import (
-        cases_frame,
         drift_table,
         solver_internal_latency,
         stream_table,
@@ -213,10 +233,7 @@ def load(folder: str | Path) -> Results:
     )
 
     folder = Path(folder)
-    rows = Store(folder).records()
-    if not rows:
-        raise ValueError(f"folder: no finished cases under {folder}/cases")
-    df = cases_frame(rows)
+    df = _case_rows(folder)
     tracking = tracking_table(df)
     tables = {
         "cases": df.drop(columns=[c for c in ("traceback",) if c in df.columns]),

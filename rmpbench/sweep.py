@@ -27,7 +27,7 @@ folder's store (resumable like a run) and :func:`sweep_table` makes the tidy tab
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -191,6 +191,30 @@ class SweepSpec:
     def cases(self):
         """Every case of the sweep (see :meth:`RunConfig.cases`)."""
         return self.config().cases()
+
+
+def front_config(
+    scenarios: list[str],
+    solvers: list[str],
+    *,
+    out: str,
+    preset: str | None = None,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    worker_timeout: float | None = None,
+) -> RunConfig:
+    """``rmpbench sweep --front``: the run profile's time–accuracy front alone, on every
+    scenario asked for (a run's front covers the profile's front scenarios; asked for by
+    name here, all of them run)."""
+    from rmpbench.profile import run_config
+
+    config = run_config(scenarios, solvers, out=out, preset=preset, paper=False, jobs=jobs,
+                        scheduler=scheduler, worker_timeout=worker_timeout)  # fmt: skip
+    asked = tuple(config.scenarios)
+    fronts = [replace(s, scenarios=asked) for s in config.case_sets if s.name == "front"]
+    config.case_sets = fronts or config.case_sets[:1]
+    config.kind = "front"
+    return config
 
 
 _FIRST = ["scenario", "solver", "repeat", "tier", "status"]

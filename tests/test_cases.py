@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rmpbench.cases import Case, CaseSettings, Kind, case_status, steps_file, stream_file
@@ -14,10 +14,15 @@ from rmpbench.grid import Point
 from rmpbench.status import Status
 from rmpbench.words import CaseStatus, Tier
 
-#: scenario names may hold "__", "=" and "%" (file stems); solver names not "__" (naming).
+#: scenario names may hold "__", "=" and "%" (file stems); solver names not "__" (naming) but
+#: "=", "%" and "_" at either end (issue 28, item 7: a plug-in named "tol=0.01"); a preset
+#: is any name.
 scenarios = st.text("ab_=%", min_size=1, max_size=7)
-solvers = st.text("ab_", min_size=1, max_size=4).filter(lambda s: "__" not in s)
-points = st.sampled_from([Point(), Point.of(lam=2), Point.of(tol=1e-6, preset="high")])
+solvers = st.text("ab_=%", min_size=1, max_size=5).filter(lambda s: "__" not in s)
+points = st.one_of(
+    st.sampled_from([Point(), Point.of(lam=2), Point.of(tol=1e-6, preset="high")]),
+    st.builds(lambda p: Point.of(preset=p), st.text("ab_=%", min_size=1, max_size=4)),
+)
 cases = st.builds(
     Case,
     st.sampled_from(list(Kind)),
@@ -38,6 +43,7 @@ def _identity(c: Case) -> tuple:
     return (c.kind, c.scenario, c.solver, c.tier, c.point, c.repeat)
 
 
+@settings(max_examples=500, deadline=None)
 @given(st.lists(cases, min_size=2, max_size=30))
 def test_two_different_cases_never_share_a_key(batch):
     seen: dict[str, tuple] = {}
@@ -48,7 +54,7 @@ def test_two_different_cases_never_share_a_key(batch):
 def test_a_scenario_named_like_a_grid_point_keeps_its_own_key():
     named = Case(Kind.STREAM, "p__lam=2.0")
     at_point = Case(Kind.STREAM, "p", point=Point.of(lam=2))
-    assert named.key == "stream__p__lam%3D2.0" and at_point.key == "stream__p__lam=2.0"
+    assert named.key == "stream__p%5F%5Flam%3D2.0" and at_point.key == "stream__p__lam=2.0"
 
 
 def test_files_follow_the_keys():

@@ -216,17 +216,13 @@ def _sweep_spec(args: argparse.Namespace, out: str):
 
 def _front_config(args: argparse.Namespace, out: str):
     """``rmpbench sweep --front``: the run profile's time–accuracy front alone."""
-    from rmpbench.profile import run_config
+    from rmpbench.sweep import front_config
 
     scenarios = resolve_scenarios(args.scenarios or "four_petals")
     solvers = resolve_solvers(args.solvers or "all")
     preset = resolve_preset(args.preset) if args.preset else None
-    config = run_config(scenarios, solvers, out=out, preset=preset, paper=False,
-                        jobs=args.jobs, scheduler=args.scheduler,
-                        worker_timeout=args.worker_timeout)  # fmt: skip
-    config.case_sets = [s for s in config.case_sets if s.name == "front"] or config.case_sets[:1]
-    config.kind = "front"
-    return config
+    return front_config(scenarios, solvers, out=out, preset=preset, jobs=args.jobs,
+                        scheduler=args.scheduler, worker_timeout=args.worker_timeout)  # fmt: skip
 
 
 def cmd_sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
