@@ -217,7 +217,9 @@ def test_scenarios_by_path_in_subfolders_with_odd_names_run_and_write_only_into_
     after = {k: v for k, v in snapshot(tmp_path).items() if not k.startswith("out/")}
     assert after == before  # nothing written beside the scenario files
     keys = {p.stem for p in (out / "cases").glob("*.json")}
-    assert {"stream__my__odd name", "stream__plain", "xval__my__odd name__E47"} <= keys
+    # a name's "__" is written %5F%5F in keys: the key's parts stay apart (issue 28, item 7)
+    odd_key = "my%5F%5Fodd name"
+    assert {f"stream__{odd_key}", "stream__plain", f"xval__{odd_key}__E47"} <= keys
     steps = pd.read_parquet(out / "results" / "xval_steps.parquet")
     assert set(steps.scenario) == {"my__odd name", "plain"}
     assert set(steps.solver) == {"E47"}
