@@ -382,3 +382,22 @@ def test_item12_a_folder_with_neither_records_nor_tables_names_what_it_lacks(tmp
     (tmp_path / "empty" / "settings.json").write_text(settings_file)
     with pytest.raises(ValueError, match=r"results/cases\.parquet"):
         rmpbench.results.load(tmp_path / "empty")
+
+
+def test_item07_a_folder_of_the_old_key_format_still_loads_by_its_records_fields(tmp_path):
+    """Tables read a record's scenario, solver and point, never its key: a folder written
+    under the old keys (a scenario's "__" as it was) loads as it did."""
+    store = Store(tmp_path / "old")
+    fp = store.open({"made": "by hand"}, config={"scenarios": ["p__q", "p"]}, environment={})
+    try:
+        for scenario, solver, rate in (("p__q", "E47", 0.5), ("p", "daqp", 1.0)):
+            key = f"xval__{scenario}__{solver}"  # the old format: names as they were
+            row = {"key": key, "kind": "xval", "scenario": scenario, "solver": solver,
+                   "tier": "compiled", "point": "", "status": "ok", "success_rate": rate,
+                   "time_sgm": 1e-6, "fingerprint": fp}  # fmt: skip
+            store.write_case(row, {f"steps/{key}.npz": {"k": np.arange(2)}})
+    finally:
+        store.close()
+    xval = rmpbench.results.load(tmp_path / "old")["xval"].set_index(["scenario", "solver"])
+    assert xval.loc[("p__q", "E47"), "success_rate"] == 0.5
+    assert xval.loc[("p", "daqp"), "success_rate"] == 1.0
