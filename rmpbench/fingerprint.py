@@ -116,7 +116,8 @@ def _solvers(config) -> dict[str, Any]:
 
 
 def _set_heads(config) -> list[str]:
-    """ "set NAME" per case set; a name two sets share gets "#1", "#2", … in order."""
+    """The head of each case set's entries: set NAME, and set NAME #1, #2, … in order for
+    a name two sets share (the front's PLPE tolerances and its other solvers' presets)."""
     names = [c.name for c in config.case_sets]
     seen: dict[str, int] = {}
     heads = []

@@ -83,7 +83,10 @@ def _problem(name: str, *, separator_allowed: bool) -> str | None:
         return f"it holds {KEY_SEPARATOR!r}, the separator of the parts of a case key"
     size = len(key_part(name).encode("utf-8"))
     if size > MAX_NAME_BYTES:
-        return f"it is {size} bytes long in UTF-8 as part of a case key, more than {MAX_NAME_BYTES}"
+        return (
+            f"it is {size} bytes long as part of a case key (UTF-8; '%', '=' and a '_' at an "
+            f"end or beside another count 3), more than {MAX_NAME_BYTES}"
+        )
     return None
 
 
