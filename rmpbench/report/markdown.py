@@ -387,10 +387,11 @@ _LEGEND = """\
   loop driven by the verified optimum), warm-started from its previous answer. success_rate:
   share with status solved and ‖x − x*‖∞ ≤ the preset's success_tol; x_error: ‖x − x*‖∞
   [rad/s] of every answer with an x, whatever its status (answers_missing: QPs answered with
-  no x, failures of their own); violation: worst ‖Jx − ṙ‖∞ or bound violation; time_us_median: per-QP solve time
-  in the row's tier (compiled: the kernel alone; python-api: the whole call);
-  internal_us_median: the solver's own clock; sgm_ratio: shifted geometric mean of the time
-  relative to the best solver of the same scenario and tier.
+  no x, failures of their own); violation: worst ‖Jx − ṙ‖∞ or bound violation;
+  time_us_median: per-QP solve time in the row's tier (compiled: the kernel alone;
+  python-api: the whole call); internal_us_median: the solver's own clock; sgm_ratio:
+  shifted geometric mean of the time relative to the best solver of the same scenario and
+  tier.
 """
 
 _PAPER_NOTE = """\
