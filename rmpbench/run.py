@@ -193,7 +193,8 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
 
     def plan(todo: list[Case], done: set[str], store: Store, engine: Any) -> list[Task]:
         tasks: list[Task] = []
-        after: tuple[str, ...] = ()
+        limit = config.settings.case_time_limit  # every task's, warm-ups included
+        warm: dict[str, str] = {}  # solver -> its warm-up's key
         if engine.workers()[1] and todo:
             first = config.settings.scenario(sources[todo[0].scenario])
             solvers = sorted(
@@ -201,8 +202,9 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
             )
             for solver in solvers:
                 args = (first, solver, config.preset)
-                tasks.append(Task(f"warmup__{solver}", jit_warm_up, args, timed=False))
-            after = tuple(t.key for t in tasks)  # no compiling beside a timed case
+                warm[solver] = f"warmup__{solver}"
+                tasks.append(Task(warm[solver], jit_warm_up, args, False, time_limit=limit))
+        after = tuple(warm.values())  # no compiling beside a timed case
         for c in todo:
             args: tuple = (config.settings, c, sources[c.scenario])
             if c.kind == Kind.XVAL:
@@ -210,9 +212,11 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
                     stored = store.load_stream(c.stream_key.removeprefix("stream__"))
                     engine.provide(c.stream_key, {"files": {stream_file(c): stored}})
                 args = (*args, Ref(c.stream_key))
-            limit = config.settings.case_time_limit
             wait = after if c.timed else ()
-            tasks.append(Task(c.key, run_case, args, c.timed, wait, info=c, time_limit=limit))
+            # a solver whose warm-up hung would hang its cases: they fail with its reason
+            fate = (warm[c.solver],) if c.timed and c.solver in warm else ()
+            task = Task(c.key, run_case, args, c.timed, wait, c, limit, shares_fate=fate)
+            tasks.append(task)
         return tasks
 
     return plan

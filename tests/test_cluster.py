@@ -192,7 +192,8 @@ def test_a_solver_that_kills_its_worker_is_retried_then_recorded_and_the_run_goe
     cases = pd.read_parquet(tmp_path / "results" / "cases.parquet").set_index("key")
     for key in ("track__four_petals__suicidal__python-api__r0", "xval__four_petals__suicidal"):
         assert cases.loc[key, "status"] == "error"
-        assert "died again when the case was retried" in cases.loc[key, "message"]
+        assert "killed by SIGKILL (exit code -9)" in cases.loc[key, "message"]
+        assert "2 time(s)" in cases.loc[key, "message"]
     ok = cases[cases.solver == "daqp"]
     main_set = {"track__four_petals__daqp__python-api__r0", "xval__four_petals__daqp"}
     assert main_set <= set(ok.index), "its closed loop and cross-validation"

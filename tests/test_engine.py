@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from rmpbench.engine import Engine, Ref, Schedule, Task, TaskFailed
+from rmpbench.engine import Engine, Ref, Schedule, Task, TaskFailed, TaskTimedOut
 
 
 def _start(plan, placed):
@@ -86,6 +86,27 @@ def test_a_cancelled_task_runs_again_once_then_fails_and_lost_computed_input_fai
     assert isinstance(plan.reports()[-1][1], TaskFailed)
 
 
+def test_a_task_stopped_at_its_limit_fails_those_sharing_its_fate_unrun_not_the_others():
+    # a solver's JIT warm-up that hung: its case would hang too; another solver's case runs
+    def plan_of(warm_result: TaskFailed) -> tuple[list, dict]:
+        warm = Task("warm", dict, timed=False, time_limit=5.0)
+        case = Task("case", dict, after=("warm",), shares_fate=("warm",))
+        other = Task("other", dict, after=("warm",))
+        plan = Schedule([warm, case, other])
+        assert _start(plan, plan.place(1, 1)) == [("warm", False)]
+        plan.collect("warm", warm_result)
+        placed = _start(plan, plan.place(2, 0))
+        return placed, {t.key: r for t, r in plan.reports()}
+
+    placed, reported = plan_of(TaskTimedOut("warm", 5.0))
+    assert placed == [("other", True)]
+    assert isinstance(reported["case"], TaskTimedOut), reported["case"]
+    assert str(reported["case"]).startswith("case: not run: warm was stopped at its time limit")
+    # a warm-up that failed otherwise (its worker crashed) only orders: the case runs
+    placed, reported = plan_of(TaskFailed("warm: its worker died"))
+    assert placed == [("case", True), ("other", True)] and "case" not in reported
+
+
 def test_only_a_task_seen_running_longer_than_its_limit_is_overdue():
     limited, free = Task("limited", dict, time_limit=5.0), Task("free", dict)
     plan = Schedule([limited, free])
@@ -123,9 +144,9 @@ def test_a_compilation_under_way_counts_only_up_to_its_workers_last_heartbeat(mo
 
 
 @pytest.mark.slow
-def test_a_cancelled_task_runs_again_once_with_its_provided_data_sent_anew(tmp_path):
-    # one worker: the provided value lives on it, and is lost with it when the task kills
-    # the worker; the scheduler then cancels the task ("lost dependencies")
+def test_a_task_that_kills_its_worker_runs_again_with_its_data_and_twice_is_failed(tmp_path):
+    # one worker: the task's provided data goes with it, so the worker's death loses none;
+    # the engine counts the workers a task killed (each worker notes the task it runs)
     def die(marker: str, times: int, value: dict) -> dict:
         """Kill this worker the first ``times`` calls (counted in ``marker``)."""
         path = Path(marker)
@@ -143,8 +164,10 @@ def test_a_cancelled_task_runs_again_once_with_its_provided_data_sent_anew(tmp_p
         for key, marker, times in (("once", once, 1), ("always", always, 9)):
             task = Task(key, die, (str(marker), times, Ref("stream")))
             engine.run([task], lambda t, r: results.setdefault(t.key, r))
-    assert results["once"]["v"] == 42, "ran again, with the provided value scattered anew"
+    assert results["once"]["v"] == 42, "ran again, with the provided value"
     assert len(once.read_text().split()) == 2
     assert isinstance(results["always"], TaskFailed)
-    assert "cancelled by the scheduler" in str(results["always"])
+    message = str(results["always"])
+    assert message.startswith("always: its worker process was killed by SIGKILL (exit code -9)")
+    assert "2 time(s)" in message, message
     assert len(always.read_text().split()) == 2, "once again, not for ever"

@@ -456,3 +456,213 @@ def test_local_workers_import_what_the_client_imports(tmp_path, monkeypatch):
     assert not isinstance(result, TaskFailed), result
     assert result["pid"] != os.getpid()
     sys.modules.pop("here_module", None)
+
+
+# --------------------------------- issue 28, items 1-3 and 6: a bad solver harms only itself
+
+#: A C-ABI solver (rmpbench_solver.h) that answers the box's midpoint, and from its
+#: NTH call in a process does WHAT: hangs in a loop, or writes through a null pointer.
+_BAD_C = """\
+#include <stdlib.h>
+#include "rmpbench_solver.h"
+RMPBENCH_DECLARE(bad);
+RMPBENCH_DEFINE_ABI_VERSION(bad);
+static int calls = 0;
+void *bad_setup(int n, int m, const double *s, int k) {
+    (void)s; (void)k;
+    int *ws = malloc(2 * sizeof(int));
+    ws[0] = n; ws[1] = m;
+    return ws;
+}
+int bad_solve(void *p, const double *H, const double *c, const double *J, const double *rdot,
+              const double *lb, const double *ub, double *x, double *y, int warm,
+              rmpbench_info *info) {
+    int *ws = p;
+    (void)H; (void)c; (void)J; (void)rdot; (void)warm; (void)info;
+    if (++calls >= NTH) { WHAT; }
+    for (int i = 0; i < ws[0]; i++) x[i] = 0.5 * (lb[i] + ub[i]);
+    for (int r = 0; r < ws[1]; r++) y[r] = 0.0;
+    return RMPBENCH_SOLVED;
+}
+void bad_free(void *p) { free(p); }
+"""
+HANG = "volatile int spin = 1; while (spin) {}"
+SEGFAULT = "*(volatile int *)0 = 1"
+
+
+def _bad_library(folder: Path, what: str, nth: int) -> Path:
+    """libbad.so in ``folder``: the solver of :data:`_BAD_C`, built with gcc."""
+    import shutil
+
+    import rmpbench
+
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("gcc is not on PATH (CI=true: every machine of the project has gcc)")
+        pytest.skip("gcc is not on PATH: these tests build a C-ABI library")
+    source = folder / "bad.c"
+    source.write_text(_BAD_C.replace("NTH", str(nth)).replace("WHAT", what))
+    out = folder / "libbad.so"
+    include = rmpbench.c_abi_header().parent
+    cmd = [gcc, "-O1", "-std=c11", "-Wall", "-fPIC", "-shared", f"-I{include}"]
+    subprocess.run([*cmd, "-o", str(out), str(source)], check=True, capture_output=True)
+    return out
+
+
+_RUN_BAD = """
+import sys
+from rmpbench.cases import CaseSettings
+from rmpbench.registry import register_c_solver
+from rmpbench.run import CaseSet, RunConfig, execute
+
+library, scenario, name, out, jobs, limit = sys.argv[1:]
+assert register_c_solver("bad-c", library, "bad") is not None
+config = RunConfig(
+    scenarios=[scenario],
+    case_sets=[CaseSet("run", (name,), (), ("bad-c", "daqp-compiled"))],
+    settings=CaseSettings(preset="high", quick=True, case_time_limit=float(limit)),
+    out=out,
+    jobs=int(jobs),
+)
+execute(config)
+"""
+
+
+def _run_beside_daqp(tmp_path: Path, library: Path, jobs: int, limit: float) -> dict:
+    """Cross-validate bad-c (``library``) and daqp-compiled on a 1 s four-petal path,
+    --quick, on a local cluster of ``jobs`` workers, in a process of its own; the records
+    by solver."""
+    from rmpbench.scenario import scenario_source
+    from rmpbench.store import Store
+
+    text = scenario_source("four_petals").data.decode()
+    text = text.replace("T = 15.0", "T = 1.0").replace("size = 0.1 ", f"size = {0.1 / 15} ")
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(text)
+    script, out = tmp_path / "run_bad.py", tmp_path / "run"
+    script.write_text(_RUN_BAD)
+    args = [str(library), str(scenario), "short", str(out), str(jobs), str(limit)]
+    res = subprocess.run(
+        [sys.executable, str(script), *args], capture_output=True, text=True, timeout=PATIENCE
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    return {(r["kind"], r.get("solver", "")): r for r in Store(out).records()}
+
+
+def _assert_innocent(records: dict) -> None:
+    """daqp-compiled's cross-validation and the stream ran well, every QP answered."""
+    assert records[("stream", "")]["status"] == "ok", records[("stream", "")]["message"]
+    xval = records[("xval", "daqp-compiled")]
+    assert xval["status"] == "ok", xval["message"]
+    assert xval["success_rate"] == 1.0 and xval["problems"] > 0, xval
+
+
+@pytest.mark.slow
+def test_item28_1_a_solver_that_hangs_in_its_warm_up_is_stopped_and_the_others_run(tmp_path):
+    # from its 5th call: in the warm-up's compiled-tier loop, where compiled code holds the
+    # GIL (the worker is not heard from); a limit far above what the other tasks take
+    limit = 30.0
+    records = _run_beside_daqp(tmp_path, _bad_library(tmp_path, HANG, 5), jobs=2, limit=limit)
+    _assert_innocent(records)
+    hung = records[("xval", "bad-c")]
+    assert hung["status"] == "time_limit", hung["message"]
+    assert f"warmup__bad-c was stopped at its time limit of {limit:g} s" in hung["message"]
+
+
+@pytest.mark.slow
+def test_item28_2_3_a_segfaulting_solver_is_failed_naming_sigsegv_and_harms_no_other(tmp_path):
+    # one worker: the stream's result was held on it, and died with it (issue 28 item 2);
+    # no warm-up (it needs a second worker): the crash comes in bad-c's cross-validation
+    records = _run_beside_daqp(tmp_path, _bad_library(tmp_path, SEGFAULT, 3), jobs=1, limit=600)
+    _assert_innocent(records)
+    crashed = records[("xval", "bad-c")]
+    assert crashed["status"] == "error"
+    message = crashed["message"]
+    assert message.startswith("xval__short__bad-c: its worker process was killed by SIGSEGV")
+    assert "(exit code -11)" in message and "2 time(s)" in message, message
+    assert "Segmentation fault at File" in message, "where it crashed: " + message
+    assert "cannot import" not in message and "lost data" not in message
+
+
+@pytest.mark.slow
+def test_item28_2_a_result_others_need_outlives_the_worker_that_computed_it(tmp_path):
+    # the worker that computed the stream is killed (as a crashing solver's case would kill
+    # it) before the task that needs the stream runs: the stream is not lost, nor computed
+    # again on the cluster (where a second death would have failed it and its dependants)
+    runs = tmp_path / "runs"
+
+    def stream(runs: str) -> dict:
+        with open(runs, "a") as fh:
+            fh.write(f"{os.getpid()}\n")
+        return {"value": 42}
+
+    def kill_it(runs: str) -> dict:
+        os.kill(int(Path(runs).read_text().split()[0]), signal.SIGKILL)
+        return {}
+
+    def use(result: dict) -> dict:
+        return {"got": result["value"]}
+
+    results = {}
+    tasks = [
+        Task("stream", stream, (str(runs),), timed=False),
+        Task("kill", kill_it, (str(runs),), timed=False, after=("stream",)),
+        Task("use", use, (Ref("stream"),), after=("kill",)),
+    ]
+    with Engine(jobs=2) as engine:
+        engine.run(tasks, lambda t, r: results.setdefault(t.key, r))
+    assert results["use"]["got"] == 42, results["use"]
+    assert len(runs.read_text().split()) == 1, "the stream ran once"
+
+
+def _view(**workers: dict):
+    from rmpbench.engine.cluster import WorkerView
+
+    return WorkerView.of({f"tcp://{a}": {"name": a, **w} for a, w in workers.items()})
+
+
+@pytest.mark.parametrize(
+    "workers",
+    [
+        # one worker, two threads, two units: two timed cases at once in one process
+        {"w1": {"host": "10.0.0.1", "nthreads": 2, "resources": {"timing": 2}}},
+        # two timing workers on one host, whatever their threads
+        {
+            "w1": {"host": "10.0.0.1", "nthreads": 1, "resources": {"timing": 1}},
+            "w2": {"host": "10.0.0.1", "nthreads": 4, "resources": {"timing": 1}},
+        },
+        # a fraction of a unit: no timed case could ever run there
+        {"w1": {"host": "10.0.0.1", "nthreads": 1, "resources": {"timing": 0.5}}},
+    ],
+)
+def test_item28_6_a_host_that_could_run_two_timed_cases_at_once_is_refused(workers):
+    with pytest.raises(EngineError, match=r"host 10\.0\.0\.1") as caught:
+        _view(**workers).check_timing_hosts()
+    assert "--nthreads 1 --resources timing=1" in str(caught.value)
+
+
+def test_item28_6_one_timed_case_at_a_time_per_host_passes():
+    view = _view(
+        # two units but one thread, or two threads but one unit: one timed case at a time
+        a={"host": "10.0.0.1", "nthreads": 1, "resources": {"timing": 2}},
+        b={"host": "10.0.0.2", "nthreads": 2, "resources": {"timing": 1}},
+        c={"host": "10.0.0.2", "nthreads": 2, "resources": {}},
+    )
+    view.check_timing_hosts()
+    assert (view.timed_at_once("tcp://a"), view.timed_at_once("tcp://b")) == (1, 1)
+    assert view.timing == ("tcp://a", "tcp://b") and view.other == ("tcp://c",)
+
+
+@pytest.mark.slow
+def test_item28_6_a_worker_with_two_threads_and_two_timing_units_is_refused(
+    cluster, tmp_path, capsys
+):
+    address, start_worker, procs = cluster
+    start_worker("--nthreads", "2", "--resources", "timing=2", "--name", "t2")
+    _until(lambda: _timing_workers(address) == 1, procs)
+    out = tmp_path / "run"
+    assert main([*QUICK_RUN, "--scheduler", address, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "2 timed cases could run at the same time on host 127.0.0.1" in err, err
+    assert not list(out.glob("cases/*.json")), "no case was timed beside another"

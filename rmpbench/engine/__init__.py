@@ -12,14 +12,21 @@
   without the workers the work needs for ``worker_timeout`` seconds stops the run.
 
 Timing stays honest: a timed task needs one unit of the ``timing`` resource, and the engine
-refuses two timing workers on one host (at the start and during the run), so timed tasks
-run one at a time per host; untimed tasks (subproblem streams, reference solves, JIT
-warm-ups) go to the workers without it, or to a timing worker when there are none. The
-client keeps at most one task per slot in flight, so a worker that dies takes only its own
-task with it: the scheduler retries that task elsewhere, and after
-``distributed.scheduler.allowed-failures`` deaths (1 on a local cluster) the task's result is
-the :class:`TaskFailed` the caller records. A task with a ``time_limit`` that runs longer on
-its worker is stopped by restarting that worker, and reported as :class:`TaskTimedOut`.
+refuses a host on which two timed tasks could run at once (two timing workers, or one with
+two units and two threads; at the start and during the run), so timed tasks run one at a
+time per host; untimed tasks (subproblem streams, reference solves, JIT warm-ups) go to the
+workers without it, or to a timing worker when there are none.
+
+A bad task harms only itself. The client keeps at most one task per slot in flight, and
+the cluster keeps no result: the client holds each result that waiting tasks need and sends
+it with each of them, so a worker that dies loses nothing another task needs. The scheduler
+retries a task whose worker died; a local worker notes the task it runs, and a task that
+killed :data:`~rmpbench.engine.core.KILLS_TO_FAIL` local workers fails with how they died
+(e.g. "killed by SIGSEGV (exit code -11)") and where (``faulthandler``'s innermost Python
+frames); on an existing cluster, after ``distributed.scheduler.allowed-failures`` deaths.
+Every task with a ``time_limit`` (every case and JIT warm-up of a run) that runs longer on
+its worker is stopped by restarting that worker, and reported as :class:`TaskTimedOut`; the
+tasks that share its fate (a solver's cases, after its warm-up) fail with it, unrun.
 
 Workers return results to the client, which writes the store: no shared file system is
 needed. A local cluster's workers die with the client (Linux ``PR_SET_PDEATHSIG``), SIGKILL

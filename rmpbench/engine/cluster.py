@@ -11,6 +11,7 @@ joined the scheduler end the run, with the error the process printed last.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import shutil
 import signal
@@ -19,13 +20,13 @@ import subprocess
 import sys
 import tempfile
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
 from rmpbench.engine.task import TIMING, EngineError
-from rmpbench.engine.worker import PARENT_PID
+from rmpbench.engine.worker import NOTES, PARENT_PID
 
 #: Exits in a row of a local worker process that never joined the scheduler, after which
 #: the engine gives up on it (a count, not a time: a slow start is waited for).
@@ -33,6 +34,11 @@ START_ATTEMPTS = 3
 #: Protocols whose address is HOST:PORT over TCP (the others are passed to dask unchecked).
 _TCP_PROTOCOLS = ("tcp", "tls", "ws", "wss")
 _PROTOCOLS = (*_TCP_PROTOCOLS, "inproc", "ucx")
+#: Deaths of a local worker while a task ran on it that make the scheduler fail the task
+#: (KilledWorker); the engine fails a task that kills workers sooner, saying how they died
+#: (:data:`rmpbench.engine.core.KILLS_TO_FAIL`): a task the scheduler had queued on a worker
+#: another task killed runs again, uncounted by the engine, counted by the scheduler.
+ALLOWED_FAILURES = 3
 
 
 def check_address(address: str) -> str:
@@ -86,8 +92,8 @@ def connect(address: str, timeout: float) -> Any:
 class WorkerView:
     """The workers at one moment: addresses with and without the timing resource, and each
     worker's host (the IP address it serves on), name, nanny (None: started with
-    ``--no-nanny``) and when the scheduler last heard from it (its heartbeat, on the
-    scheduler's clock, seconds)."""
+    ``--no-nanny``), when the scheduler last heard from it (its heartbeat, on the
+    scheduler's clock, seconds), its threads and its units of the timing resource."""
 
     timing: tuple[str, ...]
     other: tuple[str, ...]
@@ -95,11 +101,14 @@ class WorkerView:
     name: dict[str, str]
     nanny: dict[str, str | None]
     last_seen: dict[str, float]
+    nthreads: dict[str, int] = field(default_factory=dict)
+    units: dict[str, float] = field(default_factory=dict)
 
     @classmethod
     def of(cls, info: dict[str, dict]) -> WorkerView:
         """From ``Client.scheduler_info()["workers"]``."""
-        timing = tuple(a for a, w in info.items() if (w.get("resources") or {}).get(TIMING, 0) > 0)
+        units = {a: float((w.get("resources") or {}).get(TIMING, 0) or 0) for a, w in info.items()}
+        timing = tuple(a for a in info if units[a] > 0)
         return cls(
             timing=timing,
             other=tuple(a for a in info if a not in timing),
@@ -107,29 +116,50 @@ class WorkerView:
             name={a: str(w.get("name", a)) for a, w in info.items()},
             nanny={a: w.get("nanny") for a, w in info.items()},
             last_seen={a: float(w.get("last_seen") or 0.0) for a, w in info.items()},
+            nthreads={a: int(w.get("nthreads") or 1) for a, w in info.items()},
+            units=units,
         )
 
     @property
     def workers(self) -> tuple[str, ...]:
         return (*self.timing, *self.other)
 
+    def timed_at_once(self, addr: str) -> int:
+        """How many timed tasks (one unit of the timing resource each) worker ``addr`` can
+        run at the same time: its threads, or its units, whichever is fewer."""
+        return min(self.nthreads.get(addr, 1), math.floor(self.units.get(addr, 0.0)))
+
     def check_timing_hosts(self) -> None:
-        """Refuse two timing workers on one host: their timed tasks would run side by side.
+        """Refuse a host on which two timed tasks could run at the same time: two workers
+        with the timing resource, or one with two units and two threads; a timing worker
+        with less than one unit is refused too (no timed task could ever run on it).
 
         Raises:
-            EngineError: naming the host and its timing workers.
+            EngineError: naming the host, its timing workers, their threads and units.
         """
         by_host: dict[str, list[str]] = {}
         for addr in self.timing:
             by_host.setdefault(self.host[addr], []).append(addr)
         for host, addrs in by_host.items():
-            if len(addrs) > 1:
-                raise EngineError(
-                    f"scheduler: {len(addrs)} workers with the '{TIMING}' resource on host "
-                    f"{host} ({', '.join(sorted(addrs))}): their timed cases would run side by "
-                    "side and their times overlap; start one timing worker per host (the "
-                    "others without --resources)"
+            at_once = sum(self.timed_at_once(a) for a in addrs)
+            if at_once <= 1 and all(self.units[a] >= 1 for a in addrs):
+                continue
+            each = ", ".join(
+                f"{a} ({self.nthreads.get(a, 1)} thread(s), {TIMING}={self.units[a]:g})"
+                for a in sorted(addrs)
+            )
+            if at_once > 1:
+                why = (
+                    f"{at_once} timed cases could run at the same time on host {host} "
+                    f"(workers with the '{TIMING}' resource: {each}): their times would "
+                    "overlap"
                 )
+            else:
+                why = f"a worker on host {host} has less than one unit of '{TIMING}': {each}"
+            raise EngineError(
+                f"scheduler: {why}; start one timing worker per host, with "
+                f"--nthreads 1 --resources {TIMING}=1 (the others without --resources)"
+            )
 
 
 def _joined_plugin() -> Any:
@@ -174,6 +204,23 @@ class _Joined:
             return dict(self.live), set(self.pids)
 
 
+@dataclass(frozen=True)
+class Death:
+    """A local worker process that died at work: its name, its exit status (negative: the
+    signal that killed it), the dask key of the task it was running ("" when none), and
+    where in Python it crashed (the last frames that ``faulthandler`` wrote)."""
+
+    worker: str
+    returncode: int | None
+    task: str
+    stack: str
+
+    @property
+    def how(self) -> str:
+        """E.g. "killed by SIGSEGV (exit code -11)"."""
+        return _exit_status(self.returncode)
+
+
 @dataclass
 class _Process:
     """One local worker: its name, role and current process."""
@@ -204,6 +251,7 @@ class LocalWorkers:
         self._procs = [
             _Process(f"rmpbench-{i}", i == 0, self._dir / f"rmpbench-{i}.log") for i in range(jobs)
         ]
+        self.deaths: list[Death] = []  # since the engine last took them
 
     def start(self) -> str:
         """Start the scheduler and the worker processes; the scheduler's address."""
@@ -218,7 +266,7 @@ class LocalWorkers:
             "plugins": [self._joined],
         }
         # a task whose worker dies twice is failed (KilledWorker), not retried further
-        with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
             self._scheduler = SpecCluster(
                 scheduler={"cls": Scheduler, "options": options},
                 workers={},
@@ -237,6 +285,9 @@ class LocalWorkers:
         if proc.timed:
             command += ["--resources", f"{TIMING}=1"]
         env = {**os.environ, PARENT_PID: str(os.getpid()), "PYTHONPATH": client_path()}
+        env[NOTES] = str(self._dir / f"{proc.name}.notes")
+        for suffix in (".task", ".fault"):
+            Path(env[NOTES] + suffix).unlink(missing_ok=True)
         with open(proc.log, "wb") as log:
             proc.popen = subprocess.Popen(
                 command,
@@ -261,6 +312,7 @@ class LocalWorkers:
                 continue  # alive (starting or working), or not yet removed by the scheduler
             if popen.pid in pids:
                 proc.failed_starts = 0  # it had joined: a death at work, not at start
+                self.deaths.append(self._death(proc, popen.returncode))
             else:
                 proc.failed_starts += 1
                 if proc.failed_starts >= self.start_attempts:
@@ -269,6 +321,12 @@ class LocalWorkers:
                         f"starting: {_last_error(proc.log, popen.returncode)}"
                     )
             self._launch(proc)
+
+    def _death(self, proc: _Process, returncode: int | None) -> Death:
+        """How ``proc``'s process died, from the notes it left (:mod:`.worker`)."""
+        notes = str(self._dir / f"{proc.name}.notes")
+        task, stack = _read(notes + ".task").strip(), _fault_frames(_read(notes + ".fault"))
+        return Death(proc.name, returncode, task, stack)
 
     def kill(self, name: str) -> bool:
         """SIGKILL the process of worker ``name`` (:meth:`supervise` starts it again)."""
@@ -308,12 +366,39 @@ def client_path() -> str:
     return os.pathsep.join(dict.fromkeys([*folders, *([extra] if extra else [])]))
 
 
+def _exit_status(returncode: int | None) -> str:
+    """A process's end in words: "killed by SIGSEGV (exit code -11)", "exit status 3"."""
+    if returncode is not None and returncode < 0:
+        try:
+            name = signal.Signals(-returncode).name
+        except ValueError:
+            name = f"signal {-returncode}"
+        return f"killed by {name} (exit code {returncode})"
+    return f"exit status {returncode}"
+
+
+def _read(path: str) -> str:
+    try:
+        return Path(path).read_text(errors="replace")
+    except OSError:
+        return ""
+
+
+def _fault_frames(text: str, frames: int = 3) -> str:
+    """The innermost ``frames`` Python frames of a ``faulthandler`` dump (innermost first),
+    with the fault's name: e.g. "Segmentation fault at File ".../library.py", line 80 in
+    solve; ..."; "" for an empty dump."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    fault = next((ln.removeprefix("Fatal Python error: ") for ln in lines if "Fatal" in ln), "")
+    stack = [ln for ln in lines if ln.startswith("File ")][:frames]
+    if not stack:
+        return fault
+    return f"{fault} at {'; '.join(stack)}" if fault else "; ".join(stack)
+
+
 def _last_error(log: Path, returncode: int | None) -> str:
     """What a worker process that exited printed last (its exception's line, if any)."""
-    if returncode is not None and returncode < 0:
-        status = f"killed by {signal.Signals(-returncode).name}"
-    else:
-        status = f"exit status {returncode}"
+    status = _exit_status(returncode)
     try:
         with open(log, "rb") as fh:
             fh.seek(max(0, log.stat().st_size - 16384))

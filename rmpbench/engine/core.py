@@ -10,7 +10,14 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from rmpbench.engine.cluster import LocalWorkers, WorkerView, check_address, connect, valid_timeout
+from rmpbench.engine.cluster import (
+    Death,
+    LocalWorkers,
+    WorkerView,
+    check_address,
+    connect,
+    valid_timeout,
+)
 from rmpbench.engine.interrupts import HeldSignals
 from rmpbench.engine.schedule import Flight, Schedule
 from rmpbench.engine.task import TIMING, EngineError, Ref, Task, TaskFailed, TaskTimedOut
@@ -52,14 +59,17 @@ class Engine:
         self.worker_timeout = WORKER_TIMEOUT if timeout is None else timeout
         self.client: Any = None
         self.local: LocalWorkers | None = None
-        self._values: dict[str, Any] = {}
-        self._data: dict[str, Any] = {}  # key -> future of a scattered value or a result
+        self._values: dict[str, Any] = {}  # provided results
+        self._results: dict[str, Any] = {}  # computed results that waiting tasks need
         self._jit: dict[str, tuple[float, float | None]] = {}  # dask key -> compile seconds,
         # and since when (the engine's clock) it compiles now
         self._signals = HeldSignals()
         self._custom: dict | None = None
         self._had_workers = time.monotonic()
         self._pins: dict[Any, frozenset[str]] = {}  # future → the workers it was placed on
+        self._unpinned: set[str] = set()  # tasks stranded once: submitted without a place
+        self._deaths: list[Death] = []  # local workers that died at work, not yet accounted
+        self._kills: dict[str, list[Death]] = {}  # dask key -> the deaths it caused
         self._heard: dict[str, tuple[float, float]] = {}  # worker → its last heartbeat (the
         # scheduler's clock) and when the engine first saw that heartbeat (the engine's clock)
 
@@ -150,6 +160,8 @@ class Engine:
         self._signals.check()
         if self.local is not None:
             self.local.supervise()
+            self._deaths += self.local.deaths
+            self.local.deaths.clear()
         info = self.client.scheduler_info(n_workers=-1)["workers"]
         return WorkerView.of(info)
 
@@ -190,7 +202,7 @@ class Engine:
 
     def provide(self, key: str, value: Any) -> None:
         """A result known without running a task (e.g. read from the store) for :class:`Ref`
-        arguments; it is sent to the cluster once, when a task first needs it."""
+        arguments; it is sent with each task that needs it."""
         self._values[key] = value
 
     def run(
@@ -208,8 +220,7 @@ class Engine:
             while not plan.over:
                 view = self._refresh(plan)
                 for task, on_timing in plan.place(len(view.timing), len(view.other)):
-                    needs = plan.needed[task.key]
-                    plan.start(self._submit(task, on_timing, view, needs), task, on_timing)
+                    plan.start(self._submit(task, on_timing, view), task, on_timing)
                 # results are handed over (and stored) once the next tasks are on their way,
                 # so that the workers do not wait for the client's writes
                 for task, result in plan.reports():
@@ -221,10 +232,10 @@ class Engine:
         except BaseException:
             _quiet_dask(logging.CRITICAL)  # the run ends: dropped connections are expected
             with contextlib.suppress(Exception):
-                self.client.cancel([*plan.inflight, *self._data.values()], force=True)
+                self.client.cancel(list(plan.inflight), force=True)
             raise
         finally:
-            self._data.clear()
+            self._results.clear()
 
     def _refresh(self, plan: Schedule) -> WorkerView:
         """The workers now, checked (one timing worker per host; workers for the waiting
@@ -238,18 +249,19 @@ class Engine:
         else:
             self._give_up_after_timeout(wants_timing, running=True)
         self._stop_overdue(plan, view)
+        self._fail_killers(plan)
         self._unpin_stranded(plan, view)
         return view
 
-    def _submit(self, task: Task, on_timing: bool, view: WorkerView, plan_needs: int) -> Any:
-        args = [self._data_for(a.key) if isinstance(a, Ref) else a for a in task.args]
+    def _submit(self, task: Task, on_timing: bool, view: WorkerView) -> Any:
+        """Hand ``task`` to the cluster. A result it needs goes with it, from the client
+        (the cluster keeps no result: one on a worker that dies would be lost, or computed
+        again by the scheduler on the dying workers, and fail tasks that were innocent)."""
+        args = [self._value(a.key) if isinstance(a, Ref) else a for a in task.args]
         opts: dict[str, Any] = {"pure": False, "key": f"{task.key}-{os.urandom(4).hex()}"}
         if task.timed:
             opts["resources"] = {TIMING: 1}
-        elif plan_needs == 0:
-            # placed where the plan counted it; a result other tasks need is not pinned:
-            # the scheduler would compute it again, once lost with its worker, only on the
-            # workers it was pinned to (a wait for gone addresses, other workers allowed)
+        elif task.key not in self._unpinned:  # placed where the plan counted it
             where = view.timing if on_timing else view.other
             if where:
                 opts["workers"] = list(where)
@@ -262,20 +274,38 @@ class Engine:
     def _unpin_stranded(self, plan: Schedule, view: WorkerView) -> None:
         """Tasks placed on workers that have all left (died, restarted): the scheduler keeps
         them waiting for those addresses even with other workers allowed, so each is
-        cancelled and submitted again, once; a second time it fails, with the reason."""
+        cancelled and submitted again, without a place (the scheduler's own count of the
+        workers that die running it then stops a task that kills every worker)."""
         for fut, pins in list(self._pins.items()):
             if fut not in plan.inflight or fut.done():
                 self._pins.pop(fut, None)
             elif not pins & set(view.workers):
                 self._pins.pop(fut, None)
                 self.client.cancel([fut], force=True)
-                plan.cancelled(fut, [], STRANDED)
+                task = plan.cancelled(fut, [], counts=False)
+                if task is not None:
+                    self._unpinned.add(task.key)
 
-    def _data_for(self, key: str) -> Any:
-        if key not in self._data:  # in a list: a dict would be scattered item by item,
-            # under its own keys ("files"), which two provided values would share
-            (self._data[key],) = self.client.scatter([self._values[key]], hash=False)
-        return self._data[key]
+    def _fail_killers(self, plan: Schedule) -> None:
+        """Account the local workers that died at work to the task each was running; a task
+        that killed :data:`KILLS_TO_FAIL` workers is stopped and failed with how they died
+        (the other tasks the scheduler had on those workers run again, uncounted)."""
+        running = {fut.key for fut in plan.inflight}
+        for death in self._deaths:  # a worker the engine restarted ran a task it stopped
+            if death.task in running:
+                self._kills.setdefault(death.task, []).append(death)
+        self._deaths.clear()
+        for fut in list(plan.inflight):
+            kills = self._kills.get(fut.key, [])
+            if len(kills) >= KILLS_TO_FAIL and not fut.done():
+                self.client.cancel([fut], force=True)
+                task = plan.inflight[fut].task
+                plan.collect(fut, TaskFailed(_killed(task.key, kills)))
+                self._pins.pop(fut, None)
+
+    def _value(self, key: str) -> Any:
+        """The result ``key`` (computed in this run, or provided)."""
+        return self._results[key] if key in self._results else self._values[key]
 
     def _wait(self, plan: Schedule) -> list[Any]:
         """The futures in flight that are done (or cancelled) after at most a poll."""
@@ -298,30 +328,24 @@ class Engine:
             if fut.status == "cancelled":
                 self._retry(plan, fut)
                 continue
+            key = plan.inflight[fut].task.key
             try:
                 result: dict | TaskFailed = fut.result()
             except Exception as exc:
-                result = TaskFailed(_describe_failure(exc))
+                kills = self._kills.get(fut.key, [])
+                result = TaskFailed(_killed(key, kills) if kills else _describe_failure(exc))
+            fut.release()  # the result is here: the cluster keeps nothing (see _submit)
             task = plan.collect(fut, result)
             self._jit.pop(fut.key, None)
-            if plan.needed[task.key] > 0:
-                self._data[task.key] = fut
+            self._kills.pop(fut.key, None)
+            if plan.needed[task.key] > 0 and not isinstance(result, TaskFailed):
+                self._results[task.key] = result
         while plan.unneeded:
-            self._data.pop(plan.unneeded.pop(), None)
+            self._results.pop(plan.unneeded.pop(), None)
 
     def _retry(self, plan: Schedule, fut: Any) -> None:
-        """A future the scheduler cancelled: its task runs again once, with its provided
-        data sent anew; it fails when a computed result it needs is lost."""
-        task = plan.inflight[fut].task
-        lost = [
-            k
-            for k in task.refs
-            if k not in self._values and (k not in self._data or self._data[k].status != "finished")
-        ]
-        if plan.cancelled(fut, lost) is not None:
-            for k in task.refs:
-                if k in self._values:
-                    self._data.pop(k, None)
+        """A future the scheduler cancelled: its task runs again, once."""
+        plan.cancelled(fut, [])
 
     def _stop_overdue(self, plan: Schedule, view: WorkerView) -> None:
         """Stop the tasks that have run longer than their time limit: cancel each, restart
@@ -359,11 +383,20 @@ class Engine:
         return ""
 
 
-#: Why a task fails whose workers left twice before it ran.
-STRANDED = (
-    "the workers it was placed on left the cluster twice before it ran (a worker that dies "
-    "on receiving it: e.g. a function or argument its workers cannot import)"
-)
+#: Local worker processes a task may kill (they died while it ran: a segfault, an abort)
+#: before the engine fails it, saying how they died.
+KILLS_TO_FAIL = 2
+
+
+def _killed(key: str, kills: list[Death]) -> str:
+    """Why task ``key`` failed: the local worker processes that died running it."""
+    how = sorted({d.how for d in kills})
+    where = kills[-1].stack
+    text = (
+        f"{key}: its worker process was {' and '.join(how)} while running it, "
+        f"{len(kills)} time(s), each on a new process"
+    )
+    return f"{text}; where: {where}" if where else text
 
 
 def _quiet_dask(level: int) -> None:
@@ -376,8 +409,8 @@ def _describe_failure(exc: BaseException) -> str:
     name = type(exc).__name__
     if name == "KilledWorker":
         return (
-            "the worker running this case died, and died again when the case was retried "
-            f"(KilledWorker: {exc})"
+            "every worker that ran it died (the scheduler's count of retries reached; "
+            f"see the workers' logs for how they died) (KilledWorker: {exc})"
         )
     if name == "CancelledError":
         return "cancelled"

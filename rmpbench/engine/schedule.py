@@ -15,7 +15,7 @@ from collections import Counter
 from collections.abc import Hashable, Iterable
 from dataclasses import dataclass
 
-from rmpbench.engine.task import Task, TaskFailed
+from rmpbench.engine.task import Task, TaskFailed, TaskTimedOut
 
 
 @dataclass
@@ -42,6 +42,7 @@ class Schedule:
         self.inflight: dict[Hashable, Flight] = {}
         self.needed = Counter(k for t in self.pending for k in t.refs)
         self.retried: set[str] = set()
+        self.timed_out: dict[str, TaskTimedOut] = {}  # key -> why it was stopped
         self.unneeded: list[str] = []  # data keys no waiting task needs (the engine drops)
         self._reports: list[tuple[Task, dict | TaskFailed]] = []
 
@@ -89,12 +90,17 @@ class Schedule:
         """Pending tasks whose dependencies all finished; a task whose argument (a Ref) failed
         is finished as failed. A task it only waits for (``after``) orders, and may fail: a
         JIT warm-up that crashed its worker leaves its solver's cases to compile for
-        themselves (and crash on their own), not the other solvers' cases."""
+        themselves (and crash on their own), not the other solvers' cases; one stopped at
+        its time limit fails the tasks that ``shares_fate`` with it, unrun."""
         ready = []
         for t in list(self.pending):
+            hung = [self.timed_out[k] for k in t.shares_fate if k in self.timed_out]
             if any(self.finished.get(k) is False for k in t.refs):
                 self.pending.remove(t)
                 self._finish(t, TaskFailed(f"{t.key}: a task it needs failed"))
+            elif hung:
+                self.pending.remove(t)
+                self._finish(t, hung[0].passed_on(t.key))
             elif all(k in self.finished for k in t.needs):
                 ready.append(t)
         return ready
@@ -136,17 +142,19 @@ class Schedule:
         self,
         handle: Hashable,
         lost: Iterable[str],
-        why: str = "cancelled by the scheduler (lost data)",
+        why: str = "cancelled by the scheduler",
+        counts: bool = True,
     ) -> Task | None:
-        """The scheduler dropped ``handle`` (e.g. "lost dependencies": the data it needed went
-        with a worker). It runs again, once, first of the pending tasks, unless ``lost``
+        """The scheduler dropped ``handle``. It runs again, first of the pending tasks: once
+        (``counts``), or whenever the cause was not its own (not ``counts``), unless ``lost``
         names data it needs whose result is gone for good: then it fails. Returns the task
         to run again, or None."""
         task = self.inflight.pop(handle).task
-        if task.key in self.retried or list(lost):
+        if (counts and task.key in self.retried) or list(lost):
             self._finish(task, TaskFailed(f"{task.key}: {why}"))
             return None
-        self.retried.add(task.key)
+        if counts:
+            self.retried.add(task.key)
         self.pending.insert(0, task)
         return task
 
@@ -167,6 +175,8 @@ class Schedule:
 
     def _finish(self, task: Task, result: dict | TaskFailed) -> None:
         self.finished[task.key] = not isinstance(result, TaskFailed)
+        if isinstance(result, TaskTimedOut) and result.key == task.key:
+            self.timed_out[task.key] = result
         self._reports.append((task, result))
         for k in task.refs:
             self.needed[k] -= 1

@@ -29,13 +29,22 @@ class TaskTimedOut(TaskFailed):
     worker process running it was restarted (compiled code holding the GIL cannot be
     interrupted from inside the process). It is never retried."""
 
-    def __init__(self, key: str, limit: float, note: str = "") -> None:
+    def __init__(self, key: str, limit: float, note: str = "", *, because: str = "") -> None:
         self.key, self.limit = key, limit
-        message = (
+        message = because or (
             f"{key}: stopped at its time limit of {limit:g} s (numba compilation not counted; "
             "its worker was restarted)"
         )
         super().__init__(f"{message}; {note}" if note else message)
+
+    def passed_on(self, key: str) -> TaskTimedOut:
+        """The failure of task ``key``, not run because this task (which it ``shares_fate``
+        with, e.g. its solver's JIT warm-up) ran past its limit: it would hang as this did."""
+        why = (
+            f"{key}: not run: {self.key} was stopped at its time limit of {self.limit:g} s "
+            "(numba compilation not counted), and this task runs the same code"
+        )
+        return TaskTimedOut(self.key, self.limit, because=why)
 
 
 @dataclass
@@ -55,6 +64,8 @@ class Task:
         timed: needs the ``timing`` resource (runs alone on its host's timing worker).
         after: keys of tasks that must have finished first, well or not (their results are
             not passed).
+        shares_fate: keys among ``after`` whose stop at their time limit fails this task
+            too, unrun (a solver's JIT warm-up: its cases would hang as it did).
         info: anything the caller wants back with the result.
         time_limit: seconds the task may run on its worker (from when the scheduler hands it
             to the worker, numba compilation not counted: it depends on the machine and its
@@ -69,6 +80,7 @@ class Task:
     after: tuple[str, ...] = ()
     info: Any = None
     time_limit: float | None = None
+    shares_fate: tuple[str, ...] = ()
     refs: tuple[str, ...] = field(init=False, default=())
 
     def __post_init__(self) -> None:

@@ -22,6 +22,11 @@ from typing import Any
 
 #: Environment variable holding the pid of the process whose death ends a local worker.
 PARENT_PID = "RMPBENCH_PARENT_PID"
+#: Environment variable of a local worker: the path prefix of its notes for the engine,
+#: read when the process dies: ``.task`` (the dask key of the task it runs) and ``.fault``
+#: (``faulthandler``'s dump of where a fatal signal hit: SIGSEGV, SIGABRT, ...).
+NOTES = "RMPBENCH_WORKER_NOTES"
+_FAULT_FILE: list[Any] = []  # the open .fault file (faulthandler writes to its descriptor)
 
 
 #: Event topic on which a task tells the engine how long numba has compiled during it (time
@@ -125,6 +130,30 @@ def run_task(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None =
     ``"worker"`` entry: host, CPU, worker address, pid, JIT seconds, the task's seconds and
     the worker process's CPU seconds during it."""
     JIT.begin()
+    _note_task(True)
+    try:
+        return _run(fn, args, custom_solvers)
+    finally:
+        _note_task(False)
+
+
+def _note_task(running: bool) -> None:
+    """Write the current task's dask key (or nothing, when it ended) to the notes of a local
+    worker, so that the engine knows which task was running if the process dies."""
+    notes = os.environ.get(NOTES)
+    if not notes:
+        return
+    key = ""
+    if running:
+        with contextlib.suppress(Exception):
+            from distributed import get_worker
+
+            key = str(get_worker().get_current_task() or "")
+    with contextlib.suppress(OSError), open(notes + ".task", "w") as fh:
+        fh.write(key)
+
+
+def _run(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None) -> dict:
     if custom_solvers:
         from rmpbench.registry import available_solvers, register
 
@@ -167,6 +196,13 @@ def dask_setup(worker: Any) -> None:
     _die_with_parent()
     with contextlib.suppress(ValueError):  # only possible in the main thread
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    notes = os.environ.get(NOTES)
+    if notes and not _FAULT_FILE:
+        import faulthandler
+
+        with contextlib.suppress(OSError):
+            _FAULT_FILE.append(open(notes + ".fault", "w"))  # kept open: faulthandler writes
+            faulthandler.enable(file=_FAULT_FILE[0], all_threads=False)
 
 
 def stop_worker_process(dask_worker: Any) -> int | None:
