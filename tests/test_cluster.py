@@ -144,10 +144,6 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
 ):
     from distributed import Client
 
-    with Client(cluster, timeout=PATIENCE) as client:
-        info = client.scheduler_info(n_workers=-1)["workers"]
-        timing = next(a for a, w in info.items() if w.get("resources", {}).get("timing"))
-        timing_pid = client.run(os.getpid, workers=[timing])[timing]
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "rmpbench.cli", "run", *RUN, "--out", str(out), *_sched(cluster)],
@@ -159,6 +155,11 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
     while not list(out.glob("cases/track__*.json")):  # while the run lives
         assert time.monotonic() < deadline and proc.poll() is None
         time.sleep(0.02)
+    # the timing worker's process now (the engine's nanny plugin may have restarted it)
+    with Client(cluster, timeout=PATIENCE) as client:
+        info = client.scheduler_info(n_workers=-1)["workers"]
+        timing = next(a for a, w in info.items() if w.get("resources", {}).get("timing"))
+        timing_pid = client.run(os.getpid, workers=[timing])[timing]
     os.kill(timing_pid, signal.SIGKILL)  # its nanny starts a new one
     _, err = proc.communicate(timeout=PATIENCE)
     assert proc.returncode == 0, err

@@ -666,3 +666,65 @@ def test_item28_6_a_worker_with_two_threads_and_two_timing_units_is_refused(
     err = capsys.readouterr().err
     assert "2 timed cases could run at the same time on host 127.0.0.1" in err, err
     assert not list(out.glob("cases/*.json")), "no case was timed beside another"
+
+
+@pytest.mark.slow
+def test_item28_3_on_an_existing_cluster_the_nanny_tells_the_signal(cluster):
+    address, start_worker, procs = cluster
+    start_worker("--resources", "timing=1", "--name", "t1")
+    _until(lambda: _timing_workers(address) == 1, procs)
+
+    def segfault() -> dict:
+        import ctypes
+
+        ctypes.string_at(0)  # reads address 0: SIGSEGV
+        return {}
+
+    results = {}
+    with Engine(scheduler=address) as engine:
+        engine.run([Task("crash", segfault)], lambda t, r: results.setdefault(t.key, r))
+    message = str(results["crash"])
+    assert message.startswith("crash: its worker process was killed by SIGSEGV (exit code -11)")
+    assert "2 time(s)" in message and "in segfault" in message, message
+
+
+def test_item28_6_workers_of_one_machine_on_two_addresses_are_one_host():
+    from rmpbench.engine.cluster import WorkerView
+
+    info = {
+        "tcp://127.0.0.1:1": {"host": "127.0.0.1", "nthreads": 1, "resources": {"timing": 1}},
+        "tcp://192.0.2.2:2": {"host": "192.0.2.2", "nthreads": 1, "resources": {"timing": 1}},
+    }
+    WorkerView.of(info).check_timing_hosts()  # two addresses, as far as dask can tell
+    machines = dict.fromkeys(info, "vm")  # what each worker told (machine_plugin)
+    with pytest.raises(EngineError, match="2 timed cases could run at the same time on host vm"):
+        WorkerView.of(info, machines).check_timing_hosts()
+
+
+def _other_address() -> str | None:
+    """An address of this machine other than loopback, or None."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("192.0.2.1", 9))  # no packet is sent: only the route is looked up
+            address = s.getsockname()[0]
+        except OSError:
+            return None
+    return None if address.startswith("127.") else address
+
+
+@pytest.mark.slow
+def test_item28_6_two_timing_workers_of_one_machine_on_two_addresses_are_refused(
+    cluster, tmp_path, capsys
+):
+    other = _other_address()
+    if other is None:
+        pytest.skip("this machine has no address but loopback")
+    address, start_worker, procs = cluster
+    start_worker("--resources", "timing=1", "--name", "t1")
+    start_worker("--resources", "timing=1", "--name", "t2", "--host", other)
+    _until(lambda: _timing_workers(address) == 2, procs)
+    out = tmp_path / "run"
+    assert main([*QUICK_RUN, "--scheduler", address, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"2 timed cases could run at the same time on host {socket.gethostname()}" in err, err
+    assert not list(out.glob("cases/*.json")), "no case was timed beside another"

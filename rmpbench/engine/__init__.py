@@ -20,10 +20,12 @@ workers without it, or to a timing worker when there are none.
 A bad task harms only itself. The client keeps at most one task per slot in flight, and
 the cluster keeps no result: the client holds each result that waiting tasks need and sends
 it with each of them, so a worker that dies loses nothing another task needs. The scheduler
-retries a task whose worker died; a local worker notes the task it runs, and a task that
-killed :data:`~rmpbench.engine.core.KILLS_TO_FAIL` local workers fails with how they died
-(e.g. "killed by SIGSEGV (exit code -11)") and where (``faulthandler``'s innermost Python
-frames); on an existing cluster, after ``distributed.scheduler.allowed-failures`` deaths.
+retries a task whose worker died; each worker notes the task it runs, and a task that
+killed :data:`~rmpbench.engine.core.KILLS_TO_FAIL` worker processes fails with how they
+died (e.g. "killed by SIGSEGV (exit code -11)") and where (``faulthandler``'s innermost
+Python frames). On an existing cluster the nannies tell it (rmpbench's nanny plugin,
+registered once per nanny: it restarts the worker process once); a worker without a nanny
+is only counted by the scheduler (``distributed.scheduler.allowed-failures``).
 Every task with a ``time_limit`` (every case and JIT warm-up of a run) that runs longer on
 its worker is stopped by restarting that worker, and reported as :class:`TaskTimedOut`; the
 tasks that share its fate (a solver's cases, after its warm-up) fail with it, unrun.

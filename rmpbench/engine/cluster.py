@@ -26,7 +26,7 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from rmpbench.engine.task import TIMING, EngineError
-from rmpbench.engine.worker import NOTES, PARENT_PID
+from rmpbench.engine.worker import NOTES, PARENT_PID, death_notes
 
 #: Exits in a row of a local worker process that never joined the scheduler, after which
 #: the engine gives up on it (a count, not a time: a slow start is waited for).
@@ -91,9 +91,10 @@ def connect(address: str, timeout: float) -> Any:
 @dataclass(frozen=True)
 class WorkerView:
     """The workers at one moment: addresses with and without the timing resource, and each
-    worker's host (the IP address it serves on), name, nanny (None: started with
-    ``--no-nanny``), when the scheduler last heard from it (its heartbeat, on the
-    scheduler's clock, seconds), its threads and its units of the timing resource."""
+    worker's host (its machine's name where it told it, else the IP address it serves on),
+    name, nanny (None: started with ``--no-nanny``), when the scheduler last heard from it
+    (its heartbeat, on the scheduler's clock, seconds), its threads and its units of the
+    timing resource."""
 
     timing: tuple[str, ...]
     other: tuple[str, ...]
@@ -105,14 +106,17 @@ class WorkerView:
     units: dict[str, float] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, info: dict[str, dict]) -> WorkerView:
-        """From ``Client.scheduler_info()["workers"]``."""
+    def of(cls, info: dict[str, dict], machines: dict[str, str] | None = None) -> WorkerView:
+        """From ``Client.scheduler_info()["workers"]``; ``machines``: the machine's name of
+        each worker that told it (:func:`~rmpbench.engine.worker.machine_plugin`), its host
+        then (two IP addresses of one machine are one host)."""
+        machines = machines or {}
         units = {a: float((w.get("resources") or {}).get(TIMING, 0) or 0) for a, w in info.items()}
         timing = tuple(a for a in info if units[a] > 0)
         return cls(
             timing=timing,
             other=tuple(a for a in info if a not in timing),
-            host={a: str(w.get("host", a)) for a, w in info.items()},
+            host={a: str(machines.get(a) or w.get("host", a)) for a, w in info.items()},
             name={a: str(w.get("name", a)) for a, w in info.items()},
             nanny={a: w.get("nanny") for a, w in info.items()},
             last_seen={a: float(w.get("last_seen") or 0.0) for a, w in info.items()},
@@ -212,8 +216,8 @@ class Death:
 
     worker: str
     returncode: int | None
-    task: str
-    stack: str
+    task: str = ""
+    stack: str = ""
 
     @property
     def how(self) -> str:
@@ -324,9 +328,7 @@ class LocalWorkers:
 
     def _death(self, proc: _Process, returncode: int | None) -> Death:
         """How ``proc``'s process died, from the notes it left (:mod:`.worker`)."""
-        notes = str(self._dir / f"{proc.name}.notes")
-        task, stack = _read(notes + ".task").strip(), _fault_frames(_read(notes + ".fault"))
-        return Death(proc.name, returncode, task, stack)
+        return Death(proc.name, **death_notes(str(self._dir / f"{proc.name}.notes"), returncode))
 
     def kill(self, name: str) -> bool:
         """SIGKILL the process of worker ``name`` (:meth:`supervise` starts it again)."""
@@ -375,25 +377,6 @@ def _exit_status(returncode: int | None) -> str:
             name = f"signal {-returncode}"
         return f"killed by {name} (exit code {returncode})"
     return f"exit status {returncode}"
-
-
-def _read(path: str) -> str:
-    try:
-        return Path(path).read_text(errors="replace")
-    except OSError:
-        return ""
-
-
-def _fault_frames(text: str, frames: int = 3) -> str:
-    """The innermost ``frames`` Python frames of a ``faulthandler`` dump (innermost first),
-    with the fault's name: e.g. "Segmentation fault at File ".../library.py", line 80 in
-    solve; ..."; "" for an empty dump."""
-    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    fault = next((ln.removeprefix("Fatal Python error: ") for ln in lines if "Fatal" in ln), "")
-    stack = [ln for ln in lines if ln.startswith("File ")][:frames]
-    if not stack:
-        return fault
-    return f"{fault} at {'; '.join(stack)}" if fault else "; ".join(stack)
 
 
 def _last_error(log: Path, returncode: int | None) -> str:

@@ -21,7 +21,15 @@ from rmpbench.engine.cluster import (
 from rmpbench.engine.interrupts import HeldSignals
 from rmpbench.engine.schedule import Flight, Schedule
 from rmpbench.engine.task import TIMING, EngineError, Ref, Task, TaskFailed, TaskTimedOut
-from rmpbench.engine.worker import JIT_TOPIC, run_task, stop_worker_process
+from rmpbench.engine.worker import (
+    DEATH_TOPIC,
+    JIT_TOPIC,
+    MACHINE_KEY,
+    machine_plugin,
+    notes_plugin,
+    run_task,
+    stop_worker_process,
+)
 
 #: Seconds an existing cluster may be without the workers the waiting tasks need (timing
 #: workers for timed tasks, any worker for the others) before the run stops (--worker-timeout).
@@ -87,6 +95,8 @@ class Engine:
                 self.local = LocalWorkers(self.jobs)
                 self.client = Client(self.local.start())
             self.client.subscribe_topic(JIT_TOPIC, self._on_jit)
+            if self.scheduler:
+                self._watch_workers()
             self._wait_for_workers()
         except BaseException:
             self.close()
@@ -109,6 +119,24 @@ class Engine:
         if self.local is not None:
             self.local.close()
         self.client = self.local = None
+
+    def _watch_workers(self) -> None:
+        """On an existing cluster: have each worker tell its machine's name
+        (:func:`~rmpbench.engine.worker.machine_plugin`), and each nanny how its worker
+        process dies (:func:`~rmpbench.engine.worker.notes_plugin`; it restarts the workers
+        once). A cluster that refuses them runs on: its hosts are then its IP addresses,
+        its deaths told by the scheduler only ("KilledWorker"), without the signal."""
+        self.client.subscribe_topic(DEATH_TOPIC, self._on_death)
+        for plugin in (machine_plugin, notes_plugin):
+            with contextlib.suppress(Exception):
+                self.client.register_plugin(plugin())
+
+    def _on_death(self, event: tuple[float, dict]) -> None:
+        """A nanny's word on how its worker process died (in the client's event loop)."""
+        msg = event[1]
+        self._deaths.append(
+            Death(str(msg["worker"]), msg["returncode"], str(msg["task"]), str(msg["stack"]))
+        )
 
     def _on_jit(self, event: tuple[float, dict]) -> None:
         """A task's compile seconds so far (in the client's event loop)."""
@@ -163,7 +191,8 @@ class Engine:
             self._deaths += self.local.deaths
             self.local.deaths.clear()
         info = self.client.scheduler_info(n_workers=-1)["workers"]
-        return WorkerView.of(info)
+        machines = {} if self.local else self.client.get_metadata([MACHINE_KEY], default={})
+        return WorkerView.of(info, machines)
 
     def _give_up_after_timeout(self, wanted_timing: bool, running: bool = False) -> None:
         """An existing cluster without the workers the work needs for ``worker_timeout``
@@ -291,10 +320,10 @@ class Engine:
         that killed :data:`KILLS_TO_FAIL` workers is stopped and failed with how they died
         (the other tasks the scheduler had on those workers run again, uncounted)."""
         running = {fut.key for fut in plan.inflight}
-        for death in self._deaths:  # a worker the engine restarted ran a task it stopped
-            if death.task in running:
+        while self._deaths:  # (a nanny's word arrives in the client's event loop)
+            death = self._deaths.pop(0)
+            if death.task in running:  # not a worker the engine restarted at a time limit
                 self._kills.setdefault(death.task, []).append(death)
-        self._deaths.clear()
         for fut in list(plan.inflight):
             kills = self._kills.get(fut.key, [])
             if len(kills) >= KILLS_TO_FAIL and not fut.done():
@@ -383,13 +412,14 @@ class Engine:
         return ""
 
 
-#: Local worker processes a task may kill (they died while it ran: a segfault, an abort)
-#: before the engine fails it, saying how they died.
+#: Worker processes a task may kill (they died while it ran: a segfault, an abort) before
+#: the engine fails it, saying how they died (local workers, and nannies that took
+#: rmpbench's plugin).
 KILLS_TO_FAIL = 2
 
 
 def _killed(key: str, kills: list[Death]) -> str:
-    """Why task ``key`` failed: the local worker processes that died running it."""
+    """Why task ``key`` failed: the worker processes that died running it."""
     how = sorted({d.how for d in kills})
     where = kills[-1].stack
     text = (

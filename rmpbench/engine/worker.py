@@ -27,6 +27,9 @@ PARENT_PID = "RMPBENCH_PARENT_PID"
 #: (``faulthandler``'s dump of where a fatal signal hit: SIGSEGV, SIGABRT, ...).
 NOTES = "RMPBENCH_WORKER_NOTES"
 _FAULT_FILE: list[Any] = []  # the open .fault file (faulthandler writes to its descriptor)
+#: Event topic on which a nanny with rmpbench's plugin (:func:`notes_plugin`) tells the
+#: engine how its worker process died (:func:`death_notes`).
+DEATH_TOPIC = "rmpbench-death"
 
 
 #: Event topic on which a task tells the engine how long numba has compiled during it (time
@@ -130,6 +133,7 @@ def run_task(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None =
     ``"worker"`` entry: host, CPU, worker address, pid, JIT seconds, the task's seconds and
     the worker process's CPU seconds during it."""
     JIT.begin()
+    watch_faults()
     _note_task(True)
     try:
         return _run(fn, args, custom_solvers)
@@ -196,6 +200,12 @@ def dask_setup(worker: Any) -> None:
     _die_with_parent()
     with contextlib.suppress(ValueError):  # only possible in the main thread
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    watch_faults()
+
+
+def watch_faults() -> None:
+    """Once per process, with :data:`NOTES` set: have ``faulthandler`` write where a fatal
+    signal hits (the thread's Python frames) to the notes' ``.fault`` file."""
     notes = os.environ.get(NOTES)
     if notes and not _FAULT_FILE:
         import faulthandler
@@ -203,6 +213,87 @@ def dask_setup(worker: Any) -> None:
         with contextlib.suppress(OSError):
             _FAULT_FILE.append(open(notes + ".fault", "w"))  # kept open: faulthandler writes
             faulthandler.enable(file=_FAULT_FILE[0], all_threads=False)
+
+
+def death_notes(notes: str, returncode: int | None) -> dict[str, Any]:
+    """How the worker process with notes ``notes`` died: its exit status, the dask key of
+    the task it was running ("" when none) and where it crashed (:func:`fault_frames`)."""
+
+    def read(path: str) -> str:
+        try:
+            with open(path, errors="replace") as fh:
+                return fh.read()
+        except OSError:
+            return ""
+
+    stack = fault_frames(read(notes + ".fault"))
+    return {"returncode": returncode, "task": read(notes + ".task").strip(), "stack": stack}
+
+
+def fault_frames(text: str, frames: int = 3) -> str:
+    """The innermost ``frames`` Python frames of a ``faulthandler`` dump (innermost first),
+    with the fault's name: e.g. "Segmentation fault at File ".../loop.py", line 161 in
+    solve_sequence; ..."; "" for an empty dump."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    fault = next((ln.removeprefix("Fatal Python error: ") for ln in lines if "Fatal" in ln), "")
+    stack = [ln for ln in lines if ln.startswith("File ")][:frames]
+    if not stack:
+        return fault
+    return f"{fault} at {'; '.join(stack)}" if fault else "; ".join(stack)
+
+
+#: Scheduler metadata (``Client.get_metadata``) under which each worker with rmpbench's
+#: worker plugin (:func:`machine_plugin`) files its machine's name by its address: an IP
+#: address does not name a machine (workers of one machine may serve on several).
+MACHINE_KEY = "rmpbench-machine"
+
+
+def machine_plugin() -> Any:
+    """A dask WorkerPlugin for an existing cluster: each worker files its machine's name
+    (``socket.gethostname()``) with the scheduler (:data:`MACHINE_KEY`) when it starts."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class Machine(WorkerPlugin):
+        name = "rmpbench-machine"
+        idempotent = True
+
+        async def setup(self, worker: Any) -> None:
+            keys = [MACHINE_KEY, str(worker.address)]
+            await worker.scheduler.set_metadata(keys=keys, value=socket.gethostname())
+
+    return Machine()
+
+
+def notes_plugin() -> Any:
+    """A dask NannyPlugin for an existing cluster: the nanny's worker process notes its task
+    and where a fatal signal hit (:data:`NOTES`, in the nanny's folder), and the nanny tells
+    the engine how the process died (:data:`DEATH_TOPIC`) before starting a new one. Made
+    here so that importing this module does not import distributed."""
+    from distributed.diagnostics.plugin import NannyPlugin
+
+    class Notes(NannyPlugin):
+        name = "rmpbench-notes"
+        restart = True  # the worker process starts again with the notes set
+        idempotent = True  # once per nanny, however many runs connect
+
+        def setup(self, nanny: Any) -> None:
+            # the nanny's pid: nannies on one host may share their folder
+            notes = os.path.join(nanny.local_directory, f"rmpbench-worker-{os.getpid()}")
+            nanny.env[NOTES] = notes
+            forward = nanny._on_worker_exit
+
+            async def on_exit(exitcode: int | None) -> None:
+                msg = {**death_notes(notes, exitcode), "worker": str(nanny.address)}
+                with contextlib.suppress(Exception):
+                    await nanny.scheduler.log_event(topic=DEATH_TOPIC, msg=msg)
+                for suffix in (".task", ".fault"):
+                    with contextlib.suppress(OSError):
+                        os.remove(notes + suffix)
+                await forward(exitcode)
+
+            nanny._on_worker_exit = on_exit
+
+    return Notes()
 
 
 def stop_worker_process(dask_worker: Any) -> int | None:
