@@ -168,6 +168,7 @@ def test_a_task_that_kills_its_worker_runs_again_with_its_data_and_twice_is_fail
     assert len(once.read_text().split()) == 2
     assert isinstance(results["always"], TaskFailed)
     message = str(results["always"])
-    assert message.startswith("always: its worker process was killed by SIGKILL (exit code -9)")
+    assert message.startswith("always: its worker process died while running it")
+    assert "killed by SIGKILL (exit code -9)" in message, message
     assert "2 time(s)" in message, message
     assert len(always.read_text().split()) == 2, "once again, not for ever"

@@ -142,7 +142,7 @@ def test_two_timing_workers_on_one_host_are_refused(cluster, tmp_path, capsys):
     out = tmp_path / "run"
     assert main([*QUICK_RUN, "--scheduler", address, "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "2 workers with the 'timing' resource on host 127.0.0.1" in err
+    assert f"2 timed cases could run at the same time on host {socket.gethostname()}" in err
     assert not list(out.glob("cases/*.json")), "no case was timed beside another"
 
 
@@ -167,7 +167,7 @@ def test_a_second_timing_worker_joining_during_the_run_stops_it(cluster, tmp_pat
             flag.touch()
 
         threading.Thread(target=second_worker, daemon=True).start()
-        with pytest.raises(EngineError, match="2 workers with the 'timing' resource"):
+        with pytest.raises(EngineError, match="2 timed cases could run at the same time"):
             engine.run([Task("held", hold, (str(flag),))], lambda t, r: reported.append(r))
     assert reported == [], "a time taken beside a second timing worker is not reported"
 
@@ -579,7 +579,8 @@ def test_item28_2_3_a_segfaulting_solver_is_failed_naming_sigsegv_and_harms_no_o
     crashed = records[("xval", "bad-c")]
     assert crashed["status"] == "error"
     message = crashed["message"]
-    assert message.startswith("xval__short__bad-c: its worker process was killed by SIGSEGV")
+    assert message.startswith("xval__short__bad-c: its worker process died while running it")
+    assert "killed by SIGSEGV" in message, message
     assert "(exit code -11)" in message and "2 time(s)" in message, message
     assert "Segmentation fault at File" in message, "where it crashed: " + message
     assert "cannot import" not in message and "lost data" not in message
@@ -664,7 +665,7 @@ def test_item28_6_a_worker_with_two_threads_and_two_timing_units_is_refused(
     out = tmp_path / "run"
     assert main([*QUICK_RUN, "--scheduler", address, "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "2 timed cases could run at the same time on host 127.0.0.1" in err, err
+    assert f"2 timed cases could run at the same time on host {socket.gethostname()}" in err, err
     assert not list(out.glob("cases/*.json")), "no case was timed beside another"
 
 
@@ -684,7 +685,8 @@ def test_item28_3_on_an_existing_cluster_the_nanny_tells_the_signal(cluster):
     with Engine(scheduler=address) as engine:
         engine.run([Task("crash", segfault)], lambda t, r: results.setdefault(t.key, r))
     message = str(results["crash"])
-    assert message.startswith("crash: its worker process was killed by SIGSEGV (exit code -11)")
+    assert message.startswith("crash: its worker process died while running it")
+    assert "killed by SIGSEGV (exit code -11)" in message, message
     assert "2 time(s)" in message and "in segfault" in message, message
 
 

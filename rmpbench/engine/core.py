@@ -423,7 +423,7 @@ def _killed(key: str, kills: list[Death]) -> str:
     how = sorted({d.how for d in kills})
     where = kills[-1].stack
     text = (
-        f"{key}: its worker process was {' and '.join(how)} while running it, "
+        f"{key}: its worker process died while running it, {' and '.join(how)}, "
         f"{len(kills)} time(s), each on a new process"
     )
     return f"{text}; where: {where}" if where else text
