@@ -58,7 +58,8 @@ class CaseSettings:
         preset: the run's accuracy preset (a point may name another).
         xval_stride: keep every xval_stride-th QP of each stream.
         case_time_limit: [s] a python-api loop still running then stops (NOT_RUN steps);
-            the engine ends any case running longer.
+            the engine ends any case or JIT warm-up running longer (numba compiling not
+            counted), and a solver's timed cases with its warm-up.
         loop_budget: [s] a closed loop projected (from its warm-up) to run longer runs its
             first steps only, as many as fit, at least ``min_steps``.
         xval_budget: [s] likewise for a pass over a stream: every j-th QP.

@@ -6,9 +6,11 @@ own set is the empty point at the run's preset, the paper's comparison and the
 time–accuracy front are sets at other points (:mod:`rmpbench.profile` builds them), and a
 sweep is one set over a grid. :func:`execute` plans the cases on the engine
 (:mod:`rmpbench.engine`): JIT warm-ups and streams untimed, closed loops and
-cross-validation timed, one at a time per host; workers return results, and the client
-writes each finished case at once into the store (:mod:`rmpbench.store`: atomic writes, a
-settings fingerprint on every record). ``resume`` runs only the cases not finished.
+cross-validation timed, one at a time per host, every task under the case time limit (a
+solver whose warm-up reached it has its timed cases failed with that reason, unrun);
+workers return results, and the client writes each finished case at once into the store
+(:mod:`rmpbench.store`: atomic writes, a settings fingerprint on every record). ``resume``
+runs only the cases not finished.
 """
 
 from __future__ import annotations
