@@ -730,3 +730,29 @@ def test_item28_6_two_timing_workers_of_one_machine_on_two_addresses_are_refused
     err = capsys.readouterr().err
     assert f"2 timed cases could run at the same time on host {socket.gethostname()}" in err, err
     assert not list(out.glob("cases/*.json")), "no case was timed beside another"
+
+
+_FAULT = """
+import ctypes, os, sys, threading
+from rmpbench.engine import worker
+
+notes = os.environ[worker.NOTES]
+worker.watch_faults()
+open(notes + ".task.12345", "w").write("beside-1")  # a task of another thread, innocent
+open(f"{notes}.task.{threading.get_ident()}", "w").write("crash-2")
+ctypes.string_at(0)
+"""
+
+
+def test_item28_3_a_death_is_charged_to_the_task_of_the_thread_that_faulted(tmp_path):
+    from rmpbench.engine.worker import NOTES, death_notes
+
+    notes = str(tmp_path / "w.notes")
+    env = {**os.environ, NOTES: notes}
+    res = subprocess.run([sys.executable, "-c", _FAULT], env=env, timeout=PATIENCE)
+    assert res.returncode == -signal.SIGSEGV
+    told = death_notes(notes, res.returncode)
+    assert told["task"] == "crash-2", told
+    assert told["stack"].startswith("Segmentation fault at File "), told
+    assert "in string_at" in told["stack"], told
+    assert not list(tmp_path.glob("w.notes*")), "the notes are removed once read"

@@ -290,8 +290,7 @@ class LocalWorkers:
             command += ["--resources", f"{TIMING}=1"]
         env = {**os.environ, PARENT_PID: str(os.getpid()), "PYTHONPATH": client_path()}
         env[NOTES] = str(self._dir / f"{proc.name}.notes")
-        for suffix in (".task", ".fault"):
-            Path(env[NOTES] + suffix).unlink(missing_ok=True)
+        death_notes(env[NOTES], None)  # removes what an earlier process left
         with open(proc.log, "wb") as log:
             proc.popen = subprocess.Popen(
                 command,

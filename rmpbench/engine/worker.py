@@ -22,9 +22,9 @@ from typing import Any
 
 #: Environment variable holding the pid of the process whose death ends a local worker.
 PARENT_PID = "RMPBENCH_PARENT_PID"
-#: Environment variable of a local worker: the path prefix of its notes for the engine,
-#: read when the process dies: ``.task`` (the dask key of the task it runs) and ``.fault``
-#: (``faulthandler``'s dump of where a fatal signal hit: SIGSEGV, SIGABRT, ...).
+#: Environment variable of a worker process: the path prefix of its notes for the engine,
+#: read when the process dies: ``.task.THREAD`` (the dask key of the task each thread runs)
+#: and ``.fault`` (``faulthandler``'s dump of where a fatal signal hit: SIGSEGV, ...).
 NOTES = "RMPBENCH_WORKER_NOTES"
 _FAULT_FILE: list[Any] = []  # the open .fault file (faulthandler writes to its descriptor)
 #: Event topic on which a nanny with rmpbench's plugin (:func:`notes_plugin`) tells the
@@ -142,19 +142,22 @@ def run_task(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None =
 
 
 def _note_task(running: bool) -> None:
-    """Write the current task's dask key (or nothing, when it ended) to the notes of a local
-    worker, so that the engine knows which task was running if the process dies."""
+    """Write the dask key of the task this thread runs to the worker's notes (remove it when
+    the task ended), so that the engine knows which task was running if the process dies."""
     notes = os.environ.get(NOTES)
     if not notes:
         return
-    key = ""
-    if running:
-        with contextlib.suppress(Exception):
-            from distributed import get_worker
+    path = f"{notes}.task.{threading.get_ident()}"
+    if not running:
+        with contextlib.suppress(OSError):
+            os.remove(path)
+        return
+    with contextlib.suppress(Exception):
+        from distributed import get_worker
 
-            key = str(get_worker().get_current_task() or "")
-    with contextlib.suppress(OSError), open(notes + ".task", "w") as fh:
-        fh.write(key)
+        key = str(get_worker().get_current_task() or "")
+        with open(path, "w") as fh:
+            fh.write(key)
 
 
 def _run(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None) -> dict:
@@ -212,34 +215,53 @@ def watch_faults() -> None:
 
         with contextlib.suppress(OSError):
             _FAULT_FILE.append(open(notes + ".fault", "w"))  # kept open: faulthandler writes
-            faulthandler.enable(file=_FAULT_FILE[0], all_threads=False)
+            faulthandler.enable(file=_FAULT_FILE[0], all_threads=True)
 
 
 def death_notes(notes: str, returncode: int | None) -> dict[str, Any]:
-    """How the worker process with notes ``notes`` died: its exit status, the dask key of
-    the task it was running ("" when none) and where it crashed (:func:`fault_frames`)."""
+    """How the worker process with notes ``notes`` died, and remove the notes: its exit
+    status, the dask key of the task it was running ("" when none, or when several ran and
+    none is known to have faulted) and where it crashed (:func:`fault_frames`)."""
+    import glob
 
-    def read(path: str) -> str:
+    def take(path: str) -> str:
         try:
             with open(path, errors="replace") as fh:
                 return fh.read()
         except OSError:
             return ""
+        finally:
+            with contextlib.suppress(OSError):
+                os.remove(path)
 
-    stack = fault_frames(read(notes + ".fault"))
-    return {"returncode": returncode, "task": read(notes + ".task").strip(), "stack": stack}
+    tasks = {p.rsplit(".", 1)[1]: take(p).strip() for p in glob.glob(f"{notes}.task.*")}
+    thread, stack = fault_frames(take(notes + ".fault"))
+    task = tasks.get(thread, "") if thread else ""
+    if not thread and len(tasks) == 1:  # no dump (e.g. SIGKILL): the one task running
+        (task,) = tasks.values()
+    return {"returncode": returncode, "task": task, "stack": stack}
 
 
-def fault_frames(text: str, frames: int = 3) -> str:
-    """The innermost ``frames`` Python frames of a ``faulthandler`` dump (innermost first),
+def fault_frames(text: str, frames: int = 3) -> tuple[str, str]:
+    """The faulting thread of a ``faulthandler`` dump (its ident, as ``threading.get_ident``
+    in decimal; "" when the dump names none) and its innermost ``frames`` Python frames
     with the fault's name: e.g. "Segmentation fault at File ".../loop.py", line 161 in
     solve_sequence; ..."; "" for an empty dump."""
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     fault = next((ln.removeprefix("Fatal Python error: ") for ln in lines if "Fatal" in ln), "")
-    stack = [ln for ln in lines if ln.startswith("File ")][:frames]
+    start = next((i for i, ln in enumerate(lines) if ln.startswith("Current thread ")), -1)
+    thread = str(int(lines[start].split()[2], 16)) if start >= 0 else ""
+    stack = []
+    for ln in lines[start + 1 :]:
+        if not ln.startswith("File "):
+            if stack:
+                break  # the next thread's block
+            continue
+        stack.append(ln)
+    stack = stack[:frames]
     if not stack:
-        return fault
-    return f"{fault} at {'; '.join(stack)}" if fault else "; ".join(stack)
+        return thread, fault
+    return thread, f"{fault} at {'; '.join(stack)}" if fault else "; ".join(stack)
 
 
 #: Scheduler metadata (``Client.get_metadata``) under which each worker with rmpbench's
@@ -286,9 +308,6 @@ def notes_plugin() -> Any:
                 msg = {**death_notes(notes, exitcode), "worker": str(nanny.address)}
                 with contextlib.suppress(Exception):
                     await nanny.scheduler.log_event(topic=DEATH_TOPIC, msg=msg)
-                for suffix in (".task", ".fault"):
-                    with contextlib.suppress(OSError):
-                        os.remove(notes + suffix)
                 await forward(exitcode)
 
             nanny._on_worker_exit = on_exit
