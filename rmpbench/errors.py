@@ -8,3 +8,14 @@ from __future__ import annotations
 
 class RmpbenchError(Exception):
     """Anything rmpbench raises on purpose, with a message naming what is wrong."""
+
+
+class ConfigError(RmpbenchError, ValueError):
+    """A value read from a file or given as a setting that is out of range or of the wrong
+    kind (a TOML file, a run profile, a preset, a sweep, a grid, a name); the message names
+    the file, the key, the value and what is valid. A ValueError, so callers that catch
+    ValueError keep working."""
+
+
+class SolverNotFound(RmpbenchError, ValueError):
+    """A solver name that is not registered here (the message lists the valid names)."""

@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from typing import Any
 
-from rmpbench.data import data_dir
+from rmpbench.data import Key, check_table, check_tables, data_dir, read_toml
+from rmpbench.errors import ConfigError
 
-_PLPE_KEYS = {"tol": float, "max_iter": int, "omega": float, "rcond": float}
+_POSITIVE = Key(float, 0.0, open_low=True)
+#: [preset]: the tolerances [rad/s, or relative for kkt_tol] and one line of text.
+_PRESET_KEYS = {
+    "description": Key(str),
+    "success_tol": _POSITIVE,
+    "feasibility_tol": _POSITIVE,
+    "kkt_tol": _POSITIVE,
+}
+#: [plpe]: Algorithm 1's stop at ‖e(U)‖₂ ≤ tol, its iteration cap, ω of eq. (18), rcond.
+_PLPE_KEYS = {"tol": _POSITIVE, "max_iter": Key(int, 1), "omega": _POSITIVE, "rcond": _POSITIVE}
 
 
 @dataclass(frozen=True)
@@ -56,10 +65,11 @@ def load_preset(name: str) -> Preset:
     """Read and validate solvers/<name>.toml (or a path to such a file).
 
     Raises:
-        ValueError: not a string, an unknown preset, or a malformed file.
+        ConfigError: (a ValueError) not a string, an unknown preset, or a malformed file:
+            a table missing, a key unknown, or a value of the wrong kind or out of range.
     """
     if not isinstance(name, str) or not name:
-        raise ValueError(
+        raise ConfigError(
             f"preset: expected a preset name ({', '.join(available_presets())}) or a .toml "
             f"path, got {name!r}"
         )
@@ -72,40 +82,36 @@ def _load_preset(name: str) -> Preset:
     if path.suffix != ".toml":
         path = data_dir("solvers") / f"{name}.toml"
         if not path.is_file():
-            raise ValueError(
+            raise ConfigError(
                 f"preset: unknown preset {name!r}; valid presets: {', '.join(available_presets())}"
             )
-    with path.open("rb") as fh:
-        raw = tomllib.load(fh)
     where = str(path)
-    head = raw.get("preset")
-    if not isinstance(head, dict):
-        raise ValueError(f"{where}: missing table [preset]")
-    if "success_tol" not in head:
-        raise ValueError(f"{where}: [preset] is missing key 'success_tol'")
-    plpe = raw.get("plpe")
-    if not isinstance(plpe, dict):
-        raise ValueError(f"{where}: missing table [plpe]")
-    parsed: dict[str, Any] = {}
-    for key, kind in _PLPE_KEYS.items():
-        if key not in plpe:
-            raise ValueError(f"{where}: [plpe] is missing key {key!r}")
-        value = plpe[key]
-        if not isinstance(value, int | float) or isinstance(value, bool) or value <= 0:
-            raise ValueError(f"{where}: [plpe] {key} must be a positive number, got {value!r}")
-        parsed[key] = kind(value)
-    unknown = set(plpe) - set(_PLPE_KEYS)
-    if unknown:
-        raise ValueError(f"{where}: [plpe] has unknown keys {sorted(unknown)}")
+    if not path.is_file():
+        raise ConfigError(f"preset: {where} is not a file (a preset name or a .toml path)")
+    raw = read_toml(path)
+    check_tables(where, raw, ("preset", "plpe", "backends"))
+    for table in ("preset", "plpe"):
+        if table not in raw:
+            raise ConfigError(f"{where}: missing table [{table}] (see solvers/paper.toml)")
+    head = check_table(where, "preset", raw["preset"], _PRESET_KEYS, required=["success_tol"])
+    parsed = check_table(where, "plpe", raw["plpe"], _PLPE_KEYS, required=_PLPE_KEYS)
     backends = raw.get("backends", {})
-    if not isinstance(backends, dict):
-        raise ValueError(f"{where}: [backends] must be a table of tables")
+    bad = (
+        None
+        if not isinstance(backends, dict)
+        else next((k for k, v in backends.items() if not isinstance(v, dict)), None)
+    )
+    if not isinstance(backends, dict) or bad is not None:
+        raise ConfigError(
+            f"{where}: [backends] must be a table of tables [backends.SOLVER]"
+            + (f"; backends.{bad} = {backends[bad]!r} is not a table" if bad else "")
+        )
     return Preset(
         name=path.stem,
         description=str(head.get("description", "")),
-        success_tol=float(head["success_tol"]),
-        feasibility_tol=float(head.get("feasibility_tol", 10 * float(head["success_tol"]))),
-        kkt_tol=float(head.get("kkt_tol", float(head["success_tol"]))),
+        success_tol=head["success_tol"],
+        feasibility_tol=head.get("feasibility_tol", 10 * head["success_tol"]),
+        kkt_tol=head.get("kkt_tol", head["success_tol"]),
         plpe=parsed,
         backends={k: dict(v) for k, v in backends.items()},
     )

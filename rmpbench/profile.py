@@ -10,52 +10,60 @@ becomes one :class:`rmpbench.run.CaseSet`.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 from rmpbench.cases import CaseSettings
-from rmpbench.data import data_dir, read_toml
+from rmpbench.data import Key, check_table, check_tables, data_dir, read_toml
+from rmpbench.errors import ConfigError
 from rmpbench.grid import Point
+from rmpbench.quick import read_quick
 from rmpbench.registry import get_solver
 from rmpbench.run import CaseSet, RunConfig
 from rmpbench.words import Family
 
-_RUN_KEYS: dict[str, type] = {
-    "preset": str,
-    "repeats": int,
-    "backend_repeats": int,
-    "track_families": list,
-    "xval_stride": int,
-    "case_time_limit": float,
-    "loop_budget": float,
-    "xval_budget": float,
-    "min_steps": int,
-    "python_api_steps": int,
-    "sgm_shift": float,
-    "sgm_fail_time": float,
-    "verdict_success": float,
+
+def _presets() -> list[str]:
+    from rmpbench.presets import available_presets
+
+    return available_presets()
+
+
+def _scenarios() -> list[str]:
+    from rmpbench.scenario import available_scenarios
+
+    return available_scenarios()
+
+
+_PRESET = Key(str, choices=_presets)
+_COUNT = Key(int, 1)
+_SECONDS = Key(float, 0.0, open_low=True, unit="s")
+_RUN_KEYS: dict[str, Key] = {
+    "preset": _PRESET,
+    "repeats": _COUNT,
+    "backend_repeats": _COUNT,
+    "track_families": Key(list, item=str, choices=lambda: [str(f) for f in Family]),
+    "xval_stride": _COUNT,
+    "case_time_limit": _SECONDS,
+    "loop_budget": _SECONDS,
+    "xval_budget": _SECONDS,
+    "min_steps": _COUNT,
+    "python_api_steps": Key(int, 0),
+    "sgm_shift": Key(float, 0.0, unit="s"),
+    "sgm_fail_time": _SECONDS,
+    "verdict_success": Key(float, 0.0, 1.0, open_low=True),
 }
-_TABLES = {
+_TABLES: dict[str, dict[str, Key]] = {
     "run": _RUN_KEYS,
-    "paper": {"preset": str, "repeats": int},
-    "front": {"scenarios": list, "plpe_tol": list, "presets": list},
+    "paper": {"preset": _PRESET, "repeats": _COUNT},
+    "front": {
+        "scenarios": Key(list, item=str, choices=_scenarios),
+        "plpe_tol": Key(list, 0.0, open_low=True, item=float),
+        "presets": Key(list, item=str, choices=_presets),
+    },
 }
-
-
-def _checked(where: str, table: str, raw: Any) -> dict[str, Any]:
-    if not isinstance(raw, dict):
-        raise ValueError(f"{where}: [{table}] must be a table")
-    keys = _TABLES[table]
-    unknown = set(raw) - set(keys)
-    if unknown:
-        raise ValueError(f"{where}: [{table}] has unknown keys {sorted(unknown)}")
-    out = {}
-    for key, value in raw.items():
-        kind = keys[key]
-        ok = isinstance(value, kind) or (kind is float and isinstance(value, int))
-        if not ok or isinstance(value, bool):
-            raise ValueError(f"{where}: [{table}] {key} must be a {kind.__name__}, got {value!r}")
-        out[key] = kind(value)
-    return out
+#: The tables each profile file may hold (quick.toml's [quick] is rmpbench.quick's).
+_FILES = {"default": tuple(_TABLES), "quick": ("quick", *_TABLES)}
 
 
 @dataclass(frozen=True)
@@ -67,16 +75,43 @@ class Profile:
     front: dict[str, Any]
 
 
-def load_profile(quick: bool = False) -> Profile:
-    """solvers/run/default.toml, with quick.toml's [run] over its [run] when ``quick``."""
+def load_profile(quick: bool = False, folder: Path | None = None) -> Profile:
+    """solvers/run/default.toml (in ``folder``, default the packaged solvers/run), with
+    quick.toml's [run] over its [run] when ``quick``; every value checked, and every preset
+    it names loaded.
+
+    Raises:
+        ConfigError: a table or key unknown, or a value out of range or of the wrong kind,
+            or a preset named that cannot be loaded; naming the file, key and value.
+    """
+    folder = folder or data_dir("solvers") / "run"
     tables: dict[str, dict[str, Any]] = {}
     for name in ("default", "quick") if quick else ("default",):
-        path = data_dir("solvers") / "run" / f"{name}.toml"
+        path = folder / f"{name}.toml"
         raw = read_toml(path)
-        for table in _TABLES:
+        check_tables(str(path), raw, _FILES[name])
+        if name == "quick":
+            read_quick(path)  # its [quick] table, checked here too
+        for table, keys in _TABLES.items():
             if table in raw:
-                tables.setdefault(table, {}).update(_checked(str(path), table, raw[table]))
+                checked = check_table(str(path), table, raw[table], keys)
+                _check_presets(path, table, checked)
+                tables.setdefault(table, {}).update(checked)
     return Profile(tables.get("run", {}), tables.get("paper", {}), tables.get("front", {}))
+
+
+def _check_presets(path: Path, table: str, values: dict[str, Any]) -> None:
+    """Load every preset a table names, so a broken preset file is reported here, as named
+    by this file's key."""
+    from rmpbench.presets import load_preset
+
+    named = [("preset", values["preset"])] if "preset" in values else []
+    named += [("presets", p) for p in values.get("presets", [])]
+    for key, name in named:
+        try:
+            load_preset(name)
+        except ValueError as exc:
+            raise ConfigError(f"{path}: [{table}] {key} names preset {name!r}: {exc}") from None
 
 
 def case_settings(run: dict[str, Any], **overrides: Any) -> CaseSettings:

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
+from pathlib import Path
 
-from rmpbench.data import data_dir, read_toml
+from rmpbench.data import Key, check_table, data_dir, read_toml
+from rmpbench.errors import ConfigError
 from rmpbench.scenario import Scenario, with_changes
 
 
@@ -31,15 +33,28 @@ class Quick:
         return max(scenario.tau, min(self.tau, scenario.T / max(1, self.min_steps)))
 
 
+#: [quick]: τ [s] and the fewest control steps.
+_KEYS = {"tau": Key(float, 0.0, open_low=True, unit="s"), "min_steps": Key(int, 1)}
+
+
 @cache
 def quick() -> Quick:
     """The [quick] table of solvers/run/quick.toml."""
-    path = data_dir("solvers") / "run" / "quick.toml"
-    raw = read_toml(path).get("quick", {})
-    unknown = set(raw) - {"tau", "min_steps"}
-    if unknown or {"tau", "min_steps"} - set(raw):
-        raise ValueError(f"{path}: [quick] must hold exactly tau and min_steps")
-    return Quick(tau=float(raw["tau"]), min_steps=int(raw["min_steps"]))
+    return read_quick(data_dir("solvers") / "run" / "quick.toml")
+
+
+def read_quick(path: Path) -> Quick:
+    """The [quick] table of the file ``path``, checked.
+
+    Raises:
+        ConfigError: the table missing, a key unknown or missing, or a value out of range
+            (τ ≤ 0 s, fewer than 1 step), naming the file, the key and the value.
+    """
+    raw = read_toml(path)
+    if "quick" not in raw:
+        raise ConfigError(f"{path}: missing table [quick] (tau, min_steps)")
+    table = check_table(str(path), "quick", raw["quick"], _KEYS, required=_KEYS)
+    return Quick(tau=table["tau"], min_steps=table["min_steps"])
 
 
 def quick_scenario(scenario: Scenario) -> Scenario:

@@ -25,11 +25,38 @@ import numpy as np
 from rmpbench.backends._common import initial_vector
 from rmpbench.checks import checked_status
 from rmpbench.compiled.solver import Unavailable
-from rmpbench.naming import check_name
+from rmpbench.errors import SolverNotFound
+from rmpbench.naming import NameRefused, check_name
 from rmpbench.presets import load_preset
 from rmpbench.problem import QP, Solution, SolverContractError, make_qp
 from rmpbench.settings import check_settings
 from rmpbench.status import Status
+
+#: Words ``--solvers`` takes for groups of solvers, its separator, and the prefix of a C-ABI
+#: library on the command line (``c:PATH[:PREFIX]``): no solver may be named so.
+SELECTORS = ("all", "plpe", "qp")
+LIST_SEPARATOR = ","
+C_LIBRARY = "c:"
+
+
+def check_solver_name(name: str) -> str:
+    """``name`` when a solver may be registered under it: a name for files and case keys
+    (:func:`rmpbench.naming.check_name`) that ``--solvers`` can also select.
+
+    Raises:
+        NameRefused: (a ValueError) naming the name and why it cannot be selected.
+    """
+    check_name("solver", name)
+    why = None
+    if name in SELECTORS:
+        why = f"--solvers takes {name!r} for a group of solvers ({', '.join(SELECTORS)})"
+    elif LIST_SEPARATOR in name:
+        why = f"it holds {LIST_SEPARATOR!r}, the separator of --solvers' list"
+    elif name.startswith(C_LIBRARY):
+        why = f"--solvers reads {C_LIBRARY}PATH as a C-ABI library"
+    if why is not None:
+        raise NameRefused(f"solver: the name {name!r} cannot be used: {why}")
+    return name
 
 
 class Solver(Protocol):
@@ -142,7 +169,9 @@ def register(solver: Solver, *, replace: bool = False) -> None:
 
     The name becomes part of file names and case keys, so it must pass
     :func:`rmpbench.naming.check_name`: no ``__`` (the key separator), ``/``, ``\\``,
-    ``..``, leading ``.``, control characters or surrounding whitespace.
+    ``..``, leading ``.``, control characters or surrounding whitespace; and ``--solvers``
+    must be able to select it (:func:`check_solver_name`): not ``all``, ``plpe`` or ``qp``,
+    no ``,``, no leading ``c:``.
 
     Raises:
         TypeError: ``solver`` lacks a string ``name`` or ``family`` or a callable ``solve``.
@@ -163,7 +192,7 @@ def register(solver: Solver, *, replace: bool = False) -> None:
     ]
     if missing:
         raise TypeError(f"solver: {solver!r} is not a solver: it needs {', '.join(missing)}")
-    check_name("solver", solver.name)
+    check_solver_name(solver.name)
     _ensure()
     if solver.name in _REGISTRY and not replace:
         raise ValueError(f"solver: {solver.name!r} is already registered")
@@ -239,12 +268,13 @@ def available_solvers(family: str | None = None) -> list[str]:
 
 
 def get_solver(name: str) -> Solver:
-    """The registered solver ``name``; a ValueError lists the valid names otherwise."""
+    """The registered solver ``name``; a :class:`SolverNotFound` (a ValueError) lists the
+    valid names otherwise."""
     _ensure()
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise ValueError(
+        raise SolverNotFound(
             f"solver: unknown solver {name!r}; valid solvers: {', '.join(_REGISTRY)}"
         ) from None
 

@@ -13,8 +13,9 @@ export``.
 - ``export``: the verified subproblem streams as a qpbenchmark test set.
 
 Exit status: 0 done, 1 a failure the command reports (a regression under
-``--fail-on-regression``, an export whose reference failed), 2 bad usage or a store that
-refuses (other settings, a read-only folder), 130 interrupted (the finished cases are kept).
+``--fail-on-regression``, an export whose reference failed), 2 bad usage, a configuration
+file out of range, or a store that refuses (other settings, a read-only folder), 130
+interrupted (the finished cases are kept).
 """
 
 from __future__ import annotations
@@ -64,14 +65,16 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args: argparse.Namespace, argv: list[str] | None) -> int:
-    from rmpbench.engine import EngineError
-    from rmpbench.store import StoreError
+    """Run the command; every error rmpbench raises on purpose (a RmpbenchError: a bad name,
+    a configuration file out of range, a store that refuses, an engine that cannot start)
+    is one line on stderr and exit status 2."""
+    from rmpbench.errors import RmpbenchError
 
     try:
         if args.command in _RUNS:
             return _RUNS[args.command](args, argv)
         return _COMMANDS[args.command](args)
-    except (UsageError, StoreError, EngineError) as exc:
+    except RmpbenchError as exc:
         print(f"rmpbench: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
 

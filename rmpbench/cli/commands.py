@@ -29,10 +29,11 @@ def cmd_list(args: argparse.Namespace) -> int:
     elif args.what == "solvers":
         from rmpbench.registry import PLUGINS, UNAVAILABLE, available_solvers, get_solver
 
-        for item in filter(None, (x.strip() for x in (args.solvers or "").split(","))):
+        items = [x.strip() for x in (args.solvers or "").split(",") if x.strip()]
+        for i, item in enumerate(items):
             if not item.startswith(C_LIBRARY):
                 raise UsageError(f"--solvers: {item!r}: list takes c:PATH[:PREFIX] libraries")
-            register_c_library(item)  # a refused one is listed with its reason
+            register_c_library(item, items[i + 1 :])  # a refused one is listed with its reason
         for name in available_solvers():
             entry = get_solver(name)
             origin = f"  (plug-in from {PLUGINS[name]})" if name in PLUGINS else ""

@@ -34,7 +34,8 @@ def resolve_scenarios(value: str) -> list[str]:
     return names
 
 
-#: How a C-ABI library is named on the command line: c:PATH[:PREFIX].
+#: How a C-ABI library is named on the command line: c:PATH[:PREFIX] (the registry's
+#: rmpbench.registry.C_LIBRARY, kept here so that the parser imports no solver).
 C_LIBRARY = "c:"
 
 
@@ -53,20 +54,55 @@ def c_library(item: str) -> tuple[str, str | None]:
     return body, None
 
 
-def register_c_library(item: str) -> tuple[str | None, str]:
+def check_c_item(item: str, rest: list[str]) -> None:
+    """Refuse a ``c:PATH[:PREFIX]`` item that names no library file: a bare ``c:``, a
+    directory, or a path cut at a comma (``rest``: the items after it on the command line).
+
+    Raises:
+        UsageError: saying what is wrong and how to name the library.
+    """
+    from pathlib import Path
+
+    path, _ = c_library(item)
+    if not path.strip():
+        raise UsageError(
+            f"solver: {item!r} names no library; write c:PATH[:PREFIX], e.g. "
+            "c:./libmysolver.so or c:/opt/lib/libmysolver.so:mysolver"
+        )
+    library = Path(path).expanduser()
+    if library.is_dir():
+        raise UsageError(
+            f"solver: {item}: {library} is a directory; name the shared library file in it, "
+            "e.g. c:DIR/libNAME.so"
+        )
+    if library.exists():
+        return
+    for end in range(1, len(rest) + 1):
+        joined = ",".join([item, *rest[:end]])
+        if Path(c_library(joined)[0]).expanduser().exists():
+            raise UsageError(
+                f"solver: {joined}: a library path cannot hold a comma: --solvers separates "
+                f"its items with commas, so it read {item} and {', '.join(rest[:end])}; link "
+                "or copy the library to a path without one"
+            )
+
+
+def register_c_library(item: str, rest: list[str] | None = None) -> tuple[str | None, str]:
     """Register the library of a ``c:PATH[:PREFIX]`` item (PATH made absolute, so that
     workers started elsewhere find it): (its registry name, ""), or (None, why it is
     refused; rmpbench.registry.UNAVAILABLE has it too). A library already registered under
     its name is taken as it is.
 
     Raises:
-        UsageError: its name is taken by another solver.
+        UsageError: no library file named (:func:`check_c_item`; ``rest``: the items after
+            it), or its name is taken by another solver.
     """
     from pathlib import Path
 
     from rmpbench.c_abi.library import default_prefix
     from rmpbench.registry import UNAVAILABLE, register_c_solver
 
+    check_c_item(item, rest or [])
     path, prefix = c_library(item)
     library = Path(path).expanduser().resolve()
     try:
@@ -101,11 +137,12 @@ def resolve_solvers(value: str) -> list[str]:
     if value in ("all", "plpe", "qp"):
         return available_solvers(None if value == "all" else value)
     names = []
-    for item in _split(value, "solvers"):
+    items = _split(value, "solvers")
+    for i, item in enumerate(items):
         if not item.startswith(C_LIBRARY):
             names.append(item)
             continue
-        name, reason = register_c_library(item)
+        name, reason = register_c_library(item, items[i + 1 :])
         if name is None:
             raise UsageError(f"solver: {item} is not usable: {reason}")
         names.append(name)
