@@ -209,3 +209,87 @@ def test_item17_a_path_cut_at_a_comma_says_so(tmp_path, capsys):
     err = _run_refused(tmp_path, capsys, "--solvers", f"c:{library},E47")
     assert f"c:{library}: a library path cannot hold a comma" in err
     assert f"it read c:{tmp_path / 'a'} and b/libx.so" in err
+
+
+# ------------------------------------- item 19: names and messages in report.md and .html
+
+
+def _shown(markdown: str) -> list[str]:
+    """The text a browser shows for each paragraph, list item and table cell of
+    ``markdown`` rendered as report.html renders it (raw HTML off)."""
+    from html.parser import HTMLParser
+
+    from rmpbench.report.html import _markdown
+
+    class Text(HTMLParser):
+        def __init__(self) -> None:
+            super().__init__()
+            self.blocks: list[str] = []
+            self.tags: list[str] = []
+
+        def handle_starttag(self, tag, attrs):
+            self.tags.append(tag)
+            if tag in ("p", "li", "td", "th"):
+                self.blocks.append("")
+
+        def handle_data(self, data):
+            if self.blocks and data.strip("\n"):
+                self.blocks[-1] += data
+
+    parser = Text()
+    page = _markdown().render(markdown)
+    parser.feed(page)
+    assert not set(parser.tags) - {"p", "li", "ul", "td", "th", "tr", "table", "thead",
+                                   "tbody", "div", "code", "h2"}, page  # fmt: skip
+    return parser.blocks
+
+
+NASTY_NAMES = ["<b>bold</b>", "a`b", "``x", "*em* _u_ x_y", "a|b", "[l](http://x)", "&lt;",
+               "x\\", "~~s~~", "1 < 2 & 3 > 2", "\x1b[31mred\x1b[0m"]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", NASTY_NAMES)
+def test_item19_a_name_is_shown_as_it_is_in_a_line_a_cell_and_a_code_span(name):
+    import pandas as pd
+
+    from rmpbench.report.markdown import _md
+    from rmpbench.report.text import md_code, md_text
+
+    expected = name.replace("\x1b[31m", "").replace("\x1b[0m", "")
+    line, code = _shown(f"- on the stream only: {md_text(name)}\n- the fastest is {md_code(name)}")
+    assert line == f"on the stream only: {expected}"
+    assert code == f"the fastest is {expected}"
+    cells = _shown(_md(pd.DataFrame({"solver": [name], "t": [1.0]}), drop=()))
+    assert cells == ["solver", "t", expected, "1"]
+
+
+def test_item19_the_settings_line_escapes_the_solver_names():
+    from types import SimpleNamespace
+
+    from rmpbench.report.markdown import _settings
+
+    env = {"date": "2026-12-20", "cpu": "cpu", "cores": 2, "python": "3", "platform": "p",
+           "packages": {}}  # fmt: skip
+    config = {"preset": "high", "repeats": 1, "backend_repeats": 1, "xval_stride": 5,
+              "case_time_limit": 60.0, "solvers": ["<i>x</i>", "a`b"], "sgm_shift": 1e-5,
+              "sgm_fail_time": 0.1}  # fmt: skip
+    text = _settings(SimpleNamespace(config=config, env=env, tracked=["<i>x</i>"]))
+    assert "<i>" not in text
+    blocks = _shown(text)
+    assert "solvers in closed loop: <i>x</i>; on the stream only: a`b" in blocks
+
+
+def test_item19_ansi_escapes_leave_the_messages_of_every_table(tmp_path):
+    import pandas as pd
+
+    from rmpbench.report.markdown import _strip_messages
+    from rmpbench.results import write_results
+
+    red = "\x1b[1;31mdiverged\x1b[0m at step 3\x07 \u202eevil"
+    tables = {"xval": pd.DataFrame({"solver": ["s"], "message": [red], "n": [1]}),
+              "cases": pd.DataFrame()}  # fmt: skip
+    _strip_messages(tables)
+    write_results(tmp_path, tables)
+    written = (tmp_path / "results" / "xval.csv").read_text()
+    assert "diverged at step 3 evil" in written
+    assert "\x1b" not in written and "\x07" not in written and "\u202e" not in written

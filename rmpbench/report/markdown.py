@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from urllib.parse import quote
 
@@ -15,6 +14,7 @@ from rmpbench.report import figures
 from rmpbench.report.front import fig_fronts
 from rmpbench.report.html import write_html
 from rmpbench.report.overview import Overview, front_table, legend, overview, ranking_table
+from rmpbench.report.text import md_code, md_text, strip_control
 from rmpbench.results import Results, load, write_results, xval_steps_table
 from rmpbench.tables import one_host, paper_comparison
 from rmpbench.verdict import main_point
@@ -26,31 +26,14 @@ _DRIFT_PAIRS = [
 ]
 
 
-def _escape(text: str) -> str:
-    """``text`` (a name, a message) as Markdown that shows it as it is: &, <, > as entities
-    (never raw HTML), | escaped (it would end a table cell), line breaks as spaces."""
-    for raw, safe in (("&", "&amp;"), ("<", "&lt;"), (">", "&gt;"), ("|", "\\|")):
-        text = text.replace(raw, safe)
-    return " ".join(text.splitlines())
-
-
-def _code(text: str) -> str:
-    """``text`` as an inline code span, whatever backticks it holds (CommonMark)."""
-    text = " ".join(str(text).splitlines())
-    longest = max((len(run) for run in re.findall(r"`+", text)), default=0)
-    fence = "`" * (longest + 1)
-    pad = " " if text.startswith("`") or text.endswith("`") else ""
-    return f"{fence}{pad}{text}{pad}{fence}"
-
-
 def _md(df: pd.DataFrame, drop=("message",)) -> str:
     if df is None or df.empty:
         return "_(no results)_\n"
     view = df.drop(columns=[c for c in drop if c in df.columns])
-    view = view.rename(columns=lambda c: _escape(str(c)))
+    view = view.rename(columns=lambda c: md_text(str(c)))
     for col in view.columns:
         if not pd.api.types.is_numeric_dtype(view[col]):
-            view[col] = view[col].map(lambda v: _escape(v) if isinstance(v, str) else v)
+            view[col] = view[col].map(lambda v: md_text(v) if isinstance(v, str) else v)
     return view.to_markdown(index=False, floatfmt=".3g") + "\n"
 
 
@@ -123,6 +106,7 @@ def write_report(out: str | Path) -> Path:
     is one, and an appendix with the per-scenario tables."""
     out = Path(out)
     run = report_data(out)
+    _strip_messages(run.tables)
     (out / "results").mkdir(exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     tables = {k: v for k, v in run.tables.items() if k != "latency"}
@@ -150,13 +134,23 @@ def write_report(out: str | Path) -> Path:
     return path
 
 
+def _strip_messages(tables: dict[str, pd.DataFrame]) -> None:
+    """Remove ANSI escapes and control characters from the text columns of ``tables`` (a
+    solver's messages), in place: the CSV and Parquet tables, report.md and report.html
+    then show the words only."""
+    for table in tables.values():
+        for col in table.columns:
+            if not pd.api.types.is_numeric_dtype(table[col]):
+                table[col] = table[col].map(lambda v: strip_control(v) if isinstance(v, str) else v)
+
+
 def _header(run: RunData) -> str:
     return (
         "# rmpbench report\n\n"
         "Repetitive motion planning QPs (paper eqs. (11)-(13)) solved along closed paths by "
         "the six PLPE methods of Zhang et al. and by off-the-shelf QP solvers; every answer on "
         "the subproblem stream is checked against a KKT-verified reference optimum. "
-        f"Preset `{run.config['preset']}`; {run.env['cpu']} ({run.env['cores']} cores), "
+        f"Preset {md_code(run.config['preset'])}; {run.env['cpu']} ({run.env['cores']} cores), "
         f"{run.env['date'][:10]}.\n"
     )
 
@@ -172,7 +166,7 @@ def _front(run: RunData, ov: Overview) -> str:
     """The time–accuracy front: per tier its figure and its members as a table."""
     if ov.front.empty:
         return ""
-    where = ", ".join(f"`{s}`" for s in ov.front_scenarios)
+    where = ", ".join(md_code(s) for s in ov.front_scenarios)
     paths = fig_fronts(ov.front, ov.families, run.out / "figures")
     members = front_table(ov, run.config.get("preset", ""))
     lines = [
@@ -202,7 +196,7 @@ def _overview(run: RunData, ov: Overview) -> str:
     if "host" in timing and timing["host"].nunique() > 1:
         lines.append(
             f"Times of {timing['host'].nunique()} hosts: the rankings use those of "
-            f"`{one_host(timing)['host'].iloc[0]}` only; the appendix lists every host's.\n"
+            f"{md_code(one_host(timing)['host'].iloc[0])} only; the appendix lists every host's.\n"
         )
     for tier in TIERS:
         table = ranking_table(ov, tier)
@@ -218,19 +212,20 @@ def _summary(run: RunData) -> str:
 
 def _settings(run: RunData) -> str:
     config, env = run.config, run.env
+    stream_only = [s for s in config["solvers"] if s not in run.tracked]
     lines = [
         "## Environment and settings\n",
         f"- date: {env['date']}; CPU: {env['cpu']} ({env['cores']} cores); Python "
         f"{env['python']}; {env['platform']}",
         "- packages: " + ", ".join(f"{k} {v}" for k, v in env["packages"].items() if v),
         *_machine(env),
-        f"- preset: `{config['preset']}`; repeats: {config['repeats']} per solver with a "
+        f"- preset: {md_code(config['preset'])}; repeats: {config['repeats']} per solver with a "
         f"compiled kernel (compiled tier), {config['backend_repeats']} in the python-api tier; "
         f"cross-validation on every {config['xval_stride']}-th QP of each stream; case time "
         f"limit {config['case_time_limit']:g} s"
         + (f"; control step τ = {config['tau']:g} s (quick)" if config.get("tau") else ""),
-        f"- solvers in closed loop: {', '.join(run.tracked)}; on the stream only: "
-        f"{', '.join(s for s in config['solvers'] if s not in run.tracked) or 'none'}",
+        f"- solvers in closed loop: {', '.join(map(md_text, run.tracked))}; on the stream "
+        f"only: {', '.join(map(md_text, stream_only)) or 'none'}",
         "- shifted geometric mean of solve time in the cross-validation: shift "
         f"{config['sgm_shift'] * 1e6:g} µs, a problem not passed is charged "
         f"{config['sgm_fail_time']:g} s (qpbenchmark's convention); `sgm_ratio` is relative "
@@ -286,7 +281,7 @@ def _paper(run: RunData) -> str:
     for sc, table in paper_comparison(run.df, run.paper_point).items():
         if sc in run.scenarios:
             bound = PAPER_ERROR_BOUND[sc]
-            lines += [f"### {_code(sc)} (paper's error bound: {bound:g} m)\n", _md(table)]
+            lines += [f"### {md_code(sc)} (paper's error bound: {bound:g} m)\n", _md(table)]
     return "\n".join(lines)
 
 
@@ -311,7 +306,7 @@ def _appendix(run: RunData) -> str:
             if k in ("timing", "tracking", "drift", "xval")
         }
         lines += [
-            f"### Scenario {_code(sc)}\n",
+            f"### Scenario {md_code(sc)}\n",
             "#### Compute time per trajectory (Tables II, V)\n",
             _md(sel["timing"]),
             "#### Tracking: drift, error, iterations, per-step latency\n",
@@ -327,7 +322,7 @@ def _appendix(run: RunData) -> str:
         if not bad.empty:
             lines += ["Closed-loop cases not clean:\n"]
             lines += [
-                f"- {_code(r.solver)} ({r.tier}): {r.status}: {_escape(str(r.message))}"
+                f"- {md_code(r.solver)} ({r.tier}): {r.status}: {md_text(str(r.message))}"
                 for r in bad.itertuples()
             ]
             lines.append("")
@@ -350,7 +345,7 @@ def _errors(run: RunData) -> str:
     if errors.empty:
         return ""
     return "## Cases that raised\n\n" + "\n".join(
-        f"- {_code(r.key)}: {_escape(str(r.message))}" for r in errors.itertuples()
+        f"- {md_code(r.key)}: {md_text(str(r.message))}" for r in errors.itertuples()
     )
 
 
