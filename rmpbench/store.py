@@ -284,7 +284,9 @@ class Store:
         """
         fp = fingerprint(settings)
         stored = self.stored_settings()
-        if stored is not None and stored["fingerprint"] != fp:
+        # a settings.json with no record beside it (a run that never ran a case, e.g. its
+        # scheduler unreachable) holds no results: it is replaced, not a reason to refuse
+        if stored is not None and stored["fingerprint"] != fp and self.has_results():
             lines = differences(stored["settings"], settings)
             raise StoreError(
                 f"{self.out} holds results of other settings (fingerprint "

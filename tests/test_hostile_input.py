@@ -293,3 +293,28 @@ def test_item19_ansi_escapes_leave_the_messages_of_every_table(tmp_path):
     written = (tmp_path / "results" / "xval.csv").read_text()
     assert "diverged at step 3 evil" in written
     assert "\x1b" not in written and "\x07" not in written and "\u202e" not in written
+
+
+# --------------------------------- item 20: a folder left by a run that never ran a case
+
+
+def test_item20_a_folder_with_settings_but_no_record_takes_other_settings(tmp_path):
+    import numpy as np
+
+    from rmpbench.store import Store, StoreError
+
+    first = {"run quick": True, "run xval_stride": 5}
+    second = {"run quick": False, "run xval_stride": 10}
+    store = Store(tmp_path / "out")
+    store.open(first, config={}, environment={})  # as a run whose scheduler is unreachable
+    store.close()
+    fp = store.open(second, config={}, environment={})  # the corrected run
+    try:
+        assert Store(tmp_path / "out").stored_settings()["settings"] == second
+        store.write_case({"key": "k", "kind": "track", "status": "ok", "fingerprint": fp},
+                         {"steps/k.npz": {"x": np.arange(3.0)}})  # fmt: skip
+    finally:
+        store.close()
+    with pytest.raises(StoreError, match="holds results of other settings") as info:
+        store.open(first, config={}, environment={})  # a record now: refused
+    assert "run quick: False there, True here" in str(info.value)
