@@ -318,3 +318,45 @@ def test_item20_a_folder_with_settings_but_no_record_takes_other_settings(tmp_pa
     with pytest.raises(StoreError, match="holds results of other settings") as info:
         store.open(first, config={}, environment={})  # a record now: refused
     assert "run quick: False there, True here" in str(info.value)
+
+
+# ------------------------------- item 15: SIGTERM while the tables of a run are written
+
+
+def _terminated_while_writing(*args, **kwargs):
+    """A table writer that receives SIGTERM half way (as from `kill`); without a handler
+    SIGTERM would end the test process, so that case fails here instead."""
+    import signal
+
+    handler = signal.getsignal(signal.SIGTERM)
+    assert handler not in (signal.SIG_DFL, signal.SIG_IGN, None), "SIGTERM would kill, unsaid"
+    signal.raise_signal(signal.SIGTERM)
+    raise AssertionError("SIGTERM did not stop the writer")  # pragma: no cover
+
+
+@pytest.mark.parametrize(
+    ("command", "module", "writer"),
+    [
+        (["sweep", "--front"], "rmpbench.report.sweep", "write_sweep_results"),
+        (["run", "--quick"], "rmpbench.report", "write_report"),
+    ],
+)
+def test_item15_sigterm_while_the_tables_are_written_gives_the_resume_hint(
+    tmp_path, capsys, monkeypatch, command, module, writer
+):
+    import importlib
+    import signal
+
+    import rmpbench.cli.running as running
+
+    monkeypatch.setattr(running, "_execute", lambda *a: True)  # every case stored
+    monkeypatch.setattr(importlib.import_module(module), writer, _terminated_while_writing)
+    before = signal.getsignal(signal.SIGTERM)
+    out = tmp_path / "out"
+    args = [*command, "--scenarios", "four_petals", "--solvers", "E47", "--jobs", "1"]
+    assert main([*args, "--out", str(out)]) == running.EXIT_INTERRUPTED
+    err = capsys.readouterr().err
+    assert f"interrupted while writing the tables: every case is stored in {out}" in err
+    hint = " ".join(["rmpbench", *args, "--out", str(out), "--resume"])
+    assert hint in err
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -10,7 +10,8 @@ import shlex
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from rmpbench.cli.names import UsageError, resolve_preset, resolve_scenarios, resolve_solvers
@@ -33,6 +34,33 @@ def resume_hint(argv: list[str] | None, out: str, command: str) -> str:
 
 def _on_sigterm(signum, frame):
     raise KeyboardInterrupt
+
+
+@contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt inside the block, as Ctrl-C does."""
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _write_tables(write: Callable[[], object], out: str, hint: str) -> bool:
+    """``write()`` (the tables, figures and report of the stored cases) with Ctrl-C and
+    SIGTERM stopping it; False when they did, saying that every case is kept and how to
+    write the tables again (the command with --resume runs nothing and writes them)."""
+    try:
+        with _sigterm_interrupts():
+            write()
+    except KeyboardInterrupt:
+        print(
+            f"\ninterrupted while writing the tables: every case is stored in {out}; write "
+            f"them with\n  {hint}",
+            file=sys.stderr,
+        )
+        return False
+    return True
 
 
 def _with_progress(
@@ -65,9 +93,9 @@ def _with_progress(
             tqdm.write(f"{case.key}: error: {row.get('message')}")
         bars[0].update(1)
 
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        execute(progress=progress, announce=announce)
+        with _sigterm_interrupts():
+            execute(progress=progress, announce=announce)
     except KeyboardInterrupt:
         for bar in bars:
             bar.close()
@@ -77,7 +105,6 @@ def _with_progress(
         )
         return False
     finally:
-        signal.signal(signal.SIGTERM, previous)
         for bar in bars:
             bar.close()
     return True
@@ -161,7 +188,12 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
     start = time.perf_counter()
     if not _execute(config, args, argv, "run"):
         return EXIT_INTERRUPTED
-    report = write_report(out)
+    written: list[Path] = []
+    if not _write_tables(
+        lambda: written.append(write_report(out)), out, resume_hint(argv, out, "run")
+    ):
+        return EXIT_INTERRUPTED
+    report = written[0]
     print_workers(Path(out))
     print(f"\n{len(config.cases())} cases in {time.perf_counter() - start:.1f} s\n")
     print_verdict(Path(out))
@@ -244,7 +276,11 @@ def cmd_sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
     start = time.perf_counter()
     if not _execute(config, args, argv, "sweep"):
         return EXIT_INTERRUPTED
-    table = write_sweep_results(out)
+    tables: list = []
+    hint = resume_hint(argv, out, "sweep")
+    if not _write_tables(lambda: tables.append(write_sweep_results(out)), out, hint):
+        return EXIT_INTERRUPTED
+    table = tables[0]
     print_workers(Path(out))
     cases = config.cases()
     print(f"{len(cases)} cases ({len(table)} closed loops stored) in "
