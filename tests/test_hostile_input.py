@@ -360,3 +360,21 @@ def test_item15_sigterm_while_the_tables_are_written_gives_the_resume_hint(
     hint = " ".join(["rmpbench", *args, "--out", str(out), "--resume"])
     assert hint in err
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+# ------------------------------------------------- item 16: compare on a sweep folder
+
+
+def test_item16_compare_on_a_sweep_folder_says_it_takes_run_folders(tmp_path, capsys):
+    from rmpbench.store import Store
+
+    sweep = tmp_path / "sweep"
+    store = Store(sweep)
+    store.open({"kind": "sweep", "grid": {"lam": [0.0, 2.0]}}, config={}, environment={})
+    store.close()
+    for a, b in ((sweep, tmp_path / "other"), (tmp_path / "other", sweep)):
+        assert main(["compare", str(a), str(b)]) == 2
+        err = capsys.readouterr().err
+        assert f"{sweep} is a sweep folder (`rmpbench sweep`); compare takes run folders" in err
+        assert "results/sweep.parquet" in err
+        assert "rmpbench report" not in err  # it cannot make a run's tables of a sweep

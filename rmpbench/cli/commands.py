@@ -112,6 +112,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
     ``--fail-on-regression``."""
     from rmpbench.compare import compare_runs, load_run, parse_thresholds, render
 
+    for which, folder in (("a", args.a), ("b", args.b)):
+        if _is_sweep(Path(folder), []):
+            raise UsageError(
+                f"{which}: {folder} is a sweep folder (`rmpbench sweep`); compare takes run "
+                "folders (`rmpbench run`), whose timing, tracking and cross-validation tables "
+                "a sweep does not make. A sweep's results are its results/sweep.parquet, one "
+                "row per closed loop with every grid parameter a column: compare two sweeps "
+                "by reading those tables"
+            )
     try:
         thresholds = parse_thresholds(args.threshold)
         a, b = load_run(args.a), load_run(args.b)
