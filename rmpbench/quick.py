@@ -10,10 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rmpbench.data import Key, check_table, data_dir, read_toml
 from rmpbench.errors import ConfigError
-from rmpbench.scenario import Scenario, with_changes
+
+if TYPE_CHECKING:  # the command line's help reads [quick] without loading a robot
+    from rmpbench.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -59,4 +62,6 @@ def read_quick(path: Path) -> Quick:
 
 def quick_scenario(scenario: Scenario) -> Scenario:
     """``scenario`` at the quick control step."""
+    from rmpbench.scenario import with_changes
+
     return with_changes(scenario, tau=quick().tau_for(scenario))

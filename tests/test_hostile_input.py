@@ -378,3 +378,35 @@ def test_item16_compare_on_a_sweep_folder_says_it_takes_run_folders(tmp_path, ca
         assert f"{sweep} is a sweep folder (`rmpbench sweep`); compare takes run folders" in err
         assert "results/sweep.parquet" in err
         assert "rmpbench report" not in err  # it cannot make a run's tables of a sweep
+
+
+# ------------------------------------------------ item 21: help that comes from the data
+
+
+def _help(capsys, *command: str) -> str:
+    with pytest.raises(SystemExit):
+        main([*command, "--help"])
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_item21_the_help_states_the_quick_step_and_repeats_of_the_data(data, capsys):
+    set_key(data / "run" / "quick.toml", "quick", "tau", "0.05")
+    set_key(data / "run" / "default.toml", "run", "repeats", "7")
+    set_key(data / "high.toml", "preset", "success_tol", "3e-7")
+    for command in ("run", "analyze", "bench", "export"):
+        text = _help(capsys, command)
+        assert "(τ = 50 ms)" in text, command
+        assert "20 ms" not in text and "10 ms" not in text, command
+    text = _help(capsys, "run")
+    assert "7 in the compiled tier and 1 in the python-api tier" in text
+    assert "high: ‖x − x*‖∞ ≤ 3e-07" in text
+
+
+def test_item21_the_commands_quick_toml_names_take_quick(capsys):
+    text = (REAL / "run" / "quick.toml").read_text()
+    named = re.search(r"`--quick` \(rmpbench ([^)]*)\)", text).group(1)
+    commands = [c.strip() for c in named.split(",")]
+    assert commands == ["run", "export", "analyze", "bench"]
+    for command in ["sweep", *commands]:
+        takes = "--quick" in _help(capsys, command)
+        assert takes == (command in commands), command

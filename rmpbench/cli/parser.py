@@ -7,6 +7,48 @@ import argparse
 _SCENARIO_NAMES = "'all', NAME[,NAME...] from `rmpbench list scenarios`, or FILE.toml"
 
 
+def _quick_step() -> str:
+    """The quick control step as the help states it, from solvers/run/quick.toml."""
+    from rmpbench.quick import quick
+
+    try:
+        return f"τ = {quick().tau * 1e3:g} ms"
+    except ValueError as exc:  # the command that uses it says so, in one line
+        return f"the control step of solvers/run/quick.toml, unreadable here: {exc}"
+
+
+def _profile_run(name: str) -> dict:
+    """The [run] table of solvers/run/NAME.toml as written (checked when a run reads it)."""
+    from rmpbench.data import data_dir, read_toml
+
+    try:
+        return read_toml(data_dir("solvers") / "run" / f"{name}.toml").get("run", {})
+    except (OSError, ValueError):
+        return {}
+
+
+def _preset_words() -> str:
+    """The run profile's preset and its success_tol, for run --preset's help."""
+    from rmpbench.data import data_dir, read_toml
+
+    name = _profile_run("default").get("preset", "?")
+    try:
+        tol = read_toml(data_dir("solvers") / f"{name}.toml")["preset"]["success_tol"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return f"default: the run profile's, {name}"
+    return f"default: the run profile's, {name}: ‖x − x*‖∞ ≤ {tol:g}"
+
+
+def _repeats_words() -> str:
+    """The run profile's repeats per tier, for --repeats' help."""
+    run, quick = _profile_run("default"), _profile_run("quick")
+    return (
+        f"default: the run profile's, {run.get('repeats', '?')} in the compiled tier and "
+        f"{run.get('backend_repeats', '?')} in the python-api tier; with --quick "
+        f"{quick.get('repeats', '?')} and {quick.get('backend_repeats', '?')}"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``rmpbench`` parser with every command."""
     p = argparse.ArgumentParser(
@@ -66,14 +108,13 @@ def _run(sub) -> None:
         "--preset",
         default=None,
         help="accuracy preset from `rmpbench list presets`: the verdict's accuracy "
-        "(default: the run profile's, high: ‖x − x*‖∞ ≤ 1e-6)",
+        f"({_preset_words()})",
     )
     run.add_argument(
         "--repeats",
         type=int,
         default=None,
-        help="closed-loop repeats of every solver for the timing tables "
-        "(default: 5 for PLPE methods, 1 for off-the-shelf solvers)",
+        help=f"closed-loop repeats of every solver for the timing tables ({_repeats_words()})",
     )
     _engine_options(run)
     run.add_argument(
@@ -82,7 +123,8 @@ def _run(sub) -> None:
     run.add_argument(
         "--quick",
         action="store_true",
-        help="coarse control step (τ = 20 ms) and one repeat: a first look",
+        help=f"coarse control step ({_quick_step()}) and the repeats and limits of "
+        "solvers/run/quick.toml: a first look",
     )
     run.add_argument(
         "--resume", action="store_true", help="skip the cases already finished in --out"
@@ -212,7 +254,8 @@ def _bench(sub) -> None:
     bench.add_argument(
         "--quick",
         action="store_true",
-        help="the quick control step (τ = 20 ms), fewer repeats and sizes (some minutes)",
+        help=f"the quick control step ({_quick_step()}), fewer repeats and sizes "
+        "(solvers/run/bench.toml [quick]; some minutes)",
     )
     bench.add_argument(
         "--solvers",
@@ -236,7 +279,12 @@ def _analyze(sub) -> None:
         default="four_petals,five_star,five_star_joint5_limit,four_petals_joint5_limit",
         help="scenarios for convergence, Theorem 3 and the stress study",
     )
-    ana.add_argument("--quick", action="store_true", help="τ = 10 ms and shorter caps")
+    ana.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"the quick control step ({_quick_step()}) and the shorter caps of "
+        "solvers/run/analysis.toml [quick]",
+    )
     ana.add_argument("--out", default="reports/analysis", help="output folder")
 
 
@@ -253,6 +301,8 @@ def _export(sub) -> None:
         "--stride", type=int, default=1, help="keep every K-th control step (default: 1)"
     )
     exp.add_argument(
-        "--quick", action="store_true", help="the coarse control step of `run --quick`"
+        "--quick",
+        action="store_true",
+        help=f"the coarse control step of `run --quick` ({_quick_step()})",
     )
     exp.add_argument("--out", required=True, help="output folder")
