@@ -31,6 +31,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import qpsolvers
 
+from rmpbench.errors import ConfigError
 from rmpbench.presets import available_presets, load_preset
 from rmpbench.reference import reference_qp
 from rmpbench.scenario import Scenario, load_scenario
@@ -109,7 +110,8 @@ def export_streams(
     Args:
         scenarios: packaged scenario names or paths to .toml files (a path's stem names it).
         out: the output folder (created; a previous export's problem files in it are
-            replaced).
+            replaced); never a run's or sweep's folder (refused: its results/ would mix with
+            qpbenchmark's).
         stride: keep every ``stride``-th control step of each stream.
         quick: use the control step of ``rmpbench run --quick`` (solvers/run/quick.toml).
 
@@ -117,16 +119,17 @@ def export_streams(
         The path of the generated test-set file, ``out/rmp_streams.py``.
 
     Raises:
-        ValueError: no scenario, an unknown scenario, stride < 1, or two scenarios whose
-            sanitised names collide.
+        ValueError: no scenario, an unknown scenario, stride < 1, two scenarios whose
+            sanitised names collide, or ``out`` a run's or sweep's folder (a ConfigError).
         rmpbench.reference.ReferenceFailure: a step whose optimum cannot be verified.
     """
     if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
         raise ValueError(f"stride: must be an integer ≥ 1, got {stride!r}")
     if not scenarios:
         raise ValueError("scenarios: at least one scenario is needed")
-    loaded, names = _loaded(scenarios, quick)
     out = Path(out)
+    _refuse_run_folder(out)
+    loaded, names = _loaded(scenarios, quick)
     problems_dir = out / "problems"
     problems_dir.mkdir(parents=True, exist_ok=True)
     _clear_previous(out)
@@ -154,6 +157,19 @@ def export_streams(
         _readme(names, stride, quick, taus, len(rows), optima.name), encoding="utf-8"
     )
     return test_set
+
+
+def _refuse_run_folder(out: Path) -> None:
+    """Refuse ``out`` when it is a run's or a sweep's folder: the test set and qpbenchmark's
+    results/ would mix with the run's own results/ and report."""
+    marks = [name for name in ("cases", "settings.json") if (out / name).exists()]
+    if marks:
+        raise ConfigError(
+            f"out: {out} is the folder of a run or sweep (it holds {' and '.join(marks)}); "
+            "export writes a qpbenchmark test set (problems/, rmp_streams.py, optima.parquet, "
+            "README.md, and qpbenchmark's results/) that would mix with that run's results; "
+            f"give the test set a folder of its own, e.g. --out {out / 'qpbenchmark'}"
+        )
 
 
 def _clear_previous(out: Path) -> None:

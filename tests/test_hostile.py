@@ -703,13 +703,18 @@ def test_item23_export_into_a_run_folder_does_not_call_its_tables_qpbenchmark_re
     folder = tmp_path / "run"
     shutil.copytree(tiny_run, folder)
     scenario = tiny_toml(tmp_path)
+    before = _tree(folder)
+    with pytest.raises(ValueError, match="is the folder of a run or sweep"):  # #28 item 22
+        export_streams([str(scenario)], folder, stride=5, quick=True)
+    assert _tree(folder) == before
+    target = folder / "qpbenchmark"  # a folder of its own, as the message advises
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        export_streams([str(scenario)], folder, stride=5, quick=True)
-    assert (folder / "results" / "timing.csv").is_file()  # its own tables left alone
-    (folder / "results" / "rmp_streams.csv").write_text("problem,solver\n")
+        export_streams([str(scenario)], target, stride=5, quick=True)
+    assert (folder / "results" / "timing.csv").is_file()  # the run's tables left alone
+    (target / "results" / "rmp_streams.csv").write_text("problem,solver\n")
     with pytest.warns(UserWarning, match="earlier qpbenchmark run of this test set"):
-        export_streams([str(scenario)], folder, stride=5, quick=True)
+        export_streams([str(scenario)], target, stride=5, quick=True)
 
 
 # ---------------------------------------------- item 25: the console's workers table

@@ -410,3 +410,22 @@ def test_item21_the_commands_quick_toml_names_take_quick(capsys):
     for command in ["sweep", *commands]:
         takes = "--quick" in _help(capsys, command)
         assert takes == (command in commands), command
+
+
+# ---------------------------------------------------- item 22: export into a run folder
+
+
+def test_item22_export_into_a_run_folder_is_refused_and_writes_nothing(tmp_path, capsys):
+    from rmpbench.store import Store
+
+    run = tmp_path / "run"
+    store = Store(run)
+    store.open({"kind": "run"}, config={}, environment={})
+    store.close()
+    before = sorted(p.relative_to(run) for p in run.rglob("*"))
+    assert main(["export", "--scenarios", "four_petals", "--out", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert f"out: {run} is the folder of a run or sweep (it holds cases and settings.json)" in err
+    assert f"--out {run / 'qpbenchmark'}" in err
+    assert sorted(p.relative_to(run) for p in run.rglob("*")) == before
+    assert "a run's or sweep's folder is refused" in _help(capsys, "export")

@@ -305,4 +305,10 @@ def _export(sub) -> None:
         action="store_true",
         help=f"the coarse control step of `run --quick` ({_quick_step()})",
     )
-    exp.add_argument("--out", required=True, help="output folder")
+    exp.add_argument(
+        "--out",
+        required=True,
+        help="output folder: a new one or a previous export's (its problem files are "
+        "replaced); a run's or sweep's folder is refused, as qpbenchmark's results/ would mix "
+        "with the run's",
+    )
