@@ -18,13 +18,13 @@ analysis.md); a run folder that holds them gets the analysis section in its repo
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from rmpbench.data import data_dir, read_toml
+from rmpbench.data import Key, check_table, check_tables, data_dir, read_toml
 from rmpbench.plpe.form import dense_rule, plpe_form
 from rmpbench.plpe.methods import METHODS
 from rmpbench.presets import load_preset
@@ -61,20 +61,46 @@ class AnalysisPlan:
     efficiency_repeats: int
 
 
+def _scenario_names() -> list[str]:
+    from rmpbench.scenario import available_scenarios
+
+    return available_scenarios()
+
+
+_COUNT = Key(int, 1)
+_NAMES = Key(list, item=str, choices=_scenario_names)
+#: What each key of a table of solvers/run/analysis.toml admits (λ, κ ≥ 0; tol, τ [s] > 0).
+_PLAN_KEYS = {
+    "representative_steps": _COUNT,
+    "convergence_iterations": _COUNT,
+    "theorem3_iterations": _COUNT,
+    "paper_paths": _NAMES,
+    "lambdas": Key(list, 0.0, item=float),
+    "accuracy_tols": Key(list, 0.0, open_low=True, item=float),
+    "accuracy_taus": Key(list, 0.0, open_low=True, item=float, unit="s"),
+    "accuracy_kappas": Key(list, 0.0, item=float),
+    "stress_solvers": Key(list, item=str),
+    "stress_stride": _COUNT,
+    "m3_repeats": _COUNT,
+    "m3_methods": Key(list, item=str),
+    "structured_streams": _NAMES,
+    "efficiency_repeats": _COUNT,
+}
+
+
 def analysis_plan(quick: bool = False) -> AnalysisPlan:
     """The ``[full]`` or ``[quick]`` table of solvers/run/analysis.toml.
 
     Raises:
-        ValueError: the table lacks a key or has one it should not (named with the file).
+        ConfigError: the table lacks a key or has one it should not, or a value is out of
+            range (named with the file, the key and the value).
     """
     path = data_dir("solvers") / "run" / "analysis.toml"
     table = "quick" if quick else "full"
-    raw = read_toml(path).get(table, {})
-    names = {f.name for f in fields(AnalysisPlan)}
-    if set(raw) != names:
-        missing, unknown = sorted(names - set(raw)), sorted(set(raw) - names)
-        raise ValueError(f"{path}: [{table}] missing {missing}, unknown {unknown}")
-    return AnalysisPlan(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    raw = read_toml(path)
+    check_tables(str(path), raw, ("full", "quick"))
+    plan = check_table(str(path), table, raw.get(table, {}), _PLAN_KEYS, required=_PLAN_KEYS)
+    return AnalysisPlan(**{k: tuple(v) if isinstance(v, list) else v for k, v in plan.items()})
 
 
 def representative(stream: SubproblemStream, count: int = 3) -> list[int]:

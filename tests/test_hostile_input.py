@@ -429,3 +429,24 @@ def test_item22_export_into_a_run_folder_is_refused_and_writes_nothing(tmp_path,
     assert f"--out {run / 'qpbenchmark'}" in err
     assert sorted(p.relative_to(run) for p in run.rglob("*")) == before
     assert "a run's or sweep's folder is refused" in _help(capsys, "export")
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "valid"),
+    [
+        ("stress_stride", "0", "an integer ≥ 1"),
+        ("accuracy_taus", "[0.01, -0.001]", "each item a number > 0 [s]"),
+        ("lambdas", "[-1.0]", "each item a number ≥ 0"),
+        ("paper_paths", '["four_petals", "nope"]', "one of five_star"),
+    ],
+)
+def test_item13_analysis_toml_values_are_checked_when_read(data, key, value, valid):
+    from rmpbench.analysis import analysis_plan
+    from rmpbench.errors import ConfigError
+
+    path = data / "run" / "analysis.toml"
+    set_key(path, "quick", key, value)
+    with pytest.raises(ConfigError) as info:
+        analysis_plan(quick=True)
+    assert f"{path}: [quick] {key} = " in str(info.value) and valid in str(info.value)
+    assert analysis_plan(quick=False)  # the other table is untouched
