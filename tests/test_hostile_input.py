@@ -253,7 +253,7 @@ def test_item19_a_name_is_shown_as_it_is_in_a_line_a_cell_and_a_code_span(name):
     import pandas as pd
 
     from rmpbench.report.markdown import _md
-    from rmpbench.report.text import md_code, md_text
+    from rmpbench.text import md_code, md_text
 
     expected = name.replace("\x1b[31m", "").replace("\x1b[0m", "")
     line, code = _shown(f"- on the stream only: {md_text(name)}\n- the fastest is {md_code(name)}")

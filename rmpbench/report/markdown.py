@@ -14,9 +14,9 @@ from rmpbench.report import figures
 from rmpbench.report.front import fig_fronts
 from rmpbench.report.html import write_html
 from rmpbench.report.overview import Overview, front_table, legend, overview, ranking_table
-from rmpbench.report.text import md_code, md_text, strip_control
 from rmpbench.results import Results, load, write_results, xval_steps_table
 from rmpbench.tables import one_host, paper_comparison
+from rmpbench.text import md_code, md_text, strip_control
 from rmpbench.verdict import main_point
 from rmpbench.words import TIERS
 

@@ -5,6 +5,9 @@ hold Markdown or HTML (``<b>``, a backtick, ``*``). :func:`strip_control` remove
 control characters (tables and CSV files get the text without them); :func:`md_text` and
 :func:`md_code` write a string as Markdown that shows it exactly as it is, escaped once:
 report.html renders report.md with raw HTML off, so nothing is escaped a second time.
+
+It imports nothing of rmpbench, so that the model (rmpbench.verdict writes the verdict's
+sentences) and the renderers (rmpbench.report) use the one definition.
 """
 
 from __future__ import annotations
