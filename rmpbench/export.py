@@ -70,7 +70,7 @@ def safe_name(name: str) -> str:
     """``name`` with every character outside [A-Za-z0-9_] replaced by "_"."""
     out = re.sub(r"[^A-Za-z0-9_]", "_", name)
     if not out:
-        raise ValueError(f"scenario: name {name!r} has no usable character")
+        raise ConfigError(f"scenario: name {name!r} has no usable character")
     return out
 
 
@@ -95,7 +95,7 @@ def _loaded(scenarios: list[str], quick: bool) -> tuple[list[Scenario], list[str
     seen: dict[str, str] = {}
     for given, safe in zip(scenarios, names, strict=True):
         if safe in seen:
-            raise ValueError(
+            raise ConfigError(
                 f"scenarios: {seen[safe]!r} and {given!r} are both exported as {safe!r}"
             )
         seen[safe] = str(given)
@@ -124,9 +124,9 @@ def export_streams(
         rmpbench.reference.ReferenceFailure: a step whose optimum cannot be verified.
     """
     if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
-        raise ValueError(f"stride: must be an integer ≥ 1, got {stride!r}")
+        raise ConfigError(f"stride: must be an integer ≥ 1, got {stride!r}")
     if not scenarios:
-        raise ValueError("scenarios: at least one scenario is needed")
+        raise ConfigError("scenarios: at least one scenario is needed")
     out = Path(out)
     _refuse_run_folder(out)
     loaded, names = _loaded(scenarios, quick)

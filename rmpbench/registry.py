@@ -195,7 +195,9 @@ def register(solver: Solver, *, replace: bool = False) -> None:
     check_solver_name(solver.name)
     _ensure()
     if solver.name in _REGISTRY and not replace:
-        raise ValueError(f"solver: {solver.name!r} is already registered")
+        raise NameRefused(
+            f"solver: {solver.name!r} is already registered (pass replace=True to replace it)"
+        )
     _REGISTRY[solver.name] = solver
     ADDED.add(solver.name)
 
