@@ -450,3 +450,59 @@ def test_item13_analysis_toml_values_are_checked_when_read(data, key, value, val
         analysis_plan(quick=True)
     assert f"{path}: [quick] {key} = " in str(info.value) and valid in str(info.value)
     assert analysis_plan(quick=False)  # the other table is untouched
+
+
+_SELECTOR_PLUGINS = """
+class Named:
+    family = "plugin"
+
+    def __init__(self, name):
+        self.name = name
+
+    def solve(self, qp, settings, warm_start=None):
+        raise AssertionError
+
+
+def all_():
+    return Named("all")
+
+
+def comma():
+    return Named("a,b")
+
+
+def c_prefix():
+    return Named("c:evil")
+"""
+
+
+def test_item18_plugins_named_like_a_selector_are_listed_with_the_reason(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "rmpbench_selectors.py").write_text(_SELECTOR_PLUGINS)
+    info = site / "rmpbench_selectors-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: rmpbench-selectors\nVersion: 0.1\n"
+    )
+    (info / "entry_points.txt").write_text(
+        "[rmpbench.solvers]\nsel-all = rmpbench_selectors:all_\n"
+        "sel-comma = rmpbench_selectors:comma\nsel-cprefix = rmpbench_selectors:c_prefix\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), *sys.path]))
+    listing = subprocess.run([sys.executable, "-m", "rmpbench.cli", "list", "solvers"],
+                             capture_output=True, text=True, env=env, check=False)  # fmt: skip
+    assert listing.returncode == 0, listing.stderr[-2000:]
+    lines = listing.stdout.splitlines()
+    for entry, why in (
+        ("sel-all", "--solvers takes 'all' for a group"),
+        ("sel-comma", "the separator of --solvers' list"),
+        ("sel-cprefix", "--solvers reads c:PATH as a C-ABI library"),
+    ):
+        line = next(x for x in lines if x.split()[:1] == [entry])
+        assert "not available" in line and why in line, line
+    assert not any(x.split()[0] in ("all", "a,b", "c:evil") for x in lines if x.strip())
