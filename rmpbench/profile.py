@@ -163,6 +163,7 @@ def run_config(
         )  # fmt: skip
     if front:
         sets += _front_sets(prof.front, names, loop)
+    check_backend_settings(sets, settings.preset)
     return RunConfig(
         scenarios=scenarios,
         case_sets=sets,
@@ -174,6 +175,31 @@ def run_config(
         worker_timeout=worker_timeout,
         scenario_files=chosen.scenario_files,
     )
+
+
+def check_backend_settings(sets: list[CaseSet], preset: str) -> None:
+    """Check the settings each preset of the run gives each of its solvers (its
+    ``[backends.NAME]`` or ``[plpe]`` table) against what the solver takes, before any case.
+
+    Raises:
+        ConfigError: naming the preset's file, the solver and the setting.
+    """
+    from rmpbench.presets import load_preset
+    from rmpbench.settings import check_settings
+
+    for case_set in sets:
+        for point in case_set.points:
+            spec = load_preset(point.preset(preset))
+            for name in dict.fromkeys(case_set.loop_solvers + case_set.xval_solvers):
+                solver = get_solver(name)
+                takes = getattr(solver, "spec", None)
+                if takes is None:
+                    continue
+                try:
+                    check_settings(name, takes, spec.settings_for(name, solver.family))
+                except ValueError as exc:
+                    table = "plpe" if solver.family == Family.PLPE else f"backends.{name}"
+                    raise ConfigError(f"preset {spec.name!r}, [{table}]: {exc}") from None
 
 
 def _front_sets(front: dict[str, Any], scenarios: tuple[str, ...], loop: tuple[str, ...]):

@@ -506,3 +506,13 @@ def test_item18_plugins_named_like_a_selector_are_listed_with_the_reason(tmp_pat
         line = next(x for x in lines if x.split()[:1] == [entry])
         assert "not available" in line and why in line, line
     assert not any(x.split()[0] in ("all", "a,b", "c:evil") for x in lines if x.strip())
+
+
+def test_item13_a_backend_setting_out_of_range_is_refused_before_any_case(data, tmp_path, capsys):
+    path = data / "high.toml"
+    text = path.read_text()
+    start = text.index("[backends.osqp-compiled]")
+    path.write_text(text[:start] + text[start:].replace("eps_abs = 1e-9", "eps_abs = -1e-9", 1))
+    err = _run_refused(tmp_path, capsys, "--solvers", "osqp-compiled", "--no-front")
+    assert "preset 'high', [backends.osqp-compiled]: osqp-compiled: setting 'eps_abs'" in err
+    assert "-1e-09" in err
