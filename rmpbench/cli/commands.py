@@ -29,10 +29,11 @@ def cmd_list(args: argparse.Namespace) -> int:
     elif args.what == "solvers":
         from rmpbench.registry import PLUGINS, UNAVAILABLE, available_solvers, get_solver
 
-        for item in filter(None, (x.strip() for x in (args.solvers or "").split(","))):
+        items = [x.strip() for x in (args.solvers or "").split(",") if x.strip()]
+        for i, item in enumerate(items):
             if not item.startswith(C_LIBRARY):
                 raise UsageError(f"--solvers: {item!r}: list takes c:PATH[:PREFIX] libraries")
-            register_c_library(item)  # a refused one is listed with its reason
+            register_c_library(item, items[i + 1 :])  # a refused one is listed with its reason
         for name in available_solvers():
             entry = get_solver(name)
             origin = f"  (plug-in from {PLUGINS[name]})" if name in PLUGINS else ""
@@ -111,6 +112,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
     ``--fail-on-regression``."""
     from rmpbench.compare import compare_runs, load_run, parse_thresholds, render
 
+    for which, folder in (("a", args.a), ("b", args.b)):
+        if _is_sweep(Path(folder), []):
+            raise UsageError(
+                f"{which}: {folder} is a sweep folder (`rmpbench sweep`); compare takes run "
+                "folders (`rmpbench run`), whose timing, tracking and cross-validation tables "
+                "a sweep does not make. A sweep's results are its results/sweep.parquet, one "
+                "row per closed loop with every grid parameter a column: compare two sweeps "
+                "by reading those tables"
+            )
     try:
         thresholds = parse_thresholds(args.threshold)
         a, b = load_run(args.a), load_run(args.b)

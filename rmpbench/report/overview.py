@@ -12,6 +12,7 @@ import pandas as pd
 
 from rmpbench.front import EXACT
 from rmpbench.report.figures import short_name
+from rmpbench.text import md_code, strip_control
 from rmpbench.verdict import FAIL_US, SHIFT_US, TierVerdict, Verdict, structured_floor
 from rmpbench.words import TIERS, Family, Tier
 
@@ -30,15 +31,9 @@ def family_note(family: str | None) -> str:
 
 
 def code(name: str, markdown: bool = True) -> str:
-    """``name`` as a Markdown code span that no character of it can break (a backtick in
-    the name takes a longer fence; HTML in it is shown, not rendered), or as it is."""
-    if not markdown:
-        return name
-    name = " ".join(name.split())
-    runs = [len(r) for r in "".join(ch if ch == "`" else " " for ch in name).split()]
-    fence = "`" * (max(runs, default=0) + 1)
-    pad = " " if name.startswith("`") or name.endswith("`") else ""
-    return f"{fence}{pad}{name}{pad}{fence}"
+    """``name`` as a Markdown code span that no character of it can break
+    (:func:`rmpbench.text.md_code`), or as plain text without control characters."""
+    return md_code(name) if markdown else strip_control(name)
 
 
 def _ratio(x: float) -> str:
