@@ -300,3 +300,12 @@ def test_the_front_places_a_loose_point_at_its_measured_error():
     assert f.loc["exact", "on_front"]
     assert f.loc["holey", "missing"] == 3 and not f.loc["holey", "on_front"]
     assert not f.loc["broken", "clean"] and not f.loc["broken", "on_front"]
+
+
+def test_a_name_with_backticks_or_html_cannot_break_the_verdicts_code_span():
+    from markdown_it import MarkdownIt
+
+    t, tr, xv = _tables({"a`b<i>": (0.1, {}), "c": (0.2, {"s0": 0.5})})
+    (line,) = verdict_lines({"compiled": ranking(t, tr, xv, "compiled", ACC)}, ACC, 7)
+    html = MarkdownIt("commonmark", {"html": False}).renderInline(line)
+    assert "<code>a`b&lt;i&gt;</code>" in html and "<i>" not in html
