@@ -218,6 +218,7 @@ def _loop_row(tr: Trajectory, total_steps: int) -> dict[str, Any]:
     known = np.isfinite(internal)
     # the solver's own clock summed over the steps it timed (NaN where it has no clock)
     row["internal_total"] = float(np.sum(internal[known])) if known.all() else np.nan
+    row["clock"] = tr.extras.get("clock")  # whose clock it is (rmpbench.words.Clock)
     row.update({f"internal_{k}": v for k, v in percentiles(internal).items()})
     row["status"] = case_status(tr.status)
     row["message"] = tr.message

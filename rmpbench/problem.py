@@ -139,7 +139,10 @@ class Solution:
         iterations: iterations used, where the solver reports them (else None).
         wall_time: wall time of the solver call [s], wrapper included.
         build_time: time to build the solver's own problem [s], where known.
-        solve_time: time inside the solver [s], where known; excludes wrapper overhead.
+        solve_time: time inside the solver [s], where known; excludes wrapper overhead when
+            ``clock`` is "solver".
+        clock: whose clock ``solve_time`` is (:class:`rmpbench.words.Clock`: "solver", the
+            solver's own timer; "wrapper", a timer around its call), None without a time.
         U: final PLPE vector [x; ς] (n+m,), usable as the next warm start.
         residual: the method's own stopping quantity (‖e(U)‖₂ for PLPE methods), where known.
         extras: further detail, e.g. the scaled KKT residuals of the optimality check.
@@ -157,6 +160,7 @@ class Solution:
     U: np.ndarray | None = None
     residual: float | None = None
     extras: dict = field(default_factory=dict)
+    clock: str | None = None
 
     def __post_init__(self) -> None:
         try:

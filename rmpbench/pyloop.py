@@ -17,6 +17,7 @@ from rmpbench.problem import QP, Solution
 from rmpbench.registry import solve_qp
 from rmpbench.scheme import build_step
 from rmpbench.status import Status
+from rmpbench.words import Clock
 
 
 def python_loop(
@@ -32,13 +33,15 @@ def python_loop(
     preset: str,
     settings: dict,
     time_limit: float | None,
+    clocks: set[str] | None = None,
 ) -> str:
     """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called
     from Python each step. ``internal_s`` (N,) receives the solver's own solve time [s]
     (NaN where it has none), ``dual_out`` (N, m) the equality multiplier ς of each step's
     answer (NaN where the solver gives none), for the check after the loop
     (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
-    The loop acts on the solver's own verdict, as the compiled loop does.
+    The loop acts on the solver's own verdict, as the compiled loop does. ``clocks``, when
+    given, receives whose clock each internal time was (:class:`rmpbench.words.Clock`).
     Returns the first failure's message ("" when every step was solved)."""
     N = r_d.shape[0] - 1
     n, m = robot.q0.shape[0], r_d.shape[1]
@@ -64,6 +67,8 @@ def python_loop(
         sol = solve_qp(solver, qp, preset=preset, warm_start=previous, verify=False, **settings)
         out.step_ns[k] = round(sol.wall_time * 1e9)  # the solver's call, not rmpbench's checks
         internal_s[k] = np.nan if sol.solve_time is None else sol.solve_time
+        if clocks is not None and sol.solve_time is not None:
+            clocks.add(sol.clock or Clock.WRAPPER)
         out.status[k] = sol.status
         out.iterations[k] = -1 if sol.iterations is None else sol.iterations
         if sol.solved and sol.x is not None:

@@ -23,7 +23,7 @@ from rmpbench.words import CaseStatus
 _TEXT_FIELDS = frozenset(
     {"key", "kind", "scenario", "solver", "tier", "status", "message", "fingerprint", "host",
      "cpu", "worker", "record", "rmpbench_version", "git_commit", "finished",
-     "numba_cache_dir", "traceback"}
+     "numba_cache_dir", "traceback", "clock"}
 )  # fmt: skip
 _INTEGER_FIELDS = frozenset(
     {"repeat", "pid", "cores", "steps", "problems", "failed_steps", "iterations_max"}

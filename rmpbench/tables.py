@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from rmpbench.plpe.methods import METHODS
-from rmpbench.words import Tier
+from rmpbench.words import Clock, Tier
 
 
 def _order(solvers) -> list[str]:
@@ -43,6 +43,9 @@ def solver_internal_rows(loops: pd.DataFrame) -> pd.DataFrame:
         if f"internal_{q}" in rows:
             rows[f"latency_{q}"] = rows[f"internal_{q}"]
     rows["tier"] = str(Tier.SOLVER_INTERNAL)
+    # whose clock (rmpbench.words.Clock); a record without one predates the label: its
+    # time may be a wrapper's, so it is labelled so
+    rows["clock"] = rows["clock"].fillna(Clock.WRAPPER) if "clock" in rows else str(Clock.WRAPPER)
     return rows
 
 
@@ -52,9 +55,11 @@ def timing_table(df: pd.DataFrame) -> pd.DataFrame:
 
     Tiers: "compiled" (the whole loop compiled, no Python per step), "python-api" (one
     solve_qp call per step from Python; the loop's wall time), and "solver-internal" (the
-    sum of the solver's own per-step solve times in the python-api runs, where it keeps a
-    clock). Times are comparable only within a tier. ``sampled``: the loop ran its first
-    ``steps`` of ``steps_total`` only (its projected time exceeded the run's budget).
+    sum of the solver's per-step solve times in the python-api runs, where it has them;
+    ``clock`` says whose: "solver", the solver's own timer, or "wrapper", a timer around
+    its call where it reports none). Times are comparable only within a tier. ``sampled``:
+    the loop ran its first ``steps`` of ``steps_total`` only (its projected time exceeded
+    the run's budget).
     """
     tr = _kind(df, "track")
     if tr.empty:
@@ -64,7 +69,10 @@ def timing_table(df: pd.DataFrame) -> pd.DataFrame:
         tr = tr[tr["timed"].fillna(True).astype(bool)]
     if tr.empty:
         return pd.DataFrame()
-    both = pd.concat([tr, solver_internal_rows(tr)], ignore_index=True)
+    loops = tr.drop(columns=["clock"], errors="ignore")  # a clock labels solver-internal rows
+    both = pd.concat([loops, solver_internal_rows(tr)], ignore_index=True)
+    if "clock" not in both:
+        both["clock"] = None
     both["per_step"] = both["total_time"] / both["steps"]
     for col in ("steps_total", "sampled"):
         if col not in both:
@@ -82,9 +90,19 @@ def timing_table(df: pd.DataFrame) -> pd.DataFrame:
             "steps": g["steps"].first(),
             "steps_total": g["steps_total"].first(),
             "sampled": g["sampled"].agg(lambda v: bool(np.any(v.fillna(False).astype(bool)))),
+            "clock": g["clock"].agg(_one_clock),
         }
     ).reset_index()
     return _sorted(_host_last(out))
+
+
+def _one_clock(clocks: pd.Series) -> str | None:
+    """The clock of a solver-internal row over its repeats ("wrapper" when any repeat's
+    was), None on the rows of the other tiers."""
+    seen = set(clocks.dropna())
+    if not seen:
+        return None
+    return str(Clock.SOLVER) if seen == {Clock.SOLVER} else str(Clock.WRAPPER)
 
 
 def one_host(table: pd.DataFrame) -> pd.DataFrame:

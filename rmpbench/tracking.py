@@ -30,7 +30,7 @@ from rmpbench.registry import get_solver
 from rmpbench.scenario import Scenario, load_scenario
 from rmpbench.status import Status
 from rmpbench.verify import relabel_note, verify_steps
-from rmpbench.words import Tier
+from rmpbench.words import Clock, Tier
 
 #: Timing tiers: how a time was measured (see rmpbench.words.Tier).
 COMPILED = Tier.COMPILED
@@ -58,7 +58,8 @@ class Trajectory:
         failed: True when any step was not solved.
         message: the first failure's message, if any.
         extras: "residuals" (N, 5): the check of each answer labelled solved (columns
-            rmpbench.verify.RESIDUALS; NaN on the other steps).
+            rmpbench.verify.RESIDUALS; NaN on the other steps); "clock" (python-api runs):
+            whose clock internal_time is (:func:`loop_clock`).
     """
 
     scenario: str
@@ -189,6 +190,7 @@ def track(
     out = loop_output(N, n, m)
     internal = np.full(N, np.nan)
     dual = None  # the compiled loop keeps no dual: the check fits it
+    clocks: set[str] = set()
     message = ""
     if tier == COMPILED:
         total = _run_compiled(entry.state, scenario, merged, r_d, rdot_d, out, warm, record_times)
@@ -196,6 +198,7 @@ def track(
         if not warm:
             raise ValueError("warm: a python-api loop is always warm-started")
         loop_settings = {"preset": preset, "settings": settings, "time_limit": time_limit}
+        loop_settings["clocks"] = clocks
         dual = np.full((N, m), np.nan)
         total, message = _run_python_api(
             entry.name, scenario, r_d, rdot_d, out, internal, dual, **loop_settings
@@ -204,7 +207,17 @@ def track(
     run = {"scenario": scenario.name, "solver": entry.name, "preset": preset, "tier": tier}
     traj = _trajectory(run, scenario.robot, t, r_d, out, internal, total, message)
     traj.extras["residuals"] = residuals
+    if tier != COMPILED:  # whose clock internal_time is: "wrapper" when any step's was
+        traj.extras["clock"] = loop_clock(clocks)
     return traj
+
+
+def loop_clock(clocks: set[str]) -> str | None:
+    """The clock of a loop's internal times (:class:`rmpbench.words.Clock`) from its steps'
+    clocks: "solver" only when every timed step was the solver's own; None with none."""
+    if not clocks:
+        return None
+    return str(Clock.SOLVER) if clocks == {Clock.SOLVER} else str(Clock.WRAPPER)
 
 
 def _checked(scenario: Scenario, spec, t, r_d, rdot_d, out, dual, message: str):

@@ -6,7 +6,8 @@
   called), never a tier: a solver of family ``c-library`` or ``plpe`` runs in the
   ``compiled`` tier *and* in the ``python-api`` tier;
 - :class:`CaseStatus`: what became of one case of a run (a closed loop, a pass over a
-  stream), beside :class:`rmpbench.status.Status`, what became of one solve.
+  stream), beside :class:`rmpbench.status.Status`, what became of one solve;
+- :class:`Clock`: whose clock a solver-internal time was read from.
 
 They are ``StrEnum`` s: a member equals its value ("compiled" == Tier.COMPILED), so tables
 keep plain strings and code compares with members.
@@ -79,3 +80,18 @@ class CaseStatus(StrEnum):
     TIME_LIMIT = "time_limit"
     ERROR = "error"
     NOT_APPLICABLE = "n/a"
+
+
+class Clock(StrEnum):
+    """Whose clock a solver-internal time (``Solution.solve_time``) was read from.
+
+    - SOLVER: the solver's own timer, as the solver reports it (Clarabel's ``solve_time``,
+      OSQP's, PIQP's and ProxQP's ``info.run_time``, HiGHS's run clock, DAQP's and SCS's
+      setup and solve times);
+    - WRAPPER: a timer around the solver's call (qpsolvers' or rmpbench's), where the solver
+      reports no time of its own: it holds the binding's overhead too, so it is never ranked
+      beside a SOLVER clock.
+    """
+
+    SOLVER = "solver"
+    WRAPPER = "wrapper"

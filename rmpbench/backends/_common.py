@@ -52,9 +52,11 @@ def answer(
     iterations: int | None = None,
     build_time: float | None = None,
     solve_time: float | None = None,
+    clock: str | None = None,
 ) -> Solution:
     """The Solution of a backend's call: SOLVED with x when the backend ``found`` a finite
-    x, else :func:`not_found` (which tells an infeasible problem apart by an LP)."""
+    x, else :func:`not_found` (which tells an infeasible problem apart by an LP); ``clock``
+    says whose clock ``solve_time`` is (:class:`rmpbench.words.Clock`)."""
     if not found or x is None or not np.all(np.isfinite(x)):
         return not_found(name, qp, message, start)
     return Solution(
@@ -67,6 +69,7 @@ def answer(
         wall_time=wall,
         build_time=build_time,
         solve_time=solve_time,
+        clock=clock if solve_time is not None else None,
     )
 
 

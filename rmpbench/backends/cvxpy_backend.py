@@ -12,6 +12,7 @@ from rmpbench.backends.settings_specs import library_spec
 from rmpbench.problem import QP, Solution
 from rmpbench.settings import SettingSpec
 from rmpbench.status import Status
+from rmpbench.words import Clock
 
 #: cvxpy solvers registered as "cvxpy-<name>" when installed.
 CVXPY_SOLVERS = ("CLARABEL", "OSQP")
@@ -59,7 +60,8 @@ class CvxpyBackend:
             dual=None if dual is None else -np.asarray(dual, dtype=np.float64),
             iterations=None if stats.num_iters is None else int(stats.num_iters),
             build_time=stats.setup_time,
-            solve_time=stats.solve_time,
+            solve_time=stats.solve_time,  # the solver's own time, as cvxpy reads it
+            clock=Clock.SOLVER,
         )
         if problem.status == "optimal_inaccurate" and sol.solved:
             sol.status = Status.INACCURATE  # cvxpy's own verdict

@@ -18,6 +18,7 @@ import numpy as np
 from rmpbench.backends._common import answer, paper_dual, primal_start, raised
 from rmpbench.backends.settings_specs import library_spec
 from rmpbench.problem import QP, Solution
+from rmpbench.words import Clock
 
 
 class DaqpNative:
@@ -54,7 +55,9 @@ class DaqpNative:
             dual=paper_dual(np.asarray(info["lam"])[n:], m),
             iterations=int(info["iterations"]),
             build_time=float(info["setup_time"]),
-            solve_time=float(info["solve_time"]),
+            # DAQP's own clock: its setup (factorisations of this call) and its solve
+            solve_time=float(info["setup_time"]) + float(info["solve_time"]),
+            clock=Clock.SOLVER,
         )
 
 
@@ -167,7 +170,9 @@ class OsqpNative:
             dual=paper_dual(res.y, qp.m),
             iterations=int(info.iter),
             build_time=float(getattr(info, "update_time", 0.0) or getattr(info, "setup_time", 0.0)),
-            solve_time=float(info.solve_time),
+            # OSQP's own clock for the call: setup or update, solve and polish
+            solve_time=float(info.run_time),
+            clock=Clock.SOLVER,
         )
 
 
@@ -231,10 +236,11 @@ class ProxqpNative:
             wall=wall,
             dual=paper_dual(res.y, qp.m),
             iterations=int(res.info.iter),
-            # ProxQP times itself only with settings.compute_timings, which slows every call;
-            # without it it reports 0, which is recorded as unknown
+            # ProxQP times itself [µs] only with settings.compute_timings (the presets set it);
+            # without it it reports 0, and the time is the wrapper's around init/update and solve
             build_time=float(res.info.setup_time) * 1e-6 or None,
-            solve_time=float(res.info.solve_time) * 1e-6 or None,
+            solve_time=float(res.info.run_time) * 1e-6 or wall,
+            clock=Clock.SOLVER if res.info.run_time > 0 else Clock.WRAPPER,
         )
 
 

@@ -24,6 +24,7 @@ from rmpbench.errors import RmpbenchError
 from rmpbench.problem import QP, Solution
 from rmpbench.settings import SettingSpec, check_settings
 from rmpbench.status import Status
+from rmpbench.words import Clock
 
 #: make_state(n, m, settings, H, warm) -> a registered state; H None means H = I.
 StateFactory = Callable[..., Any]
@@ -106,6 +107,7 @@ class CompiledSolver:
             iterations=int(iterations) if iterations >= 0 else None,
             wall_time=elapsed,
             solve_time=internal if np.isfinite(internal) else None,
+            clock=Clock.SOLVER if np.isfinite(internal) else None,  # the library's own clock
             U=U if usable else None,
             residual=float(info[INFO_RESIDUAL]) if np.isfinite(info[INFO_RESIDUAL]) else None,
         )
