@@ -1,0 +1,89 @@
+"""Each solver configured for the test it faces: at every preset, every off-the-shelf
+solver's own stopping test implies rmpbench's check, so that it passes the preset's check
+(status solved and ‖x − x*‖∞ ≤ success_tol against the verified optimum) on ≥ 99.9 % of the
+QPs of the joint-limit streams. The streams' hard QPs are kept whole (the neighbourhood of
+step 1215 of five_star_joint5_limit, where the optimum sits on ub₅ = 0.012 with a multiplier
+of 1.5e-6: an interior-point gap tolerance of 1e-10 leaves x₅ 4.8e-6 off the bound), the
+rest by a stride. HiGHS's QP solver truly fails on some QPs: there the test asserts that
+the failure carries HiGHS's own model status and log line, and that the other QPs pass."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rmpbench.presets import load_preset
+from rmpbench.registry import solve_qp
+from rmpbench.status import Status
+from rmpbench.stream import SubproblemStream, solve_along, subproblems
+
+PRESETS = ("paper", "high", "tight")
+STREAMS = ("five_star_joint5_limit", "four_petals_joint5_limit")
+#: every off-the-shelf solver the presets configure (cvxpy's two below, on fewer QPs)
+SOLVERS = (
+    "osqp", "clarabel", "proxqp", "piqp", "daqp", "quadprog", "scs",
+    "daqp-native", "osqp-native", "proxqp-native",
+    "daqp-compiled", "osqp-compiled", "quadprog-compiled",
+)  # fmt: skip
+CVXPY = ("cvxpy-clarabel", "cvxpy-osqp")
+#: the share of QPs a solver must pass at its preset
+SHARE = 0.999
+
+
+def _selection(n: int, stride: int) -> np.ndarray:
+    """The first steps, the neighbourhood of step 1215 whole, a stride over the rest."""
+    keep = [np.arange(0, 40), np.arange(1180, 1260), np.arange(0, n, stride)]
+    return np.unique(np.concatenate(keep))
+
+
+@pytest.fixture(scope="module")
+def streams() -> dict[str, SubproblemStream]:
+    return {name: subproblems(name) for name in STREAMS}
+
+
+def _passed(streams, solver: str, preset: str, stride: int) -> tuple[int, int, list[str]]:
+    """(QPs passed, QPs, the first failure's message per stream) over both streams."""
+    passed = total = 0
+    messages = []
+    for s in streams.values():
+        sel = _selection(len(s), stride)
+        along = solve_along(s, solver, preset, sel=sel, tier="python-api")
+        passed += int(np.count_nonzero(along.passed))
+        total += sel.size
+        messages.append(along.message)
+    return passed, total, messages
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_solver_passes_its_presets_check_on_the_joint_limit_streams(streams, solver, preset):
+    passed, total, messages = _passed(streams, solver, preset, stride=25)
+    assert passed >= SHARE * total, (
+        f"{solver} at {preset}: {total - passed} of {total} QPs fail: {messages}"
+    )
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("solver", CVXPY)
+def test_cvxpy_passes_its_presets_check_on_the_hard_qps(streams, solver, preset):
+    """cvxpy builds its model on every call (some 10 ms): the hard QPs and a wide stride."""
+    passed, total, messages = _passed(streams, solver, preset, stride=500)
+    assert passed >= SHARE * total, f"{solver} at {preset}: {messages}"
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_highs_fails_only_where_highs_says_so(streams, preset):
+    """Every QP HiGHS does not pass is one where HiGHS itself reports a failure (its model
+    status and log line in the message, e.g. "Solve error: QP solver claims optimality, but
+    with … dual infeasibilities"); every QP it reports solved passes."""
+    spec = load_preset(preset)
+    for s in streams.values():
+        sel = _selection(len(s), 25)
+        along = solve_along(s, "highs", preset, sel=sel, tier="python-api")
+        solved = along.status == Status.SOLVED
+        assert np.all(along.passed[solved]), f"highs at {preset}: a solved answer is off x*"
+        assert np.mean(along.passed) >= 0.99
+        for k in sel[~solved]:
+            sol = solve_qp("highs", s.qp(int(k)), preset=preset)
+            assert not (sol.solved and np.max(np.abs(sol.x - s.x_ref[k])) <= spec.success_tol)
+            assert "highs model status" in sol.message, sol.message
