@@ -73,17 +73,24 @@ def test_cvxpy_passes_its_presets_check_on_the_hard_qps(streams, solver, preset)
 
 @pytest.mark.parametrize("preset", PRESETS)
 def test_highs_fails_only_where_highs_says_so(streams, preset):
-    """Every QP HiGHS does not pass is one where HiGHS itself reports a failure (its model
-    status and log line in the message, e.g. "Solve error: QP solver claims optimality, but
-    with … dual infeasibilities"); every QP it reports solved passes."""
+    """HiGHS's QP solver passes ≥ 99 % of the QPs, not 99.9 %: it truly fails on some. On
+    step 14 of five_star_joint5_limit it stops with model status "Solve error" ("QP solver
+    claims optimality, but with … dual infeasibilities"); on a few others (step 6000, ub₅ =
+    3.7e-6) it reports "Optimal" with its log's P-D objective error as large as the
+    objective, 2.6e-6 off x*, and rmpbench's check relabels the answer. Every QP it does
+    not pass carries HiGHS's model status in its message; every answer it reports solved
+    and rmpbench's check keeps passes."""
     spec = load_preset(preset)
+    words = []
     for s in streams.values():
         sel = _selection(len(s), 25)
         along = solve_along(s, "highs", preset, sel=sel, tier="python-api")
         solved = along.status == Status.SOLVED
         assert np.all(along.passed[solved]), f"highs at {preset}: a solved answer is off x*"
         assert np.mean(along.passed) >= 0.99
-        for k in sel[~solved]:
+        for k in sel[~along.passed]:
             sol = solve_qp("highs", s.qp(int(k)), preset=preset)
             assert not (sol.solved and np.max(np.abs(sol.x - s.x_ref[k])) <= spec.success_tol)
             assert "highs model status" in sol.message, sol.message
+            words.append(sol.message)
+    assert any("highs model status 'Solve error': QP solver claims optimality" in w for w in words)

@@ -154,6 +154,8 @@ class QpsolversBackend:
         (the solver's words) and, for HiGHS, which qpsolvers hands on no status, its log."""
         status = solver_status(extras)
         words = f"{self.name} status {status}" if status else ""
+        if found and self.name == "highs":  # qpsolvers' found: HiGHS's model status kOptimal
+            return "highs model status 'Optimal'"
         if found:
             return words or f"{self.name} reports success"
         # qpsolvers warns with the solver's verdict ("OSQP exited with status …", "quadprog
