@@ -35,14 +35,13 @@ def python_loop(
     time_limit: float | None,
     clocks: set[str] | None = None,
 ) -> str:
-    """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called
-    from Python each step. ``internal_s`` (N,) receives the solver's own solve time [s]
-    (NaN where it has none), ``dual_out`` (N, m) the equality multiplier ς of each step's
-    answer (NaN where the solver gives none), for the check after the loop
-    (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
-    The loop acts on the solver's own verdict, as the compiled loop does. ``clocks``, when
-    given, receives whose clock each internal time was (:class:`rmpbench.words.Clock`).
-    Returns the first failure's message ("" when every step was solved)."""
+    """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called from
+    Python each step. ``internal_s`` (N,) receives the solver's solve time [s] (NaN where it
+    has none), ``clocks`` (if given) whose clock each was (:class:`rmpbench.words.Clock`),
+    ``dual_out`` (N, m) the equality multiplier ς of each step's answer (NaN where the solver
+    gives none), for the check after the loop (:mod:`rmpbench.verify`). Steps after
+    ``time_limit`` [s] are NOT_RUN and hold still. The loop acts on the solver's own verdict,
+    as the compiled loop does. Returns the first failure's message ("" if every step solved)."""
     N = r_d.shape[0] - 1
     n, m = robot.q0.shape[0], r_d.shape[1]
     qp_arrays = step_qp(n, m)

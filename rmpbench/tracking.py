@@ -189,26 +189,23 @@ def track(
     N, n, m = t.shape[0] - 1, scenario.robot.n, scenario.robot.m
     out = loop_output(N, n, m)
     internal = np.full(N, np.nan)
-    dual = None  # the compiled loop keeps no dual: the check fits it
-    clocks: set[str] = set()
+    dual, clocks = None, set()  # the compiled loop keeps no dual: the check fits it
     message = ""
     if tier == COMPILED:
         total = _run_compiled(entry.state, scenario, merged, r_d, rdot_d, out, warm, record_times)
     else:
         if not warm:
             raise ValueError("warm: a python-api loop is always warm-started")
-        loop_settings = {"preset": preset, "settings": settings, "time_limit": time_limit}
-        loop_settings["clocks"] = clocks
+        kw = {"preset": preset, "settings": settings, "time_limit": time_limit, "clocks": clocks}
         dual = np.full((N, m), np.nan)
         total, message = _run_python_api(
-            entry.name, scenario, r_d, rdot_d, out, internal, dual, **loop_settings
+            entry.name, scenario, r_d, rdot_d, out, internal, dual, **kw
         )
     residuals, message = _checked(scenario, spec, t, r_d, rdot_d, out, dual, message)
     run = {"scenario": scenario.name, "solver": entry.name, "preset": preset, "tier": tier}
     traj = _trajectory(run, scenario.robot, t, r_d, out, internal, total, message)
     traj.extras["residuals"] = residuals
-    if tier != COMPILED:  # whose clock internal_time is: "wrapper" when any step's was
-        traj.extras["clock"] = loop_clock(clocks)
+    traj.extras["clock"] = loop_clock(clocks)  # whose clock internal_time is (python-api)
     return traj
 
 
