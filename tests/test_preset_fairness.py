@@ -30,6 +30,57 @@ CVXPY = ("cvxpy-clarabel", "cvxpy-osqp")
 SHARE = 0.999
 
 
+#: the tolerances that decide "solved", per solver: every preset names each of them
+NAMED = {
+    "clarabel": ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio"),
+    "piqp": ("eps_abs", "eps_rel", "check_duality_gap", "eps_duality_gap_abs",
+             "eps_duality_gap_rel"),
+    "proxqp": ("eps_abs", "eps_rel", "check_duality_gap", "eps_duality_gap_abs",
+               "eps_duality_gap_rel"),
+    "osqp": ("eps_abs", "eps_rel", "check_dualgap", "polishing"),
+    "scs": ("eps_abs", "eps_rel"),
+    "daqp": ("primal_tol", "dual_tol"),
+    "highs": ("primal_feasibility_tolerance", "dual_feasibility_tolerance",
+              "qp_regularization_value"),
+}  # fmt: skip
+#: registry names configured as each library of NAMED
+SAME = {
+    "clarabel": ("clarabel", "cvxpy-clarabel"),
+    "piqp": ("piqp",),
+    "proxqp": ("proxqp", "proxqp-native"),
+    "osqp": ("osqp", "osqp-native", "osqp-compiled", "cvxpy-osqp"),
+    "scs": ("scs",),
+    "daqp": ("daqp", "daqp-native", "daqp-compiled"),
+    "highs": ("highs",),
+}
+#: the gap and feasibility tolerances of the interior-point and proximal methods
+GAP = {
+    "clarabel": ("tol_gap_abs", "tol_gap_rel", "tol_feas"),
+    "piqp": ("eps_abs", "eps_duality_gap_abs"),
+    "proxqp": ("eps_abs", "eps_duality_gap_abs"),
+}
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_every_tolerance_is_named_and_gaps_follow_the_rule(preset):
+    """Each preset names every tolerance of every solver, and the gap and feasibility
+    tolerances of the interior-point and proximal methods are ≤ max(kkt_tol², 1e-13), with
+    the solver's own timings on (PIQP and ProxQP time themselves only then)."""
+    spec = load_preset(preset)
+    for library, keys in NAMED.items():
+        for solver in SAME[library]:
+            missing = [k for k in keys if k not in spec.backends.get(solver, {})]
+            assert not missing, f"{preset}: [backends.{solver}] names no {missing}"
+    bound = max(spec.kkt_tol**2, 1e-13)
+    for library, keys in GAP.items():
+        for solver in SAME[library]:
+            settings = spec.backends[solver]
+            assert all(settings[k] <= bound * (1 + 1e-9) for k in keys), (preset, solver)
+            if library != "clarabel":
+                assert settings["compute_timings"] is True
+                assert settings["check_duality_gap"] is True
+
+
 def _selection(n: int, stride: int) -> np.ndarray:
     """The first steps, the neighbourhood of step 1215 whole, a stride over the rest."""
     keep = [np.arange(0, 40), np.arange(1180, 1260), np.arange(0, n, stride)]
