@@ -86,11 +86,11 @@ class Clock(StrEnum):
     """Whose clock a solver-internal time (``Solution.solve_time``) was read from.
 
     - SOLVER: the solver's own timer, as the solver reports it (Clarabel's ``solve_time``,
-      OSQP's, PIQP's and ProxQP's ``info.run_time``, HiGHS's run clock, DAQP's and SCS's
-      setup and solve times);
+      OSQP's, PIQP's and ProxQP's ``info.run_time``, SCS's setup and solve times, DAQP's in
+      daqp-native and the compiled adapters' C libraries);
     - WRAPPER: a timer around the solver's call (qpsolvers' or rmpbench's), where the solver
-      reports no time of its own: it holds the binding's overhead too, so it is never ranked
-      beside a SOLVER clock.
+      reports no time of its own (DAQP, quadprog and HiGHS through qpsolvers): it holds the
+      binding's overhead too, so it is not to be ranked beside a SOLVER clock.
     """
 
     SOLVER = "solver"
