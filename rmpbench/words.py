@@ -6,7 +6,8 @@
   called), never a tier: a solver of family ``c-library`` or ``plpe`` runs in the
   ``compiled`` tier *and* in the ``python-api`` tier;
 - :class:`CaseStatus`: what became of one case of a run (a closed loop, a pass over a
-  stream), beside :class:`rmpbench.status.Status`, what became of one solve.
+  stream), beside :class:`rmpbench.status.Status`, what became of one solve;
+- :class:`Clock`: whose clock a solver-internal time was read from.
 
 They are ``StrEnum`` s: a member equals its value ("compiled" == Tier.COMPILED), so tables
 keep plain strings and code compares with members.
@@ -82,11 +83,14 @@ class CaseStatus(StrEnum):
 
 
 class Clock(StrEnum):
-    """Whose clock a solver-internal time is.
+    """Whose clock a solver-internal time (``Solution.solve_time``) was read from.
 
-    - SOLVER: the solver's own solve time (e.g. Clarabel's ``solve_time``);
-    - WRAPPER: a timer around the solver's call (qpsolvers' or rmpbench's), for a solver
-      that reports none; never ranked beside the solvers' own clocks.
+    - SOLVER: the solver's own timer, as the solver reports it (Clarabel's ``solve_time``,
+      OSQP's, PIQP's and ProxQP's ``info.run_time``, SCS's setup and solve times, DAQP's in
+      daqp-native and the compiled adapters' C libraries);
+    - WRAPPER: a timer around the solver's call (qpsolvers' or rmpbench's), where the solver
+      reports no time of its own (DAQP, quadprog and HiGHS through qpsolvers): it holds the
+      binding's overhead too, so it is not to be ranked beside a SOLVER clock.
     """
 
     SOLVER = "solver"
