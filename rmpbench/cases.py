@@ -61,8 +61,11 @@ class CaseSettings:
         case_time_limit: [s] a python-api loop still running then stops (NOT_RUN steps);
             the engine ends any case running longer.
         loop_budget: [s] a closed loop projected (from its warm-up) to run longer runs its
-            first steps only, as many as fit, at least ``min_steps``.
-        xval_budget: [s] likewise for a pass over a stream: every j-th QP.
+            first steps only, as many as fit, at least ``min_steps``; and any loop stops
+            when it has run this long, wherever it is on the path (a method that slows
+            down after its warm-up): it is then sampled at the steps it ran.
+        xval_budget: [s] likewise for a pass over a stream: every j-th QP, and the pass
+            stops when it has run this long (sampled at the QPs it solved).
         min_steps: the fewest steps a sampled loop keeps.
         python_api_steps: python-api loops run their first steps only (0: all).
         sgm_shift, sgm_fail_time: [s] the shifted geometric mean of per-QP times, and the
@@ -98,6 +101,14 @@ class CaseSettings:
         if math.isfinite(per_step) and per_step * cap > self.loop_budget:
             cap = max(min(self.min_steps, steps), int(self.loop_budget / per_step))
         return min(cap, steps)
+
+    def one_timed_pass(self, steps: int, per_step: float) -> bool:
+        """Whether a compiled loop of ``steps`` at a projected ``per_step`` [s] times every
+        step in its one pass rather than in a second pass after an untimed one: when the
+        two passes would not fit ``loop_budget``. Its total time then includes the clock's
+        some 40 ns a step: a share ≤ 40 ns · 2·steps / loop_budget (< 0.1 % for 15 000
+        steps and 2 s), as the step is slow enough that two passes do not fit."""
+        return not math.isfinite(per_step) or 2 * per_step * steps > self.loop_budget
 
     def xval_every(self, problems: int, per_qp: float) -> int:
         """Take every j-th QP of a stream pass, given a projected ``per_qp`` [s]."""
@@ -238,19 +249,37 @@ def _loop_row(tr: Trajectory, total_steps: int) -> dict[str, Any]:
     return row
 
 
+def _timed_loop(s: CaseSettings, case: Case, sc: Scenario, **run: Any) -> Trajectory:
+    """The loop of a track case within ``s.loop_budget`` (``run``: track's arguments).
+
+    Repeat 0 of the compiled tier times every step: in a second pass after the untimed
+    one (the clock costs some 40 ns a step, so the loop's total time comes from the untimed
+    pass) when both fit the budget (:meth:`CaseSettings.one_timed_pass`), else in its one
+    pass. A first pass that stopped at its budget gets no second pass (its latencies are
+    NaN); a second pass that stops at its budget leaves NaN on the steps it did not time.
+    """
+    per_step = run.pop("per_step")
+    compiled0 = case.tier == Tier.COMPILED and case.repeat == 0
+    one_pass = compiled0 and s.one_timed_pass(run["max_steps"], per_step)
+    tr = track(sc, case.solver, time_limit=s.case_time_limit, budget=s.loop_budget,
+               record_times=one_pass, **run)  # fmt: skip
+    if compiled0 and not one_pass and tr.steps == run["max_steps"]:
+        timed = track(sc, case.solver, record_times=True, budget=s.loop_budget, **run)
+        tr.step_time = np.full(tr.steps, np.nan)
+        tr.step_time[: timed.steps] = timed.step_time
+    return tr
+
+
 def run_track(s: CaseSettings, case: Case, source: ScenarioSource, _: Any = None) -> dict:
-    """One closed loop (repeat 0 also keeps its per-step arrays and, in the compiled tier,
-    times every step in a second pass: the clock costs some 40 ns a step, so the loop's
-    total time comes from the untimed pass)."""
+    """One closed loop within the run's loop budget (see :func:`_timed_loop`); repeat 0
+    also keeps its per-step arrays."""
     sc = s.scenario(source, case.point)
     preset = case.point.preset(s.preset)
     settings = case.point.solver_settings()
     per_step = compile_loops(sc, case.solver, preset, case.tier, **settings)  # untimed
     steps = s.loop_steps(sc.steps, per_step, case.tier)
     run = {"preset": preset, "tier": case.tier, "max_steps": steps, **settings}
-    tr = track(sc, case.solver, time_limit=s.case_time_limit, **run)
-    if case.tier == Tier.COMPILED and case.repeat == 0:
-        tr.step_time = track(sc, case.solver, record_times=True, **run).step_time
+    tr = _timed_loop(s, case, sc, per_step=per_step, **run)
     row = _loop_row(tr, sc.steps)
     row.update({f"latency_{k}": v for k, v in percentiles(tr.step_time).items()})
     row["tau"] = sc.tau
@@ -288,8 +317,10 @@ def run_xval(s: CaseSettings, case: Case, source: ScenarioSource, stream_result:
     probe = solve_along(stream, case.solver, preset, warm=True, sel=slice(0, PROBE_QPS), **settings)
     every = s.xval_every(len(stream), float(np.median(probe.time_s)))
     sel = slice(None, None, every)
-    along = solve_along(stream, case.solver, preset, warm=True, sel=sel, **settings)
-    k = np.arange(len(stream))[sel]
+    run = {"warm": True, "sel": sel, "budget": s.xval_budget}
+    along = solve_along(stream, case.solver, preset, **run, **settings)
+    k_all = np.arange(len(stream))[sel]
+    k = k_all[: along.status.shape[0]]  # the QPs solved before the budget ran out
     arr = {
         "k": k,
         "status": np.array([Status(v).label for v in along.status]),
@@ -308,7 +339,7 @@ def run_xval(s: CaseSettings, case: Case, source: ScenarioSource, stream_result:
         "tier": along.tier,
         **along.summary(),  # errors over every answer with an x; answers_missing apart
         "stream_problems": len(stream),
-        "sampled": every > 1,
+        "sampled": every > 1 or k.size < k_all.size,
         "time_sgm": shifted_geometric_mean(charged, s.sgm_shift),
         "internal_sgm": shifted_geometric_mean(internal, s.sgm_shift)
         if np.isfinite(along.internal_s).any()

@@ -32,14 +32,18 @@ def python_loop(
     preset: str,
     settings: dict,
     time_limit: float | None,
-) -> str:
+    deadline: int = 0,
+) -> tuple[str, int]:
     """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called
     from Python each step. ``internal_s`` (N,) receives the solver's own solve time [s]
     (NaN where it has none), ``dual_out`` (N, m) the equality multiplier ς of each step's
     answer (NaN where the solver gives none), for the check after the loop
     (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
     The loop acts on the solver's own verdict, as the compiled loop does.
-    Returns the first failure's message ("" when every step was solved)."""
+    ``deadline`` [ns of time.monotonic_ns; 0: none]: the loop stops before the first step
+    that starts at or past it (its budget: the steps after it are not run, and the records
+    past it are left as given), as the compiled loop does.
+    Returns (the first failure's message, "" when every step was solved; the steps run)."""
     N = r_d.shape[0] - 1
     n, m = robot.q0.shape[0], r_d.shape[1]
     qp_arrays = step_qp(n, m)
@@ -53,6 +57,8 @@ def python_loop(
         out.r_actual[k] = pos
         if k == N:
             break
+        if deadline and k > 0 and time.monotonic_ns() >= deadline:
+            return message, k
         if time_limit is not None and time.perf_counter() - start > time_limit:
             out.status[k:] = Status.NOT_RUN
             out.theta[k + 1 :] = out.theta[k]
@@ -75,4 +81,4 @@ def python_loop(
             out.theta_dot[k] = 0.0
             message = message or f"step {k}: {sol.status.label}: {sol.message}"
         out.theta[k + 1] = out.theta[k] + scheme.tau * out.theta_dot[k]
-    return message
+    return message, N

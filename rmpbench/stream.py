@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,7 @@ from rmpbench.registry import get_solver, solve_qp
 from rmpbench.scenario import Scenario
 from rmpbench.scheme import build_step
 from rmpbench.status import Status
-from rmpbench.tracking import as_scenario, reference_arrays
+from rmpbench.tracking import as_scenario, loop_deadline, reference_arrays
 from rmpbench.words import Tier
 
 _FIELDS = ("H", "c", "J", "rdot", "lb", "ub")
@@ -213,6 +214,7 @@ def solve_along(
     warm: bool = True,
     tier: str | None = None,
     sel=slice(None),
+    budget: float | None = None,
     **settings: Any,
 ) -> AlongResult:
     """Solve the stream's QPs (``sel`` of them) with ``solver`` and score every answer.
@@ -221,23 +223,29 @@ def solve_along(
     control loop does), else from scratch; without ``warm`` every QP starts cold.
     ``tier``: "compiled" runs the solver's kernel over the stream with no Python per QP
     (solvers with a kernel; their default), "python-api" calls solve_qp once per QP.
+    ``budget`` [s]: the pass stops once it has run this long (compiled: checked every
+    :data:`rmpbench.compiled.loop.BUDGET_EVERY` QPs), and the result holds the first QPs
+    of ``sel`` it solved only; None or inf: no budget.
     """
     entry = get_solver(solver)
     compiled = getattr(entry, "has_kernel", False)
     tier = tier or (Tier.COMPILED if compiled else Tier.PYTHON_API)
     spec = load_preset(preset)
     arrays = stream.arrays(sel)
+    deadline = loop_deadline(budget)
     if tier == Tier.COMPILED:
         if not compiled:
             raise ValueError(f"tier: {solver} has no compiled kernel; use tier 'python-api'")
-        raw = _along_compiled(entry, spec, arrays, warm, settings)
+        raw = _along_compiled(entry, spec, arrays, warm, settings, deadline)
     elif tier == Tier.PYTHON_API:
-        raw = _along_python(solver, preset, stream, sel, warm, settings)
+        raw = _along_python(solver, preset, stream, sel, warm, settings, deadline)
     else:
         raise ValueError(f"tier: must be 'compiled' or 'python-api', got {tier!r}")
+    ran = raw["status"].shape[0]  # fewer than asked when the pass stopped at its budget
+    arrays = tuple(a[:ran] for a in arrays)
     if tier == Tier.COMPILED:
         _check_compiled(raw, arrays, spec)
-    return _scored(raw, arrays, stream.x_ref[sel], solver, preset, tier, warm, spec)
+    return _scored(raw, arrays, stream.x_ref[sel][:ran], solver, preset, tier, warm, spec)
 
 
 def _check_compiled(raw: dict, arrays, spec) -> None:
@@ -287,7 +295,7 @@ def _scored(raw, arrays, x_ref, solver, preset, tier, warm, spec) -> AlongResult
     )
 
 
-def _along_compiled(entry, spec, arrays, warm, settings):
+def _along_compiled(entry, spec, arrays, warm, settings, deadline=0):
     K, n = arrays[1].shape
     m = arrays[3].shape[1]
     merged = dict(spec.settings_for(entry.name), **settings)
@@ -301,7 +309,9 @@ def _along_compiled(entry, spec, arrays, warm, settings):
     iterations = np.zeros(K, dtype=np.int64)
     step_ns = np.full(K, -1, dtype=np.int64)
     internal = np.full(K, np.nan)
-    solve_sequence(state, *arrays, U, status, iterations, step_ns, internal, warm, CLOCK_ADDRESS)
+    records = (U, status, iterations, step_ns, internal)
+    K = solve_sequence(state, *arrays, *records, warm, CLOCK_ADDRESS, CLOCK_ADDRESS, deadline)
+    U, status, iterations, step_ns, internal = (a[:K] for a in records)
     return {
         "status": status,
         "iterations": iterations,
@@ -334,7 +344,7 @@ def _given(x: np.ndarray, status: np.ndarray, warm: bool) -> np.ndarray:
     return kept & np.all(np.isfinite(x), axis=1)
 
 
-def _along_python(solver, preset, stream, sel, warm, settings):
+def _along_python(solver, preset, stream, sel, warm, settings, deadline=0):
     idx = np.arange(len(stream))[sel]
     K, n = idx.size, stream.c.shape[1]
     status = np.zeros(K, dtype=np.int64)
@@ -346,6 +356,11 @@ def _along_python(solver, preset, stream, sel, warm, settings):
     previous: Solution | None = None
     message = ""
     for j, k in enumerate(idx):
+        if deadline and j > 0 and time.monotonic_ns() >= deadline:
+            status, iterations, x, time_s, internal, kkt = (
+                a[:j] for a in (status, iterations, x, time_s, internal, kkt)
+            )
+            break
         qp = stream.qp(int(k))
         sol = solve_qp(solver, qp, preset=preset, warm_start=previous, **settings)
         time_s[j] = sol.wall_time

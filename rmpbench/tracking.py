@@ -160,6 +160,7 @@ def track(
     time_limit: float | None = None,
     max_steps: int | None = None,
     warm: bool = True,
+    budget: float | None = None,
     **settings: Any,
 ) -> Trajectory:
     """Track ``scenario`` in closed loop with the registered ``solver``.
@@ -176,6 +177,11 @@ def track(
             NOT_RUN and the trajectory's message says so.
         max_steps: run only the first steps of the scenario.
         warm: each step starts from the previous answer (else every solve is cold).
+        budget: [s] stop the loop once it has run this long, wherever it is on the path
+            (compiled: checked every :data:`rmpbench.compiled.loop.BUDGET_EVERY` steps;
+            python-api: every step). The trajectory then holds the steps run only, as with
+            ``max_steps``: none is failed or NOT_RUN (unlike ``time_limit``). None or inf:
+            no budget.
 
     Raises:
         ValueError: unknown solver, preset, tier or setting, or an invalid setting value.
@@ -193,16 +199,22 @@ def track(
     internal = np.full(N, np.nan)
     dual = None  # the compiled loop keeps no dual: the check fits it
     message = ""
+    deadline = loop_deadline(budget)
     if tier == COMPILED:
-        total = _run_compiled(entry.state, scenario, merged, r_d, rdot_d, out, warm, record_times)
+        timing = (record_times, deadline)
+        total, ran = _run_compiled(entry.state, scenario, merged, r_d, rdot_d, out, warm, timing)
     else:
         if not warm:
             raise ValueError("warm: a python-api loop is always warm-started")
         loop_settings = {"preset": preset, "settings": settings, "time_limit": time_limit}
         dual = np.full((N, m), np.nan)
-        total, message = _run_python_api(
-            entry.name, scenario, r_d, rdot_d, out, internal, dual, **loop_settings
+        total, message, ran = _run_python_api(
+            entry.name, scenario, r_d, rdot_d, out, internal, dual, deadline, **loop_settings
         )
+    if ran < N:  # stopped at its budget: the steps run, as with max_steps = ran
+        t, r_d, rdot_d, internal = t[: ran + 1], r_d[: ran + 1], rdot_d[: ran + 1], internal[:ran]
+        out = type(out)(*(a[: a.shape[0] - N + ran] for a in out))
+        dual = None if dual is None else dual[:ran]
     labelled = out.status == Status.SOLVED  # what the loop applied as solved
     residuals, message = _checked(scenario, spec, t, r_d, rdot_d, out, dual, message)
     run = {"scenario": scenario.name, "solver": entry.name, "preset": preset, "tier": tier}
@@ -252,32 +264,54 @@ def _tier(entry, tier: str | None) -> str:
     return tier
 
 
+def loop_deadline(budget: float | None) -> int:
+    """The deadline [ns, CLOCK_MONOTONIC: time.monotonic_ns and the compiled clock] of a
+    loop starting now with ``budget`` [s]; 0 (none) for None or inf."""
+    if budget is None or not np.isfinite(budget):
+        return 0
+    if budget < 0:
+        raise ValueError(f"budget: must be a duration >= 0 s, got {budget!r}")
+    return time.monotonic_ns() + round(budget * 1e9)
+
+
 def _run_compiled(
-    make_state, scenario: Scenario, settings: dict, r_d, rdot_d, out, warm: bool, record_times: bool
-) -> float:
+    make_state, scenario: Scenario, settings: dict, r_d, rdot_d, out, warm: bool, timing: tuple
+) -> tuple[float, int]:
     """The compiled-tier loop (no Python per step) into the records ``out``, with the state
-    ``make_state(n, m, settings, warm=warm)``, each step timed by the compiled clock when
-    ``record_times``; the loop's wall time [s]."""
+    ``make_state(n, m, settings, warm=warm)``; ``timing``: (record_times: each step timed by
+    the compiled clock, deadline [ns] or 0); (the loop's wall time [s], the steps run)."""
+    record_times, deadline = timing
     rb = scenario.robot
     state = make_state(rb.n, rb.m, settings, warm=warm)
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
     clock = CLOCK_ADDRESS if record_times else 0
+    work = loop_work(rb.n, rb.m)
     start = time.perf_counter()
-    closed_loop(robot, scheme, state, r_d, rdot_d, out, loop_work(rb.n, rb.m), clock)
-    return time.perf_counter() - start
+    ran = closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock, CLOCK_ADDRESS, deadline)
+    return time.perf_counter() - start, ran
 
 
 def _run_python_api(
-    solver: str, scenario: Scenario, r_d, rdot_d, out, internal, dual, **loop_settings: Any
-) -> tuple[float, str]:
+    solver: str,
+    scenario: Scenario,
+    r_d,
+    rdot_d,
+    out,
+    internal,
+    dual,
+    deadline: int,
+    **loop_settings,
+) -> tuple[float, str, int]:
     """The python-api loop (one ``solve_qp`` call per step) of ``solver`` into the records
     ``out``, ``internal`` and ``dual`` (see :func:`rmpbench.pyloop.python_loop`;
-    ``loop_settings``: preset, settings, time_limit); (the loop's wall time [s], its
-    message)."""
+    ``deadline`` [ns] or 0; ``loop_settings``: preset, settings, time_limit); (the loop's
+    wall time [s], its message, the steps run)."""
     robot, scheme = robot_bundle(scenario.robot), scheme_bundle(scenario)
     start = time.perf_counter()
-    message = python_loop(robot, scheme, solver, r_d, rdot_d, out, internal, dual, **loop_settings)
-    return time.perf_counter() - start, message
+    message, ran = python_loop(
+        robot, scheme, solver, r_d, rdot_d, out, internal, dual, deadline=deadline, **loop_settings
+    )
+    return time.perf_counter() - start, message, ran
 
 
 def _trajectory(run: dict, rb, t, r_d, out, internal, total: float, message: str) -> Trajectory:

@@ -20,10 +20,22 @@ from rmpbench.scheme import build_step
 from rmpbench.status import Status
 
 _SOLVED = int(Status.SOLVED)
+#: A loop or pass with a deadline reads the clock before every BUDGET_EVERY-th step
+#: (a power of two): it stops within BUDGET_EVERY − 1 steps past its deadline.
+BUDGET_EVERY = 32
+
+
+@njit(cache=True, inline="always")
+def past_deadline(k: int, budget_clock: int, deadline: int, timespec: np.ndarray) -> bool:
+    """Whether step ``k`` (> 0, a multiple of BUDGET_EVERY) starts past ``deadline`` [ns
+    of CLOCK_MONOTONIC, read through clock_gettime at ``budget_clock``]; 0: no deadline."""
+    if deadline == 0 or k == 0 or (k & (BUDGET_EVERY - 1)) != 0:
+        return False
+    return now_ns(budget_clock, timespec) >= deadline
 
 
 def _closed_loop(kernel):
-    def body(state, robot, scheme, r_d, rdot_d, out, work, clock):
+    def body(state, robot, scheme, r_d, rdot_d, out, work, clock, budget_clock, deadline):
         n = robot.q0.shape[0]
         m = r_d.shape[1]
         N = r_d.shape[0] - 1
@@ -45,8 +57,8 @@ def _closed_loop(kernel):
             build_step(robot, scheme, th, work.r, work.rdot, qp, work.pos, work.fk)
             for r in range(m):
                 out.r_actual[k, r] = work.pos[r]
-            if k == N:
-                break
+            if k == N or past_deadline(k, budget_clock, deadline, work.timespec):
+                return k
             t0 = now_ns(clock, work.timespec) if clock != 0 else 0
             status, iterations = kernel(state, qp, U)
             if clock != 0:
@@ -62,16 +74,19 @@ def _closed_loop(kernel):
             for i in range(n):
                 out.theta_dot[k, i] = U[i] if solved else 0.0
                 out.theta[k + 1, i] = th[i] + scheme.tau * out.theta_dot[k, i]
+        return N
 
     return body
 
 
 def _solve_sequence(kernel):
     def body(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-             Uk, ts):  # fmt: skip
+             Uk, ts, budget_clock, deadline):  # fmt: skip
         K, n = c.shape
         m = rdot.shape[1]
         for k in range(K):
+            if past_deadline(k, budget_clock, deadline, ts):
+                return k
             if k == 0 or not (warm and status[k - 1] == _SOLVED):
                 for i in range(n + m):
                     Uk[i] = U[k, i]
@@ -85,6 +100,7 @@ def _solve_sequence(kernel):
             internal[k] = state.info[INFO_SOLVE_TIME]
             for i in range(n + m):
                 U[k, i] = Uk[i]
+        return K
 
     return body
 
@@ -94,7 +110,9 @@ _solve_sequence_for = with_kernel(_solve_sequence)
 
 
 @njit(cache=True)
-def _closed_loop_cached(robot, scheme, state, r_d, rdot_d, out, work, clock):
+def _closed_loop_cached(
+    robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock, deadline
+):
     """Track r_d in closed loop: per step FK, Jacobian, the QP (eqs. (9)-(13)), the solve and
     the Euler step θ_{k+1} = θ_k + τθ̇_k, all compiled, with no Python per step.
 
@@ -106,27 +124,39 @@ def _closed_loop_cached(robot, scheme, state, r_d, rdot_d, out, work, clock):
         r_d, rdot_d: r_d(t_k) [m] and ṙ_d(t_k) [m/s], (N+1, m).
         out: LoopOutput of N steps, written; work: LoopWork (scratch).
         clock: address of clock_gettime to time each solve into out.step_ns, or 0 (untimed).
+        budget_clock, deadline: stop before the first step k (a multiple of BUDGET_EVERY)
+            that starts at or past ``deadline`` [ns, CLOCK_MONOTONIC through clock_gettime
+            at address ``budget_clock``]; deadline 0: run every step. The clock is read
+            every BUDGET_EVERY steps only, so an untimed loop stays untimed per step.
+
+    Returns:
+        The steps run: N, or the k it stopped before (records past k are left as given).
     """
-    _closed_loop_for(state, robot, scheme, r_d, rdot_d, out, work, clock)
+    return _closed_loop_for(
+        state, robot, scheme, r_d, rdot_d, out, work, clock, budget_clock, deadline
+    )
 
 
 @njit(cache=True, nogil=True)
 def _solve_sequence_cached(
-    state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
-):
+    state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
+    budget_clock, deadline,
+):  # fmt: skip
     """Solve the stacked QPs k = 0..K−1 in order (arrays (K, …) in StepQP's field names).
 
     ``warm``: problem k starts from problem k−1's answer when that one was solved, else
     (and always without ``warm``) from U[k] as given. U[k] receives answer k; status,
     iterations, the solver's own solve time [s] (internal, NaN where it has none) and,
     with a clock address, the kernel's time [ns] (step_ns) are written per problem.
+    ``budget_clock``, ``deadline``: as in :func:`_closed_loop_cached`; returns the problems
+    solved (K, or the k it stopped before).
     """
     # the scratch is allocated here: the body runs without reference counting
     Uk = np.zeros(c.shape[1] + rdot.shape[1])
     ts = np.zeros(2, dtype=np.int64)
-    _solve_sequence_for(
+    return _solve_sequence_for(
         state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-        Uk, ts,
+        Uk, ts, budget_clock, deadline,
     )  # fmt: skip
 
 
@@ -147,20 +177,25 @@ def _entry(cached, state):
     return twin
 
 
-def closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock) -> None:
+def closed_loop(
+    robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock: int = 0, deadline: int = 0
+) -> int:
     """The compiled closed loop (see :func:`_closed_loop_cached`), cached on disk for the
-    package's solver states and compiled per process for a plug-in's."""
-    _entry(_closed_loop_cached, state)(robot, scheme, state, r_d, rdot_d, out, work, clock)
+    package's solver states and compiled per process for a plug-in's; the steps run."""
+    loop = _entry(_closed_loop_cached, state)
+    return int(loop(robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock, deadline))
 
 
 def solve_sequence(
-    state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
-) -> None:
+    state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
+    budget_clock: int = 0, deadline: int = 0,
+) -> int:  # fmt: skip
     """The compiled pass over stacked QPs (see :func:`_solve_sequence_cached`), cached on
-    disk for the package's solver states and compiled per process for a plug-in's."""
-    _entry(_solve_sequence_cached, state)(
-        state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock
-    )
+    disk for the package's solver states and compiled per process for a plug-in's; the
+    problems solved."""
+    run = _entry(_solve_sequence_cached, state)
+    arrays = (H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal)
+    return int(run(state, *arrays, warm, clock, budget_clock, deadline))
 
 
 def solve_parallel(states, H, c, J, rdot, lb, ub, U, status, iterations) -> None:
