@@ -41,6 +41,10 @@ from rmpbench.words import CaseStatus, Tier
 WARM_STEPS = 20
 #: QPs of the untimed pass that projects a stream pass's duration.
 PROBE_QPS = 20
+#: [s] A compiled loop whose warm-up step takes at least this long is timed per step in
+#: its one pass (the clock's some 40 ns a step are then ≤ 0.1 % of it), so that a loop that
+#: slows down and stops at its budget still has its latencies.
+TIMED_PASS_STEP = 40e-6
 
 
 class Kind(StrEnum):
@@ -104,11 +108,14 @@ class CaseSettings:
 
     def one_timed_pass(self, steps: int, per_step: float) -> bool:
         """Whether a compiled loop of ``steps`` at a projected ``per_step`` [s] times every
-        step in its one pass rather than in a second pass after an untimed one: when the
-        two passes would not fit ``loop_budget``. Its total time then includes the clock's
-        some 40 ns a step: a share ≤ 40 ns · 2·steps / loop_budget (< 0.1 % for 15 000
-        steps and 2 s), as the step is slow enough that two passes do not fit."""
-        return not math.isfinite(per_step) or 2 * per_step * steps > self.loop_budget
+        step in its one pass rather than in a second pass after an untimed one: when its
+        step takes at least :data:`TIMED_PASS_STEP`, or the two passes would not fit
+        ``loop_budget``. Its total time then includes the clock's some 40 ns a step: at
+        most 0.1 % of the step, or 40 ns · 2·steps / loop_budget (< 0.1 % for 15 000 steps
+        and 2 s)."""
+        if not math.isfinite(per_step) or per_step >= TIMED_PASS_STEP:
+            return True
+        return 2 * per_step * steps > self.loop_budget
 
     def xval_every(self, problems: int, per_qp: float) -> int:
         """Take every j-th QP of a stream pass, given a projected ``per_qp`` [s]."""

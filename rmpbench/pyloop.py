@@ -39,19 +39,16 @@ def python_loop(
     (NaN where it has none), ``dual_out`` (N, m) the equality multiplier ς of each step's
     answer (NaN where the solver gives none), for the check after the loop
     (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
-    The loop acts on the solver's own verdict, as the compiled loop does.
-    ``deadline`` [ns of time.monotonic_ns; 0: none]: the loop stops before the first step
-    that starts at or past it (its budget: the steps after it are not run, and the records
-    past it are left as given), as the compiled loop does.
-    Returns (the first failure's message, "" when every step was solved; the steps run)."""
+    The loop acts on the solver's own verdict, as the compiled loop does. It stops before
+    the first step that starts at or past ``deadline`` [ns of time.monotonic_ns; 0: none]
+    (no step NOT_RUN). Returns (the first failure's message or ""; the steps run)."""
     N = r_d.shape[0] - 1
     n, m = robot.q0.shape[0], r_d.shape[1]
     qp_arrays = step_qp(n, m)
     pos, work = np.zeros(m), np.zeros((n + 4, 6))
     out.theta[0] = robot.q0
     previous: Solution | None = None
-    message = ""
-    start = time.perf_counter()
+    message, start = "", time.perf_counter()
     for k in range(N + 1):
         build_step(robot, scheme, out.theta[k], r_d[k], rdot_d[k], qp_arrays, pos, work)
         out.r_actual[k] = pos

@@ -179,9 +179,8 @@ def track(
         warm: each step starts from the previous answer (else every solve is cold).
         budget: [s] stop the loop once it has run this long, wherever it is on the path
             (compiled: checked every :data:`rmpbench.compiled.loop.BUDGET_EVERY` steps;
-            python-api: every step). The trajectory then holds the steps run only, as with
-            ``max_steps``: none is failed or NOT_RUN (unlike ``time_limit``). None or inf:
-            no budget.
+            python-api: every step); the trajectory then holds the steps run, as with
+            ``max_steps``: none is NOT_RUN (unlike ``time_limit``). None, inf: no budget.
 
     Raises:
         ValueError: unknown solver, preset, tier or setting, or an invalid setting value.
@@ -194,26 +193,14 @@ def track(
     merged = spec.settings_for(entry.name, entry.family)
     merged.update(settings)
     t, r_d, rdot_d = reference_arrays(scenario, max_steps)
-    N, n, m = t.shape[0] - 1, scenario.robot.n, scenario.robot.m
-    out = loop_output(N, n, m)
-    internal = np.full(N, np.nan)
-    dual = None  # the compiled loop keeps no dual: the check fits it
-    message = ""
-    deadline = loop_deadline(budget)
-    if tier == COMPILED:
-        timing = (record_times, deadline)
-        total, ran = _run_compiled(entry.state, scenario, merged, r_d, rdot_d, out, warm, timing)
-    else:
-        if not warm:
-            raise ValueError("warm: a python-api loop is always warm-started")
-        loop_settings = {"preset": preset, "settings": settings, "time_limit": time_limit}
-        dual = np.full((N, m), np.nan)
-        total, message, ran = _run_python_api(
-            entry.name, scenario, r_d, rdot_d, out, internal, dual, deadline, **loop_settings
-        )
+    N = t.shape[0] - 1
+    out, internal = loop_output(N, scenario.robot.n, scenario.robot.m), np.full(N, np.nan)
+    loop = {"warm": warm, "record_times": record_times, "deadline": loop_deadline(budget)}
+    loop.update(preset=preset, settings=settings, time_limit=time_limit)
+    total, message, dual, ran = _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out,
+                                          internal, **loop)  # fmt: skip
     if ran < N:  # stopped at its budget: the steps run, as with max_steps = ran
-        t, r_d, rdot_d, internal = t[: ran + 1], r_d[: ran + 1], rdot_d[: ran + 1], internal[:ran]
-        out = type(out)(*(a[: a.shape[0] - N + ran] for a in out))
+        t, r_d, rdot_d, internal, out = _first_steps(ran, t, r_d, rdot_d, internal, out)
         dual = None if dual is None else dual[:ran]
     labelled = out.status == Status.SOLVED  # what the loop applied as solved
     residuals, message = _checked(scenario, spec, t, r_d, rdot_d, out, dual, message)
@@ -222,6 +209,34 @@ def track(
     traj.inaccurate_steps = int(np.count_nonzero(labelled & (out.status == Status.INACCURATE)))
     traj.extras["residuals"] = residuals
     return traj
+
+
+def _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop: Any):
+    """The loop of ``entry`` in ``tier`` into the records ``out`` and ``internal``;
+    ``loop``: warm, record_times, deadline [ns] or 0, and preset, settings, time_limit of
+    the python-api loop; (its wall time [s], its message, the duals (python-api; else
+    None: the compiled loop keeps no dual, the check fits it), the steps run)."""
+    N, m = r_d.shape[0] - 1, r_d.shape[1]
+    deadline = loop.pop("deadline")
+    if tier == COMPILED:
+        timing = (loop["record_times"], deadline)
+        args = (entry.state, scenario, merged, r_d, rdot_d, out, loop["warm"], timing)
+        total, ran = _run_compiled(*args)
+        return total, "", None, ran
+    if not loop["warm"]:
+        raise ValueError("warm: a python-api loop is always warm-started")
+    keep = ("preset", "settings", "time_limit")
+    dual = np.full((N, m), np.nan)
+    total, message, ran = _run_python_api(entry.name, scenario, r_d, rdot_d, out, internal,
+                                          dual, deadline, **{k: loop[k] for k in keep})  # fmt: skip
+    return total, message, dual, ran
+
+
+def _first_steps(ran: int, t, r_d, rdot_d, internal, out):
+    """The records of a loop of N steps cut to its first ``ran`` steps."""
+    N = internal.shape[0]
+    cut = type(out)(*(a[: a.shape[0] - N + ran] for a in out))
+    return t[: ran + 1], r_d[: ran + 1], rdot_d[: ran + 1], internal[:ran], cut
 
 
 def _checked(scenario: Scenario, spec, t, r_d, rdot_d, out, dual, message: str):

@@ -9,7 +9,15 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rmpbench.cases import Case, CaseSettings, Kind, case_status, steps_file, stream_file
+from rmpbench.cases import (
+    TIMED_PASS_STEP,
+    Case,
+    CaseSettings,
+    Kind,
+    case_status,
+    steps_file,
+    stream_file,
+)
 from rmpbench.grid import Point
 from rmpbench.status import Status
 from rmpbench.words import CaseStatus, Tier
@@ -89,3 +97,16 @@ def test_the_case_status_is_read_from_the_steps():
     stopped = failed.copy()
     stopped[3:] = Status.NOT_RUN
     assert case_status(stopped) == CaseStatus.TIME_LIMIT
+
+
+def test_a_slow_or_long_compiled_loop_is_timed_in_its_one_pass():
+    """Two passes (untimed, then timed per step) only when both fit the budget and the
+    clock's 40 ns would be more than 0.1 % of a step (a step under TIMED_PASS_STEP)."""
+    s = CaseSettings(loop_budget=2.0)
+    assert TIMED_PASS_STEP == 40e-6
+    assert not s.one_timed_pass(15000, 5e-6)  # two passes of 75 ms
+    assert not s.one_timed_pass(15000, 39e-6)  # two passes of 0.585 s: 1.17 s
+    assert s.one_timed_pass(15000, 40e-6)  # the clock is 0.1 % of the step
+    assert s.one_timed_pass(30000, 39e-6)  # two passes of 1.17 s do not fit 2 s
+    assert s.one_timed_pass(100, math.nan)
+    assert not CaseSettings(loop_budget=math.inf).one_timed_pass(30000, 39e-6)

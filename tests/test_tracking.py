@@ -112,6 +112,27 @@ def test_a_method_tracks_alike_in_both_tiers():
     assert np.all(timed.step_time > 0) and np.all(np.isnan(compiled.step_time))
 
 
+def test_a_spent_budget_stops_a_loop_at_its_first_check_as_if_capped_there():
+    """budget=0: the deadline has passed when the loop starts, so the compiled loop stops
+    at its first check (step BUDGET_EVERY) and the python-api loop before its second step;
+    each trajectory is the one of a loop capped at those steps, nothing failed or NOT_RUN."""
+    from rmpbench.compiled.loop import BUDGET_EVERY
+
+    sc = load_scenario("five_star", **QUICK)
+    for tier, stop in (("compiled", BUDGET_EVERY), ("python-api", 1)):
+        spent = track(sc, "E47", preset="high", tier=tier, budget=0.0)
+        capped = track(sc, "E47", preset="high", tier=tier, max_steps=stop)
+        assert spent.steps == stop < sc.steps, tier
+        assert spent.t.shape == (stop + 1,) and spent.r_actual.shape[0] == stop + 1
+        np.testing.assert_array_equal(spent.theta, capped.theta)
+        np.testing.assert_array_equal(spent.r_actual, capped.r_actual)
+        assert np.all(spent.status == Status.SOLVED) and spent.message == ""
+    whole = track(sc, "E47", preset="high", budget=float("inf"))
+    assert whole.steps == sc.steps
+    with pytest.raises(ValueError, match="budget"):
+        track(sc, "E47", preset="high", budget=-1.0)
+
+
 def test_a_solver_without_a_kernel_has_no_compiled_tier():
     with pytest.raises(ValueError, match="has no compiled kernel"):
         track(load_scenario("four_petals", **QUICK), "osqp", tier="compiled")
