@@ -42,9 +42,10 @@ WARM_STEPS = 20
 #: QPs of the untimed pass that projects a stream pass's duration.
 PROBE_QPS = 20
 #: [s] A compiled loop whose warm-up step takes at least this long is timed per step in
-#: its one pass (the clock's some 40 ns a step are then ≤ 0.1 % of it), so that a loop that
-#: slows down and stops at its budget still has its latencies.
-TIMED_PASS_STEP = 40e-6
+#: its one pass (the clock's some 40 ns a step are then ≤ 0.4 % of it), so that a loop that
+#: slows down and stops at its budget still has its latencies (M3 at tol 1e-7 on
+#: five_star_joint5_limit: some 30 µs a step in its warm-up, 1.4-1.9 ms after 3000 steps).
+TIMED_PASS_STEP = 10e-6
 
 
 class Kind(StrEnum):
@@ -111,7 +112,7 @@ class CaseSettings:
         step in its one pass rather than in a second pass after an untimed one: when its
         step takes at least :data:`TIMED_PASS_STEP`, or the two passes would not fit
         ``loop_budget``. Its total time then includes the clock's some 40 ns a step: at
-        most 0.1 % of the step, or 40 ns · 2·steps / loop_budget (< 0.1 % for 15 000 steps
+        most 0.4 % of the step, or 40 ns · 2·steps / loop_budget (< 0.1 % for 15 000 steps
         and 2 s)."""
         if not math.isfinite(per_step) or per_step >= TIMED_PASS_STEP:
             return True

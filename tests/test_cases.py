@@ -101,12 +101,12 @@ def test_the_case_status_is_read_from_the_steps():
 
 def test_a_slow_or_long_compiled_loop_is_timed_in_its_one_pass():
     """Two passes (untimed, then timed per step) only when both fit the budget and the
-    clock's 40 ns would be more than 0.1 % of a step (a step under TIMED_PASS_STEP)."""
+    clock's 40 ns would be more than 0.4 % of a step (a step under TIMED_PASS_STEP)."""
     s = CaseSettings(loop_budget=2.0)
-    assert TIMED_PASS_STEP == 40e-6
+    assert TIMED_PASS_STEP == 10e-6
     assert not s.one_timed_pass(15000, 5e-6)  # two passes of 75 ms
-    assert not s.one_timed_pass(15000, 39e-6)  # two passes of 0.585 s: 1.17 s
-    assert s.one_timed_pass(15000, 40e-6)  # the clock is 0.1 % of the step
-    assert s.one_timed_pass(30000, 39e-6)  # two passes of 1.17 s do not fit 2 s
+    assert not s.one_timed_pass(15000, 9e-6)  # two passes of 0.135 s: 0.27 s
+    assert s.one_timed_pass(15000, 10e-6)  # the clock is 0.4 % of the step
+    assert s.one_timed_pass(120000, 9e-6)  # two passes of 1.08 s do not fit 2 s
     assert s.one_timed_pass(100, math.nan)
-    assert not CaseSettings(loop_budget=math.inf).one_timed_pass(30000, 39e-6)
+    assert not CaseSettings(loop_budget=math.inf).one_timed_pass(120000, 9e-6)
