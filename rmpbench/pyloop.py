@@ -34,27 +34,31 @@ def python_loop(
     settings: dict,
     time_limit: float | None,
     clocks: set[str] | None = None,
-) -> str:
-    """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called from
-    Python each step. ``internal_s`` (N,) receives the solver's solve time [s] (NaN where it
-    has none), ``clocks`` (if given) whose clock each was (:class:`rmpbench.words.Clock`),
-    ``dual_out`` (N, m) the equality multiplier ς of each step's answer (NaN where the solver
-    gives none), for the check after the loop (:mod:`rmpbench.verify`). Steps after
-    ``time_limit`` [s] are NOT_RUN and hold still. The loop acts on the solver's own verdict,
-    as the compiled loop does. Returns the first failure's message ("" if every step solved)."""
+    deadline: int = 0,
+) -> tuple[str, int]:
+    """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called
+    from Python each step. ``internal_s`` (N,) receives the solver's solve time [s] (NaN
+    where it has none), ``clocks`` (if given) whose clock each was
+    (:class:`rmpbench.words.Clock`), ``dual_out`` (N, m) the equality multiplier ς of each
+    step's answer (NaN where the solver gives none), for the check after the loop
+    (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
+    The loop acts on the solver's own verdict, as the compiled loop does. It stops before
+    the first step that starts at or past ``deadline`` [ns of time.monotonic_ns; 0: none]
+    (no step NOT_RUN). Returns (the first failure's message or ""; the steps run)."""
     N = r_d.shape[0] - 1
     n, m = robot.q0.shape[0], r_d.shape[1]
     qp_arrays = step_qp(n, m)
     pos, work = np.zeros(m), np.zeros((n + 4, 6))
     out.theta[0] = robot.q0
     previous: Solution | None = None
-    message = ""
-    start = time.perf_counter()
+    message, start = "", time.perf_counter()
     for k in range(N + 1):
         build_step(robot, scheme, out.theta[k], r_d[k], rdot_d[k], qp_arrays, pos, work)
         out.r_actual[k] = pos
         if k == N:
             break
+        if deadline and k > 0 and time.monotonic_ns() >= deadline:
+            return message, k
         if time_limit is not None and time.perf_counter() - start > time_limit:
             out.status[k:] = Status.NOT_RUN
             out.theta[k + 1 :] = out.theta[k]
@@ -79,4 +83,4 @@ def python_loop(
             out.theta_dot[k] = 0.0
             message = message or f"step {k}: {sol.status.label}: {sol.message}"
         out.theta[k + 1] = out.theta[k] + scheme.tau * out.theta_dot[k]
-    return message
+    return message, N

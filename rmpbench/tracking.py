@@ -161,6 +161,7 @@ def track(
     time_limit: float | None = None,
     max_steps: int | None = None,
     warm: bool = True,
+    budget: float | None = None,
     **settings: Any,
 ) -> Trajectory:
     """Track ``scenario`` in closed loop with the registered ``solver``.
@@ -177,6 +178,10 @@ def track(
             NOT_RUN and the trajectory's message says so.
         max_steps: run only the first steps of the scenario.
         warm: each step starts from the previous answer (else every solve is cold).
+        budget: [s] stop the loop once it has run this long, wherever it is on the path
+            (compiled: checked every :data:`rmpbench.compiled.loop.BUDGET_EVERY` steps;
+            python-api: every step); the trajectory then holds the steps run, as with
+            ``max_steps``: none is NOT_RUN (unlike ``time_limit``). None, inf: no budget.
 
     Raises:
         ValueError: unknown solver, preset, tier or setting, or an invalid setting value.
@@ -189,21 +194,16 @@ def track(
     merged = spec.settings_for(entry.name, entry.family)
     merged.update(settings)
     t, r_d, rdot_d = reference_arrays(scenario, max_steps)
-    N, n, m = t.shape[0] - 1, scenario.robot.n, scenario.robot.m
-    out = loop_output(N, n, m)
-    internal = np.full(N, np.nan)
-    dual, clocks = None, set()  # the compiled loop keeps no dual: the check fits it
-    message = ""
-    if tier == COMPILED:
-        total = _run_compiled(entry.state, scenario, merged, r_d, rdot_d, out, warm, record_times)
-    else:
-        if not warm:
-            raise ValueError("warm: a python-api loop is always warm-started")
-        kw = {"preset": preset, "settings": settings, "time_limit": time_limit, "clocks": clocks}
-        dual = np.full((N, m), np.nan)
-        total, message = _run_python_api(
-            entry.name, scenario, r_d, rdot_d, out, internal, dual, **kw
-        )
+    N = t.shape[0] - 1
+    out, internal = loop_output(N, scenario.robot.n, scenario.robot.m), np.full(N, np.nan)
+    loop = {"warm": warm, "record_times": record_times, "deadline": loop_deadline(budget)}
+    clocks: set[str] = set()  # whose clocks the python-api loop's times are
+    loop.update(preset=preset, settings=settings, time_limit=time_limit, clocks=clocks)
+    total, message, dual, ran = _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out,
+                                          internal, **loop)  # fmt: skip
+    if ran < N:  # stopped at its budget: the steps run, as with max_steps = ran
+        t, r_d, rdot_d, internal, out = _first_steps(ran, t, r_d, rdot_d, internal, out)
+        dual = None if dual is None else dual[:ran]
     labelled = out.status == Status.SOLVED  # what the loop applied as solved
     residuals, message = _checked(scenario, spec, t, r_d, rdot_d, out, dual, message)
     run = {"scenario": scenario.name, "solver": entry.name, "preset": preset, "tier": tier}
@@ -220,6 +220,34 @@ def loop_clock(clocks: set[str]) -> str | None:
     if not clocks:
         return None
     return str(Clock.SOLVER) if clocks == {Clock.SOLVER} else str(Clock.WRAPPER)
+
+
+def _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop: Any):
+    """The loop of ``entry`` in ``tier`` into the records ``out`` and ``internal``;
+    ``loop``: warm, record_times, deadline [ns] or 0, and preset, settings, time_limit of
+    the python-api loop; (its wall time [s], its message, the duals (python-api; else
+    None: the compiled loop keeps no dual, the check fits it), the steps run)."""
+    N, m = r_d.shape[0] - 1, r_d.shape[1]
+    deadline = loop.pop("deadline")
+    if tier == COMPILED:
+        timing = (loop["record_times"], deadline)
+        args = (entry.state, scenario, merged, r_d, rdot_d, out, loop["warm"], timing)
+        total, ran = _run_compiled(*args)
+        return total, "", None, ran
+    if not loop["warm"]:
+        raise ValueError("warm: a python-api loop is always warm-started")
+    keep = ("preset", "settings", "time_limit", "clocks")
+    dual = np.full((N, m), np.nan)
+    total, message, ran = _run_python_api(entry.name, scenario, r_d, rdot_d, out, internal,
+                                          dual, deadline, **{k: loop[k] for k in keep})  # fmt: skip
+    return total, message, dual, ran
+
+
+def _first_steps(ran: int, t, r_d, rdot_d, internal, out):
+    """The records of a loop of N steps cut to its first ``ran`` steps."""
+    N = internal.shape[0]
+    cut = type(out)(*(a[: a.shape[0] - N + ran] for a in out))
+    return t[: ran + 1], r_d[: ran + 1], rdot_d[: ran + 1], internal[:ran], cut
 
 
 def _checked(scenario: Scenario, spec, t, r_d, rdot_d, out, dual, message: str):
@@ -262,32 +290,54 @@ def _tier(entry, tier: str | None) -> str:
     return tier
 
 
+def loop_deadline(budget: float | None) -> int:
+    """The deadline [ns, CLOCK_MONOTONIC: time.monotonic_ns and the compiled clock] of a
+    loop starting now with ``budget`` [s]; 0 (none) for None or inf."""
+    if budget is None or not np.isfinite(budget):
+        return 0
+    if budget < 0:
+        raise ValueError(f"budget: must be a duration >= 0 s, got {budget!r}")
+    return time.monotonic_ns() + round(budget * 1e9)
+
+
 def _run_compiled(
-    make_state, scenario: Scenario, settings: dict, r_d, rdot_d, out, warm: bool, record_times: bool
-) -> float:
+    make_state, scenario: Scenario, settings: dict, r_d, rdot_d, out, warm: bool, timing: tuple
+) -> tuple[float, int]:
     """The compiled-tier loop (no Python per step) into the records ``out``, with the state
-    ``make_state(n, m, settings, warm=warm)``, each step timed by the compiled clock when
-    ``record_times``; the loop's wall time [s]."""
+    ``make_state(n, m, settings, warm=warm)``; ``timing``: (record_times: each step timed by
+    the compiled clock, deadline [ns] or 0); (the loop's wall time [s], the steps run)."""
+    record_times, deadline = timing
     rb = scenario.robot
     state = make_state(rb.n, rb.m, settings, warm=warm)
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
     clock = CLOCK_ADDRESS if record_times else 0
+    work = loop_work(rb.n, rb.m)
     start = time.perf_counter()
-    closed_loop(robot, scheme, state, r_d, rdot_d, out, loop_work(rb.n, rb.m), clock)
-    return time.perf_counter() - start
+    ran = closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock, CLOCK_ADDRESS, deadline)
+    return time.perf_counter() - start, ran
 
 
 def _run_python_api(
-    solver: str, scenario: Scenario, r_d, rdot_d, out, internal, dual, **loop_settings: Any
-) -> tuple[float, str]:
+    solver: str,
+    scenario: Scenario,
+    r_d,
+    rdot_d,
+    out,
+    internal,
+    dual,
+    deadline: int,
+    **loop_settings,
+) -> tuple[float, str, int]:
     """The python-api loop (one ``solve_qp`` call per step) of ``solver`` into the records
     ``out``, ``internal`` and ``dual`` (see :func:`rmpbench.pyloop.python_loop`;
-    ``loop_settings``: preset, settings, time_limit); (the loop's wall time [s], its
-    message)."""
+    ``deadline`` [ns] or 0; ``loop_settings``: preset, settings, time_limit); (the loop's
+    wall time [s], its message, the steps run)."""
     robot, scheme = robot_bundle(scenario.robot), scheme_bundle(scenario)
     start = time.perf_counter()
-    message = python_loop(robot, scheme, solver, r_d, rdot_d, out, internal, dual, **loop_settings)
-    return time.perf_counter() - start, message
+    message, ran = python_loop(
+        robot, scheme, solver, r_d, rdot_d, out, internal, dual, deadline=deadline, **loop_settings
+    )
+    return time.perf_counter() - start, message, ran
 
 
 def _trajectory(run: dict, rb, t, r_d, out, internal, total: float, message: str) -> Trajectory:
