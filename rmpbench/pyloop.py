@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from rmpbench.compiled.bundles import LoopOutput, RobotBundle, SchemeBundle, step_qp
-from rmpbench.problem import QP, Solution
+from rmpbench.problem import QP
 from rmpbench.registry import solve_qp
 from rmpbench.scheme import build_step
 from rmpbench.status import Status
@@ -50,8 +50,7 @@ def python_loop(
     qp_arrays = step_qp(n, m)
     pos, work = np.zeros(m), np.zeros((n + 4, 6))
     out.theta[0] = robot.q0
-    previous: Solution | None = None
-    message, start = "", time.perf_counter()
+    previous, message, start = None, "", time.perf_counter()
     for k in range(N + 1):
         build_step(robot, scheme, out.theta[k], r_d[k], rdot_d[k], qp_arrays, pos, work)
         out.r_actual[k] = pos
@@ -60,17 +59,14 @@ def python_loop(
         if deadline and k > 0 and time.monotonic_ns() >= deadline:
             return message, k
         if time_limit is not None and time.perf_counter() - start > time_limit:
-            out.status[k:] = Status.NOT_RUN
-            out.theta[k + 1 :] = out.theta[k]
+            _hold_still(robot, scheme, r_d, rdot_d, out, k, (qp_arrays, pos, work))
             message = f"time limit of {time_limit:g} s reached at step {k} of {N}"
-            build_step(robot, scheme, out.theta[N], r_d[N], rdot_d[N], qp_arrays, pos, work)
-            out.r_actual[k + 1 :] = pos
             break
         qp = QP(*(a.copy() for a in qp_arrays))
         sol = solve_qp(solver, qp, preset=preset, warm_start=previous, verify=False, **settings)
         out.step_ns[k] = round(sol.wall_time * 1e9)  # the solver's call, not rmpbench's checks
         internal_s[k] = np.nan if sol.solve_time is None else sol.solve_time
-        if clocks is not None and sol.solve_time is not None:
+        if clocks is not None and sol.solve_time is not None:  # whose clock that time is
             clocks.add(sol.clock or Clock.WRAPPER)
         out.status[k] = sol.status
         out.iterations[k] = -1 if sol.iterations is None else sol.iterations
@@ -84,3 +80,13 @@ def python_loop(
             message = message or f"step {k}: {sol.status.label}: {sol.message}"
         out.theta[k + 1] = out.theta[k] + scheme.tau * out.theta_dot[k]
     return message, N
+
+
+def _hold_still(robot, scheme, r_d, rdot_d, out, k: int, scratch) -> None:
+    """Steps k.. of a loop stopped at its time limit: NOT_RUN, θ held at θ_k."""
+    N = r_d.shape[0] - 1
+    qp_arrays, pos, work = scratch
+    out.status[k:] = Status.NOT_RUN
+    out.theta[k + 1 :] = out.theta[k]
+    build_step(robot, scheme, out.theta[N], r_d[N], rdot_d[N], qp_arrays, pos, work)
+    out.r_actual[k + 1 :] = pos

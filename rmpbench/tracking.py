@@ -191,14 +191,12 @@ def track(
     entry = get_solver(solver) if isinstance(solver, str) else solver
     tier = _tier(entry, tier)
     spec = load_preset(preset)
-    merged = spec.settings_for(entry.name, entry.family)
-    merged.update(settings)
+    merged = {**spec.settings_for(entry.name, entry.family), **settings}
     t, r_d, rdot_d = reference_arrays(scenario, max_steps)
     N = t.shape[0] - 1
     out, internal = loop_output(N, scenario.robot.n, scenario.robot.m), np.full(N, np.nan)
     loop = {"warm": warm, "record_times": record_times, "deadline": loop_deadline(budget)}
-    clocks: set[str] = set()  # whose clocks the python-api loop's times are
-    loop.update(preset=preset, settings=settings, time_limit=time_limit, clocks=clocks)
+    loop.update(preset=preset, settings=settings, time_limit=time_limit, clocks=set())
     total, message, dual, ran = _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out,
                                           internal, **loop)  # fmt: skip
     if ran < N:  # stopped at its budget: the steps run, as with max_steps = ran
@@ -210,7 +208,7 @@ def track(
     traj = _trajectory(run, scenario.robot, t, r_d, out, internal, total, message)
     traj.inaccurate_steps = int(np.count_nonzero(labelled & (out.status == Status.INACCURATE)))
     traj.extras["residuals"] = residuals
-    traj.extras["clock"] = loop_clock(clocks)  # whose clock internal_time is (python-api)
+    traj.extras["clock"] = loop_clock(loop["clocks"])  # whose clock internal_time is
     return traj
 
 
