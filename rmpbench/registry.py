@@ -179,7 +179,8 @@ def register_c_solver(
     *,
     bound_tol: float | None = None,
     replace: bool = False,
-) -> Solver | None:
+    settings: dict[str, float] | None = None,
+) -> Solver:
     """Register the solver of a shared library of the C ABI (``rmpbench list abi``).
 
     Args:
@@ -189,27 +190,33 @@ def register_c_solver(
             PREFIX_abi_version); None for the file name without "lib" and extension.
         settings_spec: name → default (or (default, SettingSpec)), in the order
             PREFIX_setup takes them; a preset's ``[backends.NAME]`` sets their values.
+            None: the names and defaults the library exports (PREFIX_settings), if any.
         bound_tol: how far a solved x may lie outside [lb, ub] before rmpbench calls the
             answer failed [units of x]; None: 1e-6.
         replace: replace a solver registered under the name.
+        settings: name → value replacing a setting's default.
 
     Returns:
-        The registered solver (family "c-abi"), or None when the library is refused (missing,
-        refused by the dynamic loader, a missing symbol, another ABI version): then it is
-        not registered and :data:`UNAVAILABLE` holds the reason (``rmpbench list solvers``
-        shows it); nothing else is stopped.
+        The registered solver (family "c-abi").
 
     Raises:
-        ValueError: a bad name, prefix, settings spec or bound_tol, or a name taken.
+        rmpbench.c_abi.library.LibraryRefused: the library is refused (missing, refused by
+            the dynamic loader, a missing symbol, another ABI version, malformed
+            PREFIX_settings), with the reason; it is not registered, and
+            :data:`UNAVAILABLE` holds the reason too (``rmpbench list solvers`` shows it).
+            An RmpbenchError (and an Unavailable).
+        ValueError: a bad name, prefix, settings spec, setting or bound_tol, or a name taken.
     """
     from rmpbench.c_abi import c_solver
     from rmpbench.c_abi.library import default_prefix
 
     try:
-        solver = c_solver(name, library_path, prefix, settings_spec, bound_tol=bound_tol)
+        solver = c_solver(
+            name, library_path, prefix, settings_spec, bound_tol=bound_tol, settings=settings
+        )
     except Unavailable as exc:
         UNAVAILABLE[name or prefix or default_prefix(library_path)] = str(exc)
-        return None
+        raise
     register(solver, replace=replace)
     UNAVAILABLE.pop(solver.name, None)
     return solver

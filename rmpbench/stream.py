@@ -284,6 +284,8 @@ def _along_compiled(entry, spec, arrays, warm, settings):
     step_ns = np.full(K, -1, dtype=np.int64)
     internal = np.full(K, np.nan)
     solve_sequence(state, *arrays, U, status, iterations, step_ns, internal, warm, CLOCK_ADDRESS)
+    from rmpbench.tracking import compiled_failure
+
     return {
         "status": status,
         "iterations": iterations,
@@ -292,7 +294,8 @@ def _along_compiled(entry, spec, arrays, warm, settings):
         "time_s": step_ns * 1e-9,
         "internal_s": internal,
         "kkt": np.full(K, np.nan),
-        "message": "",
+        # the first unsolved QP's reason, in the solver's words where its state keeps them
+        "message": compiled_failure(entry, state, status, lambda k: f"QP {k}"),
     }
 
 

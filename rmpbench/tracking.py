@@ -191,7 +191,8 @@ def track(
     dual = None  # the compiled loop keeps no dual: the check fits it
     message = ""
     if tier == COMPILED:
-        total = _run_compiled(entry.state, scenario, merged, r_d, rdot_d, out, warm, record_times)
+        run_args = (merged, r_d, rdot_d, out, warm, record_times)
+        total, message = _run_compiled(entry, scenario, *run_args)
     else:
         if not warm:
             raise ValueError("warm: a python-api loop is always warm-started")
@@ -248,18 +249,35 @@ def _tier(entry, tier: str | None) -> str:
 
 
 def _run_compiled(
-    make_state, scenario: Scenario, settings: dict, r_d, rdot_d, out, warm: bool, record_times: bool
-) -> float:
+    entry, scenario: Scenario, settings: dict, r_d, rdot_d, out, warm: bool, record_times: bool
+) -> tuple[float, str]:
     """The compiled-tier loop (no Python per step) into the records ``out``, with the state
-    ``make_state(n, m, settings, warm=warm)``, each step timed by the compiled clock when
-    ``record_times``; the loop's wall time [s]."""
+    ``entry.state(n, m, settings, warm=warm)``, each step timed by the compiled clock when
+    ``record_times``; (the loop's wall time [s], its message: the first failed step's reason
+    where the solver keeps one, :func:`compiled_failure`)."""
     rb = scenario.robot
-    state = make_state(rb.n, rb.m, settings, warm=warm)
+    state = entry.state(rb.n, rb.m, settings, warm=warm)
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
     clock = CLOCK_ADDRESS if record_times else 0
     start = time.perf_counter()
     closed_loop(robot, scheme, state, r_d, rdot_d, out, loop_work(rb.n, rb.m), clock)
-    return time.perf_counter() - start
+    total = time.perf_counter() - start
+    tau = scenario.tau
+    where = lambda k: f"step {k} (t = {k * tau:.4f} s)"  # noqa: E731 (as in _trajectory)
+    return total, compiled_failure(entry, state, out.status, where)
+
+
+def compiled_failure(entry, state, status: np.ndarray, where) -> str:
+    """``WHERE: LABEL: reason`` of the first unsolved solve of a compiled pass, in the solver's
+    words, when its state kept them (``entry.failure_note(state)``: the C ABI's state keeps
+    the first failure's codes, which the compiled loop's per-step status codes cannot
+    carry); "" otherwise. ``where(k)`` names step or QP k."""
+    note = getattr(entry, "failure_note", None)
+    kept = note(state) if note is not None else None
+    unsolved = np.flatnonzero(status != Status.SOLVED)
+    if kept is None or not unsolved.size or kept[0] != unsolved[0]:
+        return ""
+    return f"{where(int(kept[0]))}: {kept[1]}"
 
 
 def _run_python_api(

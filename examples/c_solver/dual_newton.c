@@ -28,8 +28,11 @@
  * answer); the workspace keeps only buffers. A non-diagonal H is refused
  * (RMPBENCH_UNSUPPORTED).
  *
- * Settings (in this order): max_iter, the Newton steps allowed (default 100).
- * info->code: one of the DN_* codes below.
+ * Settings (in this order, exported as dual_newton_settings): max_iter, the Newton steps
+ * allowed (default 100); own_clock, 1 to time each solve into info->solve_time with
+ * clock_gettime (two calls, some 40 ns), 0 (the default) to leave it NaN: rmpbench times
+ * every solve itself.
+ * info->code: one of the DN_* codes below; info->iterations: the Newton steps taken.
  */
 #include <float.h>
 #include <math.h>
@@ -43,6 +46,8 @@ RMPBENCH_DECLARE(dual_newton);
 RMPBENCH_DEFINE_ABI_VERSION(dual_newton);
 extern const char dual_newton_name[];
 const char dual_newton_name[] = "dual-newton-c";
+extern const rmpbench_setting dual_newton_settings[];
+const rmpbench_setting dual_newton_settings[] = {{"max_iter", 100}, {"own_clock", 0}, {NULL, 0}};
 
 /* info->code: how the solve ended. */
 enum {
@@ -57,13 +62,14 @@ enum {
 };
 
 #define DEFAULT_MAX_ITER 100
+#define DEFAULT_OWN_CLOCK 0
 #define ARMIJO 1e-4
 #define HALVINGS 60
 
 typedef struct {
-    int n, m, max_iter;
+    int n, m, max_iter, own_clock;
     double gsize; /* the size of the terms of the last g(y) computed (for its rounding) */
-    double *hinv, *x, *xt, *F, *Ft, *d, *yt, *M, *w;
+    double *h, *hinv, *x, *xt, *F, *Ft, *d, *yt, *M, *w;
     unsigned char *free_set, *free_t;
 } workspace;
 
@@ -80,7 +86,9 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
     ws->n = n;
     ws->m = m;
     ws->max_iter = n_settings > 0 ? (int)settings[0] : DEFAULT_MAX_ITER;
+    ws->own_clock = n_settings > 1 ? settings[1] != 0.0 : DEFAULT_OWN_CLOCK;
     size_t nn = (size_t)n, mm = (size_t)(m > 0 ? m : 1);
+    ws->h = malloc(nn * sizeof(double));
     ws->hinv = malloc(nn * sizeof(double));
     ws->x = malloc(nn * sizeof(double));
     ws->xt = malloc(nn * sizeof(double));
@@ -92,7 +100,7 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
     ws->M = malloc(mm * mm * sizeof(double));
     ws->free_set = malloc(nn);
     ws->free_t = malloc(nn);
-    if (ws->max_iter < 1 || !ws->hinv || !ws->x || !ws->xt || !ws->F || !ws->Ft || !ws->d ||
+    if (ws->max_iter < 1 || !ws->h || !ws->hinv || !ws->x || !ws->xt || !ws->F || !ws->Ft || !ws->d ||
         !ws->yt || !ws->w || !ws->M || !ws->free_set || !ws->free_t) {
         dual_newton_free(ws);
         return NULL;
@@ -103,6 +111,7 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
 void dual_newton_free(void *p) {
     workspace *ws = p;
     if (!ws) return;
+    free(ws->h);
     free(ws->hinv);
     free(ws->x);
     free(ws->xt);
@@ -130,8 +139,9 @@ static double primal(workspace *ws, const double *c, const double *J, const doub
         double z = ws->hinv[i] * s;
         free_set[i] = (unsigned char)(z > lb[i] && z < ub[i]);
         x[i] = z < lb[i] ? lb[i] : (z > ub[i] ? ub[i] : z);
-        g += 0.5 * x[i] * x[i] / ws->hinv[i] + c[i] * x[i];
-        size += 0.5 * x[i] * x[i] / ws->hinv[i] + fabs(c[i] * x[i]);
+        double q = 0.5 * ws->h[i] * x[i] * x[i];
+        g += q + c[i] * x[i];
+        size += q + fabs(c[i] * x[i]);
     }
     for (int r = 0; r < m; r++) {
         double s = -rdot[r];
@@ -239,6 +249,7 @@ static int take_hessian(workspace *ws, const double *H) {
             if (i != j && H[i * n + j] != 0.0) return DN_NOT_DIAGONAL;
     for (int i = 0; i < n; i++) {
         if (!(H[i * n + i] > 0.0) || isinf(H[i * n + i])) return DN_NOT_PD;
+        ws->h[i] = H[i * n + i];
         ws->hinv[i] = 1.0 / H[i * n + i];
     }
     return DN_CONVERGED;
@@ -288,8 +299,8 @@ static int iterate(workspace *ws, const double *c, const double *J, const double
 int dual_newton_solve(void *p, const double *H, const double *c, const double *J,
                       const double *rdot, const double *lb, const double *ub, double *x,
                       double *y, int warm, rmpbench_info *info) {
-    double start = now_seconds();
     workspace *ws = p;
+    double start = ws->own_clock ? now_seconds() : 0.0;
     int n = ws->n, m = ws->m, steps = 0, status;
     int code = take_hessian(ws, H);
     for (int i = 0; i < n && code == DN_CONVERGED; i++)
@@ -313,6 +324,6 @@ int dual_newton_solve(void *p, const double *H, const double *c, const double *J
     }
     info->iterations = steps;
     info->code = code;
-    info->solve_time = now_seconds() - start;
+    if (ws->own_clock) info->solve_time = now_seconds() - start;
     return status;
 }

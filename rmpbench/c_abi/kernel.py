@@ -2,18 +2,27 @@
 checks of what it returns (see ``rmpbench_solver.h``).
 
 Per solve the kernel copies the StepQP into the state's own contiguous buffers (the
-library only ever sees rmpbench's copies), puts the warm start U = [x; y] into x and y
-(zero for a cold state), fills ``rmpbench_info`` with "unknown", writes a canary past the
-ends of x and y, and calls ``PREFIX_solve`` at its run-time address
+library only ever sees rmpbench's copies; inlined 32-byte moves, no call), puts the warm
+start U = [x; y] into x and y (zero for a cold state), fills ``rmpbench_info`` with
+"unknown" and calls ``PREFIX_solve`` at its run-time address
 (:func:`rmpbench.compiled.ffi.c_function`). The answer is accepted only when the status is
-RMPBENCH_SOLVED and it passes the checks: every x and y finite, lb − tol ≤ x ≤ ub + tol,
-the canaries intact (nothing written past x[n−1] or y[m−1]). Otherwise the status is FAILED
-(or the solver's own non-solved status) and U is left as it was.
+RMPBENCH_SOLVED and it passes the checks: the canaries intact (nothing written before x[0]
+or y[0], nor past x[n−1] or y[m−1]), every x and y finite and lb − tol ≤ x ≤ ub + tol.
+The checks are one branch-free pass each over the canaries and over x and y; only a failed
+pass looks again for which check failed and where. Otherwise the status is FAILED (or the
+solver's own non-solved status) and U is left as it was. The canaries on both sides of x
+and y are armed when the state is made (:func:`arm_guards`) and again after a solve that
+hit one: an intact canary needs no rewriting.
 
 ``state.info`` (length :data:`INFO_LENGTH`): [0] the solver's residual, [1] its solve time
 [s], [2] the code PREFIX_solve returned, [3] the check that failed (a ``CHECK_*``, 0 for
 none), [4] the solver's own code (``info.code``), [5] where it failed: x[i] as i ≥ 0, y[r]
-as −(r + 1) (an overrun: 0 past x, −1 past y).
+as −(r + 1) (a guard: 0 for x, −1 for y).
+
+``state.first`` keeps the first solve of the state that was not SOLVED (the compiled loop
+and stream pass keep only status codes per step): [0] its index among the state's calls
+(−1: none yet), [1:7] its info[2:6] and its iterations, [6] the status. Python turns it
+into words after the loop (:meth:`rmpbench.c_abi.solver.CSolver.failure_note`).
 """
 
 from __future__ import annotations
@@ -24,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from rmpbench.c_abi.library import CODES, INFO
-from rmpbench.compiled.ffi import c_function, load_int32
+from rmpbench.compiled.ffi import c_function, copy_doubles, load_float64, load_int32, load_int64
 from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SOLVE_TIME, register_kernel
 from rmpbench.status import Status
 
@@ -35,6 +44,16 @@ INFO_CHECK = 3
 INFO_OWN_CODE = 4
 INFO_WHERE = 5
 
+#: state.first: the first unsolved call of the state.
+FIRST_LENGTH = 7
+FIRST_CALL = 0
+FIRST_CODE = 1
+FIRST_CHECK = 2
+FIRST_OWN_CODE = 3
+FIRST_WHERE = 4
+FIRST_ITERATIONS = 5
+FIRST_STATUS = 6
+
 #: Why the harness refused an answer (info[INFO_CHECK]).
 CHECK_PASSED = 0
 CHECK_SIZE = 1
@@ -42,11 +61,13 @@ CHECK_UNKNOWN_CODE = 2
 CHECK_NOT_FINITE = 3
 CHECK_BOUNDS = 4
 CHECK_OVERRUN = 5
+CHECK_UNDERRUN = 6
 
-#: Entries past the ends of x and y that must come back untouched.
-GUARD = 8
+#: Entries before the start and past the end of x and of y that must come back untouched.
+GUARD = 4
 #: The value written there (finite, and not one a solver computes by chance).
 CANARY = -7.0e307
+_CANARY_BITS = int(np.array(CANARY).view(np.int64))
 
 _solve = c_function("i(pppppppppip)")
 
@@ -78,9 +99,11 @@ class CAbiState(NamedTuple):
         solve_fn: address of PREFIX_solve; ws: the workspace PREFIX_setup returned.
         bound_tol: how far x may lie outside [lb, ub] [units of x] in a SOLVED answer.
         H (n, n), c (n,), J (m, n), rdot (m,), lb, ub (n,): the copies the library reads.
-        x (n + GUARD,), y (m + GUARD,): the answer buffers, canaries past the ends.
+        x (GUARD + n + GUARD,), y (GUARD + m + GUARD,): the answer buffers, canaries on
+            both sides (the library gets the addresses of x[GUARD] and y[GUARD]).
         cinfo (3,) int64 and cinfo_f, a float64 view of it: the rmpbench_info struct.
-        info (INFO_LENGTH,): see the module docstring.
+        info (INFO_LENGTH,), first (FIRST_LENGTH,), calls (1,) int64: see the module
+            docstring (calls: how many calls the state made).
     """
 
     n: int
@@ -100,6 +123,8 @@ class CAbiState(NamedTuple):
     cinfo: np.ndarray
     cinfo_f: np.ndarray
     info: np.ndarray
+    first: np.ndarray
+    calls: np.ndarray
 
 
 @njit(inline="always")
@@ -127,25 +152,58 @@ def known_code(code: int) -> bool:
 
 
 @njit(inline="always")
-def _send(state, qp, U):
-    """The StepQP into the state's copies, the warm start (or zeros) into x and y, the
-    canaries past their ends, rmpbench_info as "unknown"."""
-    n, m = state.n, state.m
-    for i in range(n):
-        state.c[i] = qp.c[i]
-        state.lb[i] = qp.lb[i]
-        state.ub[i] = qp.ub[i]
-        state.x[i] = U[i] if state.warm else 0.0
-        for j in range(n):
-            state.H[i, j] = qp.H[i, j]
-    for r in range(m):
-        state.rdot[r] = qp.rdot[r]
-        state.y[r] = U[n + r] if state.warm else 0.0
-        for j in range(n):
-            state.J[r, j] = qp.J[r, j]
+def _copy1(dst, src, count):
+    """dst[:count] = src[:count] (1-D float64): one memcpy when src is contiguous."""
+    if src.strides[0] == 8:
+        copy_doubles(dst.ctypes.data, src.ctypes.data, count)
+    else:
+        for i in range(count):
+            dst[i] = src[i]
+
+
+@njit(inline="always")
+def _copy2(dst, src, rows, cols):
+    """dst = src for a (rows, cols) float64 matrix: one memcpy when src is C-contiguous."""
+    if src.strides[1] == 8 and src.strides[0] == 8 * cols:
+        copy_doubles(dst.ctypes.data, src.ctypes.data, rows * cols)
+    else:
+        for r in range(rows):
+            for j in range(cols):
+                dst[r, j] = src[r, j]
+
+
+@njit(inline="always")
+def arm_guards(state):
+    """Write the canaries on both sides of x and y (at the state's making, and again after
+    a solve that hit one: an intact canary needs no rewriting)."""
+    n, m, x, y = state.n, state.m, state.x, state.y
     for g in range(GUARD):
-        state.x[n + g] = CANARY
-        state.y[m + g] = CANARY
+        x[g] = CANARY
+        x[GUARD + n + g] = CANARY
+        y[g] = CANARY
+        y[GUARD + m + g] = CANARY
+
+
+@njit(inline="always")
+def _send(state, qp, U):
+    """The StepQP into the state's copies, the warm start (or zeros) into x and y,
+    rmpbench_info as "unknown" (the canaries are armed already)."""
+    n, m = state.n, state.m
+    _copy2(state.H, qp.H, n, n)
+    _copy2(state.J, qp.J, m, n)
+    _copy1(state.c, qp.c, n)
+    _copy1(state.lb, qp.lb, n)
+    _copy1(state.ub, qp.ub, n)
+    _copy1(state.rdot, qp.rdot, m)
+    x_at, y_at = state.x.ctypes.data + 8 * GUARD, state.y.ctypes.data + 8 * GUARD
+    if state.warm and U.strides[0] == 8:
+        copy_doubles(x_at, U.ctypes.data, n)
+        copy_doubles(y_at, U.ctypes.data + 8 * n, m)
+    else:
+        for i in range(n):
+            state.x[GUARD + i] = U[i] if state.warm else 0.0
+        for r in range(m):
+            state.y[GUARD + r] = U[n + r] if state.warm else 0.0
     state.cinfo[0] = _INFO_UNKNOWN_WORD
     state.cinfo_f[_INFO_SOLVE_TIME] = np.nan
     state.cinfo_f[_INFO_RESIDUAL] = np.nan
@@ -159,46 +217,95 @@ def _refuse(info, check, where):
 
 
 @njit(inline="always")
-def _checked(state, qp, code):
-    """The status of a solve that returned ``code``, after the checks (see the module
-    docstring); info[INFO_CHECK] and info[INFO_WHERE] say which failed."""
-    n, m, info = state.n, state.m, state.info
-    info[INFO_CHECK] = CHECK_PASSED
+def _guards_intact(state) -> bool:
+    """Whether every canary came back: their bits XOR the canary's, ORed (one branch-free
+    pass of 4·GUARD loads)."""
+    x_at, y_at = state.x.ctypes.data, state.y.ctypes.data
+    x_end, y_end = x_at + 8 * (GUARD + state.n), y_at + 8 * (GUARD + state.m)
+    bits = np.int64(0)
     for g in range(GUARD):
-        if state.x[n + g] != CANARY:
-            return _refuse(info, CHECK_OVERRUN, 0)
-        if state.y[m + g] != CANARY:
-            return _refuse(info, CHECK_OVERRUN, -1)
-    if not known_code(code):
-        return _refuse(info, CHECK_UNKNOWN_CODE, -1)
-    if code != _C_SOLVED:
-        return status_of(code)
-    for i in range(n):
-        if not np.isfinite(state.x[i]):
-            return _refuse(info, CHECK_NOT_FINITE, i)
-    for r in range(m):
-        if not np.isfinite(state.y[r]):
-            return _refuse(info, CHECK_NOT_FINITE, -(r + 1))
-    tol = state.bound_tol
-    for i in range(n):
-        if not (qp.lb[i] - tol <= state.x[i] <= qp.ub[i] + tol):
-            return _refuse(info, CHECK_BOUNDS, i)
-    return _SOLVED
+        bits |= load_int64(x_at + 8 * g) ^ _CANARY_BITS
+        bits |= load_int64(x_end + 8 * g) ^ _CANARY_BITS
+        bits |= load_int64(y_at + 8 * g) ^ _CANARY_BITS
+        bits |= load_int64(y_end + 8 * g) ^ _CANARY_BITS
+    return bits == 0
 
 
 @njit(inline="always")
-def c_abi_kernel(state, qp, U):
-    """Solve ``qp`` through PREFIX_solve into U = [x; y] (SOLVED only, after the checks);
-    (Status value, the solver's iterations). A problem of another size than the state's is
-    FAILED without a call."""
+def _answer_fits(state) -> bool:
+    """Whether every x and y is finite and lb − tol ≤ x ≤ ub + tol, in one branch-free
+    pass: the bound tests are counted, and v − v, summed, is NaN when a v is not finite."""
+    tol = state.bound_tol
+    x_at, y_at = state.x.ctypes.data + 8 * GUARD, state.y.ctypes.data + 8 * GUARD
+    lb_at, ub_at = state.lb.ctypes.data, state.ub.ctypes.data
+    outside = 0
+    zero = 0.0
+    for i in range(state.n):
+        v = load_float64(x_at + 8 * i)
+        outside += (v < load_float64(lb_at + 8 * i) - tol) + (v > load_float64(ub_at + 8 * i) + tol)
+        zero += v - v
+    for r in range(state.m):
+        v = load_float64(y_at + 8 * r)
+        zero += v - v
+    return outside == 0 and zero == 0.0
+
+
+@njit(inline="never")
+def _which_guard(state) -> tuple:
+    """(CHECK_UNDERRUN or CHECK_OVERRUN, 0 for x or −1 for y) of the first canary hit."""
+    n, x, y = state.n, state.x, state.y
+    for g in range(GUARD):
+        if x[g] != CANARY:
+            return CHECK_UNDERRUN, 0
+        if y[g] != CANARY:
+            return CHECK_UNDERRUN, -1
+        if x[GUARD + n + g] != CANARY:
+            return CHECK_OVERRUN, 0
+    return CHECK_OVERRUN, -1
+
+
+@njit(inline="never")
+def _which_entry(state) -> tuple:
+    """(CHECK_NOT_FINITE or CHECK_BOUNDS, where) of the first entry of x or y refused."""
+    n, x, y = state.n, state.x, state.y
+    for i in range(n):
+        if not np.isfinite(x[GUARD + i]):
+            return CHECK_NOT_FINITE, i
+    for r in range(state.m):
+        if not np.isfinite(y[GUARD + r]):
+            return CHECK_NOT_FINITE, -(r + 1)
+    tol = state.bound_tol
+    for i in range(n):
+        if not (state.lb[i] - tol <= x[GUARD + i] <= state.ub[i] + tol):
+            return CHECK_BOUNDS, i
+    return CHECK_BOUNDS, 0
+
+
+@njit(inline="always")
+def _checked(state, code):
+    """The status of a solve that returned ``code``, after the checks (see the module
+    docstring); info[INFO_CHECK] and info[INFO_WHERE] say which failed."""
     info = state.info
-    for k in range(info.shape[0]):
-        info[k] = np.nan
-    n, m = state.n, state.m
-    if qp.c.shape[0] != n or qp.rdot.shape[0] != m or U.shape[0] != n + m:
-        return np.int64(_refuse(info, CHECK_SIZE, -1)), np.int64(-1)
-    _send(state, qp, U)
-    code = _solve(
+    info[INFO_CHECK] = CHECK_PASSED
+    info[INFO_WHERE] = np.nan
+    if not _guards_intact(state):
+        check, where = _which_guard(state)
+        arm_guards(state)
+        return _refuse(info, check, where)
+    if code == _C_SOLVED:
+        if _answer_fits(state):
+            return _SOLVED
+        check, where = _which_entry(state)
+        return _refuse(info, check, where)
+    if not known_code(code):
+        return _refuse(info, CHECK_UNKNOWN_CODE, -1)
+    return status_of(code)
+
+
+@njit(inline="always")
+def _call(state) -> int:
+    """PREFIX_solve on the state's buffers; the code it returned."""
+    return _solve(
         state.solve_fn,
         (
             state.ws,
@@ -208,29 +315,64 @@ def c_abi_kernel(state, qp, U):
             state.rdot.ctypes.data,
             state.lb.ctypes.data,
             state.ub.ctypes.data,
-            state.x.ctypes.data,
-            state.y.ctypes.data,
+            state.x.ctypes.data + 8 * GUARD,
+            state.y.ctypes.data + 8 * GUARD,
             np.int32(1 if state.warm else 0),
             state.cinfo.ctypes.data,
         ),
     )
-    address = state.cinfo.ctypes.data
-    iterations = np.int64(load_int32(address + _INFO_ITERATIONS))
-    info[INFO_CODE] = code
-    info[INFO_OWN_CODE] = load_int32(address + _INFO_CODE)
-    seconds = state.cinfo_f[_INFO_SOLVE_TIME]
-    if np.isfinite(seconds) and seconds >= 0.0:
-        info[INFO_SOLVE_TIME] = seconds
-    residual = state.cinfo_f[_INFO_RESIDUAL]
-    if np.isfinite(residual):
-        info[INFO_RESIDUAL] = residual
-    status = _checked(state, qp, code)
-    if status == _SOLVED:
-        for i in range(n):
-            U[i] = state.x[i]
-        for r in range(m):
-            U[n + r] = state.y[r]
-    return np.int64(status), iterations
+
+
+@njit(inline="never")
+def _keep_first(state, status, iterations):
+    """Record the state's first unsolved call in state.first (see the module docstring)."""
+    first, info = state.first, state.info
+    if first[FIRST_CALL] < 0:
+        first[FIRST_CALL] = state.calls[0]
+        first[FIRST_CODE] = info[INFO_CODE]
+        first[FIRST_CHECK] = info[INFO_CHECK]
+        first[FIRST_OWN_CODE] = info[INFO_OWN_CODE]
+        first[FIRST_WHERE] = info[INFO_WHERE]
+        first[FIRST_ITERATIONS] = iterations
+        first[FIRST_STATUS] = status
+
+
+@njit(inline="always")
+def c_abi_kernel(state, qp, U):
+    """Solve ``qp`` through PREFIX_solve into U = [x; y] (SOLVED only, after the checks);
+    (Status value, the solver's iterations). A problem of another size than the state's is
+    FAILED without a call."""
+    info = state.info
+    n, m = state.n, state.m
+    if qp.c.shape[0] != n or qp.rdot.shape[0] != m or U.shape[0] != n + m:
+        for j in range(INFO_LENGTH):
+            info[j] = np.nan
+        status, iterations = _refuse(info, CHECK_SIZE, -1), -1
+    else:
+        _send(state, qp, U)
+        code = _call(state)
+        address = state.cinfo.ctypes.data
+        iterations = load_int32(address + _INFO_ITERATIONS)
+        info[INFO_CODE] = code
+        info[INFO_OWN_CODE] = load_int32(address + _INFO_CODE)
+        seconds = state.cinfo_f[_INFO_SOLVE_TIME]
+        info[INFO_SOLVE_TIME] = seconds if seconds >= 0.0 and seconds - seconds == 0.0 else np.nan
+        residual = state.cinfo_f[_INFO_RESIDUAL]
+        info[INFO_RESIDUAL] = residual if residual - residual == 0.0 else np.nan
+        status = _checked(state, code)
+        if status == _SOLVED:
+            if U.strides[0] == 8:
+                copy_doubles(U.ctypes.data, state.x.ctypes.data + 8 * GUARD, n)
+                copy_doubles(U.ctypes.data + 8 * n, state.y.ctypes.data + 8 * GUARD, m)
+            else:
+                for i in range(n):
+                    U[i] = state.x[GUARD + i]
+                for r in range(m):
+                    U[n + r] = state.y[GUARD + r]
+        else:
+            _keep_first(state, status, iterations)
+    state.calls[0] += 1
+    return np.int64(status), np.int64(iterations)
 
 
 register_kernel(CAbiState, c_abi_kernel)

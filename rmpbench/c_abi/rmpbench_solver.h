@@ -22,9 +22,14 @@
  *       make one (NULL is an error rmpbench reports; it never calls solve on it). Called
  *       from Python, once per (n, m, settings, warm) before a run; allocate everything here.
  *       settings: n_settings doubles, in the order of the settings spec the solver was
- *       registered with (rmpbench.register_c_solver(..., settings_spec={name: default})),
- *       each the preset's value or the spec's default; n_settings is 0 without a spec. A
- *       solver uses its own defaults for what it is not given.
+ *       registered with (rmpbench.register_c_solver(..., settings_spec={name: default}),
+ *       else the library's own PREFIX_settings, below), each the preset's value, the
+ *       command line's (c:PATH?NAME=VALUE) or the default; n_settings is 0 without a spec.
+ *       A solver uses its own defaults for what it is not given.
+ *       WORKSPACES RUN CONCURRENTLY: rmpbench may set up several workspaces of one library
+ *       in one process and solve on them at the same time from different threads (the
+ *       batch runs one workspace per thread). Keep every piece of state in the workspace:
+ *       no global or static variable that solve writes.
  *
  *   int PREFIX_solve(void *ws, const double *H, const double *c, const double *J,
  *                    const double *rdot, const double *lb, const double *ub,
@@ -45,7 +50,12 @@
  *           the answer must not depend on earlier solves nor on x, y on entry. A workspace
  *           is used for one sequence at a time (never by two threads at once).
  *       info: rmpbench fills it with iterations = -1, code = 0, solve_time = residual = NaN
- *           before the call; the solver writes what it knows.
+ *           before the call; the solver writes what it knows. ITERATIONS is the count of
+ *           the method's main steps in this solve (Newton steps, active-set changes, ADMM
+ *           iterations: whatever the method repeats until it stops; 0 when the warm start
+ *           was already the answer), -1 when it has none; rmpbench reports its mean per
+ *           QP beside the times and never ranks by it, so say in your documentation what
+ *           one iteration is.
  *
  *   void PREFIX_free(void *ws);
  *       Free a workspace (called once, when rmpbench no longer needs it).
@@ -58,18 +68,38 @@
  *       The name rmpbench registers the solver under when none is given (`--solvers
  *       c:PATH[:PREFIX]`); PREFIX itself without it.
  *
+ *   const rmpbench_setting PREFIX_settings[];   (optional)
+ *       The settings PREFIX_setup takes, in its order, with their defaults, ended by an
+ *       entry whose name is NULL (at most 64 entries before it), e.g.
+ *           const rmpbench_setting mysolver_settings[] = {
+ *               {"max_iter", 100}, {"tol", 1e-10}, {NULL, 0}};
+ *       Names are C identifiers, each once; defaults are finite. rmpbench takes the list
+ *       as the solver's settings spec when it is registered without one, so that a preset's
+ *       [backends.NAME] table and the command line set them by name:
+ *           rmpbench run --solvers 'c:./libmysolver.so?max_iter=50&tol=1e-12'
+ *       (an unknown name is refused, naming the solver's settings; `rmpbench list solvers
+ *       --solvers c:PATH` shows them). A malformed list refuses the library.
+ *
  * WHAT RMPBENCH CHECKS (a solver never makes it record a wrong "solved"):
  *   - setup returned a non-NULL workspace;
  *   - after each solve: the status code is one of those below; with RMPBENCH_SOLVED, every
  *     x and y is finite and lb - tol <= x <= ub + tol (tol: the bound_tol of the
  *     registration, 1e-6 by default, in the units of x; a solver whose iterates only
- *     approach the box projects x onto it before returning); nothing was written past
- *     x[n-1] or y[m-1]. A violation turns the solve into FAILED, with the reason in the
+ *     approach the box projects x onto it before returning); nothing was written before
+ *     x[0] or y[0] nor past x[n-1] or y[m-1] (canaries on both sides of x and y, checked
+ *     after every call). A violation turns the solve into FAILED, with the reason in the
  *     message;
  *   - the answers of the subproblem stream and of cross-validation go through rmpbench's
  *     scaled KKT check, as every solver's do: a "solved" that is not optimal to the
  *     preset's kkt_tol is recorded INACCURATE, an infeasible point FAILED, an
- *     "infeasible" that a linear program disproves FAILED.
+ *     "infeasible" that a linear program disproves FAILED;
+ *   - the closed loop checks its answers too: after the loop, every step the solver
+ *     called solved is checked (feasibility and the scaled KKT conditions of that step's
+ *     QP, rebuilt from the recorded joint angles), and a step that fails the check is
+ *     relabelled, with the reason in the loop's message;
+ *   - the message of a refused or unsolved answer names the code returned, the solver's
+ *     own info.code, its iterations and the check that refused it, in every tier (the
+ *     compiled loop and stream keep the first such solve's).
  *
  * Everything is plain C (int is 32 bits, pointers and doubles 64: an LP64 target such as
  * x86-64 or AArch64 Linux); build a shared library, e.g.
@@ -109,6 +139,12 @@ typedef struct rmpbench_info {
     double solve_time; /* [s] the solver's own time of this solve, NaN when it has none */
     double residual;   /* the solver's own residual of its answer, NaN when none      */
 } rmpbench_info;
+
+/* One entry of PREFIX_settings (optional): a setting's name and its default. */
+typedef struct rmpbench_setting {
+    const char *name; /* a C identifier; NULL ends the list */
+    double value;     /* the default                          */
+} rmpbench_setting;
 
 /* Declares the three functions and the ABI version of PREFIX (use it in the solver's
  * source before defining them, so that the compiler checks the signatures). */

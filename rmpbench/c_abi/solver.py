@@ -76,6 +76,25 @@ def _settings(spec: SettingsSpec | None) -> tuple[dict[str, float], dict[str, Se
     return defaults, specs
 
 
+def with_values(spec: SettingsSpec, values: Mapping[str, float], library: str) -> dict:
+    """``spec`` with the defaults of the settings named in ``values`` replaced by theirs.
+
+    Raises:
+        ValueError: a name that is not a setting of ``spec`` (the message lists them), or
+            a value that is not a number.
+    """
+    out = dict(spec)
+    for key, value in values.items():
+        if key not in out:
+            known = ", ".join(out) or "none (it exports no PREFIX_settings)"
+            raise ValueError(f"setting {key!r}: not a setting of {library}; its settings: {known}")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"setting {key!r} of {library}: {value!r} is not a number")
+        default = out[key]
+        out[key] = (float(value), default[1]) if isinstance(default, tuple) else float(value)
+    return out
+
+
 class CSolver(CompiledSolver):
     """A solver in a shared library of the C ABI (family "c-abi").
 
@@ -152,6 +171,23 @@ class CSolver(CompiledSolver):
         _WORKSPACES.own(state.cinfo, ws, free, ctypes.c_void_p(ws))
         return state
 
+    def failure_note(self, state: k.CAbiState) -> tuple[int, str] | None:
+        """(index among the state's calls, the message) of the first solve of ``state``
+        that was not SOLVED (the compiled loop and stream pass keep only status codes per
+        step), None when every solve was."""
+        first = state.first
+        if first[k.FIRST_CALL] < 0:
+            return None
+        info = np.full(k.INFO_LENGTH, np.nan)
+        pairs = ((k.INFO_CODE, k.FIRST_CODE), (k.INFO_CHECK, k.FIRST_CHECK),
+                 (k.INFO_OWN_CODE, k.FIRST_OWN_CODE), (k.INFO_WHERE, k.FIRST_WHERE))  # fmt: skip
+        for slot, kept in pairs:
+            info[slot] = first[kept]
+        status = Status(int(first[k.FIRST_STATUS]))
+        return int(first[k.FIRST_CALL]), self._describe(
+            status, int(first[k.FIRST_ITERATIONS]), info
+        )
+
     def _describe(self, status: Status, iterations: int, info: np.ndarray) -> str:
         """The message of an answer: the code returned, the solver's own, the check."""
         if info[k.INFO_CHECK] == k.CHECK_SIZE:
@@ -179,13 +215,14 @@ def _check_message(check: int, where: float, bound_tol: float) -> str:
         k.CHECK_NOT_FINITE: f"{entry} is not finite",
         k.CHECK_BOUNDS: f"{entry} lies outside [lb, ub] by more than bound_tol = {bound_tol:g}",
         k.CHECK_OVERRUN: f"it wrote past the end of {'x' if w >= 0 else 'y'}",
+        k.CHECK_UNDERRUN: f"it wrote before the start of {'x' if w >= 0 else 'y'}",
     }.get(check, "")
 
 
 def _state(lib: CLibrary, ws: int, n: int, m: int, warm: bool, bound_tol: float):
-    """A CAbiState around the workspace ``ws``: fresh buffers, canaries added by the kernel."""
+    """A CAbiState around the workspace ``ws``: fresh buffers, the canaries armed."""
     cinfo = np.zeros(3, dtype=np.int64)
-    return k.CAbiState(
+    state = k.CAbiState(
         n=n,
         m=m,
         warm=warm,
@@ -198,12 +235,24 @@ def _state(lib: CLibrary, ws: int, n: int, m: int, warm: bool, bound_tol: float)
         rdot=np.zeros(m),
         lb=np.zeros(n),
         ub=np.zeros(n),
-        x=np.zeros(n + k.GUARD),
-        y=np.zeros(m + k.GUARD),
+        x=np.zeros(k.GUARD + n + k.GUARD),
+        y=np.zeros(k.GUARD + m + k.GUARD),
         cinfo=cinfo,
         cinfo_f=cinfo.view(np.float64),
         info=np.full(k.INFO_LENGTH, np.nan),
+        first=np.full(k.FIRST_LENGTH, -1.0),
+        calls=np.zeros(1, dtype=np.int64),
     )
+    _arm(state.x, n)
+    _arm(state.y, m)
+    return state
+
+
+def _arm(buffer: np.ndarray, size: int) -> None:
+    """The canaries on both sides of an answer buffer of ``size`` entries (as the kernel's
+    :func:`rmpbench.c_abi.kernel.arm_guards` writes them)."""
+    buffer[: k.GUARD] = k.CANARY
+    buffer[k.GUARD + size :] = k.CANARY
 
 
 def _rebuild(name, library_path, prefix, settings_spec, bound_tol) -> CSolver:

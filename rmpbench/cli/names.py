@@ -34,16 +34,17 @@ def resolve_scenarios(value: str) -> list[str]:
     return names
 
 
-#: How a C-ABI library is named on the command line: c:PATH[:PREFIX].
+#: How a C-ABI library is named on the command line: c:PATH[:PREFIX][?NAME=VALUE&…].
 C_LIBRARY = "c:"
 
 
 def c_library(item: str) -> tuple[str, str | None]:
     """(path, prefix or None) of a ``c:PATH[:PREFIX]`` item (the prefix: a C identifier
-    after the last colon)."""
+    after the last colon; settings after a ``?``: :func:`rmpbench.c_abi.split_settings`)."""
+    from rmpbench.c_abi import split_settings
     from rmpbench.c_abi.library import check_prefix
 
-    body = item.removeprefix(C_LIBRARY)
+    body = split_settings(item.removeprefix(C_LIBRARY))[0]
     path, colon, tail = body.rpartition(":")
     if colon and path:
         try:
@@ -64,31 +65,38 @@ def register_c_library(item: str) -> tuple[str | None, str]:
     """
     from pathlib import Path
 
-    from rmpbench.c_abi.library import default_prefix
-    from rmpbench.registry import UNAVAILABLE, register_c_solver
+    from rmpbench.c_abi import split_settings
+    from rmpbench.compiled.solver import Unavailable
+    from rmpbench.registry import register_c_solver
 
+    try:
+        settings = split_settings(item)[1]
+    except ValueError as exc:
+        raise UsageError(f"solver: {exc}") from None
     path, prefix = c_library(item)
     library = Path(path).expanduser().resolve()
     try:
-        solver = register_c_solver(None, library, prefix)
+        solver = register_c_solver(None, library, prefix, settings=settings)
+    except Unavailable as exc:
+        return None, str(exc)
     except ValueError as exc:
-        same = _registered_c_library(library, prefix)
+        same = _registered_c_library(library, prefix, settings)
         if same is None:
             raise UsageError(f"solver: {item}: {exc}") from None
         return same, ""
-    if solver is None:
-        return None, UNAVAILABLE.get(prefix or default_prefix(library), "refused")
     return solver.name, ""
 
 
-def _registered_c_library(path, prefix: str | None) -> str | None:
-    """The name of a registered C-ABI solver of ``path`` (and ``prefix``), if any."""
+def _registered_c_library(path, prefix: str | None, settings: dict) -> str | None:
+    """The name of a registered C-ABI solver of ``path`` (and ``prefix``, and the values
+    ``settings`` give), if any."""
     from rmpbench.registry import available_solvers, get_solver
 
     for name in available_solvers():
         entry = get_solver(name)
         if getattr(entry, "library_path", None) == path and prefix in (None, entry.prefix):
-            return name
+            if all(entry.defaults.get(k) == v for k, v in settings.items()):
+                return name
     return None
 
 

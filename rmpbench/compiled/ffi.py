@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 _LLVM = {
@@ -91,6 +92,65 @@ def _load(kind):
 
     load.__doc__ = f"The {kind} stored at an int64 address (for fields of a C struct)."
     return load
+
+
+def _copy_fixed(size: int):
+    @intrinsic
+    def copy(typingctx, dst, src):
+        if not (isinstance(dst, types.Integer) and isinstance(src, types.Integer)):
+            return None
+        sig = types.none(dst, src)
+
+        def codegen(context, builder, signature, llargs):
+            d, s = (
+                builder.inttoptr(context.cast(builder, v, t, types.int64), _LLVM["p"])
+                for v, t in zip(llargs, signature.args, strict=True)
+            )
+            cgutils.raw_memcpy(builder, d, s, ir.Constant(ir.IntType(64), size), 1, align=8)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    copy.__doc__ = f"Copy {size} bytes between int64 addresses (a memcpy LLVM inlines)."
+    return copy
+
+
+@intrinsic
+def copy_bytes(typingctx, dst, src, count):
+    """Copy ``count`` bytes from address ``src`` to address ``dst`` (int64 addresses of
+    buffers that do not overlap): one memcpy call."""
+    if not all(isinstance(a, types.Integer) for a in (dst, src, count)):
+        return None
+    sig = types.none(dst, src, count)
+
+    def codegen(context, builder, signature, llargs):
+        d, s, k = (
+            context.cast(builder, v, t, types.int64)
+            for v, t in zip(llargs, signature.args, strict=True)
+        )
+        ptr = _LLVM["p"]
+        cgutils.raw_memcpy(builder, builder.inttoptr(d, ptr), builder.inttoptr(s, ptr), k, 1)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+_copy32 = _copy_fixed(32)
+_copy8 = _copy_fixed(8)
+
+
+@njit(cache=True, inline="always")
+def copy_doubles(dst: int, src: int, count: int) -> None:
+    """Copy ``count`` doubles from address ``src`` to address ``dst`` (buffers that do not
+    overlap), 4 at a time in inlined 32-byte moves: no call, unlike a memcpy of a size
+    known only at run time (some 2 ns per call at the sizes of a QP step)."""
+    done = 0
+    while done + 4 <= count:
+        _copy32(dst + 8 * done, src + 8 * done)
+        done += 4
+    while done < count:
+        _copy8(dst + 8 * done, src + 8 * done)
+        done += 1
 
 
 load_int32 = _load(types.int32)
