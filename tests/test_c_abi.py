@@ -26,11 +26,12 @@ import pytest
 import rmpbench
 from rmpbench.c_abi import ABI_VERSION, c_solver
 from rmpbench.c_abi import kernel as ck
-from rmpbench.c_abi.library import CODES, INFO
+from rmpbench.c_abi.library import CODES, INFO, LibraryRefused
 from rmpbench.cli import main
 from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.loop import solve_one
 from rmpbench.compiled.solver import Unavailable
+from rmpbench.errors import RmpbenchError
 from rmpbench.problem import make_qp
 from rmpbench.registry import UNAVAILABLE, register_c_solver, solve_qp, unregister
 from rmpbench.scenario import load_scenario, scenario_source
@@ -80,8 +81,7 @@ def library(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def solver(library):
-    entry = register_c_solver(NAME, library, "dual_newton", {"max_iter": 100.0})
-    assert entry is not None, UNAVAILABLE.get(NAME)
+    entry = register_c_solver(NAME, library, "dual_newton", {"max_iter": 100.0, "own_clock": 1.0})
     yield entry
     unregister(NAME)
 
@@ -209,6 +209,18 @@ def test_the_example_matches_the_reference_warm_along_a_stream(solver):
     assert warm.iterations.mean() < 0.7 * cold.iterations.mean()
 
 
+@pytest.mark.parametrize("scenario", ["four_petals", "five_star_joint5_limit"])
+def test_the_example_gives_dual_newtons_answers_along_a_stream(solver, scenario):
+    # the C port and the numba kernel are one method: the same answers to rounding, QP by
+    # QP, warm along a stream with bounds coming and going (its speed is the bench's)
+    stream = subproblems(load_scenario(scenario), max_steps=3000)
+    ours = solve_along(stream, NAME, "high", warm=True)
+    theirs = solve_along(stream, "dual-newton", "high", warm=True)
+    assert ours.tier == theirs.tier == "compiled"
+    assert (ours.status == Status.SOLVED).all() and (theirs.status == Status.SOLVED).all()
+    assert float(np.max(np.abs(ours.x - theirs.x))) <= 1e-12
+
+
 def test_warm_from_a_neighbour_through_solve_qp(solver, rmp_problems):
     for qp, ref in zip(*rmp_problems, strict=True):
         near = make_qp(qp.H, qp.c + 1e-3, qp.J, qp.rdot, qp.lb, qp.ub)
@@ -303,7 +315,9 @@ def test_a_library_missing_a_symbol_or_of_another_abi_is_refused_with_its_reason
         "nofile": (tmp_path / "libnofile.so", r"libnofile\.so does not exist on host"),
     }
     for prefix, (path, reason) in cases.items():
-        assert register_c_solver(None, path, prefix) is None
+        with pytest.raises(LibraryRefused, match=reason) as refused:
+            register_c_solver(None, path, prefix)
+        assert isinstance(refused.value, RmpbenchError)
         assert re.search(reason, UNAVAILABLE[prefix]), UNAVAILABLE[prefix]
         assert prefix not in rmpbench.available_solvers()
     assert "E47" in rmpbench.available_solvers()  # nothing else is stopped
@@ -341,6 +355,112 @@ def test_null_workspace_nan_overrun_bounds_and_unknown_codes_are_failed(tmp_path
     null = c_solver(None, tiny(tmp_path, "null", "return 0;", setup="NULL"), "null")
     with pytest.raises(ValueError, match=r"null_setup\(n = 2, m = 1, 0 settings\) returned NULL"):
         null.state(2, 1, {})
+
+
+#: Broken solvers: (body, what the message must say), in every tier.
+BROKEN = {
+    "nan": ("x[0] = NAN; return RMPBENCH_SOLVED;", r"x\[0\] is not finite"),
+    "over": ("x[n] = 1.0; return RMPBENCH_SOLVED;", "wrote past the end of x"),
+    "yover": ("y[m + 1] = 1.0; return RMPBENCH_SOLVED;", "wrote past the end of y"),
+    "under": ("x[-1] = 1.0; return RMPBENCH_SOLVED;", "wrote before the start of x"),
+    "yunder": ("y[-2] = 1.0; return RMPBENCH_SOLVED;", "wrote before the start of y"),
+    "code": ("return 42;", r"returned 42 \(not a status code.*none of rmpbench_solver.h's"),
+    "unsup": ("return RMPBENCH_UNSUPPORTED;", r"returned 7 \(RMPBENCH_UNSUPPORTED\)"),
+}
+
+
+@pytest.mark.parametrize("prefix", list(BROKEN))
+def test_the_compiled_tier_gives_a_broken_solvers_reason_in_its_messages(prefix, tmp_path):
+    # #28.4: the compiled loop and stream keep only status codes per step; the reason
+    # (the code, the check) must still reach the loop's message and the stream's.
+    # #28.5: a write before x[0] or y[0] is caught by the canaries before x and y.
+    body, reason = BROKEN[prefix]
+    entry = c_solver(None, tiny(tmp_path, prefix, body), prefix)
+    rmpbench.register(entry)
+    try:
+        tr = track("four_petals", prefix, preset="high", max_steps=5)
+        assert tr.tier == "compiled" and tr.failed and (tr.status == Status.FAILED).all()
+        assert re.search(r"^step 0 \(t = 0\.0000 s\): failed: .*" + reason, tr.message), tr.message
+        along = solve_along(subproblems("four_petals", max_steps=6), prefix, "high")
+        assert along.tier == "compiled" and (along.status == Status.FAILED).all()
+        assert re.search(r"^QP 0: failed: .*" + reason, along.message), along.message
+        # the python-api tier (solve_qp through the same kernel) says the same
+        qp = make_qp(np.eye(2), np.zeros(2), [[1.0, 1.0]], [1.0], -np.ones(2), np.ones(2))
+        sol = solve_qp(prefix, qp, preset="high")
+        assert sol.status == Status.FAILED and sol.x is None
+        assert re.search(reason, sol.message), sol.message
+    finally:
+        unregister(prefix)
+
+
+def test_a_write_before_x_leaves_the_memory_around_the_buffers_intact(tmp_path):
+    # the canaries sit inside rmpbench's buffers: a write of x[-1] lands on one, not on
+    # the allocator's header (before, it corrupted the heap); the next solve is clean
+    once = "static int calls; if (calls++ == 0) x[-1] = 1.0; return RMPBENCH_SOLVED;"
+    entry = c_solver(None, tiny(tmp_path, "once", once), "once")
+    state = entry.state(2, 1, {}, warm=True)
+    qp = _step(make_qp(np.eye(2), np.zeros(2), [[1.0, 1.0]], [1.0], -np.ones(2), np.ones(2)))
+    U = np.zeros(3)
+    assert solve_one(state, qp, U)[0] == Status.FAILED
+    assert "wrote before the start of x" in entry.describe(Status.FAILED, -1, state.info)
+    assert state.x[: ck.GUARD].tolist() == [ck.CANARY] * ck.GUARD  # re-armed
+    assert solve_one(state, qp, U)[0] == Status.SOLVED  # and no false alarm
+    assert np.array_equal(U[:2], [0.0, 0.0])  # the midpoint of [-1, 1]²
+    assert entry.failure_note(state)[0] == 0  # the first call was the failed one
+
+
+SETTINGS = """\
+#include "rmpbench_solver.h"
+extern const rmpbench_setting P_settings[];
+const rmpbench_setting P_settings[] = {LIST};
+"""
+
+
+def test_settings_exported_by_the_library_are_its_spec_and_set_on_the_command_line(
+    library, tmp_path
+):
+    from rmpbench.cli.names import UsageError, resolve_solvers
+
+    entry = c_solver("dn-exported", library, "dual_newton")
+    assert entry.defaults == {"max_iter": 100.0, "own_clock": 0.0}  # dual_newton_settings
+    qp = make_qp(np.eye(2), np.zeros(2), [[1.0, 1.0]], [1.0], -np.ones(2), np.ones(2))
+    rmpbench.register(entry)
+    try:
+        assert solve_qp("dn-exported", qp, preset="high").solve_time is None  # own_clock 0
+        clocked = solve_qp("dn-exported", qp, preset="high", own_clock=1)
+        assert clocked.solve_time is not None and clocked.solve_time >= 0.0
+    finally:
+        unregister("dn-exported")
+    # c:PATH?NAME=VALUE replaces a default; the library's name is dual-newton-c, taken by
+    # the module's fixture under another spec, so a copy of the library is named
+    copy = tmp_path / "libdual_newton.so"
+    shutil.copy(library, copy)
+    with pytest.raises(UsageError, match=r"'max_iters': not a setting .* max_iter, own_clock"):
+        resolve_solvers(f"c:{copy}?max_iters=5")
+    with pytest.raises(UsageError, match=r"'five' is not a number"):
+        resolve_solvers(f"c:{copy}?max_iter=five")
+    # a malformed list refuses the library, naming the entry
+    for prefix, items, why in (
+        (
+            "twice",
+            '{"a", 1}, {"a", 2}, {NULL, 0}',
+            r"twice_settings\[1\]: the name 'a' comes twice",
+        ),
+        ("badname", '{"a b", 1}, {NULL, 0}', r"the name 'a b' is not a C identifier"),
+    ):
+        tiny(tmp_path, prefix, "return RMPBENCH_SOLVED;")  # writes PREFIX.c
+        source = tmp_path / f"{prefix}.c"
+        settings = SETTINGS.replace("LIST", items).replace("P_", f"{prefix}_")
+        source.write_text(source.read_text() + settings)
+        path = _compile(source, tmp_path / f"lib{prefix}x.so")
+        with pytest.raises(LibraryRefused, match=why):
+            c_solver(None, path, prefix)
+
+
+def test_a_wrong_prefix_lists_the_setup_symbols_the_library_exports(library):
+    with pytest.raises(LibraryRefused, match=r"does not export dualnewton_setup; it exports "
+                       r"dual_newton_setup: a wrong prefix\?"):  # fmt: skip
+        register_c_solver(None, library, "dualnewton")
 
 
 def test_a_solver_returning_nan_is_recorded_failed_in_the_loop_and_the_stream(tmp_path):
