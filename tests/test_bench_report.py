@@ -129,3 +129,61 @@ def test_the_committed_bench_renders_every_stream_and_section(committed):
         assert f"### `{s['name']}`: closed loop" in md
     for heading in ("## Targets", "## Fixed cost", "## Batch", "## Scaling", "## Start-up"):
         assert heading in md
+
+
+def _abi(null_c: float, example: float | None = 150.0) -> dict:
+    ns = {"null C": null_c, "null numba": 10.0, "dual-newton": 100.0}
+    if example is not None:
+        ns["example C"] = example
+    abi = {"stream": "s", "problems": 100, "rows": {k: k for k in ns}, "compiler": "cc",
+           "repeats": 3, "ns_per_qp": ns, "solved": dict.fromkeys(ns, 1.0), "note": "",
+           "overhead_ns": null_c - 10.0}  # fmt: skip
+    if example is not None:
+        abi["example_ratio"] = example / 100.0
+        abi["example_max_x_difference"] = 1e-15
+    return abi
+
+
+def test_the_abi_row_reports_the_overhead_and_the_example_against_its_limits():
+    limits = {**LIMITS, "abi_overhead_ns": 25, "example_c_ratio": 1.5}
+    met = targets({**_result(150, 55, 90), "abi": _abi(30.0, 140.0)}, limits).set_index("target")
+    missed = targets({**_result(150, 55, 90), "abi": _abi(40.0, 160.0)}, limits)
+    missed = missed.set_index("target")
+    abi = "C ABI per call ≤ the null kernel + 25 ns (null C solver)"
+    assert (met.loc[abi, "measured"], met.loc[abi, "met"]) == ("20.0 ns", "yes")
+    assert (missed.loc[abi, "measured"], missed.loc[abi, "met"]) == ("30.0 ns", "no")
+    example = "example C solver ns/QP ≤ 1.5× dual-newton's"
+    assert (met.loc[example, "measured"], met.loc[example, "met"]) == ("1.40×", "yes")
+    assert missed.loc[example, "met"] == "no"
+    md = render_bench({**_committed_like(), "abi": _abi(30.0, 140.0)})
+    assert "**ABI overhead per call: 20.0 ns**" in md and "1.40× dual-newton's time" in md
+
+
+def test_without_a_c_compiler_the_abi_row_says_so():
+    no_cc = {"stream": "s", "problems": 100, "rows": {}, "note": "no C compiler (cc or gcc) on "
+             "PATH: the C ABI was not measured"}  # fmt: skip
+    md = render_bench({**_committed_like(), "abi": no_cc})
+    assert "Not measured: no C compiler (cc or gcc) on PATH" in md
+    assert not any(t.startswith("C ABI") for t in targets({**_result(150, 55, 90), "abi": no_cc},
+                                                           LIMITS)["target"])  # fmt: skip
+
+
+def test_the_abi_measurement_builds_and_times_the_null_solver(monkeypatch):
+    from rmpbench.bench import abi
+    from rmpbench.scenario import load_scenario
+    from rmpbench.stream import subproblems
+
+    if abi.compiler() is None:
+        pytest.skip("no C compiler: the row says so (test above)")
+    result = abi.abi_overhead(subproblems(load_scenario("four_petals"), max_steps=200), 1)
+    assert result["solved"] == dict.fromkeys(abi.ROWS, 1.0)
+    assert set(result["ns_per_qp"]) == set(abi.ROWS) and result["note"] == ""
+    assert result["example_max_x_difference"] <= 1e-12  # the C port gives dual-newton's x
+    monkeypatch.setattr(abi, "compiler", lambda: None)
+    missing = abi.abi_overhead(subproblems(load_scenario("four_petals"), max_steps=5), 1)
+    assert "ns_per_qp" not in missing and "no C compiler" in missing["note"]
+
+
+def _committed_like() -> dict:
+    """The committed reference bench (every section render_bench needs)."""
+    return json.loads(BENCH.read_text())

@@ -12,7 +12,9 @@ among answers within the preset's success_tol of the verified optimum:
 
 Measured, at preset "high", on the streams of :data:`STREAMS`: ns per QP (median, p50,
 p99, max) cold and warm, iterations, the worst ‖x − x*‖∞ against the verified optimum;
-closed-loop ns per step; the fixed cost of a step with no solver (the null kernel); ns per
+closed-loop ns per step; the fixed cost of a step with no solver (the null kernel); the C
+ABI's cost per call (a null C solver against the null kernel) and the example C solver
+against dual-newton (:mod:`rmpbench.bench.abi`); ns per
 iteration of the PLPE methods; the parallel batch rate; the time–accuracy front of the
 compiled tier; a scaling study on the planar n-link arm; and JIT start-up in fresh
 processes. :func:`run_bench` returns the results as a dict (bench.json);
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from rmpbench.bench.abi import abi_overhead
 from rmpbench.bench.front import bench_front
 from rmpbench.bench.measure import (
     COMPILED,
@@ -125,6 +128,8 @@ def run_bench(*, quick: bool = False, progress=print) -> dict[str, Any]:
     first = _scenario(STREAMS[0], quick)
     progress("fixed cost of a step (null kernel)")
     result["fixed_cost_ns"] = fixed_cost(first, cfg["repeats"])
+    progress("C ABI: the null C solver against the null kernel, the example against dual-newton")
+    result["abi"] = abi_overhead(streams[STREAMS[0]], 4 * cfg["repeats"])
     progress("ns per iteration, batch")
     stream0, sample = streams[STREAMS[0]], cfg["iteration_sample"]
     result["ns_per_iteration"] = [
@@ -152,6 +157,7 @@ __all__ = [
     "PYTHON_API",
     "SOLVER_INTERNAL",
     "STREAMS",
+    "abi_overhead",
     "batch_rate",
     "bench_front",
     "bench_jit",

@@ -13,6 +13,7 @@ from typing import Any
 
 import pandas as pd
 
+from rmpbench.report.bench_abi import abi_section, abi_targets
 from rmpbench.report.plotting import plt, save
 from rmpbench.verdict import pareto
 from rmpbench.words import TIERS as _TIERS
@@ -208,6 +209,7 @@ def targets(result: dict[str, Any], limits: dict[str, float] | None = None) -> p
             add(f"{solver} ≥ {x:g}× faster per step than {peer} (python-api)",
                 f"{slow / fast:.1f}×", f"{x:g}×", slow / fast >= x)  # fmt: skip
     rows += _structured_targets(result, lim, stream_row, loop_ns)
+    rows += abi_targets(result.get("abi"), lim)
     return pd.DataFrame(rows)
 
 
@@ -293,6 +295,7 @@ def render_bench(result: dict[str, Any]) -> str:
                            stream_accuracy(result["stream_rows"], s["name"]))),
         ]  # fmt: skip
     parts += _bench_front(result)
+    parts += abi_section(result.get("abi"))
     parts += [*_bench_kernels(result), *_bench_scaling(result), *_bench_startup(result["jit"])]
     return "\n".join(parts) + "\n"
 
