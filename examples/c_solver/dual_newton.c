@@ -21,7 +21,10 @@
  * with t = 1 unless the Armijo test on g asks for less (g is concave and delta an ascent
  * direction, so the method never cycles). Where the free set is right, F is affine and one
  * step lands on the answer to rounding; the method stops when the free set repeats and F
- * vanishes to rounding. A singular system (fewer free variables than rows, or J rank
+ * vanishes to rounding. For m = 3 (a position task, the RMP scheme's) the system is summed
+ * in scalars and solved by its adjugate, as dual-newton's numba kernel does (the same
+ * answers, to rounding; twice as fast as the general Cholesky). A singular system (fewer
+ * free variables than rows, or J rank
  * deficient on them) is regularised by a small multiple of I. A QP with no feasible point
  * is proved infeasible by a Farkas certificate w (w'rdot > max over the box of w'J x),
  * taken from the direction in which y runs off. A warm start is the y given (the last
@@ -193,10 +196,42 @@ static int certifies(const workspace *ws, const double *J, const double *rdot, c
     return gap > 1e3 * DBL_EPSILON * size && gap > 0.0;
 }
 
+/* For m = 3 (a position task): d = -M^-1 F with M = J D H^-1 J' summed in scalars over the
+ * free variables and inverted by its adjugate (one division, no square root); 0, d
+ * untouched, when M is singular to 1e-12 (det M <= 1e-12 M00 M11 M22, Hadamard), and then
+ * the general path regularises it. */
+static int newton_step3(workspace *ws, const double *J) {
+    int n = ws->n;
+    const double *J0 = J, *J1 = J + n, *J2 = J + 2 * n;
+    double m00 = 0.0, m10 = 0.0, m11 = 0.0, m20 = 0.0, m21 = 0.0, m22 = 0.0;
+    for (int i = 0; i < n; i++) {
+        if (!ws->free_set[i]) continue;
+        double d = ws->hinv[i], j0 = J0[i], j1 = J1[i], j2 = J2[i];
+        double d0 = d * j0, d1 = d * j1, d2 = d * j2;
+        m00 += d0 * j0;
+        m10 += d1 * j0;
+        m11 += d1 * j1;
+        m20 += d2 * j0;
+        m21 += d2 * j1;
+        m22 += d2 * j2;
+    }
+    double c00 = m11 * m22 - m21 * m21, c01 = m20 * m21 - m10 * m22;
+    double c02 = m10 * m21 - m20 * m11;
+    double det = m00 * c00 + m10 * c01 + m20 * c02;
+    if (!(m00 > 0.0 && m11 > 0.0 && m22 > 0.0 && det > 1e-12 * (m00 * m11 * m22))) return 0;
+    double c11 = m00 * m22 - m20 * m20, c12 = m10 * m20 - m00 * m21, c22 = m00 * m11 - m10 * m10;
+    double s = -1.0 / det, f0 = ws->F[0], f1 = ws->F[1], f2 = ws->F[2];
+    ws->d[0] = s * (c00 * f0 + c01 * f1 + c02 * f2);
+    ws->d[1] = s * (c01 * f0 + c11 * f1 + c12 * f2);
+    ws->d[2] = s * (c02 * f0 + c12 * f1 + c22 * f2);
+    return 1;
+}
+
 /* d solving (J D H^-1 J' + mu I) d = -F by Cholesky, mu = 0 unless the system is singular
  * (a pivot below 1e-12 of the largest diagonal of J H^-1 J'): then mu = 1e-10 of it. */
 static void newton_step(workspace *ws, const double *J) {
     int n = ws->n, m = ws->m;
+    if (m == 3 && newton_step3(ws, J)) return;
     double *M = ws->M, scale = 0.0;
     for (int r = 0; r < m; r++) {
         double s = 0.0;
