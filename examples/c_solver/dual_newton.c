@@ -72,7 +72,7 @@ enum {
 typedef struct {
     int n, m, max_iter, own_clock;
     double gsize; /* the size of the terms of the last g(y) computed (for its rounding) */
-    double *h, *hinv, *x, *xt, *F, *Ft, *d, *yt, *M, *w;
+    double *h, *hinv, *x, *xt, *F, *Ft, *Fs, *Fst, *d, *yt, *M, *w;
     unsigned char *free_set, *free_t;
 } workspace;
 
@@ -97,13 +97,15 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
     ws->xt = malloc(nn * sizeof(double));
     ws->F = malloc(mm * sizeof(double));
     ws->Ft = malloc(mm * sizeof(double));
+    ws->Fs = malloc(mm * sizeof(double));
+    ws->Fst = malloc(mm * sizeof(double));
     ws->d = malloc(mm * sizeof(double));
     ws->yt = malloc(mm * sizeof(double));
     ws->w = malloc(mm * sizeof(double));
     ws->M = malloc(mm * mm * sizeof(double));
     ws->free_set = malloc(nn);
     ws->free_t = malloc(nn);
-    if (ws->max_iter < 1 || !ws->h || !ws->hinv || !ws->x || !ws->xt || !ws->F || !ws->Ft || !ws->d ||
+    if (ws->max_iter < 1 || !ws->h || !ws->hinv || !ws->x || !ws->xt || !ws->F || !ws->Ft || !ws->Fs || !ws->Fst || !ws->d ||
         !ws->yt || !ws->w || !ws->M || !ws->free_set || !ws->free_t) {
         dual_newton_free(ws);
         return NULL;
@@ -120,6 +122,8 @@ void dual_newton_free(void *p) {
     free(ws->xt);
     free(ws->F);
     free(ws->Ft);
+    free(ws->Fs);
+    free(ws->Fst);
     free(ws->d);
     free(ws->yt);
     free(ws->w);
@@ -129,11 +133,12 @@ void dual_newton_free(void *p) {
     free(ws);
 }
 
-/* x = clip(H^-1 (J'y - c), lb, ub), its free set, F = J x - rdot; returns g(y) (the size
- * of its terms into ws->gsize). */
+/* x = clip(H^-1 (J'y - c), lb, ub), its free set, F = J x - rdot and the size of each
+ * row's terms Fs = |rdot| + sum |J x| (for its rounding); returns g(y) (the size of its
+ * terms into ws->gsize). */
 static double primal(workspace *ws, const double *c, const double *J, const double *rdot,
                      const double *lb, const double *ub, const double *y, double *x,
-                     unsigned char *free_set, double *F) {
+                     unsigned char *free_set, double *F, double *Fs) {
     int n = ws->n, m = ws->m;
     double g = 0.0, size = 0.0;
     for (int i = 0; i < n; i++) {
@@ -147,9 +152,14 @@ static double primal(workspace *ws, const double *c, const double *J, const doub
         size += q + fabs(c[i] * x[i]);
     }
     for (int r = 0; r < m; r++) {
-        double s = -rdot[r];
-        for (int i = 0; i < n; i++) s += J[r * n + i] * x[i];
+        double s = -rdot[r], size_r = fabs(rdot[r]);
+        for (int i = 0; i < n; i++) {
+            double t = J[r * n + i] * x[i];
+            s += t;
+            size_r += fabs(t);
+        }
         F[r] = s;
+        Fs[r] = size_r;
         g -= y[r] * s;
         size += fabs(y[r] * s) + fabs(y[r] * rdot[r]);
     }
@@ -157,15 +167,10 @@ static double primal(workspace *ws, const double *c, const double *J, const doub
     return g;
 }
 
-/* Whether every |F_r| is within `factor` roundings of its row's size. */
-static int vanished(const workspace *ws, const double *J, const double *rdot, const double *x,
-                    const double *F, double factor) {
-    int n = ws->n;
-    for (int r = 0; r < ws->m; r++) {
-        double size = fabs(rdot[r]);
-        for (int i = 0; i < n; i++) size += fabs(J[r * n + i] * x[i]);
-        if (fabs(F[r]) > factor * DBL_EPSILON * size) return 0;
-    }
+/* Whether every |F_r| is within `factor` roundings of its row's size Fs_r. */
+static int vanished(const workspace *ws, double factor) {
+    for (int r = 0; r < ws->m; r++)
+        if (fabs(ws->F[r]) > factor * DBL_EPSILON * ws->Fs[r]) return 0;
     return 1;
 }
 
@@ -294,6 +299,7 @@ static int take_hessian(workspace *ws, const double *H) {
 static void accept(workspace *ws) {
     double *t = ws->x; ws->x = ws->xt; ws->xt = t;
     t = ws->F; ws->F = ws->Ft; ws->Ft = t;
+    t = ws->Fs; ws->Fs = ws->Fst; ws->Fst = t;
     unsigned char *f = ws->free_set; ws->free_set = ws->free_t; ws->free_t = f;
 }
 
@@ -301,7 +307,7 @@ static void accept(workspace *ws) {
 static int iterate(workspace *ws, const double *c, const double *J, const double *rdot,
                    const double *lb, const double *ub, double *y, int *steps) {
     int n = ws->n, m = ws->m;
-    double g = primal(ws, c, J, rdot, lb, ub, y, ws->x, ws->free_set, ws->F);
+    double g = primal(ws, c, J, rdot, lb, ub, y, ws->x, ws->free_set, ws->F, ws->Fs);
     for (*steps = 1; *steps <= ws->max_iter; ++*steps) {
         newton_step(ws, J);
         double slope = 0.0; /* g's derivative along d: -F'd >= 0 */
@@ -310,7 +316,7 @@ static int iterate(workspace *ws, const double *c, const double *J, const double
         int h = 0;
         for (; h < HALVINGS; h++, t *= 0.5) {
             for (int r = 0; r < m; r++) ws->yt[r] = y[r] + t * ws->d[r];
-            gt = primal(ws, c, J, rdot, lb, ub, ws->yt, ws->xt, ws->free_t, ws->Ft);
+            gt = primal(ws, c, J, rdot, lb, ub, ws->yt, ws->xt, ws->free_t, ws->Ft, ws->Fst);
             if (gt >= g + ARMIJO * t * slope - slack) break;
         }
         if (h == HALVINGS) return DN_LINE_SEARCH;
@@ -319,12 +325,12 @@ static int iterate(workspace *ws, const double *c, const double *J, const double
         memcpy(y, ws->yt, (size_t)m * sizeof(double));
         accept(ws);
         g = gt;
-        if (same && vanished(ws, J, rdot, ws->x, ws->F, 256.0)) return DN_CONVERGED;
+        if (same && vanished(ws, 256.0)) return DN_CONVERGED;
         if (same && max_abs(ws->F, m) > 0.5 * before) {
             for (int r = 0; r < m; r++) ws->w[r] = -ws->F[r];
             if (certifies(ws, J, rdot, lb, ub, ws->w) || certifies(ws, J, rdot, lb, ub, y))
                 return DN_CERTIFIED;
-            if (vanished(ws, J, rdot, ws->x, ws->F, 1e6)) return DN_STAGNATED;
+            if (vanished(ws, 1e6)) return DN_STAGNATED;
         }
     }
     *steps = ws->max_iter;
