@@ -77,8 +77,8 @@
  *       as the solver's settings spec when it is registered without one, so that a preset's
  *       [backends.NAME] table and the command line set them by name:
  *           rmpbench run --solvers 'c:./libmysolver.so?max_iter=50&tol=1e-12'
- *       (an unknown name is refused, naming the solver's settings; `rmpbench list solvers
- *       --solvers c:PATH` shows them). A malformed list refuses the library.
+ *       (an unknown name is refused, naming the solver's settings). A malformed list
+ *       refuses the library, with the entry and why.
  *
  * WHAT RMPBENCH CHECKS (a solver never makes it record a wrong "solved"):
  *   - setup returned a non-NULL workspace;
