@@ -312,6 +312,8 @@ def _along_compiled(entry, spec, arrays, warm, settings, deadline=0):
     records = (U, status, iterations, step_ns, internal)
     K = solve_sequence(state, *arrays, *records, warm, CLOCK_ADDRESS, CLOCK_ADDRESS, deadline)
     U, status, iterations, step_ns, internal = (a[:K] for a in records)
+    from rmpbench.tracking import compiled_failure
+
     return {
         "status": status,
         "iterations": iterations,
@@ -321,7 +323,8 @@ def _along_compiled(entry, spec, arrays, warm, settings, deadline=0):
         "time_s": step_ns * 1e-9,
         "internal_s": internal,
         "kkt": np.full(K, np.nan),
-        "message": "",
+        # the first unsolved QP's reason, in the solver's words where its state keeps them
+        "message": compiled_failure(entry, state, status, lambda k: f"QP {k}"),
     }
 
 

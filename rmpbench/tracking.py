@@ -229,9 +229,9 @@ def _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop:
     deadline = loop.pop("deadline")
     if tier == COMPILED:
         timing = (loop["record_times"], deadline)
-        args = (entry.state, scenario, merged, r_d, rdot_d, out, loop["warm"], timing)
-        total, ran = _run_compiled(*args)
-        return total, "", None, ran
+        args = (entry, scenario, merged, r_d, rdot_d, out, loop["warm"], timing)
+        total, message, ran = _run_compiled(*args)
+        return total, message, None, ran
     if not loop["warm"]:
         raise ValueError("warm: a python-api loop is always warm-started")
     keep = ("preset", "settings", "time_limit", "clocks")
@@ -299,20 +299,38 @@ def loop_deadline(budget: float | None) -> int:
 
 
 def _run_compiled(
-    make_state, scenario: Scenario, settings: dict, r_d, rdot_d, out, warm: bool, timing: tuple
-) -> tuple[float, int]:
+    entry, scenario: Scenario, settings: dict, r_d, rdot_d, out, warm: bool, timing: tuple
+) -> tuple[float, str, int]:
     """The compiled-tier loop (no Python per step) into the records ``out``, with the state
-    ``make_state(n, m, settings, warm=warm)``; ``timing``: (record_times: each step timed by
-    the compiled clock, deadline [ns] or 0); (the loop's wall time [s], the steps run)."""
+    ``entry.state(n, m, settings, warm=warm)``; ``timing``: (record_times: each step timed
+    by the compiled clock, deadline [ns] or 0); (the loop's wall time [s], its message: the
+    first failed step's reason where the solver keeps one (:func:`compiled_failure`), the
+    steps run)."""
     record_times, deadline = timing
     rb = scenario.robot
-    state = make_state(rb.n, rb.m, settings, warm=warm)
+    state = entry.state(rb.n, rb.m, settings, warm=warm)
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
     clock = CLOCK_ADDRESS if record_times else 0
     work = loop_work(rb.n, rb.m)
     start = time.perf_counter()
     ran = closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock, CLOCK_ADDRESS, deadline)
-    return time.perf_counter() - start, ran
+    total = time.perf_counter() - start
+    tau = scenario.tau
+    where = lambda k: f"step {k} (t = {k * tau:.4f} s)"  # noqa: E731 (as in _trajectory)
+    return total, compiled_failure(entry, state, out.status[:ran], where), ran
+
+
+def compiled_failure(entry, state, status: np.ndarray, where) -> str:
+    """``WHERE: LABEL: reason`` of the first unsolved solve of a compiled pass, in the solver's
+    words, when its state kept them (``entry.failure_note(state)``: the C ABI's state keeps
+    the first failure's codes, which the compiled loop's per-step status codes cannot
+    carry); "" otherwise. ``where(k)`` names step or QP k."""
+    note = getattr(entry, "failure_note", None)
+    kept = note(state) if note is not None else None
+    unsolved = np.flatnonzero(status != Status.SOLVED)
+    if kept is None or not unsolved.size or kept[0] != unsolved[0]:
+        return ""
+    return f"{where(int(kept[0]))}: {kept[1]}"
 
 
 def _run_python_api(

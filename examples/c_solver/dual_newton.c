@@ -21,15 +21,21 @@
  * with t = 1 unless the Armijo test on g asks for less (g is concave and delta an ascent
  * direction, so the method never cycles). Where the free set is right, F is affine and one
  * step lands on the answer to rounding; the method stops when the free set repeats and F
- * vanishes to rounding. A singular system (fewer free variables than rows, or J rank
+ * vanishes to rounding. For m = 3 (a position task, the RMP scheme's) the system is summed
+ * in scalars and solved by its adjugate, as dual-newton's numba kernel does (the same
+ * answers, to rounding; twice as fast as the general Cholesky). A singular system (fewer
+ * free variables than rows, or J rank
  * deficient on them) is regularised by a small multiple of I. A QP with no feasible point
  * is proved infeasible by a Farkas certificate w (w'rdot > max over the box of w'J x),
  * taken from the direction in which y runs off. A warm start is the y given (the last
  * answer); the workspace keeps only buffers. A non-diagonal H is refused
  * (RMPBENCH_UNSUPPORTED).
  *
- * Settings (in this order): max_iter, the Newton steps allowed (default 100).
- * info->code: one of the DN_* codes below.
+ * Settings (in this order, exported as dual_newton_settings): max_iter, the Newton steps
+ * allowed (default 100); own_clock, 1 to time each solve into info->solve_time with
+ * clock_gettime (two calls, some 40 ns), 0 (the default) to leave it NaN: rmpbench times
+ * every solve itself.
+ * info->code: one of the DN_* codes below; info->iterations: the Newton steps taken.
  */
 #include <float.h>
 #include <math.h>
@@ -43,6 +49,8 @@ RMPBENCH_DECLARE(dual_newton);
 RMPBENCH_DEFINE_ABI_VERSION(dual_newton);
 extern const char dual_newton_name[];
 const char dual_newton_name[] = "dual-newton-c";
+extern const rmpbench_setting dual_newton_settings[];
+const rmpbench_setting dual_newton_settings[] = {{"max_iter", 100}, {"own_clock", 0}, {NULL, 0}};
 
 /* info->code: how the solve ended. */
 enum {
@@ -57,13 +65,14 @@ enum {
 };
 
 #define DEFAULT_MAX_ITER 100
+#define DEFAULT_OWN_CLOCK 0
 #define ARMIJO 1e-4
 #define HALVINGS 60
 
 typedef struct {
-    int n, m, max_iter;
+    int n, m, max_iter, own_clock;
     double gsize; /* the size of the terms of the last g(y) computed (for its rounding) */
-    double *hinv, *x, *xt, *F, *Ft, *d, *yt, *M, *w;
+    double *h, *hinv, *x, *xt, *F, *Ft, *Fs, *Fst, *d, *yt, *M, *w;
     unsigned char *free_set, *free_t;
 } workspace;
 
@@ -80,19 +89,23 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
     ws->n = n;
     ws->m = m;
     ws->max_iter = n_settings > 0 ? (int)settings[0] : DEFAULT_MAX_ITER;
+    ws->own_clock = n_settings > 1 ? settings[1] != 0.0 : DEFAULT_OWN_CLOCK;
     size_t nn = (size_t)n, mm = (size_t)(m > 0 ? m : 1);
+    ws->h = malloc(nn * sizeof(double));
     ws->hinv = malloc(nn * sizeof(double));
     ws->x = malloc(nn * sizeof(double));
     ws->xt = malloc(nn * sizeof(double));
     ws->F = malloc(mm * sizeof(double));
     ws->Ft = malloc(mm * sizeof(double));
+    ws->Fs = malloc(mm * sizeof(double));
+    ws->Fst = malloc(mm * sizeof(double));
     ws->d = malloc(mm * sizeof(double));
     ws->yt = malloc(mm * sizeof(double));
     ws->w = malloc(mm * sizeof(double));
     ws->M = malloc(mm * mm * sizeof(double));
     ws->free_set = malloc(nn);
     ws->free_t = malloc(nn);
-    if (ws->max_iter < 1 || !ws->hinv || !ws->x || !ws->xt || !ws->F || !ws->Ft || !ws->d ||
+    if (ws->max_iter < 1 || !ws->h || !ws->hinv || !ws->x || !ws->xt || !ws->F || !ws->Ft || !ws->Fs || !ws->Fst || !ws->d ||
         !ws->yt || !ws->w || !ws->M || !ws->free_set || !ws->free_t) {
         dual_newton_free(ws);
         return NULL;
@@ -103,11 +116,14 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
 void dual_newton_free(void *p) {
     workspace *ws = p;
     if (!ws) return;
+    free(ws->h);
     free(ws->hinv);
     free(ws->x);
     free(ws->xt);
     free(ws->F);
     free(ws->Ft);
+    free(ws->Fs);
+    free(ws->Fst);
     free(ws->d);
     free(ws->yt);
     free(ws->w);
@@ -117,11 +133,12 @@ void dual_newton_free(void *p) {
     free(ws);
 }
 
-/* x = clip(H^-1 (J'y - c), lb, ub), its free set, F = J x - rdot; returns g(y) (the size
- * of its terms into ws->gsize). */
+/* x = clip(H^-1 (J'y - c), lb, ub), its free set, F = J x - rdot and the size of each
+ * row's terms Fs = |rdot| + sum |J x| (for its rounding); returns g(y) (the size of its
+ * terms into ws->gsize). */
 static double primal(workspace *ws, const double *c, const double *J, const double *rdot,
                      const double *lb, const double *ub, const double *y, double *x,
-                     unsigned char *free_set, double *F) {
+                     unsigned char *free_set, double *F, double *Fs) {
     int n = ws->n, m = ws->m;
     double g = 0.0, size = 0.0;
     for (int i = 0; i < n; i++) {
@@ -130,13 +147,19 @@ static double primal(workspace *ws, const double *c, const double *J, const doub
         double z = ws->hinv[i] * s;
         free_set[i] = (unsigned char)(z > lb[i] && z < ub[i]);
         x[i] = z < lb[i] ? lb[i] : (z > ub[i] ? ub[i] : z);
-        g += 0.5 * x[i] * x[i] / ws->hinv[i] + c[i] * x[i];
-        size += 0.5 * x[i] * x[i] / ws->hinv[i] + fabs(c[i] * x[i]);
+        double q = 0.5 * ws->h[i] * x[i] * x[i];
+        g += q + c[i] * x[i];
+        size += q + fabs(c[i] * x[i]);
     }
     for (int r = 0; r < m; r++) {
-        double s = -rdot[r];
-        for (int i = 0; i < n; i++) s += J[r * n + i] * x[i];
+        double s = -rdot[r], size_r = fabs(rdot[r]);
+        for (int i = 0; i < n; i++) {
+            double t = J[r * n + i] * x[i];
+            s += t;
+            size_r += fabs(t);
+        }
         F[r] = s;
+        Fs[r] = size_r;
         g -= y[r] * s;
         size += fabs(y[r] * s) + fabs(y[r] * rdot[r]);
     }
@@ -144,15 +167,10 @@ static double primal(workspace *ws, const double *c, const double *J, const doub
     return g;
 }
 
-/* Whether every |F_r| is within `factor` roundings of its row's size. */
-static int vanished(const workspace *ws, const double *J, const double *rdot, const double *x,
-                    const double *F, double factor) {
-    int n = ws->n;
-    for (int r = 0; r < ws->m; r++) {
-        double size = fabs(rdot[r]);
-        for (int i = 0; i < n; i++) size += fabs(J[r * n + i] * x[i]);
-        if (fabs(F[r]) > factor * DBL_EPSILON * size) return 0;
-    }
+/* Whether every |F_r| is within `factor` roundings of its row's size Fs_r. */
+static int vanished(const workspace *ws, double factor) {
+    for (int r = 0; r < ws->m; r++)
+        if (fabs(ws->F[r]) > factor * DBL_EPSILON * ws->Fs[r]) return 0;
     return 1;
 }
 
@@ -183,10 +201,42 @@ static int certifies(const workspace *ws, const double *J, const double *rdot, c
     return gap > 1e3 * DBL_EPSILON * size && gap > 0.0;
 }
 
+/* For m = 3 (a position task): d = -M^-1 F with M = J D H^-1 J' summed in scalars over the
+ * free variables and inverted by its adjugate (one division, no square root); 0, d
+ * untouched, when M is singular to 1e-12 (det M <= 1e-12 M00 M11 M22, Hadamard), and then
+ * the general path regularises it. */
+static int newton_step3(workspace *ws, const double *J) {
+    int n = ws->n;
+    const double *J0 = J, *J1 = J + n, *J2 = J + 2 * n;
+    double m00 = 0.0, m10 = 0.0, m11 = 0.0, m20 = 0.0, m21 = 0.0, m22 = 0.0;
+    for (int i = 0; i < n; i++) {
+        if (!ws->free_set[i]) continue;
+        double d = ws->hinv[i], j0 = J0[i], j1 = J1[i], j2 = J2[i];
+        double d0 = d * j0, d1 = d * j1, d2 = d * j2;
+        m00 += d0 * j0;
+        m10 += d1 * j0;
+        m11 += d1 * j1;
+        m20 += d2 * j0;
+        m21 += d2 * j1;
+        m22 += d2 * j2;
+    }
+    double c00 = m11 * m22 - m21 * m21, c01 = m20 * m21 - m10 * m22;
+    double c02 = m10 * m21 - m20 * m11;
+    double det = m00 * c00 + m10 * c01 + m20 * c02;
+    if (!(m00 > 0.0 && m11 > 0.0 && m22 > 0.0 && det > 1e-12 * (m00 * m11 * m22))) return 0;
+    double c11 = m00 * m22 - m20 * m20, c12 = m10 * m20 - m00 * m21, c22 = m00 * m11 - m10 * m10;
+    double s = -1.0 / det, f0 = ws->F[0], f1 = ws->F[1], f2 = ws->F[2];
+    ws->d[0] = s * (c00 * f0 + c01 * f1 + c02 * f2);
+    ws->d[1] = s * (c01 * f0 + c11 * f1 + c12 * f2);
+    ws->d[2] = s * (c02 * f0 + c12 * f1 + c22 * f2);
+    return 1;
+}
+
 /* d solving (J D H^-1 J' + mu I) d = -F by Cholesky, mu = 0 unless the system is singular
  * (a pivot below 1e-12 of the largest diagonal of J H^-1 J'): then mu = 1e-10 of it. */
 static void newton_step(workspace *ws, const double *J) {
     int n = ws->n, m = ws->m;
+    if (m == 3 && newton_step3(ws, J)) return;
     double *M = ws->M, scale = 0.0;
     for (int r = 0; r < m; r++) {
         double s = 0.0;
@@ -239,6 +289,7 @@ static int take_hessian(workspace *ws, const double *H) {
             if (i != j && H[i * n + j] != 0.0) return DN_NOT_DIAGONAL;
     for (int i = 0; i < n; i++) {
         if (!(H[i * n + i] > 0.0) || isinf(H[i * n + i])) return DN_NOT_PD;
+        ws->h[i] = H[i * n + i];
         ws->hinv[i] = 1.0 / H[i * n + i];
     }
     return DN_CONVERGED;
@@ -248,6 +299,7 @@ static int take_hessian(workspace *ws, const double *H) {
 static void accept(workspace *ws) {
     double *t = ws->x; ws->x = ws->xt; ws->xt = t;
     t = ws->F; ws->F = ws->Ft; ws->Ft = t;
+    t = ws->Fs; ws->Fs = ws->Fst; ws->Fst = t;
     unsigned char *f = ws->free_set; ws->free_set = ws->free_t; ws->free_t = f;
 }
 
@@ -255,7 +307,7 @@ static void accept(workspace *ws) {
 static int iterate(workspace *ws, const double *c, const double *J, const double *rdot,
                    const double *lb, const double *ub, double *y, int *steps) {
     int n = ws->n, m = ws->m;
-    double g = primal(ws, c, J, rdot, lb, ub, y, ws->x, ws->free_set, ws->F);
+    double g = primal(ws, c, J, rdot, lb, ub, y, ws->x, ws->free_set, ws->F, ws->Fs);
     for (*steps = 1; *steps <= ws->max_iter; ++*steps) {
         newton_step(ws, J);
         double slope = 0.0; /* g's derivative along d: -F'd >= 0 */
@@ -264,7 +316,7 @@ static int iterate(workspace *ws, const double *c, const double *J, const double
         int h = 0;
         for (; h < HALVINGS; h++, t *= 0.5) {
             for (int r = 0; r < m; r++) ws->yt[r] = y[r] + t * ws->d[r];
-            gt = primal(ws, c, J, rdot, lb, ub, ws->yt, ws->xt, ws->free_t, ws->Ft);
+            gt = primal(ws, c, J, rdot, lb, ub, ws->yt, ws->xt, ws->free_t, ws->Ft, ws->Fst);
             if (gt >= g + ARMIJO * t * slope - slack) break;
         }
         if (h == HALVINGS) return DN_LINE_SEARCH;
@@ -273,12 +325,12 @@ static int iterate(workspace *ws, const double *c, const double *J, const double
         memcpy(y, ws->yt, (size_t)m * sizeof(double));
         accept(ws);
         g = gt;
-        if (same && vanished(ws, J, rdot, ws->x, ws->F, 256.0)) return DN_CONVERGED;
+        if (same && vanished(ws, 256.0)) return DN_CONVERGED;
         if (same && max_abs(ws->F, m) > 0.5 * before) {
             for (int r = 0; r < m; r++) ws->w[r] = -ws->F[r];
             if (certifies(ws, J, rdot, lb, ub, ws->w) || certifies(ws, J, rdot, lb, ub, y))
                 return DN_CERTIFIED;
-            if (vanished(ws, J, rdot, ws->x, ws->F, 1e6)) return DN_STAGNATED;
+            if (vanished(ws, 1e6)) return DN_STAGNATED;
         }
     }
     *steps = ws->max_iter;
@@ -288,8 +340,8 @@ static int iterate(workspace *ws, const double *c, const double *J, const double
 int dual_newton_solve(void *p, const double *H, const double *c, const double *J,
                       const double *rdot, const double *lb, const double *ub, double *x,
                       double *y, int warm, rmpbench_info *info) {
-    double start = now_seconds();
     workspace *ws = p;
+    double start = ws->own_clock ? now_seconds() : 0.0;
     int n = ws->n, m = ws->m, steps = 0, status;
     int code = take_hessian(ws, H);
     for (int i = 0; i < n && code == DN_CONVERGED; i++)
@@ -313,6 +365,6 @@ int dual_newton_solve(void *p, const double *H, const double *c, const double *J
     }
     info->iterations = steps;
     info->code = code;
-    info->solve_time = now_seconds() - start;
+    if (ws->own_clock) info->solve_time = now_seconds() - start;
     return status;
 }
