@@ -165,7 +165,9 @@ def test_item07_a_folder_of_the_old_key_format_is_refused_by_resume_naming_it(tm
     _, now = _inputs(["four_petals"], ["E47"])
     old = {k: v for k, v in now.items() if k != "case key format"}
     store = Store(tmp_path / "old")
-    store.open(old)
+    fp = store.open(old)
+    # a record of the old settings: a folder with none holds no results and is taken over
+    store.write_case({"key": "k", "kind": "track", "status": "ok", "fingerprint": fp})
     store.close()
     with pytest.raises(StoreError, match="case key format: '<not set>' there, 2 here"):
         Store(tmp_path / "old").check(now)
