@@ -1,4 +1,5 @@
-"""A revolute serial chain: DH rows, limits and a start configuration, with a plain API."""
+"""A serial chain: fixed transforms, joint kinds, limits and a start configuration, with a
+plain API; :func:`dh_transforms` brings DH rows to it."""
 
 from __future__ import annotations
 
@@ -6,18 +7,57 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rmpbench.robots.kinematics import Chain, fk_jacobian, make_chain
+from rmpbench.robots.kinematics import Chain, fk_jacobian, fk_pose, make_chain
+
+
+def _rx(alpha: float) -> np.ndarray:
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    return np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+
+
+def _rz(theta: float) -> np.ndarray:
+    ct, st = np.cos(theta), np.sin(theta)
+    return np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]])
+
+
+def dh_transforms(
+    dh: np.ndarray, modified: bool, base: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The n+1 fixed transforms (rotations (n+1, 3, 3), translations (n+1, 3) [m]) of a
+    revolute DH chain as :mod:`rmpbench.robots.kinematics` takes it.
+
+    Rows (d, a, α, θ offset) [m, m, rad, rad]; standard DH Tᵢ = Rz(θᵢ) Tz(dᵢ) Tx(aᵢ) Rx(αᵢ),
+    modified DH (Craig) Tᵢ = Rx(αᵢ₋₁) Tx(aᵢ₋₁) Rz(θᵢ) Tz(dᵢ) (the row holding dᵢ, aᵢ₋₁,
+    αᵢ₋₁). Both are F₀ Rz(θ₀) F₁ Rz(θ₁) … Rz(θ_{n−1}) F_n with Fᵢ = (Rx(α) Rz(offsetᵢ),
+    (a, 0, d)): standard DH takes α, a, d of row i−1 (F₀: the base, F_n: the last row),
+    modified DH α, a of row i and d of row i−1 (F_n: Tz(d) of the last row).
+    """
+    dh = np.asarray(dh, dtype=np.float64)
+    n = dh.shape[0]
+    rot = np.zeros((n + 1, 3, 3))
+    trans = np.zeros((n + 1, 3))
+    for i in range(n + 1):
+        if modified:
+            a, alpha = (dh[i, 1], dh[i, 2]) if i < n else (0.0, 0.0)
+            d = dh[i - 1, 0] if i > 0 else 0.0
+        else:
+            d, a, alpha = dh[i - 1, :3] if i > 0 else (0.0, 0.0, 0.0)
+        offset = dh[i, 3] if i < n else 0.0
+        rot[i] = _rx(alpha) if offset == 0.0 else _rx(alpha) @ _rz(offset)
+        trans[i] = (a, 0.0, d)
+    trans[0] += np.asarray(base, dtype=np.float64)
+    return rot, trans
 
 
 @dataclass(frozen=True)
 class Robot:
-    """A revolute chain whose task is the end-effector position (or some of its axes).
+    """A serial chain whose task is the tip position (or some of its axes).
 
     Attributes:
-        name: catalogue name.
-        dh: (n, 4) DH rows (d [m], a [m], α [rad], θ offset [rad]).
-        modified: True for modified (Craig) DH, False for standard DH.
-        base: (3,) position of frame 0 [m].
+        name: catalogue name (or the URDF's robot name).
+        rotations: (n+1, 3, 3) and translations: (n+1, 3) [m], the fixed transforms
+            F₀ … F_n of :mod:`rmpbench.robots.kinematics` (F₀ holds the base).
+        prismatic: (n,) True for a prismatic joint.
         axes: which position axes form the task (m = len(axes)).
         q_min, q_max: joint limits θ⁻, θ⁺ [rad] (eq. (7)).
         qd_min, qd_max: joint-velocity limits θ̇⁻, θ̇⁺ [rad/s] (eq. (8)).
@@ -25,9 +65,9 @@ class Robot:
     """
 
     name: str
-    dh: np.ndarray
-    modified: bool
-    base: np.ndarray
+    rotations: np.ndarray
+    translations: np.ndarray
+    prismatic: np.ndarray
     axes: np.ndarray
     q_min: np.ndarray
     q_max: np.ndarray
@@ -38,7 +78,7 @@ class Robot:
     @property
     def n(self) -> int:
         """Number of joints."""
-        return self.dh.shape[0]
+        return self.prismatic.shape[0]
 
     @property
     def m(self) -> int:
@@ -46,8 +86,8 @@ class Robot:
         return self.axes.shape[0]
 
     def chain(self) -> Chain:
-        """The chain as compiled code reads it (DH rows, cos α, sin α, base, task axes)."""
-        return make_chain(self.dh, self.modified, self.base, self.axes)
+        """The chain as compiled code reads it (fixed transforms, joint kinds, task axes)."""
+        return make_chain(self.rotations, self.translations, self.prismatic, self.axes)
 
     def _check_q(self, q) -> np.ndarray:
         q = np.asarray(q, dtype=np.float64)
@@ -71,6 +111,13 @@ class Robot:
         work = np.zeros((self.n + 4, 6))
         fk_jacobian(self.chain(), q, pos, jac, work)
         return pos, jac
+
+    def pose(self, q) -> np.ndarray:
+        """The tip's homogeneous transform (4, 4) [m] at q."""
+        q = self._check_q(q)
+        T = np.zeros((4, 4))
+        fk_pose(self.chain(), q, T, np.zeros((self.n + 4, 6)))
+        return T
 
     def with_limits(self, **overrides) -> Robot:
         """A copy with some of q_min, q_max, qd_min, qd_max, q0 replaced."""

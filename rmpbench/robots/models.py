@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmpbench.robots.chain import Robot
+from rmpbench.robots.chain import Robot, dh_transforms
 
 #: Flange offset d6 of the PUMA560 along z6 [m] (see :func:`puma560`).
 PUMA560_FLANGE = 0.05625
@@ -32,9 +32,7 @@ def puma560(d6: float = PUMA560_FLANGE) -> Robot:
     )
     return Robot(
         name="puma560",
-        dh=dh,
-        modified=False,
-        base=np.zeros(3),
+        **_dh_chain(dh, modified=False),
         axes=np.array([0, 1, 2]),
         q_min=np.array([-2.7751, -3.1416, -0.9058, -1.9199, -1.7453, -3.1416]),
         q_max=np.array([2.7751, 0.7504, 3.1415, 2.9671, 0.0349, 3.1416]),
@@ -60,9 +58,7 @@ def planar(n: int = 4, length: float = 1.0, qd_max: float = 1.5) -> Robot:
     dh[:, 1] = length / n
     return Robot(
         name=f"planar{n}",
-        dh=dh,
-        modified=False,
-        base=np.zeros(3),
+        **_dh_chain(dh, modified=False),
         axes=np.array([0, 1]),
         q_min=np.full(n, -0.9 * np.pi),
         q_max=np.full(n, 0.9 * np.pi),
@@ -96,9 +92,7 @@ def panda() -> Robot:
     )
     return Robot(
         name="panda",
-        dh=dh,
-        modified=True,
-        base=np.zeros(3),
+        **_dh_chain(dh, modified=True),
         axes=np.array([0, 1, 2]),
         q_min=np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]),
         q_max=np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]),
@@ -106,6 +100,11 @@ def panda() -> Robot:
         qd_max=np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]),
         q0=np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, np.pi / 4]),
     )
+
+
+def _dh_chain(dh: np.ndarray, modified: bool) -> dict:
+    rot, trans = dh_transforms(dh, modified, np.zeros(3))
+    return {"rotations": rot, "translations": trans, "prismatic": np.zeros(dh.shape[0], bool)}
 
 
 _CATALOGUE = {"puma560": puma560, "planar": planar, "panda": panda}
