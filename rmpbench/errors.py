@@ -8,3 +8,9 @@ from __future__ import annotations
 
 class RmpbenchError(Exception):
     """Anything rmpbench raises on purpose, with a message naming what is wrong."""
+
+
+class ConfigError(RmpbenchError, ValueError):
+    """A configuration input (a scenario file, a robot description, a setting) that is
+    malformed or names something that does not exist; the message names the file, the key
+    or element, and what is wrong."""

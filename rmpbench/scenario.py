@@ -17,6 +17,16 @@ A scenario file (scenarios/<name>.toml)::
     params = { d6 = 0.05625 }
     # q0 = [...], q_min, q_max, qd_min, qd_max: optional overrides
 
+    # or a robot from its URDF (the chain from link base to link tip; limits from the
+    # URDF, overridden as above; the task is the position of the tip link's origin, or of
+    # the point tip_xyz [m] fixed in the tip link):
+    # [robot]
+    # urdf = "robots/panda.urdf"   # relative to this file
+    # base = "panda_link0"
+    # tip = "panda_link8"
+    # tip_xyz = [0.0, 0.0, 0.1034]
+    # q0 = [...]
+
     [path]
     kind = "four_petals"   # four_petals | five_star | circle | figure_eight
     size = 0.1             # [m]
@@ -28,6 +38,11 @@ solvers/run/scenario.toml (1 000 000 as shipped, 66 times the paper's 15 000; a 
 holds every step's arrays in memory): a longer one is refused when it is loaded, naming T, τ
 and the limit. A scenario file that needs more says so itself with ``max_steps`` in its
 [scenario] table.
+
+A URDF named by a scenario travels with it: :func:`scenario_source` appends the URDF's text
+to the scenario's bytes as a table ``[attached_urdf]`` (``path``, ``text``), so that a worker
+reads the robot from the bytes it is sent, never from a file (and the run's fingerprint
+covers the URDF). A scenario may carry its URDF so itself.
 
 A scenario's name is its file's stem; it must pass :func:`rmpbench.naming.check_scenario_name`
 (``__`` is allowed; no control characters, no leading ".", not only whitespace).
@@ -48,6 +63,7 @@ from rmpbench.data import data_dir, parse_toml, read_toml
 from rmpbench.naming import check_scenario_name
 from rmpbench.paths import ClosedPath, make_path
 from rmpbench.robots.chain import Robot
+from rmpbench.robots.urdf_source import ATTACHED, attach_urdf, robot_from_urdf
 from rmpbench.scheme import remark1_nu
 
 _SCENARIO_KEYS = {
@@ -60,7 +76,9 @@ _SCENARIO_KEYS = {
     "allow_small_nu",
     "max_steps",
 }
-_ROBOT_KEYS = {"name", "params", "q0", "q_min", "q_max", "qd_min", "qd_max"}
+_LIMIT_KEYS = ("q0", "q_min", "q_max", "qd_min", "qd_max")
+_ROBOT_KEYS = {"name", "params", *_LIMIT_KEYS}
+_URDF_ROBOT_KEYS = {"name", "urdf", "base", "tip", "tip_xyz", *_LIMIT_KEYS}
 _PATH_KEYS = {"kind", "size", "plane", "tilt_deg"}
 
 
@@ -245,7 +263,7 @@ def scenario_source(name_or_path: str | Path) -> ScenarioSource:
         data = path.read_bytes()
     except OSError as exc:
         raise ValueError(f"scenario: cannot read {str(path)!r}: {exc.strerror or exc}") from None
-    return ScenarioSource(name=name, where=str(path), data=data)
+    return ScenarioSource(name=name, where=str(path), data=attach_urdf(data, str(path)))
 
 
 def _scheme_values(where: str, head: dict, robot: Robot) -> tuple:
@@ -272,14 +290,10 @@ def _scheme_values(where: str, head: dict, robot: Robot) -> tuple:
     return T, tau, lam, kappa, nu, max_steps
 
 
-def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
-    """Validate a parsed TOML document; errors name ``where``, the key and the problem."""
-    unknown = set(raw) - {"scenario", "robot", "path"}
-    if unknown:
-        raise ValueError(f"{where}: unknown table(s) {sorted(unknown)}")
-    head = _table(where, raw, "scenario", _SCENARIO_KEYS)
-    rob = _table(where, raw, "robot", _ROBOT_KEYS)
-    pth = _table(where, raw, "path", _PATH_KEYS)
+def _robot(where: str, raw: dict, rob: dict) -> Robot:
+    """The robot of the [robot] table: a catalogue robot, or the chain of a URDF."""
+    if "urdf" in rob:
+        return robot_from_urdf(where, raw, rob)
     if "name" not in rob:
         raise ValueError(f"{where}: [robot] is missing key 'name'")
     params = rob.get("params", {})
@@ -287,11 +301,24 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
         raise ValueError(f"{where}: [robot] params must be a table")
     try:
         robot = robot_catalogue.get(str(rob["name"]), **params)
-        limits = {k: rob[k] for k in ("q0", "q_min", "q_max", "qd_min", "qd_max") if k in rob}
+        limits = {k: rob[k] for k in _LIMIT_KEYS if k in rob}
         if limits:
             robot = robot.with_limits(**limits)
     except ValueError as exc:
         raise ValueError(f"{where}: [robot] {exc}") from None
+    return robot
+
+
+def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
+    """Validate a parsed TOML document; errors name ``where``, the key and the problem."""
+    unknown = set(raw) - {"scenario", "robot", "path", ATTACHED}
+    if unknown:
+        raise ValueError(f"{where}: unknown table(s) {sorted(unknown)}")
+    head = _table(where, raw, "scenario", _SCENARIO_KEYS)
+    urdf = isinstance(raw.get("robot"), dict) and "urdf" in raw["robot"]
+    rob = _table(where, raw, "robot", _URDF_ROBOT_KEYS if urdf else _ROBOT_KEYS)
+    pth = _table(where, raw, "path", _PATH_KEYS)
+    robot = _robot(where, raw, rob)
     T, tau, lam, kappa, nu, max_steps = _scheme_values(where, head, robot)
     if "kind" not in pth:
         raise ValueError(f"{where}: [path] is missing key 'kind'")
