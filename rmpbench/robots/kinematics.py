@@ -52,6 +52,7 @@ class Chain(NamedTuple):
     prismatic: np.ndarray
     axes: np.ndarray
     last_turns: bool
+    general: bool
 
 
 def _kind(R: np.ndarray) -> int:
@@ -80,13 +81,15 @@ def make_chain(
         )
     tip = t[n]
     last_turns = bool(prismatic[n - 1] or tip[0] != 0.0 or tip[1] != 0.0)
+    kinds = np.array([_kind(r) for r in R], dtype=np.int64)
     return Chain(
         rot=np.ascontiguousarray(R.reshape(n + 1, 9)),
         trans=t,
-        rot_kind=np.array([_kind(r) for r in R], dtype=np.int64),
+        rot_kind=kinds,
         prismatic=prismatic,
         axes=np.ascontiguousarray(axes, dtype=np.int64),
         last_turns=last_turns,
+        general=bool(np.any(kinds == ROT_GENERAL)),
     )
 
 
@@ -111,6 +114,8 @@ def _turn_z(R, ct, st):
 def _turn_x(R, ca, sa):
     """R times Rx(α) (cos α = ca, sin α = sa): its y and z axes turned by α; an exchange
     with a sign for cos α = 0 (the same values as the products with 1, 0 and ±1)."""
+    if sa == 0.0 and ca == 1.0:
+        return R
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     if ca == 0.0:
         return (r00, sa * r02, -sa * r01, r10, sa * r12, -sa * r11, r20, sa * r22, -sa * r21)
@@ -148,10 +153,9 @@ def _times(R, M, i):
 
 
 @njit(cache=True, inline="always")
-def _origin(chain, i, R, p):
-    """The running frame (R: nine entries, R[3r + k] = component r of axis k; p: position)
-    times the fixed transform Fᵢ: p += R tᵢ (the sum of the terms whose tᵢ entry is not 0,
-    then added to p, as the DH product does), then R Rᵢ."""
+def _translate(chain, i, R, p):
+    """p + R tᵢ: the sum of the terms whose tᵢ entry is not 0, then added to p (as the DH
+    product does)."""
     t = chain.trans
     tx, ty, tz = t[i, 0], t[i, 1], t[i, 2]
     dx = dy = dz = 0.0
@@ -167,13 +171,26 @@ def _origin(chain, i, R, p):
         dx += R[2] * tz
         dy += R[5] * tz
         dz += R[8] * tz
-    p = (p[0] + dx, p[1] + dy, p[2] + dz)
-    kind = chain.rot_kind[i]
-    if kind == ROT_X:
-        R = _turn_x(R, chain.rot[i, 4], chain.rot[i, 7])
-    elif kind == ROT_GENERAL:
-        R = _times(R, chain.rot, i)
-    return R, p
+    return (p[0] + dx, p[1] + dy, p[2] + dz)
+
+
+@njit(cache=True, inline="always")
+def _origin(chain, i, R, p):
+    """The running frame (R: nine entries, R[3r + k] = component r of axis k; p: position)
+    times the fixed transform Fᵢ: p += R tᵢ, then R Rᵢ (nothing for the identity)."""
+    p = _translate(chain, i, R, p)
+    if chain.general:
+        return _times(R, chain.rot, i), p
+    return _turn_x(R, chain.rot[i, 4], chain.rot[i, 7]), p
+
+
+@njit(cache=True, inline="always")
+def _move(chain, i, R, p, q, ct, st):
+    """The frame moved by joint i: turned by q about z (cos, sin: ct, st) or slid by q
+    along z."""
+    if chain.prismatic[i]:
+        return R, (p[0] + q[i] * R[2], p[1] + q[i] * R[5], p[2] + q[i] * R[8])
+    return _turn_z(R, ct, st), p
 
 
 @njit(cache=True, inline="always")
@@ -194,9 +211,10 @@ def _joint(chain, i, R, p, q, work):
 
 
 @njit(cache=True, inline="always")
-def _walk(chain, q, work):
-    """The tip's frame (R, p) at q, with every joint's axis and origin in work[:n]. With
-    ``chain.last_turns`` False the last turn is left out (R is then not the tip's)."""
+def _tip_position(chain, q, work):
+    """The tip's position at q, with every joint's axis and origin in work[:n] (the tip's
+    rotation is not needed: past the last joint only t_n is applied, and with
+    ``chain.last_turns`` False the last turn is left out too)."""
     n = chain.prismatic.shape[0]
     # cos q and sin q first, into the rows the joint axes take later: the walk below then
     # makes no call, and its running frame stays in registers
@@ -204,20 +222,23 @@ def _walk(chain, q, work):
         if not chain.prismatic[i]:
             work[i, 0] = np.cos(q[i])
             work[i, 1] = np.sin(q[i])
-    R = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-    p = (0.0, 0.0, 0.0)
+    R, p = _origin(chain, 0, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
     for i in range(n):
-        R, p = _origin(chain, i, R, p)
-        if i == n - 1 and not chain.last_turns:
-            work[i, 0] = R[2]
-            work[i, 1] = R[5]
-            work[i, 2] = R[8]
-            work[i, 3] = p[0]
-            work[i, 4] = p[1]
-            work[i, 5] = p[2]
+        ct = work[i, 0]
+        st = work[i, 1]
+        work[i, 0] = R[2]
+        work[i, 1] = R[5]
+        work[i, 2] = R[8]
+        work[i, 3] = p[0]
+        work[i, 4] = p[1]
+        work[i, 5] = p[2]
+        if i == n - 1:
+            if chain.last_turns:
+                R, p = _move(chain, i, R, p, q, ct, st)
             break
-        R, p = _joint(chain, i, R, p, q, work)
-    return _origin(chain, n, R, p)
+        R, p = _move(chain, i, R, p, q, ct, st)
+        R, p = _origin(chain, i + 1, R, p)
+    return _translate(chain, n, R, p)
 
 
 @njit(cache=True, inline="always")
@@ -261,7 +282,7 @@ def fk_jacobian(chain, q, pos, jac, work):
         jac: out, (len(axes), n) position Jacobian [m/rad, or m/m].
         work: scratch, at least (n, 6) (callers pass (n + 4, 6)).
     """
-    _, p = _walk(chain, q, work)
+    p = _tip_position(chain, q, work)
     _position_and_columns(chain, p, chain.prismatic.shape[0], work, pos, jac)
 
 
