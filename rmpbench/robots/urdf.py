@@ -28,10 +28,16 @@ _LIMITS = ("q_min", "q_max", "qd_min", "qd_max", "q0")
 
 
 def _parse(text: bytes | str, where: str):
-    """The yourdfpy model of a URDF text, without meshes or scene graphs."""
+    """The yourdfpy model of a URDF text, without meshes or scene graphs. The text must be
+    well-formed XML (yourdfpy alone would recover from a broken document, e.g. a cut one)."""
     import yourdfpy
+    from lxml import etree
 
     data = text.encode() if isinstance(text, str) else text
+    try:
+        etree.fromstring(data)
+    except etree.XMLSyntaxError as exc:
+        raise ConfigError(f"{where}: not a readable URDF: not well-formed XML: {exc}") from None
     try:
         model = yourdfpy.URDF.load(
             io.BytesIO(data),
