@@ -153,11 +153,9 @@ def _times(R, M, i):
 
 
 @njit(cache=True, inline="always")
-def _translate(chain, i, R, p):
-    """p + R tᵢ: the sum of the terms whose tᵢ entry is not 0, then added to p (as the DH
+def _translate(R, p, tx, ty, tz):
+    """p + R t: the sum of the terms whose t entry is not 0, then added to p (as the DH
     product does)."""
-    t = chain.trans
-    tx, ty, tz = t[i, 0], t[i, 1], t[i, 2]
     dx = dy = dz = 0.0
     if tx != 0.0:
         dx = R[0] * tx
@@ -175,39 +173,44 @@ def _translate(chain, i, R, p):
 
 
 @njit(cache=True, inline="always")
-def _origin(chain, i, R, p):
+def _origin(rot, trans, general, i, R, p):
     """The running frame (R: nine entries, R[3r + k] = component r of axis k; p: position)
-    times the fixed transform Fᵢ: p += R tᵢ, then R Rᵢ (nothing for the identity)."""
-    p = _translate(chain, i, R, p)
-    if chain.general:
-        return _times(R, chain.rot, i), p
-    return _turn_x(R, chain.rot[i, 4], chain.rot[i, 7]), p
+    times the fixed transform Fᵢ: p += R tᵢ, then R Rᵢ (a rotation about x unless
+    ``general``). Arrays and scalars, not the chain, are passed: a named tuple handed to
+    a helper costs a reference count per array and call."""
+    p = _translate(R, p, trans[i, 0], trans[i, 1], trans[i, 2])
+    if general:
+        return _times(R, rot, i), p
+    return _turn_x(R, rot[i, 4], rot[i, 7]), p
 
 
 @njit(cache=True, inline="always")
-def _move(chain, i, R, p, q, ct, st):
-    """The frame moved by joint i: turned by q about z (cos, sin: ct, st) or slid by q
+def _move(prismatic, qi, R, p, ct, st):
+    """The frame moved by a joint: turned by qi about z (cos, sin: ct, st) or slid by qi
     along z."""
-    if chain.prismatic[i]:
-        return R, (p[0] + q[i] * R[2], p[1] + q[i] * R[5], p[2] + q[i] * R[8])
+    if prismatic:
+        return R, (p[0] + qi * R[2], p[1] + qi * R[5], p[2] + qi * R[8])
     return _turn_z(R, ct, st), p
 
 
 @njit(cache=True, inline="always")
-def _joint(chain, i, R, p, q, work):
-    """Joint i's axis zᵢ and origin pᵢ into work[i], then the frame moved by the joint:
-    turned by q about z (cos, sin read from work[i, :2]) or slid by q along z."""
-    ct = work[i, 0]
-    st = work[i, 1]
+def _cos_sin(prismatic, q, work, count):
+    """cos qᵢ and sin qᵢ of the first ``count`` revolute joints into work[i, :2]."""
+    for i in range(count):
+        if not prismatic[i]:
+            work[i, 0] = np.cos(q[i])
+            work[i, 1] = np.sin(q[i])
+
+
+@njit(cache=True, inline="always")
+def _keep_axis(work, i, R, p):
+    """Joint i's axis zᵢ (the running frame's z) and origin pᵢ into work[i]."""
     work[i, 0] = R[2]
     work[i, 1] = R[5]
     work[i, 2] = R[8]
     work[i, 3] = p[0]
     work[i, 4] = p[1]
     work[i, 5] = p[2]
-    if chain.prismatic[i]:
-        return R, (p[0] + q[i] * R[2], p[1] + q[i] * R[5], p[2] + q[i] * R[8])
-    return _turn_z(R, ct, st), p
 
 
 @njit(cache=True, inline="always")
@@ -215,37 +218,32 @@ def _tip_position(chain, q, work):
     """The tip's position at q, with every joint's axis and origin in work[:n] (the tip's
     rotation is not needed: past the last joint only t_n is applied, and with
     ``chain.last_turns`` False the last turn is left out too)."""
-    n = chain.prismatic.shape[0]
+    rot, trans, prismatic = chain.rot, chain.trans, chain.prismatic
+    general, last_turns = chain.general, chain.last_turns
+    n = prismatic.shape[0]
     # cos q and sin q first, into the rows the joint axes take later: the walk below then
     # makes no call, and its running frame stays in registers
-    for i in range(n if chain.last_turns else n - 1):
-        if not chain.prismatic[i]:
-            work[i, 0] = np.cos(q[i])
-            work[i, 1] = np.sin(q[i])
-    R, p = _origin(chain, 0, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+    _cos_sin(prismatic, q, work, n if last_turns else n - 1)
+    R, p = _origin(
+        rot, trans, general, 0, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
+    )
     for i in range(n):
         ct = work[i, 0]
         st = work[i, 1]
-        work[i, 0] = R[2]
-        work[i, 1] = R[5]
-        work[i, 2] = R[8]
-        work[i, 3] = p[0]
-        work[i, 4] = p[1]
-        work[i, 5] = p[2]
+        _keep_axis(work, i, R, p)
         if i == n - 1:
-            if chain.last_turns:
-                R, p = _move(chain, i, R, p, q, ct, st)
+            if last_turns:
+                R, p = _move(prismatic[i], q[i], R, p, ct, st)
             break
-        R, p = _move(chain, i, R, p, q, ct, st)
-        R, p = _origin(chain, i + 1, R, p)
-    return _translate(chain, n, R, p)
+        R, p = _move(prismatic[i], q[i], R, p, ct, st)
+        R, p = _origin(rot, trans, general, i + 1, R, p)
+    return _translate(R, p, trans[n, 0], trans[n, 1], trans[n, 2])
 
 
 @njit(cache=True, inline="always")
-def _position_and_columns(chain, p, n, work, pos, jac):
+def _position_and_columns(prismatic, axes, p, n, work, pos, jac):
     """The tip position p_e on the task axes, and the Jacobian's columns zᵢ × (p_e − pᵢ)
     (revolute) or zᵢ (prismatic) from the joint axes and origins in work."""
-    axes = chain.axes
     px, py, pz = p
     for r in range(axes.shape[0]):
         ax = axes[r]
@@ -254,7 +252,7 @@ def _position_and_columns(chain, p, n, work, pos, jac):
         zx = work[i, 0]
         zy = work[i, 1]
         zz = work[i, 2]
-        if chain.prismatic[i]:
+        if prismatic[i]:
             cx, cy, cz = zx, zy, zz
         else:
             dx = px - work[i, 3]
@@ -283,23 +281,22 @@ def fk_jacobian(chain, q, pos, jac, work):
         work: scratch, at least (n, 6) (callers pass (n + 4, 6)).
     """
     p = _tip_position(chain, q, work)
-    _position_and_columns(chain, p, chain.prismatic.shape[0], work, pos, jac)
+    prismatic = chain.prismatic
+    _position_and_columns(prismatic, chain.axes, p, prismatic.shape[0], work, pos, jac)
 
 
 @njit(cache=True)
 def fk_pose(chain, q, T, work):
     """The tip's homogeneous transform T (4, 4) at q (out), every turn included."""
-    n = chain.prismatic.shape[0]
-    for i in range(n):
-        if not chain.prismatic[i]:
-            work[i, 0] = np.cos(q[i])
-            work[i, 1] = np.sin(q[i])
+    rot, trans, prismatic, general = chain.rot, chain.trans, chain.prismatic, chain.general
+    n = prismatic.shape[0]
+    _cos_sin(prismatic, q, work, n)
     R = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
     p = (0.0, 0.0, 0.0)
     for i in range(n):
-        R, p = _origin(chain, i, R, p)
-        R, p = _joint(chain, i, R, p, q, work)
-    R, p = _origin(chain, n, R, p)
+        R, p = _origin(rot, trans, general, i, R, p)
+        R, p = _move(prismatic[i], q[i], R, p, work[i, 0], work[i, 1])
+    R, p = _origin(rot, trans, True, n, R, p)  # the general product: exact for any R_n
     T[:] = 0.0
     for r in range(3):
         for k in range(3):
