@@ -44,6 +44,9 @@ class Chain(NamedTuple):
         axes: task rows of the 3-D tip position to keep, e.g. [0, 1, 2] or [0, 1] (planar).
         last_turns: False when the last joint's q cannot move the tip (revolute, and t_n on
             its axis): its cos and sin are then not computed.
+        general: some Rᵢ is not a rotation about x (nor the identity): the walk takes the
+            general 3×3 product for every origin, else the product with Rx.
+        sliding: the chain has a prismatic joint.
     """
 
     rot: np.ndarray
@@ -53,6 +56,7 @@ class Chain(NamedTuple):
     axes: np.ndarray
     last_turns: bool
     general: bool
+    sliding: bool
 
 
 def _kind(R: np.ndarray) -> int:
@@ -90,6 +94,7 @@ def make_chain(
         axes=np.ascontiguousarray(axes, dtype=np.int64),
         last_turns=last_turns,
         general=bool(np.any(kinds == ROT_GENERAL)),
+        sliding=bool(np.any(prismatic)),
     )
 
 
@@ -154,22 +159,27 @@ def _times(R, M, i):
 
 @njit(cache=True, inline="always")
 def _translate(R, p, tx, ty, tz):
-    """p + R t: the sum of the terms whose t entry is not 0, then added to p (as the DH
-    product does)."""
-    dx = dy = dz = 0.0
-    if tx != 0.0:
-        dx = R[0] * tx
-        dy = R[3] * tx
-        dz = R[6] * tx
+    """p + R t, terms whose t entry is 0 left out, in the DH product's order for t = (a, 0,
+    d): p + (d z + a x)."""
+    px, py, pz = p
     if ty != 0.0:
-        dx += R[1] * ty
-        dy += R[4] * ty
-        dz += R[7] * ty
-    if tz != 0.0:
-        dx += R[2] * tz
-        dy += R[5] * tz
-        dz += R[8] * tz
-    return (p[0] + dx, p[1] + dy, p[2] + dz)
+        px += R[0] * tx + R[1] * ty + R[2] * tz
+        py += R[3] * tx + R[4] * ty + R[5] * tz
+        pz += R[6] * tx + R[7] * ty + R[8] * tz
+    elif tx == 0.0:
+        if tz != 0.0:
+            px += tz * R[2]
+            py += tz * R[5]
+            pz += tz * R[8]
+    elif tz == 0.0:
+        px += tx * R[0]
+        py += tx * R[3]
+        pz += tx * R[6]
+    else:
+        px += tz * R[2] + tx * R[0]
+        py += tz * R[5] + tx * R[3]
+        pz += tz * R[8] + tx * R[6]
+    return (px, py, pz)
 
 
 @njit(cache=True, inline="always")
@@ -214,36 +224,40 @@ def _keep_axis(work, i, R, p):
 
 
 @njit(cache=True, inline="always")
-def _tip_position(chain, q, work):
+def _tip_position(chain, q, work, general, sliding):
     """The tip's position at q, with every joint's axis and origin in work[:n] (the tip's
     rotation is not needed: past the last joint only t_n is applied, and with
-    ``chain.last_turns`` False the last turn is left out too)."""
+    ``chain.last_turns`` False the last turn is left out too). ``general`` and ``sliding``
+    (the chain has a prismatic joint) are passed as constants by :func:`fk_jacobian`: a
+    choice made per joint inside the walk (a branch on the joint's kind) costs half the
+    walk's time again, so the Rx-only revolute walk has its own compiled copy."""
     rot, trans, prismatic = chain.rot, chain.trans, chain.prismatic
-    general, last_turns = chain.general, chain.last_turns
+    last_turns = chain.last_turns
     n = prismatic.shape[0]
     # cos q and sin q first, into the rows the joint axes take later: the walk below then
     # makes no call, and its running frame stays in registers
     _cos_sin(prismatic, q, work, n if last_turns else n - 1)
-    R, p = _origin(
-        rot, trans, general, 0, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
-    )
+    R = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    R, p = _origin(rot, trans, general, 0, R, (0.0, 0.0, 0.0))
     for i in range(n):
         ct = work[i, 0]
         st = work[i, 1]
         _keep_axis(work, i, R, p)
-        if i == n - 1:
-            if last_turns:
-                R, p = _move(prismatic[i], q[i], R, p, ct, st)
-            break
-        R, p = _move(prismatic[i], q[i], R, p, ct, st)
+        if i == n - 1 and not last_turns:
+            return _translate(R, p, trans[n, 0], trans[n, 1], trans[n, 2])
+        if sliding:
+            R, p = _move(prismatic[i], q[i], R, p, ct, st)
+        else:
+            R = _turn_z(R, ct, st)
         R, p = _origin(rot, trans, general, i + 1, R, p)
-    return _translate(R, p, trans[n, 0], trans[n, 1], trans[n, 2])
+    return p
 
 
 @njit(cache=True, inline="always")
-def _position_and_columns(prismatic, axes, p, n, work, pos, jac):
+def _position_and_columns(prismatic, sliding, axes, p, n, work, pos, jac):
     """The tip position p_e on the task axes, and the Jacobian's columns zᵢ × (p_e − pᵢ)
-    (revolute) or zᵢ (prismatic) from the joint axes and origins in work."""
+    (revolute) or zᵢ (prismatic; only looked at when ``sliding``, a constant) from the joint
+    axes and origins in work."""
     px, py, pz = p
     for r in range(axes.shape[0]):
         ax = axes[r]
@@ -252,7 +266,11 @@ def _position_and_columns(prismatic, axes, p, n, work, pos, jac):
         zx = work[i, 0]
         zy = work[i, 1]
         zz = work[i, 2]
-        if prismatic[i]:
+        if sliding:
+            slide = prismatic[i]
+        else:
+            slide = False
+        if slide:
             cx, cy, cz = zx, zy, zz
         else:
             dx = px - work[i, 3]
@@ -280,9 +298,22 @@ def fk_jacobian(chain, q, pos, jac, work):
         jac: out, (len(axes), n) position Jacobian [m/rad, or m/m].
         work: scratch, at least (n, 6) (callers pass (n + 4, 6)).
     """
-    p = _tip_position(chain, q, work)
-    prismatic = chain.prismatic
-    _position_and_columns(prismatic, chain.axes, p, prismatic.shape[0], work, pos, jac)
+    prismatic, axes = chain.prismatic, chain.axes
+    n = prismatic.shape[0]
+    if chain.general or chain.sliding:
+        p = _general_tip_position(chain, q, work)
+        _position_and_columns(prismatic, True, axes, p, n, work, pos, jac)
+    else:
+        p = _tip_position(chain, q, work, False, False)
+        _position_and_columns(prismatic, False, axes, p, n, work, pos, jac)
+
+
+@njit(cache=True)
+def _general_tip_position(chain, q, work):
+    """:func:`_tip_position` of a chain with general origins or a prismatic joint: a call,
+    not inlined, so that the walk of the Rx-only revolute chains (every DH chain) keeps
+    the caller's code as small as the DH code had it."""
+    return _tip_position(chain, q, work, True, True)
 
 
 @njit(cache=True)
