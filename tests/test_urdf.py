@@ -87,6 +87,9 @@ def test_chain_matches_robotics_toolbox(rtb_urdf, name, source):
     file = path if source == "rtb loader" else ROBOTS_DIR / shipped
     ours = urdf_robot(file.read_text(), str(file), base, tip)
     assert ours.n == model.n == 7
+    # the Panda's origins are rotations about x (the DH-like walk), the iiwa's y axes make
+    # its origins general (the general walk): both walks are checked
+    assert ours.chain().general == (name == "LBR")
     assert np.array_equal(ours.q_min, model.qlim[0]) and np.array_equal(ours.q_max, model.qlim[1])
     worst = _worst(ours, model, base, tip)
     print(
