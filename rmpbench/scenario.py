@@ -218,7 +218,8 @@ def _resolve(name_or_path: str | Path) -> Path:
 
 @dataclass(frozen=True)
 class ScenarioSource:
-    """A scenario file as read: its name (the file's stem), where it was found and its bytes.
+    """A scenario file as read: its name (the file's stem), where it was found and its bytes
+    (with the text of the URDF it names appended, see :func:`attach_urdf`).
 
     A run sends the bytes to its workers (no shared file system is needed) and hashes them
     into its settings fingerprint; case keys use ``name`` only, never the path.
@@ -230,7 +231,7 @@ class ScenarioSource:
 
     @property
     def sha256(self) -> str:
-        """SHA-256 of the file's bytes (hex)."""
+        """SHA-256 of the bytes sent (the file's, with the text of its URDF attached) (hex)."""
         return hashlib.sha256(self.data).hexdigest()
 
     @property
