@@ -11,6 +11,11 @@ class RmpbenchError(Exception):
 
 
 class ConfigError(RmpbenchError, ValueError):
-    """A configuration input (a scenario file, a robot description, a setting) that is
-    malformed or names something that does not exist; the message names the file, the key
-    or element, and what is wrong."""
+    """A value read from a file or given as a setting that is out of range or of the wrong
+    kind (a TOML file, a run profile, a preset, a sweep, a grid, a name); the message names
+    the file, the key, the value and what is valid. A ValueError, so callers that catch
+    ValueError keep working."""
+
+
+class SolverNotFound(RmpbenchError, ValueError):
+    """A solver name that is not registered here (the message lists the valid names)."""
