@@ -155,8 +155,8 @@ def legend(ov: Verdict) -> str:
         "tier a time by a wrapper's clock (qpsolvers' timer around a solver that reports no "
         "solve time of its own) is not ranked beside the solvers' own clocks. †: the loop was "
         "projected past the run's time budget, or stopped at it, and ran its first steps only "
-        "(the µs per step of those steps). ˢ: a structured method (it uses the RMP QP's diagonal H, bounds and m "
-        "equality rows), labelled so that no one takes it for an off-the-shelf solver; "
-        "× floor reads each solver against it. Errors below "
+        "(the µs per step of those steps). ˢ: a structured method (it uses the RMP QP's "
+        "diagonal H, bounds and m equality rows), labelled so that no one takes it for an "
+        "off-the-shelf solver; × floor reads each solver against it. Errors below "
         f"{EXACT:.0e} count as exact on the front."
     )
