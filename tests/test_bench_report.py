@@ -175,10 +175,16 @@ def test_the_abi_measurement_builds_and_times_the_null_solver(monkeypatch):
 
     if abi.compiler() is None:
         pytest.skip("no C compiler: the row says so (test above)")
+    # the example's source of this checkout (an installed rmpbench, as tox's, has none)
+    source = Path(__file__).resolve().parents[1] / "examples" / "c_solver" / "dual_newton.c"
+    monkeypatch.setattr(abi, "EXAMPLE_SOURCE", source)
     result = abi.abi_overhead(subproblems(load_scenario("four_petals"), max_steps=200), 1)
     assert result["solved"] == dict.fromkeys(abi.ROWS, 1.0)
     assert set(result["ns_per_qp"]) == set(abi.ROWS) and result["note"] == ""
     assert result["example_max_x_difference"] <= 1e-12  # the C port gives dual-newton's x
+    monkeypatch.setattr(abi, "EXAMPLE_SOURCE", source.with_name("absent.c"))
+    without = abi.abi_overhead(subproblems(load_scenario("four_petals"), max_steps=5), 1)
+    assert "example C" not in without["ns_per_qp"] and "not measured" in without["note"]
     monkeypatch.setattr(abi, "compiler", lambda: None)
     missing = abi.abi_overhead(subproblems(load_scenario("four_petals"), max_steps=5), 1)
     assert "ns_per_qp" not in missing and "no C compiler" in missing["note"]

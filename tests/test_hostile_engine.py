@@ -9,6 +9,7 @@ machine would; external clusters are started with the documented ``dask`` comman
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -687,7 +688,10 @@ def test_item28_3_on_an_existing_cluster_the_nanny_tells_the_signal(cluster):
     message = str(results["crash"])
     assert message.startswith("crash: its worker process died while running it")
     assert "killed by SIGSEGV (exit code -11)" in message, message
-    assert "2 time(s)" in message and "in segfault" in message, message
+    # failed once it killed two processes or more (the scheduler of an existing cluster may
+    # give its own allowed-failures one more try than the engine's local cluster)
+    kills = re.search(r"(\d+) time\(s\)", message)
+    assert kills and int(kills.group(1)) >= 2 and "in segfault" in message, message
 
 
 def test_item28_6_workers_of_one_machine_on_two_addresses_are_one_host():
