@@ -199,14 +199,14 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
         warm: dict[str, str] = {}  # solver -> its warm-up's key
         if engine.workers()[1] and todo:
             first = config.settings.scenario(sources[todo[0].scenario])
-            solvers = sorted(
-                {c.solver for c in todo if c.timed and c.solver and has_kernel(c.solver)}
+            # in the order the timed cases come: the first solver's cases can start first
+            solvers = dict.fromkeys(
+                c.solver for c in todo if c.timed and c.solver and has_kernel(c.solver)
             )
             for solver in solvers:
                 args = (first, solver, config.preset)
                 warm[solver] = f"warmup__{solver}"
                 tasks.append(Task(warm[solver], jit_warm_up, args, False, time_limit=limit))
-        after = tuple(warm.values())  # no compiling beside a timed case
         for c in todo:
             args: tuple = (config.settings, c, sources[c.scenario])
             if c.kind == Kind.XVAL:
@@ -214,10 +214,10 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
                     stored = store.load_stream(c.stream_key.removeprefix("stream__"))
                     engine.provide(c.stream_key, {"files": {stream_file(c): stored}})
                 args = (*args, Ref(c.stream_key))
-            wait = after if c.timed else ()
-            # a solver whose warm-up hung would hang its cases: they fail with its reason
+            # a timed case waits for its own solver's warm-up only (the other warm-ups go on
+            # beside it, as untimed work does); one whose warm-up hung fails with its reason
             fate = (warm[c.solver],) if c.timed and c.solver in warm else ()
-            task = Task(c.key, run_case, args, c.timed, wait, c, limit, shares_fate=fate)
+            task = Task(c.key, run_case, args, c.timed, fate, c, limit, shares_fate=fate)
             tasks.append(task)
         return tasks
 
