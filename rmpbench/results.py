@@ -215,7 +215,7 @@ def _case_rows(folder: Path) -> pd.DataFrame:
 def load(folder: str | Path) -> Results:
     """Read a run (or sweep) folder's stored cases into tables: the way to read results in
     a notebook (``rmpbench.results.load("reports/reference")["xval"]``). The cases are its
-    records (cases/*.json), else, for a folder without them (a committed run), its table
+    records (``cases/*.json``), else, for a folder without them (a committed run), its table
     results/cases, from which the same tables follow.
 
     Raises:

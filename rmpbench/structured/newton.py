@@ -1,44 +1,10 @@
 """The kernel of dual-newton: exact generalized Newton on the m multipliers of the RMP QP.
 
-The QP min ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub (eqs. (11)-(13)) with H = diag(h) > 0
-has the dual (14)-(16). For the multipliers y = ς of the m equality rows, the minimiser of
-the Lagrangian over the box is explicit,
-
-    x(y) = clip(H⁻¹(Jᵀy − c), lb, ub),
-
-and the dual function g(y) = min over the box of ½xᵀHx + cᵀx − yᵀ(Jx − rdot) is concave,
-piecewise quadratic and C¹, with ∇g(y) = −F(y), F(y) = J x(y) − rdot. F is affine on each
-*piece* (a fixed status, lower / free / upper, of every variable), with Jacobian
-J D H⁻¹ Jᵀ, D the 0/1 diagonal of the free variables.
-
-**Exactness.** At every y, x(y) lies in the box and satisfies stationarity (15) with
-℘⁻ − ℘⁺ = Hx + c − Jᵀy, dual feasibility (16) and complementarity, by construction; only
-Jx = rdot is open, and it is F(y) = 0 (an answer with F(y) = f is the exact optimum of the
-problem with rdot + f). The generalized Newton step (J D H⁻¹ Jᵀ) Δ = −F lands on the zero
-of the current piece's affine F: where the free set at y + Δ repeats, F vanishes there to
-rounding. The kernel stops when every |F_r| ≤ rounding·(|rdot_r| + Σⱼ|J_rj xⱼ|), checks the
-bounds and complementarity of (x, y) once more (:func:`kkt_holds`) and only then answers
-SOLVED, with U = [x; y] in the paper's sign Hx + c = Jᵀς + ℘⁻ − ℘⁺. From the previous
-step's y (warm), one step is exact whenever the free set has not changed.
-
-**Globalization.** A full Newton step is kept when it solves the problem or raises g by at
-least ``armijo`` × its slope; otherwise, and after every regularized step, the exact line
-search of :mod:`rmpbench.structured.linesearch` on the concave dual takes the step. Both
-are counted (info[2] per solve, ``state.counts`` over a state's solves).
-
-**Degenerate free sets.** Where J D H⁻¹ Jᵀ has a pivot ratio under ``rcond`` (fewer than m
-free variables, every variable at a bound, J rank-deficient) it gets δI, δ =
-``regularization`` × the largest diagonal of J H⁻¹ Jᵀ (1 when J = 0), and the step goes
-through the line search: Δ is an ascent direction, and a step along the null space of
-J D H⁻¹ Jᵀ either finds the optimum or shows the dual unbounded. Whatever the path, the
-answer is only SOLVED when F vanishes to rounding at the x(y) returned.
-
-**Infeasibility.** When φ' stays positive along a direction (the dual unbounded), or after
-``max_steps`` for d = −F, a direction d with dᵀrdot − max over the box of dᵀJx above
-rounding is a Farkas certificate: status INFEASIBLE, d in ``state.certificate``. An
-infeasible problem never reaches SOLVED (F cannot vanish).
-
-iterations = the Newton directions computed (0 when the warm start is already optimal).
+For H = diag(h) > 0 the minimiser of the Lagrangian over the box is explicit,
+x(y) = clip(H⁻¹(Jᵀy − c), lb, ub), and the dual g(y) is concave with ∇g(y) = −F(y),
+F(y) = J x(y) − rdot. Newton's method solves F(y) = 0, and the kernel answers SOLVED only
+when F vanishes to rounding. iterations = the Newton directions computed (0 when the warm
+start is already optimal). The derivation: docs/method.md, "The structured method".
 """
 
 from __future__ import annotations
@@ -149,13 +115,15 @@ def _direction_rows(state, qp, b, res):
 
 @njit(cache=True, inline="always")
 def newton_direction(state, qp, b, res):
-    """state.delta ← Δ for y = Y[b]: the Newton step (J D H⁻¹ Jᵀ) Δ = −F(y) (returns 0),
-    or, where J D H⁻¹ Jᵀ has a pivot ratio ≤ rcond, the basic solution of
-    (J D H⁻¹ Jᵀ + δ J (I − D) H⁻¹ Jᵀ) Δ = −F, δ = max(regularization, res), res the
-    relative ‖F(y)‖, by the pivoted solve that drops the directions under rcond (returns
-    1): the variables at a bound count with weight δ, so that Δ also moves y where no free
-    variable answers, by a step that shrinks with F (as Levenberg–Marquardt's), and no
-    step is taken along a null space of the matrix (J rank-deficient: rounding only)."""
+    """state.delta ← Δ for y = Y[b], the Newton step (J D H⁻¹ Jᵀ) Δ = −F(y); returns 0.
+
+    Where J D H⁻¹ Jᵀ has a pivot ratio ≤ rcond, Δ is the basic solution of
+    (J D H⁻¹ Jᵀ + δ J (I − D) H⁻¹ Jᵀ) Δ = −F instead, δ = max(regularization, res), res the
+    relative ‖F(y)‖; returns 1. The variables at a bound count with weight δ, so Δ also
+    moves y where no free variable answers, by a step that shrinks with F (as
+    Levenberg–Marquardt's). The pivoted solve drops the directions under rcond: no step is
+    taken along a null space of the matrix (J rank-deficient: rounding only).
+    """
     if qp.J.shape[0] == 3 and _direction3(state, qp, b):
         return 0
     return _direction_rows(state, qp, b, res)
@@ -264,7 +232,7 @@ def _exact_step(state, qp, b, t, res_t):
 
 @njit(cache=True, inline="always")
 def iterate(state, qp):
-    """Newton from y = Y[0] (see the module docstring).
+    """Newton from y = Y[0] (the derivation: docs/method.md, "The structured method").
 
     Each pass takes a step from Y[b] to Y[t]: the full Newton step, kept when it is exact
     (F vanished and the free set repeated, or F at the floor of its own rounding) or
