@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -38,3 +39,14 @@ napoleon_use_ivar = True
 
 html_theme = "furo"
 html_title = f"rmpbench {release}"
+
+
+def _outside_links(app, docname, source):
+    """A link to a Markdown file outside docs/ (the committed reference report) stays a
+    relative path in the source, which GitHub follows, and becomes a download in Sphinx
+    (MyST's ``path:`` scheme): Sphinx would look for a page of that name."""
+    source[0] = re.sub(r"\]\((\.\./[^)#\s]+\.md)\)", r"](path:\1)", source[0])
+
+
+def setup(app):
+    app.connect("source-read", _outside_links)
