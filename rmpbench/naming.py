@@ -10,7 +10,7 @@ ValueError) that says what it names and why, when it
 - holds a path separator ``/`` or ``\\``, or ``..``, or starts with ``.`` (a hidden file);
 - is longer than :data:`MAX_NAME_BYTES` bytes in UTF-8 (a key joins several names, and a
   file name has at most 255 bytes);
-- holds ``__``, for every name but a scenario's (the README lets a scenario file be named
+- holds ``__``, for every name but a scenario's (docs/running.md lets a scenario file be named
   ``p__q.toml``).
 
 A key does not rest on these rules: each of its names is written with :func:`key_part`, an
