@@ -207,6 +207,9 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
                 args = (first, solver, config.preset)
                 warm[solver] = f"warmup__{solver}"
                 tasks.append(Task(warm[solver], jit_warm_up, args, False, time_limit=limit))
+        # no timed case beside a compile: numba compiling on the other core slowed a compiled
+        # loop up to 1.9x (docs/cluster.md); the warm-ups take both cores meanwhile
+        after = tuple(warm.values())
         for c in todo:
             args: tuple = (config.settings, c, sources[c.scenario])
             if c.kind == Kind.XVAL:
@@ -214,10 +217,10 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
                     stored = store.load_stream(c.stream_key.removeprefix("stream__"))
                     engine.provide(c.stream_key, {"files": {stream_file(c): stored}})
                 args = (*args, Ref(c.stream_key))
-            # a timed case waits for its own solver's warm-up only (the other warm-ups go on
-            # beside it, as untimed work does); one whose warm-up hung fails with its reason
+            wait = after if c.timed else ()
+            # a solver whose warm-up hung would hang its cases: they fail with its reason
             fate = (warm[c.solver],) if c.timed and c.solver in warm else ()
-            task = Task(c.key, run_case, args, c.timed, fate, c, limit, shares_fate=fate)
+            task = Task(c.key, run_case, args, c.timed, wait, c, limit, shares_fate=fate)
             tasks.append(task)
         return tasks
 
