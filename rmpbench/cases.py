@@ -294,6 +294,7 @@ def run_track(s: CaseSettings, case: Case, source: ScenarioSource, _: Any = None
     row.update({f"latency_{k}": v for k, v in percentiles(tr.step_time).items()})
     row["tau"] = sc.tau
     row["preset"] = preset
+    row["measured_seconds"] = tr.total_time  # [s] the timed loop's own (rmpbench.timeline)
     files = {}
     if case.repeat == 0:
         files[steps_file(case)] = {
@@ -355,11 +356,14 @@ def run_xval(s: CaseSettings, case: Case, source: ScenarioSource, stream_result:
         if np.isfinite(along.internal_s).any()
         else np.nan,
         "success_tol": along.success_tol,
+        # [s] the pass's timed solves, summed (rmpbench.timeline)
+        "measured_seconds": float(np.nansum(along.time_s)),
         "preset": preset,
         "message": along.message,
     }
     if not case.timed:  # an accuracy point: its times were taken beside other work
-        for col in ("time_median", "internal_median", "time_sgm", "internal_sgm"):
+        untimed = ("time_median", "internal_median", "time_sgm", "internal_sgm")
+        for col in (*untimed, "measured_seconds"):
             row[col] = np.nan
     return {"row": row, "files": {steps_file(case): arr}}
 

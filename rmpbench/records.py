@@ -35,7 +35,8 @@ _NUMBER_FIELDS = frozenset(
      "solved_rate", "x_error_median", "x_error_worst", "objective_gap_worst",
      "violation_worst", "time_median", "internal_median", "kkt_worst", "time_sgm",
      "internal_sgm", "success_tol", "active_fraction", "seconds", "elapsed", "jit_seconds",
-     "task_seconds", "cpu_seconds", "us_per_step"}
+     "task_seconds", "cpu_seconds", "us_per_step", "started_at", "ended_at",
+     "measured_seconds"}
 )  # fmt: skip
 #: Families of number fields, by prefix (drift_1 …, latency_p50 …, internal_total …).
 _NUMBER_PREFIXES = ("drift_", "latency_", "internal_")

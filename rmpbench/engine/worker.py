@@ -130,8 +130,9 @@ def _worker_address() -> str:
 def run_task(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None = None) -> dict:
     """Run ``fn(*args)`` on a worker: register ``custom_solvers`` (solvers registered in the
     client from outside rmpbench) when the worker lacks them, and add to the result a
-    ``"worker"`` entry: host, CPU, worker address, pid, JIT seconds, the task's seconds and
-    the worker process's CPU seconds during it."""
+    ``"worker"`` entry: host, CPU, worker address, pid, JIT seconds, the task's seconds,
+    the worker process's CPU seconds during it, and when it started and ended
+    (``started_at``, ``ended_at``: [s] since the epoch, by the worker's host clock)."""
     JIT.begin()
     watch_faults()
     _note_task(True)
@@ -169,17 +170,21 @@ def _run(fn: Callable[..., dict], args: tuple, custom_solvers: dict | None) -> d
             if name not in have:
                 register(solver)
     jit0 = JIT.total
+    started = time.time()  # [s] since the epoch: when the task ran (rmpbench.timeline)
     t0, c0 = time.perf_counter(), time.process_time()
     out = fn(*args)
+    seconds = time.perf_counter() - t0
     out["worker"] = {
         **host_info(),
         "worker": _worker_address(),
         "pid": os.getpid(),
         "jit_seconds": JIT.total - jit0,
-        "task_seconds": time.perf_counter() - t0,
+        "task_seconds": seconds,
         # CPU seconds of the worker process during the task: with other load on the host,
         # task_seconds grows and this does not
         "cpu_seconds": time.process_time() - c0,
+        "started_at": started,
+        "ended_at": started + seconds,
     }
     return out
 
