@@ -197,8 +197,21 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
     print_workers(Path(out))
     print(f"\n{len(config.cases())} cases in {time.perf_counter() - start:.1f} s\n")
     print_verdict(report.verdict)
+    print_timeline(Path(out))
     print(f"\nreport: {report.path}")
     return 0
+
+
+def print_timeline(out: Path) -> None:
+    """Where the run's time went (:mod:`rmpbench.timeline`), from results/cases and the
+    report's stored seconds."""
+    from rmpbench.report.timeline import console
+    from rmpbench.results import read_table
+    from rmpbench.timeline import report_seconds, timeline
+
+    cases = read_table(out, "cases")
+    if not cases.empty and {"kind", "task_seconds"} <= set(cases.columns):
+        print("\n" + console(timeline(cases, report_seconds(out))))
 
 
 def print_verdict(verdict) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
@@ -15,9 +16,11 @@ from rmpbench.report import figures
 from rmpbench.report.front import fig_fronts
 from rmpbench.report.html import write_html
 from rmpbench.report.overview import front_table, legend, ranking_table, sentences
+from rmpbench.report.timeline import markdown as timeline_section
 from rmpbench.results import Results, load, write_results, xval_steps_table
 from rmpbench.tables import paper_comparison
 from rmpbench.text import md_code, md_text, strip_control
+from rmpbench.timeline import store_report_seconds, timeline
 from rmpbench.verdict import Verdict, main_point, verdict
 from rmpbench.words import TIERS
 
@@ -114,7 +117,9 @@ def write_report(out: str | Path) -> Written:
     with the verdict per tier and the time–accuracy front, then the rankings (per tier: who
     wins where, at accuracy), the settings, the legend, the streams, the paper's figures and
     tables beside this run's, the analysis when there is one, and an appendix with the
-    per-scenario tables."""
+    per-scenario tables, and ends with where the run's time went (its own writing too, in
+    :data:`rmpbench.timeline.REPORT_FILE`)."""
+    start = time.perf_counter()
     out = Path(out)
     run = report_data(out)
     _strip_messages(run.tables)
@@ -139,10 +144,19 @@ def write_report(out: str | Path) -> Written:
         _appendix(run),
         _errors(run),
     ]
+    sections.append(_timeline(run, time.perf_counter() - start))
     path = out / "report.md"
     path.write_text("\n".join(s for s in sections if s) + "\n")
     write_html(path)
+    store_report_seconds(out, time.perf_counter() - start)
     return Written(path, ov)
+
+
+def _timeline(run: RunData, report_seconds: float) -> str:
+    """Where the run's time went (the last section), when its cases have task seconds."""
+    if "task_seconds" not in run.df or "kind" not in run.df:
+        return ""
+    return timeline_section(timeline(run.df, report_seconds))
 
 
 def _strip_messages(tables: dict[str, pd.DataFrame]) -> None:
