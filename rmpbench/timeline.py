@@ -56,8 +56,9 @@ def phase_of(kind: str, timed: bool) -> str:
 
 
 def stamps(cases: pd.DataFrame) -> tuple[pd.DataFrame, bool]:
-    """Each case's ``start`` and ``end`` [s since the epoch] (NaN when unknown), and whether
-    some were estimated from ``finished`` and ``task_seconds`` (records without stamps)."""
+    """Each case's ``start`` and ``end`` [s since the epoch] (both NaN when either is unknown:
+    a task that failed before it returned has no task seconds), and whether some were
+    estimated from ``finished`` and ``task_seconds`` (records without stamps)."""
     n = len(cases)
     start = _column(cases, "started_at")
     end = _column(cases, "ended_at")
@@ -69,7 +70,9 @@ def stamps(cases: pd.DataFrame) -> tuple[pd.DataFrame, bool]:
         task = _column(cases, "task_seconds")
         end = np.where(known, end, finished)
         start = np.where(known, start, finished - task)
-    estimated = bool((~known & np.isfinite(start)).any())
+    whole = np.isfinite(start) & np.isfinite(end)  # a case without a start has no span
+    start, end = np.where(whole, start, np.nan), np.where(whole, end, np.nan)
+    estimated = bool((~known & whole).any())
     frame = pd.DataFrame({"start": start, "end": end}, index=cases.index[:n])
     return frame, estimated
 
