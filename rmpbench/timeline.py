@@ -21,6 +21,7 @@ and the report (written by the client, not a worker; its seconds are in the run 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -219,3 +220,65 @@ def store_report_seconds(out: str | Path, seconds: float) -> None:
 
     text = json.dumps({"report_seconds": round(float(seconds), 3)}, indent=1)
     write_atomic(Path(out) / REPORT_FILE, text.encode())
+
+
+class Eta:
+    """[s] What is left of a run, for its progress bar: the cases not yet finished, each at
+    the mean task seconds of the finished cases of its phase and kind (before any has
+    finished: of its phase; before that, its budget: ``loop_budget`` for a loop,
+    ``xval_budget`` for a pass, ``stream_prior`` for a stream). The timed cases run one
+    after the other on the timing worker and the untimed ones beside them on the other
+    ``jobs`` − 1 workers (all on one when ``jobs`` is 1)."""
+
+    def __init__(
+        self,
+        cases: list,
+        jobs: int,
+        loop_budget: float,
+        xval_budget: float,
+        stream_prior: float = 5.0,
+    ) -> None:
+        self.jobs = max(1, int(jobs))
+        self.left: dict[tuple[str, str], int] = {}
+        self.prior = {"track": loop_budget, "xval": xval_budget, "stream": stream_prior}
+        self.seen: dict[tuple[str, str], tuple[float, int]] = {}  # seconds, cases
+        for case in cases:
+            group = self._group(case)
+            self.left[group] = self.left.get(group, 0) + 1
+
+    @staticmethod
+    def _group(case: object) -> tuple[str, str]:
+        kind = str(getattr(case, "kind", ""))
+        timed = bool(getattr(case, "timed", False))
+        return phase_of(kind, timed), f"{kind} {getattr(case, 'tier', '')}".strip()
+
+    def done(self, case: object, task_seconds: float | None) -> None:
+        """``case`` finished after ``task_seconds`` [s] of work (None: unknown)."""
+        group = self._group(case)
+        if self.left.get(group, 0) > 0:
+            self.left[group] -= 1
+        if isinstance(task_seconds, int | float) and math.isfinite(task_seconds):
+            total, n = self.seen.get(group, (0.0, 0))
+            self.seen[group] = (total + float(task_seconds), n + 1)
+
+    def _mean(self, group: tuple[str, str]) -> float:
+        total, n = self.seen.get(group, (0.0, 0))
+        if n:
+            return total / n
+        same = [v for g, v in self.seen.items() if g[0] == group[0]]
+        if same:
+            return sum(t for t, _ in same) / sum(n for _, n in same)
+        return self.prior.get(group[1].split(" ")[0], 0.0)
+
+    def seconds(self) -> float:
+        """[s] The estimate of what is left."""
+        timed = untimed = 0.0
+        for group, n in self.left.items():
+            cost = n * self._mean(group)
+            if group[0] in (LOOPS, PASSES):
+                timed += cost
+            else:
+                untimed += cost
+        if self.jobs == 1:
+            return timed + untimed
+        return max(timed, untimed / (self.jobs - 1))

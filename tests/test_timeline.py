@@ -142,3 +142,28 @@ def test_worker_wrapper_stamps_the_task() -> None:
     w = out["worker"]
     assert before <= w["started_at"] <= w["ended_at"] <= after  # seconds since the epoch
     assert w["ended_at"] - w["started_at"] == pytest.approx(w["task_seconds"], abs=1e-6)
+
+
+def test_eta_by_hand() -> None:
+    from rmpbench.cases import Case, Kind
+    from rmpbench.timeline import Eta
+
+    loop = Case(Kind.TRACK, "s", "E47", "compiled", timed=True)
+    loop_api = Case(Kind.TRACK, "s", "E47", "python-api", timed=True)
+    xval = Case(Kind.XVAL, "s", "E47", timed=True)
+    stream = Case(Kind.STREAM, "s", timed=False)
+    cases = [loop] * 4 + [loop_api] + [xval] * 2 + [stream] * 3
+    eta = Eta(cases, jobs=2, loop_budget=2.0, xval_budget=5.0, stream_prior=5.0)
+    # nothing seen: the budgets; timed 5 × 2 + 2 × 5 = 20 s, untimed 3 × 5 = 15 s beside
+    assert eta.seconds() == pytest.approx(20.0)
+    eta.done(loop, 0.5)  # loops now 0.5 s each, the python-api one too (same phase)
+    # timed 3 × 0.5 + 1 × 0.5 + 2 × 5 = 12 s; untimed 15 s, on the one other worker
+    assert eta.seconds() == pytest.approx(15.0)
+    eta.done(stream, 1.0)  # untimed 2 × 1 = 2 s
+    assert eta.seconds() == pytest.approx(12.0)
+    eta.done(xval, 2.0)  # timed 2 + 1 × 2 = 4 s
+    assert eta.seconds() == pytest.approx(4.0)
+    eta.done(loop_api, None)  # failed before it returned: counted, not seen
+    assert eta.seconds() == pytest.approx(3.5)  # 3 × 0.5 + 2
+    one = Eta(cases, jobs=1, loop_budget=2.0, xval_budget=5.0, stream_prior=5.0)
+    assert one.seconds() == pytest.approx(35.0)  # 20 + 15, all on one worker

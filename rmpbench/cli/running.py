@@ -5,6 +5,7 @@ with a progress bar, stop cleanly on Ctrl-C or SIGTERM (saying how to resume), p
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shlex
 import signal
@@ -63,26 +64,34 @@ def _write_tables(write: Callable[[], object], out: str, hint: str) -> bool:
     return True
 
 
+#: The progress bar: cases done of all, the time elapsed and the time left (Eta).
+_BAR = "{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]"
+
+
 def _with_progress(
     execute: Callable[..., object],
-    cases: list,
-    out: str,
+    config,
     resume: bool,
     hint: str,
     describe: bool,
 ) -> bool:
-    """Run ``execute(progress=..., announce=...)`` under a tqdm bar of ``cases``; False when
-    it was interrupted (the finished cases are stored; ``hint`` says how to go on)."""
+    """Run ``execute(progress=..., announce=...)`` under a tqdm bar of ``config``'s cases,
+    with the time left by :class:`rmpbench.timeline.Eta`; False when it was interrupted
+    (the finished cases are stored; ``hint`` says how to go on)."""
     from tqdm import tqdm
 
     from rmpbench.store import Store
+    from rmpbench.timeline import Eta
 
+    cases, out = config.cases(), config.out
     done = Store(out).done_keys() if resume and Path(out, "cases").is_dir() else set()
+    s = config.settings
+    eta = Eta([c for c in cases if c.key not in done], config.jobs, s.loop_budget, s.xval_budget)
     bars = []
 
     def announce(line: str) -> None:
         print(f"running on {line}", file=sys.stderr)
-        bar = tqdm(total=len(cases), unit="case", dynamic_ncols=True)
+        bar = tqdm(total=len(cases), unit="case", dynamic_ncols=True, bar_format=_BAR)
         bar.update(sum(c.key in done for c in cases))
         bars.append(bar)
 
@@ -91,6 +100,10 @@ def _with_progress(
             bars[0].set_description(f"{case.scenario} · {case.solver or 'stream'}")
         if row.get("status") == "error":
             tqdm.write(f"{case.key}: error: {row.get('message')}")
+        eta.done(case, row.get("task_seconds"))
+        left = eta.seconds()  # inf: a budget without end (a sweep's), and nothing seen yet
+        text = f"left ~{tqdm.format_interval(left)}" if math.isfinite(left) else ""
+        bars[0].set_postfix_str(text, refresh=False)
         bars[0].update(1)
 
     try:
@@ -158,8 +171,7 @@ def _execute(config, args, argv, command: str) -> bool:
         raise UsageError(str(exc)) from None
     return _with_progress(
         lambda **kw: execute(config, resume=args.resume, **kw),
-        config.cases(),
-        config.out,
+        config,
         args.resume,
         resume_hint(argv, config.out, command),
         describe=command == "run",
