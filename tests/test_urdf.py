@@ -362,3 +362,25 @@ def test_catalogue_panda_starts_at_its_flange(rtb_urdf):
     flange = model.fkine(sc.robot.q0, start="panda_link0", end="panda_link8").t
     assert np.abs(sc.path.r0 - flange).max() <= 1e-12
     assert sc.robot.m == 3 and sc.robot.n == 7
+
+
+def test_every_robot_gives_the_compiled_loop_the_same_types_so_one_compile_serves_all():
+    """A URDF robot's limits were strided columns of its limit table: numba typed them
+    apart from a DH robot's and compiled every solver's loop again in the timed case."""
+    from numba import typeof
+
+    from rmpbench.compiled.bundles import robot_bundle, scheme_bundle
+    from rmpbench.scenario import available_scenarios
+    from rmpbench.stream import reference_arrays
+
+    examples = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
+    names = [*available_scenarios(), *sorted(str(p) for p in examples.glob("*.toml"))]
+    assert any("panda" in n for n in names) and any("iiwa" in n for n in names)
+
+    def types(sc):
+        args = (robot_bundle(sc.robot), scheme_bundle(sc), *reference_arrays(sc)[1:])
+        return tuple(typeof(a) for a in args)
+
+    dh = types(load_scenario("five_star"))
+    for name in names:
+        assert types(load_scenario(name)) == dh, name

@@ -75,6 +75,14 @@ class Robot:
     qd_max: np.ndarray
     q0: np.ndarray
 
+    def __post_init__(self) -> None:
+        # one layout for every robot, so that one compiled loop serves them all (a column
+        # of a URDF's limit table is a strided view, which numba types apart and compiles
+        # every loop again for)
+        for key in ("q_min", "q_max", "qd_min", "qd_max", "q0"):
+            value = np.ascontiguousarray(getattr(self, key), dtype=np.float64)
+            object.__setattr__(self, key, value)
+
     @property
     def n(self) -> int:
         """Number of joints."""
