@@ -9,6 +9,7 @@ from typing import Any
 
 from rmpbench.data import Key, check_table, check_tables, data_dir, read_toml
 from rmpbench.errors import ConfigError
+from rmpbench.words import PLPE_METHODS, Family
 
 _POSITIVE = Key(float, 0.0, open_low=True)
 #: [preset]: the tolerances [rad/s, or relative for kkt_tol] and one line of text.
@@ -48,10 +49,8 @@ class Preset:
 
     def settings_for(self, solver: str, family: str | None = None) -> dict[str, Any]:
         """The settings a solver gets under this preset (PLPE methods, the six and any other
-        of ``family`` "plpe", share one table)."""
-        from rmpbench.plpe.methods import METHODS
-
-        if solver in METHODS or family == "plpe":
+        of family :attr:`~rmpbench.words.Family.PLPE`, share one table)."""
+        if solver in PLPE_METHODS or family == Family.PLPE:
             return dict(self.plpe)
         return dict(self.backends.get(solver, {}))
 

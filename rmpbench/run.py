@@ -3,7 +3,7 @@
 A run and a sweep are the same thing here: a :class:`RunConfig` holds one or more
 :class:`CaseSet` s (scenarios × solvers × grid points, and what runs for each); the run's
 own set is the empty point at the run's preset, the paper's comparison and the
-time–accuracy front are sets at other points (:mod:`rmpbench.profile` builds them), and a
+time–accuracy front are sets at other points (:mod:`rmpbench.run_config` builds them), and a
 sweep is one set over a grid. :func:`execute` plans the cases on the engine
 (:mod:`rmpbench.engine`): JIT warm-ups and streams untimed, closed loops and
 cross-validation timed, one at a time per host, every task under the case time limit (a

@@ -206,7 +206,7 @@ def front_config(
     """``rmpbench sweep --front``: the run profile's time–accuracy front alone, on every
     scenario asked for (a run's front covers the profile's front scenarios; asked for by
     name here, all of them run)."""
-    from rmpbench.profile import run_config
+    from rmpbench.run_config import run_config
 
     config = run_config(scenarios, solvers, out=out, preset=preset, paper=False, jobs=jobs,
                         scheduler=scheduler, worker_timeout=worker_timeout)  # fmt: skip

@@ -1,7 +1,7 @@
 """Tidy tables (pandas) built from a run's stored case rows.
 
 Every table keeps the case's grid ``point`` ("" for the run's own settings: the paper's
-comparison and the time–accuracy front are points, see :mod:`rmpbench.profile`). Read a run
+comparison and the time–accuracy front are points, see :mod:`rmpbench.run_config`). Read a run
 folder's tables with :func:`rmpbench.results.load`.
 """
 

@@ -7,7 +7,8 @@
   ``compiled`` tier *and* in the ``python-api`` tier;
 - :class:`CaseStatus`: what became of one case of a run (a closed loop, a pass over a
   stream), beside :class:`rmpbench.status.Status`, what became of one solve;
-- :class:`Clock`: whose clock a solver-internal time was read from.
+- :class:`Clock`: whose clock a solver-internal time was read from;
+- :data:`PLPE_METHODS`: the names of the paper's six methods.
 
 They are ``StrEnum`` s: a member equals its value ("compiled" == Tier.COMPILED), so tables
 keep plain strings and code compares with members.
@@ -36,6 +37,11 @@ class Tier(StrEnum):
 TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.SOLVER_INTERNAL, Tier.PYTHON_API)
 #: The tiers a closed loop runs in (solver-internal is read from the python-api run).
 LOOP_TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.PYTHON_API)
+
+
+#: The paper's six methods in its order; the index is the method code compiled code uses
+#: (``rmpbench.plpe.methods.METHODS`` holds the same names, in the same order).
+PLPE_METHODS: tuple[str, ...] = ("94LVI", "E47", "M3", "M4", "M5", "M6")
 
 
 class Family(StrEnum):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rmpbench.families import random_family, rmp_family
 from rmpbench.problem import make_qp
 from rmpbench.reference import reference_qp
+from rmpbench.sample_problems import random_qps, rmp_qps
 
 #: The test files that take longest (seconds of one run on 2 cores, numba's cache empty at
 #: the start: c_abi 183, solvers 144, settings_and_checks 137, analysis 106, hostile_engine
@@ -38,13 +38,13 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 @pytest.fixture(scope="session")
 def rmp_problems():
-    problems = rmp_family(60)
+    problems = rmp_qps(60)
     return problems, [reference_qp(qp) for qp in problems]
 
 
 @pytest.fixture(scope="session")
 def random_problems():
-    problems = random_family(200)
+    problems = random_qps(200)
     return problems, [reference_qp(qp) for qp in problems]
 
 

@@ -12,9 +12,9 @@ import pytest
 
 import rmpbench
 from rmpbench.cli import main
-from rmpbench.profile import run_config
 from rmpbench.quick import quick
 from rmpbench.run import execute
+from rmpbench.run_config import run_config
 from rmpbench.scenario import load_scenario
 from rmpbench.tracking import track
 

@@ -9,13 +9,13 @@ import pandas as pd
 import pytest
 
 from rmpbench import fidelity
-from rmpbench.families import random_family, rmp_family
 from rmpbench.plpe.blocks import factorize, workspace
 from rmpbench.plpe.core import residual
 from rmpbench.plpe.form import plpe_form
 from rmpbench.problem import make_qp
 from rmpbench.reference import reference_qp
 from rmpbench.registry import available_solvers
+from rmpbench.sample_problems import random_qps, rmp_qps
 from rmpbench.scenario import load_scenario
 from rmpbench.tracking import track
 
@@ -238,7 +238,7 @@ def _identity_variants(problems):
 @pytest.mark.parametrize("name", list(fidelity.M3_READINGS))
 def test_reading_rules_match_their_dense_formulas(name):
     rule = fidelity.M3_READINGS[name]
-    for qp, h_identity in _identity_variants(random_family(20, seed=13)):
+    for qp, h_identity in _identity_variants(random_qps(20, seed=13)):
         n, m = qp.n, qp.m
         f = plpe_form(qp)
         F, V = workspace(n, m)
@@ -260,7 +260,7 @@ def test_readings_are_not_registered_solvers():
 
 def test_each_reading_solves_an_rmp_step_to_the_reference():
     # M3 has no convergence proof (Remark 2); on this RMP step (H = I) every reading converges
-    qp = rmp_family(10)[7]
+    qp = rmp_qps(10)[7]
     ref = reference_qp(qp)
     for name in fidelity.M3_READINGS:
         solver = fidelity.reading_solver(name)

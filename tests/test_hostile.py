@@ -29,13 +29,13 @@ import rmpbench
 from rmpbench.checks import checked_status, kkt_residuals
 from rmpbench.cli import main
 from rmpbench.compare import compare_runs, load_run
-from rmpbench.families import random_family, rmp_family
 from rmpbench.merge import merge_runs
 from rmpbench.presets import load_preset
 from rmpbench.problem import make_qp
 from rmpbench.reference import reference_qp
 from rmpbench.registry import solve_qp, unregister
 from rmpbench.results import write_results
+from rmpbench.sample_problems import random_qps, rmp_qps
 from rmpbench.scenario import load_scenario, scenario_source, with_changes
 from rmpbench.status import Status
 from rmpbench.store import Store, StoreError, to_json, write_atomic
@@ -252,7 +252,7 @@ def test_item02_the_step_check_agrees_with_cross_validations_check(rmp_problems)
     spec = load_preset("high")
     problems = [
         *zip(*rmp_problems, strict=True),
-        *((qp, reference_qp(qp)) for qp in random_family(30)),
+        *((qp, reference_qp(qp)) for qp in random_qps(30)),
     ]
     verdicts = set()
     for qp, ref in problems:
@@ -645,7 +645,7 @@ def test_item16_a_record_with_wrong_typed_fields_is_unreadable_and_run_again(
 
 def test_item20_nan_or_short_answers_are_failed_naming_the_solver(tmp_path, register_solver):
     evil = _evil()
-    qp = rmp_family(1)[0]
+    qp = rmp_qps(1)[0]
     for solver, problem in ((evil.NanAnswer(), "NaN"), (evil.ShortAnswer(), "shape (5,)")):
         name = register_solver(solver)
         sol = solve_qp(name, qp)

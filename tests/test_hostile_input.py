@@ -127,7 +127,7 @@ def test_item13_an_unknown_table_or_key_is_refused(data, tmp_path, capsys):
 
 def test_item13_the_packaged_data_pass_their_checks():
     from rmpbench.presets import available_presets, load_preset
-    from rmpbench.profile import load_profile
+    from rmpbench.run_config import load_profile
 
     for name in available_presets():
         preset = load_preset(name)
@@ -139,8 +139,8 @@ def test_item13_the_packaged_data_pass_their_checks():
 
 def test_item30_configuration_errors_are_typed_and_still_value_errors(data):
     from rmpbench.errors import ConfigError, RmpbenchError, SolverNotFound
-    from rmpbench.profile import load_profile
     from rmpbench.registry import get_solver
+    from rmpbench.run_config import load_profile
 
     set_key(data / "run" / "default.toml", "run", "min_steps", "0")
     with pytest.raises(ConfigError) as info:

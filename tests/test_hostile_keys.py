@@ -31,8 +31,8 @@ from rmpbench.compare import compare_runs, load_run
 from rmpbench.fingerprint import fingerprint_inputs
 from rmpbench.grid import Point
 from rmpbench.naming import KEY_FORMAT, check_name, key_part
-from rmpbench.profile import run_config
 from rmpbench.results import xval_steps_table
+from rmpbench.run_config import run_config
 from rmpbench.scenario import scenario_source
 from rmpbench.store import Store, StoreError, differences, fingerprint
 

@@ -1,12 +1,14 @@
 """The house: modules and functions of a readable size, imports one way down, no circles.
 
 Read from the source with ``ast`` (no import runs): every ``import rmpbench.x`` and
-``from rmpbench.x import y``, at module level or inside a function, is an edge.
+``from rmpbench.x import y``, at module level or inside a function, is an edge. The layer
+order is read from docs/architecture.md, so the order stated there is the one enforced.
 """
 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -16,8 +18,11 @@ MAX_MODULE_LINES = 450
 MAX_FUNCTION_LINES = 60
 #: Data tables typed in from the paper, and struct layouts pinned to C headers: long by nature.
 DATA_MODULES = {"rmpbench.paper"}
-#: Who may import the renderers and the command line.
-TOP = ("rmpbench.cli", "rmpbench.report")
+ARCHITECTURE = PACKAGE.parent / "docs" / "architecture.md"
+#: Imports that run against the stated layer order, in modules being reworked elsewhere; each
+#: is a ``(module, imported)`` pair, to be removed as its import moves. A new upward import
+#: fails, and so does an entry here whose import has gone (the set only shrinks).
+KNOWN_EXCEPTIONS: frozenset[tuple[str, str]] = frozenset()
 
 
 def _modules() -> dict[str, Path]:
@@ -100,21 +105,73 @@ def test_no_import_circle(module):
     assert _cycle_from(module) is None
 
 
-def test_nothing_below_imports_the_report_or_the_command_line():
-    upward = {
-        f"{m} → {t}"
-        for m, targets in GRAPH.items()
-        for t in targets
-        if t.startswith(TOP) and not m.startswith(TOP)
-    }
-    assert not upward, sorted(upward)
+def _layers() -> list[tuple[str, list[str]]]:
+    """The layers of docs/architecture.md, top first: (name, the files and folders named)."""
+    text = ARCHITECTURE.read_text()
+    body = text[text.index("- **words and data**") : text.index("- Settings are data")]
+    bullets = re.split(r"\n(?=- \*\*)", body.strip())
+    out = []
+    for bullet in bullets:
+        name = re.match(r"- \*\*(.+?)\*\*", bullet).group(1)
+        named = re.findall(r"`([\w/]+\.py|\w+/)`", bullet.replace("\n", " "))
+        out.append((name, named))
+    return out
 
 
-def test_the_report_does_not_import_the_command_line():
-    assert not {
-        f"{m} → {t}"
-        for m, targets in GRAPH.items()
-        if m.startswith("rmpbench.report")
-        for t in targets
-        if t.startswith("rmpbench.cli")
-    }
+def _module_of(named: str) -> str:
+    """``scheme.py`` → rmpbench.scheme, ``plpe/`` → rmpbench.plpe, ``__init__.py`` → rmpbench."""
+    if named == "__init__.py":
+        return "rmpbench"
+    return "rmpbench." + named.removesuffix(".py").removesuffix("/").replace("/", ".")
+
+
+LAYERS = _layers()
+
+
+def _layer_index() -> dict[str, int]:
+    """Every module's layer (0 = the top of the list); a folder's modules share its layer."""
+    owner = {_module_of(n): i for i, (_, named) in enumerate(LAYERS) for n in named}
+    out = {"rmpbench": owner["rmpbench"]}
+    for module in set(MODULES) - {"rmpbench"}:
+        parts = module.split(".")
+        for k in range(len(parts), 1, -1):
+            if ".".join(parts[:k]) in owner:
+                out[module] = owner[".".join(parts[:k])]
+                break
+    return out
+
+
+LAYER = _layer_index()
+
+
+def test_the_layers_are_read_from_the_architecture_page():
+    names = [name for name, _ in LAYERS]
+    assert names[0] == "words and data" and names[-1] == "command line", names
+    assert len(names) == 8, names
+
+
+def test_every_module_has_a_layer():
+    assert not sorted(set(MODULES) - set(LAYER))
+
+
+def test_every_name_of_the_architecture_page_is_a_module():
+    named = {_module_of(n) for _, ns in LAYERS for n in ns}
+    assert not sorted(named - set(MODULES))
+
+
+def _upward() -> set[tuple[str, str]]:
+    # a module without a layer fails test_every_module_has_a_layer, not here
+    layer = {m: LAYER.get(m, -1) for m in MODULES}
+    return {(m, t) for m, targets in GRAPH.items() for t in targets if layer[t] > layer[m]}
+
+
+def test_each_layer_imports_only_from_its_own_and_those_above():
+    def where(m: str) -> str:
+        return f"{m} ({LAYERS[LAYER[m]][0]})"
+
+    new = sorted(_upward() - KNOWN_EXCEPTIONS)
+    assert not new, [f"{where(m)} imports {where(t)}" for m, t in new]
+
+
+def test_the_known_exceptions_are_still_exceptions():
+    assert not sorted(KNOWN_EXCEPTIONS - _upward())

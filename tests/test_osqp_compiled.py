@@ -191,7 +191,7 @@ def test_settings_are_checked():
 # -- against the references ----------------------------------------------------------------
 
 
-def test_rmp_family_cold_matches_the_reference(rmp_problems):
+def test_rmp_qps_cold_matches_the_reference(rmp_problems):
     for k, (qp, ref) in enumerate(zip(*rmp_problems, strict=True)):
         sol = solve_qp(NAME, qp, preset="high")
         assert sol.status == Status.SOLVED, (k, sol.message)
@@ -220,7 +220,7 @@ def run_sequence(problems, warm):
     return U, status, iterations
 
 
-def test_rmp_family_in_sequence_warm_and_cold_match_and_agree(rmp_problems):
+def test_rmp_qps_in_sequence_warm_and_cold_match_and_agree(rmp_problems):
     problems, refs = rmp_problems
     n = problems[0].n
     U_warm, st_warm, _ = run_sequence(problems, warm=True)
@@ -232,7 +232,7 @@ def test_rmp_family_in_sequence_warm_and_cold_match_and_agree(rmp_problems):
     assert np.max(np.abs(U_warm - U_cold)) <= X_TOL
 
 
-def test_rmp_family_warm_from_a_neighbour_needs_fewer_iterations(rmp_problems):
+def test_rmp_qps_warm_from_a_neighbour_needs_fewer_iterations(rmp_problems):
     warm_total = cold_total = 0
     for k, (qp, ref) in enumerate(zip(*rmp_problems, strict=True)):
         near = reference_qp(neighbour(qp))
@@ -253,7 +253,7 @@ def test_rmp_family_warm_from_a_neighbour_needs_fewer_iterations(rmp_problems):
     assert st == Status.SOLVED and it_cold_state > it
 
 
-def test_random_family_cold_and_warm_match_the_reference(random_problems):
+def test_random_qps_cold_and_warm_match_the_reference(random_problems):
     unsolved = []
     warm_total = cold_total = 0
     for k, (qp, ref) in enumerate(zip(*random_problems, strict=True)):

@@ -7,7 +7,6 @@ import pytest
 
 from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.loop import solve_one
-from rmpbench.families import random_family
 from rmpbench.plpe.blocks import (
     FACTOR_OK,
     FACTOR_S_SINGULAR,
@@ -24,6 +23,7 @@ from rmpbench.plpe.kernel import plpe_state
 from rmpbench.plpe.linalg import cholesky_inplace, cholesky_solve, invert_inplace
 from rmpbench.plpe.methods import METHODS, RULES
 from rmpbench.problem import make_qp
+from rmpbench.sample_problems import random_qps
 
 
 def test_form_blocks_are_those_of_eqs_18_19(rmp_problems):
@@ -77,7 +77,7 @@ def _identity_variants(problems):
 
 
 def test_block_operators_match_dense_forms():
-    for qp, h_identity in _identity_variants(random_family(30, seed=5)):
+    for qp, h_identity in _identity_variants(random_qps(30, seed=5)):
         n, m = qp.n, qp.m
         f = plpe_form(qp)
         F, V = workspace(n, m)
@@ -97,7 +97,7 @@ def test_block_operators_match_dense_forms():
 
 @pytest.mark.parametrize("method", METHODS)
 def test_step_rule_matches_the_paper_literally(method):
-    for qp, h_identity in _identity_variants(random_family(20, seed=7)):
+    for qp, h_identity in _identity_variants(random_qps(20, seed=7)):
         n, m = qp.n, qp.m
         f = plpe_form(qp)
         F, V = workspace(n, m)
@@ -115,7 +115,7 @@ def test_step_rule_matches_the_paper_literally(method):
 
 
 def test_one_iteration_is_eq_21():
-    qp = random_family(1, seed=11)[0]
+    qp = random_qps(1, seed=11)[0]
     n, m = qp.n, qp.m
     f = plpe_form(qp)
     settings = {"tol": 1e-300, "max_iter": 1, "omega": 1e10, "rcond": 1e-14}
@@ -134,3 +134,16 @@ def test_rank_deficient_J_is_singular_for_methods_needing_the_inverse():
     F, V = workspace(4, 2)
     assert factorize(H, J, 4, 2, F, V[0], 1e-12, True) == FACTOR_S_SINGULAR
     assert factorize(H, J, 4, 2, F, V[0], 1e-12, False) == FACTOR_S_SINGULAR
+
+
+def test_the_method_names_of_the_words_are_the_compiled_codes_names():
+    """presets and the report read the six names from rmpbench.words; the compiled kernel
+    dispatches on their index in rmpbench.plpe.methods: one list, one order."""
+    from rmpbench.presets import load_preset
+    from rmpbench.words import PLPE_METHODS
+
+    assert METHODS == PLPE_METHODS
+    high = load_preset("high")
+    for name in PLPE_METHODS:
+        assert high.settings_for(name) == high.plpe
+    assert high.settings_for("clarabel") != high.plpe

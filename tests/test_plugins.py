@@ -50,10 +50,10 @@ import rmpbench
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
     rmpbench.available_solvers()  # the registry fills (and loads the plug-ins) on first use
-from rmpbench.families import rmp_family
+from rmpbench.sample_problems import rmp_qps
 from rmpbench.registry import PLUGINS
 errors = []
-for qp in rmp_family(10):
+for qp in rmp_qps(10):
     ref = rmpbench.reference(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)
     sol = rmpbench.solve_qp("scipy-slsqp", qp, preset="high")
     errors.append(float(np.max(np.abs(sol.x - ref.x))) if sol.x is not None else None)

@@ -11,9 +11,9 @@ import pytest
 
 import rmpbench
 from rmpbench.checks import kkt_residuals
-from rmpbench.families import rmp_family
 from rmpbench.problem import Solution, SolverContractError
 from rmpbench.registry import solve_qp
+from rmpbench.sample_problems import rmp_qps
 from rmpbench.scenario import load_scenario
 from rmpbench.status import Status
 from rmpbench.tracking import track
@@ -133,7 +133,7 @@ def test_solved_means_within_success_tol_at_every_data_scale(scale):
     """H, c, J, rdot scaled together leave x* where it is; whatever a solver labels solved
     must still be within the preset's success_tol of it (the verified optimum of the
     unscaled problem, an independent value)."""
-    qp = rmp_family(3, seed=4)[2]
+    qp = rmp_qps(3, seed=4)[2]
     ref = rmpbench.reference(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)
     scaled = rmpbench.make_qp(
         scale * qp.H, scale * qp.c, scale * qp.J, scale * qp.rdot, qp.lb, qp.ub
@@ -147,7 +147,7 @@ def test_solved_means_within_success_tol_at_every_data_scale(scale):
 
 
 def test_an_inexact_answer_is_relabelled_with_its_residuals():
-    qp = rmp_family(2)[1]
+    qp = rmp_qps(2)[1]
     s = 1e-8
     scaled = rmpbench.make_qp(s * qp.H, s * qp.c, s * qp.J, s * qp.rdot, qp.lb, qp.ub)
     # at the paper's rule ‖e(U)‖₂ ≤ 1e-3, E47 stops at U = 0 on data this small

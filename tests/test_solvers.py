@@ -31,7 +31,7 @@ def test_unknown_solver_lists_valid_names():
         )
 
 
-#: What each solver measurably solves at preset high (of rmp_family(60), random_family(200)),
+#: What each solver measurably solves at preset high (of rmp_qps(60), random_qps(200)),
 #: with max_iter 20000 for the six methods: measured with rmpbench 0.1 on the reference
 #: machine. Every answer labelled solved must also be within 1e-6 of the verified optimum.
 #: The iterative methods that hit the iteration cap on some problems get a margin of 2.

@@ -15,7 +15,7 @@ import pytest
 
 from rmpbench.cli import main
 from rmpbench.fingerprint import fingerprint_inputs
-from rmpbench.profile import run_config
+from rmpbench.run_config import run_config
 from rmpbench.scenario import load_scenario, scenario_source
 from rmpbench.store import Store, differences, fingerprint
 from rmpbench.tracking import track

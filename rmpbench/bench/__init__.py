@@ -109,7 +109,7 @@ def _loop_rows(result: dict, compiled, peers, cfg: dict, quick: bool, progress) 
 
 def run_bench(*, quick: bool = False, progress=print) -> dict[str, Any]:
     """Run every measurement; the result (what bench.json holds)."""
-    from rmpbench.profile import load_profile
+    from rmpbench.run_config import load_profile
 
     cfg = bench_settings(quick)
     compiled = compiled_solvers()

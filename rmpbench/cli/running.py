@@ -181,8 +181,8 @@ def _execute(config, args, argv, command: str) -> bool:
 def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
     """``rmpbench run``: the case matrix into ``--out``, then the report; the console ends
     with the verdict per tier and the report's path."""
-    from rmpbench.profile import run_config
     from rmpbench.report import write_report
+    from rmpbench.run_config import run_config
 
     scenarios = resolve_scenarios(args.scenarios)
     solvers = resolve_solvers(args.solvers)

@@ -1,8 +1,8 @@
-"""Seeded problem families for testing and for measuring the methods off the trajectory.
+"""Seeded sample QPs, for the tests and for measuring the methods off the trajectory.
 
-- :func:`rmp_family`: realistic RMP subproblems (H = I, the PUMA560's 3×6 Jacobian at random
+- :func:`rmp_qps`: realistic RMP subproblems (H = I, the PUMA560's 3×6 Jacobian at random
   configurations, bounds of the form of eq. (10)), many with a bound active at the optimum.
-- :func:`random_family`: random feasible problems, n from 3 to 12, general symmetric positive
+- :func:`random_qps`: random feasible problems, n from 3 to 12, general symmetric positive
   definite H, bounds active at the optimum in most.
 """
 
@@ -15,7 +15,7 @@ from rmpbench.robots import puma560
 from rmpbench.scheme import remark1_nu
 
 
-def rmp_family(count: int = 60, seed: int = 0) -> list[QP]:
+def rmp_qps(count: int = 60, seed: int = 0) -> list[QP]:
     """RMP subproblems of the PUMA560 at random configurations (eqs. (10)-(13)).
 
     θ is drawn inside the joint limits, some near a limit so that ν(θ± − θ) bites; c = λ(θ − θ0)
@@ -46,7 +46,7 @@ def rmp_family(count: int = 60, seed: int = 0) -> list[QP]:
     return out
 
 
-def random_family(count: int = 200, seed: int = 1) -> list[QP]:
+def random_qps(count: int = 200, seed: int = 1) -> list[QP]:
     """Random feasible QPs: n ∈ [3, 12], m ∈ [1, n−1], H = AᵀA/n + 0.1 I, a large c."""
     rng = np.random.default_rng(seed)
     out: list[QP] = []
