@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from rmpbench.errors import ConfigError
 from rmpbench.grid import Point
 from rmpbench.metrics import percentiles, shifted_geometric_mean
 from rmpbench.naming import KEY_SEPARATOR, key_part
@@ -96,7 +97,7 @@ class CaseSettings:
         if self.quick:
             sc = with_changes(sc, tau=quick().tau_for(sc))
         if sc.steps < 1:
-            raise ValueError(f"{source.where}: T = {sc.T} s at τ = {sc.tau} s gives no step")
+            raise ConfigError(f"{source.where}: T = {sc.T} s at τ = {sc.tau} s gives no step")
         return sc
 
     def loop_steps(self, steps: int, per_step: float, tier: str) -> int:

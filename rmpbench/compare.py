@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rmpbench.errors import ConfigError
 from rmpbench.plpe.methods import METHODS
 from rmpbench.results import read_table
 
@@ -56,15 +57,15 @@ def parse_thresholds(items: list[str] | None) -> dict[str, float]:
         try:
             number = float(value)
         except ValueError:
-            raise ValueError(f"threshold: {value!r} is not a number") from None
+            raise ConfigError(f"threshold: {value!r} is not a number") from None
         if not number >= 0:
-            raise ValueError(f"threshold: must be ≥ 0, got {value!r}")
+            raise ConfigError(f"threshold: must be ≥ 0, got {value!r}")
         if not sep:
             out = dict.fromkeys(METRICS, number)
         elif name in METRICS:
             out[name] = number
         else:
-            raise ValueError(f"threshold: unknown metric {name!r}; valid: {', '.join(METRICS)}")
+            raise ConfigError(f"threshold: unknown metric {name!r}; valid: {', '.join(METRICS)}")
     return out
 
 
@@ -121,7 +122,7 @@ def load_run(path: str | Path) -> Run:
     tracking = read_table(path, "tracking")
     xval = read_table(path, "xval")
     if timing.empty and tracking.empty and xval.empty:
-        raise ValueError(
+        raise ConfigError(
             f"{path}: no results tables (results/timing, tracking, xval); is it a run folder? "
             "(`rmpbench report DIR` rebuilds them from its cases)"
         )

@@ -19,3 +19,8 @@ class ConfigError(RmpbenchError, ValueError):
 
 class SolverNotFound(RmpbenchError, ValueError):
     """A solver name that is not registered here (the message lists the valid names)."""
+
+
+class InvalidProblem(RmpbenchError, ValueError):
+    """QP data that cannot be a problem of the benchmark (a shape that does not match, a NaN,
+    H not symmetric positive definite, lb > ub); the message names the array."""

@@ -22,6 +22,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from rmpbench.errors import ConfigError
 from rmpbench.scenario import Scenario, ScenarioSource, parse_scenario
 
 #: Scenario parameters of a grid and their keys in a scenario file's [scenario] table.
@@ -32,7 +33,7 @@ SOLVER_PARAMS = {"tol": float, "max_iter": int}
 _NAME_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_")
 
 
-class GridError(ValueError):
+class GridError(ConfigError):
     """A grid, a point or a value that cannot be run (the message names it)."""
 
 

@@ -12,13 +12,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rmpbench.errors import ConfigError
+
 _PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
 
 
 def plane_basis(plane: str = "xy", tilt_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Orthonormal (u, v) spanning ``plane``, v turned by ``tilt_deg`` about u."""
     if plane not in _PLANES:
-        raise ValueError(f"plane: unknown plane {plane!r}; valid planes: {', '.join(_PLANES)}")
+        raise ConfigError(f"plane: unknown plane {plane!r}; valid planes: {', '.join(_PLANES)}")
     i, j = _PLANES[plane]
     u = np.zeros(3)
     u[i] = 1.0
@@ -162,14 +164,14 @@ def make_path(
 ) -> ClosedPath:
     """Build a closed path of ``kind`` starting at r0 [m], lasting T [s], of ``size`` [m]."""
     if kind not in _KINDS:
-        raise ValueError(f"path: unknown path {kind!r}; valid paths: {', '.join(_KINDS)}")
+        raise ConfigError(f"path: unknown path {kind!r}; valid paths: {', '.join(_KINDS)}")
     if not T > 0:
-        raise ValueError(f"T: must be positive, got {T!r}")
+        raise ConfigError(f"T: must be positive, got {T!r}")
     size = _DEFAULT_SIZE[kind] if size is None else float(size)
     if not size > 0:
-        raise ValueError(f"size: must be positive, got {size!r}")
+        raise ConfigError(f"size: must be positive, got {size!r}")
     r0 = np.asarray(r0, dtype=np.float64)
     if r0.shape != (3,):
-        raise ValueError(f"r0: expected a 3-vector, got shape {r0.shape}")
+        raise ConfigError(f"r0: expected a 3-vector, got shape {r0.shape}")
     u, v = plane_basis(plane, tilt_deg)
     return ClosedPath(kind=kind, r0=r0, T=float(T), size=size, u=u, v=v)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rmpbench.errors import RmpbenchError
+from rmpbench.errors import InvalidProblem, RmpbenchError
 from rmpbench.status import Status
 
 #: Relative tolerance on ‖H − Hᵀ‖ when checking symmetry.
@@ -69,12 +69,12 @@ def _as_array(name: str, value: object, ndim: int) -> np.ndarray:
     try:
         arr = np.array(value, dtype=np.float64, order="C")
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: cannot be read as a float array ({exc})") from None
+        raise InvalidProblem(f"{name}: cannot be read as a float array ({exc})") from None
     if arr.ndim != ndim:
         kind = "a vector" if ndim == 1 else "a matrix"
-        raise ValueError(f"{name}: must be {kind} ({ndim}-D), got shape {arr.shape}")
+        raise InvalidProblem(f"{name}: must be {kind} ({ndim}-D), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: contains NaN or infinite entries")
+        raise InvalidProblem(f"{name}: contains NaN or infinite entries")
     return arr
 
 
@@ -93,31 +93,33 @@ def make_qp(H, c, J, rdot, lb, ub) -> QP:
     ub = _as_array("ub", ub, 1)
     n = c.shape[0]
     if n == 0:
-        raise ValueError("c: the problem has no variables")
+        raise InvalidProblem("c: the problem has no variables")
     if H.shape != (n, n):
-        raise ValueError(f"H: shape {H.shape} does not match c of length {n} (expected ({n}, {n}))")
+        raise InvalidProblem(
+            f"H: shape {H.shape} does not match c of length {n} (expected ({n}, {n}))"
+        )
     if J.shape[1] != n:
-        raise ValueError(f"J: has {J.shape[1]} columns, expected n = {n} (the length of c)")
+        raise InvalidProblem(f"J: has {J.shape[1]} columns, expected n = {n} (the length of c)")
     m = J.shape[0]
     if m > n:
-        raise ValueError(f"J: has m = {m} rows, more than n = {n} columns")
+        raise InvalidProblem(f"J: has m = {m} rows, more than n = {n} columns")
     if rdot.shape != (m,):
-        raise ValueError(f"rdot: length {rdot.shape[0]} does not match J's {m} rows")
+        raise InvalidProblem(f"rdot: length {rdot.shape[0]} does not match J's {m} rows")
     if lb.shape != (n,):
-        raise ValueError(f"lb: length {lb.shape[0]} does not match n = {n}")
+        raise InvalidProblem(f"lb: length {lb.shape[0]} does not match n = {n}")
     if ub.shape != (n,):
-        raise ValueError(f"ub: length {ub.shape[0]} does not match n = {n}")
+        raise InvalidProblem(f"ub: length {ub.shape[0]} does not match n = {n}")
     scale = max(1.0, float(np.max(np.abs(H))))
     if np.max(np.abs(H - H.T)) > _SYMMETRY_RTOL * scale:
-        raise ValueError(f"H: not symmetric (max |H - Hᵀ| = {np.max(np.abs(H - H.T)):.3g})")
+        raise InvalidProblem(f"H: not symmetric (max |H - Hᵀ| = {np.max(np.abs(H - H.T)):.3g})")
     try:
         np.linalg.cholesky(H)
     except np.linalg.LinAlgError:
-        raise ValueError("H: not positive definite (Cholesky factorisation failed)") from None
+        raise InvalidProblem("H: not positive definite (Cholesky factorisation failed)") from None
     bad = np.flatnonzero(lb > ub)
     if bad.size:
         i = int(bad[0])
-        raise ValueError(f"lb, ub: lb[{i}] = {lb[i]:.6g} > ub[{i}] = {ub[i]:.6g}")
+        raise InvalidProblem(f"lb, ub: lb[{i}] = {lb[i]:.6g} > ub[{i}] = {ub[i]:.6g}")
     return QP(H=H, c=c, J=J, rdot=rdot, lb=lb, ub=ub)
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rmpbench.store import Store, load_npz, write_atomic
+from rmpbench.store import Store, StoreError, load_npz, write_atomic
 
 #: Columns every Parquet row carries.
 META_COLUMNS = ("host", "cpu", "rmpbench_version", "fingerprint", "git_commit")
@@ -205,7 +205,7 @@ def _case_rows(folder: Path) -> pd.DataFrame:
         return cases_frame(rows)
     table = read_table(folder, "cases")
     if table.empty or "kind" not in table.columns:
-        raise ValueError(
+        raise StoreError(
             f"{folder}: no finished cases: no readable case record under {folder}/cases and "
             f"no table {folder}/results/cases.parquet (or .csv); is it a run folder?"
         )
@@ -219,7 +219,7 @@ def load(folder: str | Path) -> Results:
     results/cases, from which the same tables follow.
 
     Raises:
-        ValueError: the folder holds neither a readable case record nor a cases table.
+        StoreError: the folder holds neither a readable case record nor a cases table.
     """
     import json
 

@@ -21,6 +21,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 from rmpbench.cases import Case, CaseSettings, Kind, has_kernel, jit_warm_up, run_case, stream_file
+from rmpbench.errors import ConfigError
 from rmpbench.grid import SOLVER_PARAMS, Point
 from rmpbench.registry import get_solver
 from rmpbench.scenario import ScenarioSource
@@ -131,7 +132,7 @@ class RunConfig:
         for s in self.case_sets:
             unknown = set(s.scenarios) - set(self.scenarios)
             if unknown:
-                raise ValueError(f"case set {s.name}: scenarios {sorted(unknown)} not in the run")
+                raise ConfigError(f"case set {s.name}: scenarios {sorted(unknown)} not in the run")
 
     @property
     def preset(self) -> str:
@@ -153,7 +154,7 @@ class RunConfig:
                         self.settings.scenario(sources[name], point)
                     except ValueError as exc:
                         at = f" at {point.label}" if point else ""
-                        raise ValueError(f"scenario {name}{at}: {exc}") from None
+                        raise ConfigError(f"scenario {name}{at}: {exc}") from None
         return sources
 
     def solvers(self) -> list[str]:

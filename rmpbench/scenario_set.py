@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rmpbench.errors import ConfigError
 from rmpbench.scenario import ScenarioSource, scenario_source
 
 
@@ -27,14 +28,14 @@ class ScenarioSet:
 
     def __post_init__(self) -> None:
         if isinstance(self.specs, str) or not all(isinstance(s, str) for s in self.specs):
-            raise ValueError(f"scenarios: a list of names or .toml paths, got {self.specs!r}")
+            raise ConfigError(f"scenarios: a list of names or .toml paths, got {self.specs!r}")
         self.names, self.files = [], {}
         for spec in self.specs:
             path = Path(spec)
             name, where = (path.stem, str(path.resolve())) if path.suffix == ".toml" else (spec, "")
             if name in self.names:
                 if self.files.get(name, "") != where:
-                    raise ValueError(
+                    raise ConfigError(
                         f"scenarios: two scenarios named {name!r} ("
                         f"{self.files.get(name) or 'the catalogue'} and {where or 'the catalogue'}"
                         "); their results would share keys: rename one file"

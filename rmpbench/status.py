@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+from rmpbench.errors import ConfigError
+
 
 class Status(IntEnum):
     """What became of one solve.
@@ -62,7 +64,7 @@ class Status(IntEnum):
                 return cls(value)
             except ValueError:
                 pass
-        raise ValueError(
+        raise ConfigError(
             f"status: {value!r} is not a status; valid: {', '.join(s.label for s in cls)}"
         )
 

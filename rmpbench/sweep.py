@@ -35,6 +35,7 @@ import pandas as pd
 
 from rmpbench.cases import CaseSettings, Kind, run_case
 from rmpbench.data import read_toml
+from rmpbench.errors import ConfigError
 from rmpbench.grid import SOLVER_PARAMS, GridError, check_axis, points
 from rmpbench.run import CaseSet, RunConfig
 from rmpbench.scenario_set import ScenarioSet
@@ -57,14 +58,14 @@ def _typed(where: str, key: str, value: Any) -> Any:
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if kind is int and isinstance(value, bool):
-        raise ValueError(f"{where}: [sweep] {key} must be an integer, got {value!r}")
+        raise ConfigError(f"{where}: [sweep] {key} must be an integer, got {value!r}")
     if not isinstance(value, kind):
-        raise ValueError(
+        raise ConfigError(
             f"{where}: [sweep] {key} must be {_kind_words(kind)}, got {value!r}"
             + (f" (write {key} = [{value!r}])" if kind is list and isinstance(value, str) else "")
         )
     if kind is list and not all(isinstance(v, str) for v in value):
-        raise ValueError(f"{where}: [sweep] {key} must be a list of names, got {value!r}")
+        raise ConfigError(f"{where}: [sweep] {key} must be a list of names, got {value!r}")
     return value
 
 
@@ -85,21 +86,21 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
     where = str(path)
     unknown = set(raw) - {"sweep", "grid"}
     if unknown:
-        raise ValueError(f"{where}: unknown table(s) {sorted(unknown)}; allowed: sweep, grid")
+        raise ConfigError(f"{where}: unknown table(s) {sorted(unknown)}; allowed: sweep, grid")
     head = raw.get("sweep", {})
     grid = raw.get("grid", {})
     if not isinstance(head, dict) or not isinstance(grid, dict):
-        raise ValueError(f"{where}: [sweep] and [grid] must be tables")
+        raise ConfigError(f"{where}: [sweep] and [grid] must be tables")
     bad = set(head) - set(SWEEP_KEYS)
     if bad:
-        raise ValueError(
+        raise ConfigError(
             f"{where}: [sweep] has unknown key(s) {sorted(bad)}; allowed: {sorted(SWEEP_KEYS)}"
         )
     out = {k: _typed(where, k, v) for k, v in head.items()}
     try:
         out["grid"] = {k: check_axis(k, v) for k, v in grid.items()}
     except ValueError as exc:
-        raise ValueError(f"{where}: [grid] {exc}") from None
+        raise ConfigError(f"{where}: [grid] {exc}") from None
     return out
 
 
@@ -127,12 +128,12 @@ class SweepSpec:
         self.grid = {k: check_axis(k, list(v) if isinstance(v, tuple) else v)
                      for k, v in self.grid.items()}  # fmt: skip
         if isinstance(self.repeats, bool) or not isinstance(self.repeats, int) or self.repeats < 1:
-            raise ValueError(f"repeats: must be an integer ≥ 1, got {self.repeats!r}")
+            raise ConfigError(f"repeats: must be an integer ≥ 1, got {self.repeats!r}")
         limit = self.case_time_limit
         if isinstance(limit, bool) or not isinstance(limit, int | float) or not limit > 0:
-            raise ValueError(f"case_time_limit: must be a number of seconds > 0, got {limit!r}")
+            raise ConfigError(f"case_time_limit: must be a number of seconds > 0, got {limit!r}")
         if not math.isfinite(limit):
-            raise ValueError(f"case_time_limit: must be finite, got {limit!r}")
+            raise ConfigError(f"case_time_limit: must be finite, got {limit!r}")
         chosen = ScenarioSet(self.scenarios)
         self.scenarios = chosen.names
         self.scenario_files = {**chosen.files, **self.scenario_files}

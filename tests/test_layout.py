@@ -175,3 +175,22 @@ def test_each_layer_imports_only_from_its_own_and_those_above():
 
 def test_the_known_exceptions_are_still_exceptions():
     assert not sorted(KNOWN_EXCEPTIONS - _upward())
+
+
+#: Bare ``raise ValueError(`` left in the package (126 before configuration errors became
+#: ConfigError). The number may only go down: an error rmpbench raises on purpose is typed
+#: (rmpbench.errors), a ConfigError where a setting, a file or a name is wrong.
+MAX_BARE_VALUE_ERRORS = 58
+
+
+def test_bare_value_errors_only_go_down():
+    found = [
+        f"{m}:{node.lineno}"
+        for m, p in MODULES.items()
+        for node in ast.walk(ast.parse(p.read_text()))
+        if isinstance(node, ast.Raise)
+        and isinstance(node.exc, ast.Call)
+        and isinstance(node.exc.func, ast.Name)
+        and node.exc.func.id == "ValueError"
+    ]
+    assert len(found) <= MAX_BARE_VALUE_ERRORS, found

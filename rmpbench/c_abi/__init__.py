@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rmpbench.c_abi.abi import ABI_VERSION, HEADER
+from rmpbench.errors import ConfigError
 
 if TYPE_CHECKING:
     from rmpbench.c_abi.solver import CSolver
@@ -48,13 +49,13 @@ def split_settings(item: str) -> tuple[str, dict[str, float]]:
     for pair in tail.split("&"):
         key, eq, raw = (part.strip() for part in pair.partition("="))
         if not eq or not key:
-            raise ValueError(f"{item}: {pair!r} is not NAME=VALUE (settings: ?NAME=VALUE&…)")
+            raise ConfigError(f"{item}: {pair!r} is not NAME=VALUE (settings: ?NAME=VALUE&…)")
         if key in values:
-            raise ValueError(f"{item}: the setting {key!r} is given twice")
+            raise ConfigError(f"{item}: the setting {key!r} is given twice")
         try:
             values[key] = float(raw)
         except ValueError:
-            raise ValueError(f"{item}: setting {key!r}: {raw!r} is not a number") from None
+            raise ConfigError(f"{item}: setting {key!r}: {raw!r} is not a number") from None
     return head, values
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 from rmpbench.backends.c_library import Struct, load_cdll, struct, symbol_addresses
 from rmpbench.c_abi.abi import ABI_VERSION
 from rmpbench.compiled.solver import Unavailable
+from rmpbench.errors import ConfigError
 
 #: The status codes of the header (enum rmpbench_status).
 CODES: dict[str, int] = {
@@ -77,7 +78,7 @@ class CLibrary:
 def check_prefix(prefix: str) -> str:
     """``prefix`` when it is a C identifier; ValueError otherwise."""
     if not isinstance(prefix, str) or not _IDENTIFIER.match(prefix):
-        raise ValueError(f"prefix: {prefix!r} is not a C identifier (letters, digits, _)")
+        raise ConfigError(f"prefix: {prefix!r} is not a C identifier (letters, digits, _)")
     return prefix
 
 

@@ -22,6 +22,7 @@ from rmpbench.backends.c_library import Workspaces
 from rmpbench.c_abi import kernel as k
 from rmpbench.c_abi.library import CODES, CLibrary, check_prefix, open_library
 from rmpbench.compiled.solver import CompiledSolver
+from rmpbench.errors import ConfigError, InvalidProblem
 from rmpbench.settings import SettingSpec
 from rmpbench.status import Status
 from rmpbench.words import Family
@@ -45,7 +46,7 @@ def live_workspaces() -> int:
 def check_name(name: str) -> str:
     """``name`` when it can name a solver (it names files of a run); ValueError otherwise."""
     if not isinstance(name, str) or not _NAME.match(name):
-        raise ValueError(
+        raise ConfigError(
             f"name: {name!r} cannot name a solver (a letter or digit, then letters, digits, "
             "'.', '_', '+' or '-')"
         )
@@ -63,11 +64,11 @@ def _settings(spec: SettingsSpec | None) -> tuple[dict[str, float], dict[str, Se
     specs: dict[str, SettingSpec] = {}
     for name, value in (spec or {}).items():
         if not isinstance(name, str) or not name:
-            raise ValueError(f"settings_spec: {name!r} is not a setting name")
+            raise ConfigError(f"settings_spec: {name!r} is not a setting name")
         default, setting = value if isinstance(value, tuple) else (value, None)
         setting = setting or SettingSpec(float, doc="a setting of the C solver")
         if not isinstance(setting, SettingSpec) or setting.kind not in (float, int, bool):
-            raise ValueError(
+            raise ConfigError(
                 f"settings_spec: {name!r} must be a default number or (default, SettingSpec "
                 "of kind float, int or bool)"
             )
@@ -87,9 +88,9 @@ def with_values(spec: SettingsSpec, values: Mapping[str, float], library: str) -
     for key, value in values.items():
         if key not in out:
             known = ", ".join(out) or "none (it exports no PREFIX_settings)"
-            raise ValueError(f"setting {key!r}: not a setting of {library}; its settings: {known}")
+            raise ConfigError(f"setting {key!r}: not a setting of {library}; its settings: {known}")
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"setting {key!r} of {library}: {value!r} is not a number")
+            raise ConfigError(f"setting {key!r} of {library}: {value!r} is not a number")
         default = out[key]
         out[key] = (float(value), default[1]) if isinstance(default, tuple) else float(value)
     return out
@@ -123,7 +124,7 @@ class CSolver(CompiledSolver):
         library: CLibrary | None = None,
     ) -> None:
         if not (isinstance(bound_tol, int | float) and np.isfinite(bound_tol) and bound_tol >= 0):
-            raise ValueError(f"bound_tol: must be a finite number ≥ 0, got {bound_tol!r}")
+            raise ConfigError(f"bound_tol: must be a finite number ≥ 0, got {bound_tol!r}")
         self.library_path = Path(library_path).expanduser().absolute()
         self.prefix = check_prefix(prefix)
         self.bound_tol = float(bound_tol)
@@ -156,7 +157,7 @@ class CSolver(CompiledSolver):
         """
         n, m = int(n), int(m)
         if n < 1 or m < 0:
-            raise ValueError(f"{self.name}: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
+            raise InvalidProblem(f"{self.name}: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
         lib = self.library()
         values = [float(settings.get(key, default)) for key, default in self.defaults.items()]
         array = (ctypes.c_double * max(1, len(values)))(*values)

@@ -121,11 +121,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 "row per closed loop with every grid parameter a column: compare two sweeps "
                 "by reading those tables"
             )
-    try:
-        thresholds = parse_thresholds(args.threshold)
-        a, b = load_run(args.a), load_run(args.b)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    thresholds = parse_thresholds(args.threshold)
+    a, b = load_run(args.a), load_run(args.b)
     table = compare_runs(a, b, thresholds)
     md = render(table, a, b, thresholds)
     target = Path(args.out) if args.out else Path(args.b) / "compare.md"
@@ -188,7 +185,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     try:
         path = export_streams(scenarios, Path(args.out), stride=args.stride, quick=args.quick)
-    except ValueError as exc:
+    except ValueError as exc:  # rmpbench.scenario and rmpbench.stream raise bare ValueError
         raise UsageError(str(exc)) from None
     except ReferenceFailure as exc:
         print(f"rmpbench: export failed: {exc}", file=sys.stderr)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rmpbench.errors import RmpbenchError
+from rmpbench.errors import ConfigError, RmpbenchError
 
 EXIT_USAGE = 2
 
@@ -29,7 +29,7 @@ def resolve_scenarios(value: str) -> list[str]:
     for name in names:
         try:
             load_scenario(name)
-        except ValueError as exc:
+        except ValueError as exc:  # rmpbench.scenario's checks raise bare ValueError
             raise UsageError(str(exc)) from None
     return names
 
@@ -50,7 +50,7 @@ def c_library(item: str) -> tuple[str, str | None]:
     if colon and path:
         try:
             return path, check_prefix(tail)
-        except ValueError:
+        except ConfigError:
             pass
     return body, None
 
@@ -106,7 +106,7 @@ def register_c_library(item: str, rest: list[str] | None = None) -> tuple[str | 
 
     try:
         settings = split_settings(item)[1]
-    except ValueError as exc:
+    except ConfigError as exc:
         raise UsageError(f"solver: {exc}") from None
     check_c_item(item, rest or [])
     path, prefix = c_library(item)
@@ -115,7 +115,7 @@ def register_c_library(item: str, rest: list[str] | None = None) -> tuple[str | 
         solver = register_c_solver(None, library, prefix, settings=settings)
     except Unavailable as exc:
         return None, str(exc)
-    except ValueError as exc:
+    except RmpbenchError as exc:
         same = _registered_c_library(library, prefix, settings)
         if same is None:
             raise UsageError(f"solver: {item}: {exc}") from None

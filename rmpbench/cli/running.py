@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from rmpbench.cli.names import UsageError, resolve_preset, resolve_scenarios, resolve_solvers
+from rmpbench.errors import ConfigError
 
 #: exit status of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT).
 EXIT_INTERRUPTED = 130
@@ -156,7 +157,7 @@ def _check_engine(args: argparse.Namespace) -> None:
 
         try:
             args.scheduler = check_address(args.scheduler)
-        except ValueError as exc:
+        except ConfigError as exc:
             raise UsageError(f"--scheduler: {exc}") from None
 
 
@@ -167,7 +168,7 @@ def _execute(config, args, argv, command: str) -> bool:
 
     try:
         config.check()
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError) as exc:  # a scenario file read by rmpbench.scenario
         raise UsageError(str(exc)) from None
     return _with_progress(
         lambda **kw: execute(config, resume=args.resume, **kw),
@@ -189,14 +190,19 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
     preset = resolve_preset(args.preset) if args.preset else None
     _check_engine(args)
     out = args.out or f"reports/run-{time.strftime('%Y%m%d-%H%M%S')}"
-    try:
-        config = run_config(
-            scenarios, solvers, out=out, preset=preset, quick=args.quick,
-            repeats=args.repeats, paper=not args.no_paper, front=not args.no_front,
-            jobs=args.jobs, scheduler=args.scheduler, worker_timeout=args.worker_timeout,
-        )  # fmt: skip
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    config = run_config(
+        scenarios,
+        solvers,
+        out=out,
+        preset=preset,
+        quick=args.quick,
+        repeats=args.repeats,
+        paper=not args.no_paper,
+        front=not args.no_front,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        worker_timeout=args.worker_timeout,
+    )
     start = time.perf_counter()
     if not _execute(config, args, argv, "run"):
         return EXIT_INTERRUPTED
@@ -243,7 +249,7 @@ def _sweep_spec(args: argparse.Namespace, out: str):
         spec_kw = load_sweep_file(args.file) if args.file else {}
         grid = dict(spec_kw.pop("grid", {}))
         grid.update(parse_grid(args.grid))
-    except (ValueError, OSError) as exc:
+    except OSError as exc:
         raise UsageError(str(exc)) from None
     scenarios = args.scenarios or ",".join(spec_kw.get("scenarios", ["four_petals"]))
     spec_kw["scenarios"] = resolve_scenarios(scenarios)
@@ -266,7 +272,7 @@ def _sweep_spec(args: argparse.Namespace, out: str):
             worker_timeout=args.worker_timeout,
             **spec_kw,
         )
-    except (TypeError, ValueError) as exc:
+    except TypeError as exc:
         raise UsageError(str(exc)) from None
 
 

@@ -27,6 +27,7 @@ from urllib.parse import urlsplit
 
 from rmpbench.engine.task import TIMING, EngineError
 from rmpbench.engine.worker import NOTES, PARENT_PID, death_notes
+from rmpbench.errors import ConfigError
 
 #: Exits in a row of a local worker process that never joined the scheduler, after which
 #: the engine gives up on it (a count, not a time: a slow start is waited for).
@@ -51,7 +52,7 @@ def check_address(address: str) -> str:
     full = text if "://" in text else f"tcp://{text}"
     parts = urlsplit(full)
     if parts.scheme not in _PROTOCOLS:
-        raise ValueError(f"{address!r}: unknown protocol {parts.scheme!r} (tcp://HOST:PORT)")
+        raise ConfigError(f"{address!r}: unknown protocol {parts.scheme!r} (tcp://HOST:PORT)")
     if parts.scheme in _TCP_PROTOCOLS:
         try:
             port = parts.port
@@ -59,7 +60,7 @@ def check_address(address: str) -> str:
             port = None
         bad = not parts.hostname or any(c.isspace() for c in full) or parts.path not in ("", "/")
         if bad or port is None:
-            raise ValueError(
+            raise ConfigError(
                 f"{address!r} is not a scheduler address: expected PROTOCOL://HOST:PORT, "
                 "e.g. tcp://127.0.0.1:8786"
             )
@@ -399,5 +400,5 @@ def valid_timeout(value: float | None, name: str) -> float | None:
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise ValueError(f"{name}: must be a number of seconds > 0, got {value!r}")
+        raise ConfigError(f"{name}: must be a number of seconds > 0, got {value!r}")
     return float(value)

@@ -30,6 +30,7 @@ from rmpbench.engine.worker import (
     run_task,
     stop_worker_process,
 )
+from rmpbench.errors import ConfigError
 
 #: Seconds an existing cluster may be without the workers the waiting tasks need (timing
 #: workers for timed tasks, any worker for the others) before the run stops (--worker-timeout).
@@ -59,7 +60,7 @@ class Engine:
         worker_timeout: float | None = None,
     ) -> None:
         if jobs < 1:
-            raise ValueError(f"jobs: must be ≥ 1, got {jobs!r}")
+            raise ConfigError(f"jobs: must be ≥ 1, got {jobs!r}")
         self.jobs = jobs
         self.scheduler = check_address(scheduler) if scheduler else None
         self.need_timing = need_timing

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from rmpbench.errors import RmpbenchError
+from rmpbench.errors import ConfigError, RmpbenchError
 
 #: The dask resource a timed task needs: one unit per host, so timed tasks run one at a
 #: time on each host.
@@ -85,7 +85,7 @@ class Task:
 
     def __post_init__(self) -> None:
         if self.time_limit is not None and not self.time_limit > 0:
-            raise ValueError(f"time_limit: must be > 0 seconds or None, got {self.time_limit!r}")
+            raise ConfigError(f"time_limit: must be > 0 seconds or None, got {self.time_limit!r}")
         self.refs = tuple(a.key for a in self.args if isinstance(a, Ref))
 
     @property

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rmpbench.errors import ConfigError
 from rmpbench.fidelity.readings import M3_DENOMINATORS, M3_READINGS, reading_solver
 from rmpbench.paper import PAPER
 from rmpbench.quick import quick_scenario
@@ -71,7 +72,7 @@ def m3_readings(
     """
     unknown = [m for m in methods if m not in METHODS]
     if unknown or "E47" not in methods:
-        raise ValueError(f"methods: expected E47 and any of {list(METHODS)}, got {list(methods)}")
+        raise ConfigError(f"methods: expected E47 and any of {list(METHODS)}, got {list(methods)}")
     rows = []
     for name in paths:
         sc = quick_scenario(load_scenario(name)) if quick else load_scenario(name)

@@ -7,6 +7,7 @@ from __future__ import annotations
 from numba import njit
 
 from rmpbench.compiled.solver import CompiledSolver
+from rmpbench.errors import ConfigError
 from rmpbench.plpe.blocks import apply_M
 from rmpbench.plpe.kernel import plpe_state, register_method
 from rmpbench.plpe.linalg import dot
@@ -59,7 +60,7 @@ for _name, _rule in M3_READINGS.items():
 def reading_solver(name: str) -> CompiledSolver:
     """The CompiledSolver of M3 reading ``name`` (not registered: analysis only)."""
     if name not in M3_READINGS:
-        raise ValueError(f"reading: unknown M3 reading {name!r}; valid: {', '.join(M3_READINGS)}")
+        raise ConfigError(f"reading: unknown M3 reading {name!r}; valid: {', '.join(M3_READINGS)}")
 
     def make_state(n, m, settings, H=None, warm=True):
         return plpe_state(

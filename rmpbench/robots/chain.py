@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rmpbench.errors import ConfigError
 from rmpbench.robots.kinematics import Chain, fk_jacobian, fk_pose, make_chain
 
 
@@ -124,12 +125,12 @@ class Robot:
         fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
         for key, value in overrides.items():
             if key not in ("q_min", "q_max", "qd_min", "qd_max", "q0"):
-                raise ValueError(
+                raise ConfigError(
                     f"{key}: not a limit of a robot (q_min, q_max, qd_min, qd_max, q0)"
                 )
             arr = np.asarray(value, dtype=np.float64)
             if arr.shape != (self.n,):
-                raise ValueError(
+                raise ConfigError(
                     f"{key}: expected {self.n} values for {self.name}, got {arr.shape}"
                 )
             fields[key] = arr
@@ -142,10 +143,10 @@ class Robot:
         for key in ("q_min", "q_max", "qd_min", "qd_max", "q0"):
             arr = getattr(self, key)
             if arr.shape != (self.n,) or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{key}: expected {self.n} finite values for {self.name}")
+                raise ConfigError(f"{key}: expected {self.n} finite values for {self.name}")
         if np.any(self.q_min >= self.q_max):
-            raise ValueError(f"q_min, q_max: need q_min < q_max for every joint of {self.name}")
+            raise ConfigError(f"q_min, q_max: need q_min < q_max for every joint of {self.name}")
         if np.any(self.qd_min >= 0) or np.any(self.qd_max <= 0):
-            raise ValueError(f"qd_min, qd_max: need qd_min < 0 < qd_max for {self.name}")
+            raise ConfigError(f"qd_min, qd_max: need qd_min < 0 < qd_max for {self.name}")
         if np.any(self.q0 < self.q_min) or np.any(self.q0 > self.q_max):
-            raise ValueError(f"q0: start configuration outside the joint limits of {self.name}")
+            raise ConfigError(f"q0: start configuration outside the joint limits of {self.name}")

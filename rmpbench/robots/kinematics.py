@@ -26,6 +26,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from rmpbench.errors import ConfigError
+
 #: Kinds of a fixed rotation Rᵢ: the identity, a rotation about x, any other.
 ROT_IDENTITY, ROT_X, ROT_GENERAL = 0, 1, 2
 
@@ -79,7 +81,7 @@ def make_chain(
     prismatic = np.ascontiguousarray(prismatic, dtype=np.bool_).reshape(-1)
     n = prismatic.shape[0]
     if n < 1 or R.shape[0] != n + 1 or t.shape[0] != n + 1:
-        raise ValueError(
+        raise ConfigError(
             f"chain: need n ≥ 1 joints and n + 1 fixed transforms, got {n} joints, "
             f"{R.shape[0]} rotations and {t.shape[0]} translations"
         )

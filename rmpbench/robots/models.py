@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rmpbench.errors import ConfigError
 from rmpbench.robots.chain import Robot, dh_transforms
 
 #: Flange offset d6 of the PUMA560 along z6 [m] (see :func:`puma560`).
@@ -51,9 +52,9 @@ def planar(n: int = 4, length: float = 1.0, qd_max: float = 1.5) -> Robot:
     scaling study.
     """
     if not isinstance(n, int) or n < 3:
-        raise ValueError(f"n: a planar arm needs an integer n ≥ 3 joints, got {n!r}")
+        raise ConfigError(f"n: a planar arm needs an integer n ≥ 3 joints, got {n!r}")
     if not length > 0:
-        raise ValueError(f"length: must be positive, got {length!r}")
+        raise ConfigError(f"length: must be positive, got {length!r}")
     dh = np.zeros((n, 4))
     dh[:, 1] = length / n
     return Robot(
@@ -120,12 +121,12 @@ def get(name: str, **params) -> Robot:
     try:
         factory = _CATALOGUE[name]
     except KeyError:
-        raise ValueError(
+        raise ConfigError(
             f"robot: unknown robot {name!r}; valid robots: {', '.join(_CATALOGUE)}"
         ) from None
     try:
         robot = factory(**params)
     except TypeError as exc:
-        raise ValueError(f"robot: bad parameters for {name!r}: {exc}") from None
+        raise ConfigError(f"robot: bad parameters for {name!r}: {exc}") from None
     robot.validate()
     return robot
