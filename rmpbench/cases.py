@@ -27,7 +27,7 @@ import numpy as np
 
 from rmpbench.errors import ConfigError
 from rmpbench.grid import Point
-from rmpbench.metrics import percentiles, shifted_geometric_mean
+from rmpbench.metrics import percentiles, profile_sgm_shift, shifted_geometric_mean
 from rmpbench.naming import KEY_SEPARATOR, key_part
 from rmpbench.quick import quick
 from rmpbench.registry import get_solver
@@ -87,7 +87,7 @@ class CaseSettings:
     xval_budget: float = 5.0
     min_steps: int = 50
     python_api_steps: int = 2000
-    sgm_shift: float = 1e-5
+    sgm_shift: float = field(default_factory=profile_sgm_shift)
     sgm_fail_time: float = 1e-1
     quick: bool = False
 

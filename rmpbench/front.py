@@ -17,8 +17,6 @@ from rmpbench.words import CaseStatus, Tier
 
 #: ‖x − x*‖∞ below which two answers are equally exact (rounding) on the front.
 EXACT = 1e-14
-#: Shift of the shifted geometric mean over the front's scenarios [µs].
-SHIFT_US = 1.0
 
 
 def _loop_tier(tier: str) -> str:
@@ -83,7 +81,7 @@ def front_points(
         if a.n_acc < len(scenarios):
             continue
         ok = all(clean.get((sc, solver, _loop_tier(tier), point), True) for sc in sub.scenario)
-        us = shifted_geometric_mean(sub["us_per_step"].to_numpy() * 1e-6, SHIFT_US * 1e-6) * 1e6
+        us = shifted_geometric_mean(sub["us_per_step"].to_numpy() * 1e-6) * 1e6
         rows.append({"tier": tier, "solver": solver, "point": point, "us": us,
                      "err_worst": a.err_worst, "err_p99": a.err_p99, "success": a.success,
                      "missing": int(a.missing), "clean": ok})  # fmt: skip

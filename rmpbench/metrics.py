@@ -1,12 +1,26 @@
-"""Summary statistics used by the reports."""
+"""Summary statistics used by the reports: one shifted geometric mean, whose shift is the
+run profile's ``sgm_shift``."""
 
 from __future__ import annotations
+
+from functools import cache
 
 import numpy as np
 
 
-def shifted_geometric_mean(times, shift: float) -> float:
-    """exp(mean(log(t + shift))) − shift: qpbenchmark's shifted geometric mean [s]."""
+@cache
+def profile_sgm_shift() -> float:
+    """The shift [s] of every shifted geometric mean of times: ``sgm_shift`` of the run
+    profile's [run] table (solvers/run/default.toml; a run's own is in its config.json)."""
+    from rmpbench.data import data_dir, read_toml
+
+    return float(read_toml(data_dir("solvers") / "run" / "default.toml")["run"]["sgm_shift"])
+
+
+def shifted_geometric_mean(times, shift: float | None = None) -> float:
+    """exp(mean(log(t + shift))) − shift [s]: qpbenchmark's shifted geometric mean of times
+    [s]; ``shift`` [s] the run's, by default the run profile's (:func:`profile_sgm_shift`)."""
+    shift = profile_sgm_shift() if shift is None else shift
     t = np.asarray(times, dtype=np.float64)
     if t.size == 0:
         return float("nan")

@@ -309,3 +309,31 @@ def test_a_name_with_backticks_or_html_cannot_break_the_verdicts_code_span():
     (line,) = verdict_lines({"compiled": ranking(t, tr, xv, "compiled", ACC)}, ACC, 7)
     html = MarkdownIt("commonmark", {"html": False}).renderInline(line)
     assert "<code>a`b&lt;i&gt;</code>" in html and "<i>" not in html
+
+
+def test_the_fronts_time_is_the_shifted_geometric_mean_at_the_run_profiles_shift():
+    """One shifted geometric mean, its shift the run profile's sgm_shift (read here from the
+    TOML file itself): the front's µs over two scenarios is √((a + s)(b + s)) − s."""
+    import math
+    import tomllib
+
+    from rmpbench.data import data_dir
+    from rmpbench.front import front_points
+    from rmpbench.metrics import profile_sgm_shift
+
+    raw = tomllib.loads((data_dir("solvers") / "run" / "default.toml").read_text())
+    shift_s = raw["run"]["sgm_shift"]
+    assert profile_sgm_shift() == shift_s
+    a_us, b_us = 2.0, 50.0
+    row = {"solver": "m", "point": ""}
+    timing = pd.DataFrame(
+        {**row, "scenario": sc, "tier": "compiled", "us_per_step": us}
+        for sc, us in (("a", a_us), ("b", b_us))
+    )
+    answers = {"x_error_worst": 1e-9, "x_error_p99": 1e-9, "success_rate": 1.0}
+    xval = pd.DataFrame({**row, **answers, "scenario": sc, "answers_missing": 0} for sc in "ab")
+    f = front_points(timing, pd.DataFrame(), xval, ["a", "b"])
+    s_us = shift_s * 1e6
+    expected = math.sqrt((a_us + s_us) * (b_us + s_us)) - s_us
+    assert f.loc[0, "us"] == pytest.approx(expected, rel=1e-12)
+    assert shifted_geometric_mean([a_us * 1e-6, b_us * 1e-6]) == pytest.approx(expected * 1e-6)
