@@ -142,8 +142,13 @@ def check_table(
         spec = keys[key]
         why = spec.problem(value)
         if why is not None:
+            hint = (
+                f" (write {key} = [{value!r}])"
+                if spec.kind is list and isinstance(value, str)
+                else ""
+            )
             raise ConfigError(
-                f"{where}: [{table}] {key} = {value!r}: {why}; it must be {spec.words()}"
+                f"{where}: [{table}] {key} = {value!r}: {why}; it must be {spec.words()}{hint}"
             )
         out[key] = _converted(spec, value)
     return out

@@ -34,45 +34,23 @@ from typing import Any
 import pandas as pd
 
 from rmpbench.cases import CaseSettings, Kind, run_case
-from rmpbench.data import read_toml
+from rmpbench.data import Key, check_table, check_tables, read_toml
 from rmpbench.errors import ConfigError
 from rmpbench.grid import SOLVER_PARAMS, GridError, check_axis, points
 from rmpbench.run import CaseSet, RunConfig
 from rmpbench.scenario_set import ScenarioSet
 
-#: [sweep] keys of a sweep file and their types.
-SWEEP_KEYS: dict[str, type] = {
-    "scenarios": list,
-    "solvers": list,
-    "preset": str,
-    "repeats": int,
-    "timed": bool,
-    "accuracy": bool,
-    "case_time_limit": float,
+#: [sweep] keys of a sweep file, checked by the one TOML checker (rmpbench.data).
+SWEEP_KEYS: dict[str, Key] = {
+    "scenarios": Key(list, item=str),
+    "solvers": Key(list, item=str),
+    "preset": Key(str),
+    "repeats": Key(int, 1),
+    "timed": Key(bool),
+    "accuracy": Key(bool),
+    "case_time_limit": Key(float, 0.0, open_low=True, unit="s"),
 }
 _TIME_COLUMNS = ("total_time", "us_per_step")
-
-
-def _typed(where: str, key: str, value: Any) -> Any:
-    kind = SWEEP_KEYS[key]
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if kind is int and isinstance(value, bool):
-        raise ConfigError(f"{where}: [sweep] {key} must be an integer, got {value!r}")
-    if not isinstance(value, kind):
-        raise ConfigError(
-            f"{where}: [sweep] {key} must be {_kind_words(kind)}, got {value!r}"
-            + (f" (write {key} = [{value!r}])" if kind is list and isinstance(value, str) else "")
-        )
-    if kind is list and not all(isinstance(v, str) for v in value):
-        raise ConfigError(f"{where}: [sweep] {key} must be a list of names, got {value!r}")
-    return value
-
-
-def _kind_words(kind: type) -> str:
-    return {list: "a list", str: "a string", int: "an integer", bool: "true or false"}.get(
-        kind, "a number"
-    )
 
 
 def load_sweep_file(path: str | Path) -> dict[str, Any]:
@@ -84,19 +62,11 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
     """
     raw = read_toml(path)
     where = str(path)
-    unknown = set(raw) - {"sweep", "grid"}
-    if unknown:
-        raise ConfigError(f"{where}: unknown table(s) {sorted(unknown)}; allowed: sweep, grid")
-    head = raw.get("sweep", {})
+    check_tables(where, raw, ("sweep", "grid"))
+    out = check_table(where, "sweep", raw.get("sweep", {}), SWEEP_KEYS)
     grid = raw.get("grid", {})
-    if not isinstance(head, dict) or not isinstance(grid, dict):
-        raise ConfigError(f"{where}: [sweep] and [grid] must be tables")
-    bad = set(head) - set(SWEEP_KEYS)
-    if bad:
-        raise ConfigError(
-            f"{where}: [sweep] has unknown key(s) {sorted(bad)}; allowed: {sorted(SWEEP_KEYS)}"
-        )
-    out = {k: _typed(where, k, v) for k, v in head.items()}
+    if not isinstance(grid, dict):
+        raise ConfigError(f"{where}: [grid] must be a table, got {grid!r}")
     try:
         out["grid"] = {k: check_axis(k, v) for k, v in grid.items()}
     except ValueError as exc:

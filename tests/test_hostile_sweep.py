@@ -74,11 +74,14 @@ def test_a_solver_setting_some_solver_does_not_take_is_refused(tmp_path, capsys)
 @pytest.mark.parametrize(
     ("line", "needle"),
     [
-        ('timed = "yes"', "[sweep] timed must be true or false, got 'yes'"),  # item 12
-        ('repeats = "two"', "[sweep] repeats must be an integer, got 'two'"),  # item 19
+        ('timed = "yes"', "[sweep] timed = 'yes': 'yes' is not true or false"),  # item 12
+        ('repeats = "two"', "[sweep] repeats = 'two': 'two' is not an integer"),  # item 19
         ('scenarios = "x.toml"', "(write scenarios = ['x.toml'])"),  # item 19
-        ('solvers = "E47"', "[sweep] solvers must be a list"),  # item 19
-        ("case_time_limit = -1", "case_time_limit: must be a number of seconds > 0"),  # 18
+        ('solvers = "E47"', "[sweep] solvers = 'E47': not a list"),  # item 19
+        (
+            "case_time_limit = -1",
+            "case_time_limit = -1: -1 is out of range; it must be a number > 0 [s]",
+        ),  # 18
     ],
 )
 def test_sweep_file_values_of_the_wrong_type_name_the_key(tmp_path, capsys, line, needle):
