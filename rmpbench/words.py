@@ -20,13 +20,7 @@ from enum import StrEnum
 
 
 class Tier(StrEnum):
-    """How a time was measured.
-
-    - COMPILED: no Python per step; the whole closed loop (FK, Jacobian, QP data, solve,
-      Euler step) is compiled, the solver's kernel inlined;
-    - SOLVER_INTERNAL: the solver's own clock, read in the python-api loop;
-    - PYTHON_API: one ``rmpbench.solve_qp`` call per step from a Python loop.
-    """
+    """How a time was measured; :data:`TIER_LEGEND` says it in words, for every reader."""
 
     COMPILED = "compiled"
     SOLVER_INTERNAL = "solver-internal"
@@ -36,6 +30,25 @@ class Tier(StrEnum):
 #: Every tier, in the order the report shows them.
 TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.SOLVER_INTERNAL, Tier.PYTHON_API)
 #: The tiers a closed loop runs in (solver-internal is read from the python-api run).
+#: What each tier's times are: the one legend of the tiers, which the report renders.
+TIER_LEGEND: dict[Tier, str] = {
+    Tier.COMPILED: (
+        "the whole closed loop (FK, Jacobian, scheme, solve, integration) in compiled code, "
+        "no Python per step, the solver's kernel inlined: every solver with a kernel (the six "
+        "PLPE methods, the structured dual-newton, the adapters that call an off-the-shelf "
+        "solver's C interface: daqp-compiled, osqp-compiled, quadprog-compiled, and C-ABI and "
+        "numba plug-ins)"
+    ),
+    Tier.SOLVER_INTERNAL: (
+        "the sum of the solver's own solve-time clock over the steps of the python-api run, "
+        "where the solver keeps one"
+    ),
+    Tier.PYTHON_API: (
+        "one `solve_qp` call per step from a Python loop (qpsolvers, the native adapters, "
+        "Python plug-ins, and the solvers with a kernel through `rmpbench.solve_qp`), so the "
+        "time includes Python"
+    ),
+}
 LOOP_TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.PYTHON_API)
 
 

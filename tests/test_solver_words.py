@@ -122,3 +122,22 @@ def test_timing_table_labels_the_solver_internal_rows_with_their_clock():
         "osqp": "wrapper",
     }
     assert table[table["tier"] == Tier.PYTHON_API]["clock"].isna().all()
+
+
+def test_the_reports_tier_legend_names_every_solver_with_a_kernel():
+    """One legend of the tiers (rmpbench.words.TIER_LEGEND), rendered by the report: its
+    compiled tier names each registered solver that has a kernel (the registry's word, not
+    the legend's), or the six PLPE methods as one."""
+    from rmpbench.registry import available_solvers, get_solver
+    from rmpbench.report.markdown import _LEGEND
+    from rmpbench.words import PLPE_METHODS, TIER_LEGEND, TIERS, Family
+
+    compiled = TIER_LEGEND[Tier.COMPILED]
+    kernels = [n for n in available_solvers() if getattr(get_solver(n), "has_kernel", False)]
+    assert set(PLPE_METHODS) <= set(kernels) and "dual-newton" in kernels
+    for name in kernels:
+        if get_solver(name).family != Family.PLPE:
+            assert name in compiled, name
+    assert "six PLPE methods" in compiled
+    for tier in TIERS:
+        assert f"`{tier}`: {TIER_LEGEND[tier]}." in _LEGEND

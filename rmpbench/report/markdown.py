@@ -22,7 +22,7 @@ from rmpbench.tables import paper_comparison
 from rmpbench.text import md_code, md_text, strip_control
 from rmpbench.timeline import store_report_seconds, timeline
 from rmpbench.verdict import Verdict, main_point, verdict
-from rmpbench.words import TIERS
+from rmpbench.words import TIER_LEGEND, TIERS
 
 _DRIFT_PAIRS = [
     ("four_petals_no_drift_criterion", "four_petals"),
@@ -374,15 +374,10 @@ def _errors(run: RunData) -> str:
     )
 
 
-_LEGEND = """\
-- **tier**: how a time was measured, and the only times it may be compared with.
-  `compiled`: the whole closed loop (FK, Jacobian, scheme, solve, integration) in compiled
-  code with no Python per step: the six PLPE methods and the compiled-tier adapters that call
-  an off-the-shelf solver's C interface (`daqp-compiled`, `osqp-compiled`, `quadprog-compiled`).
-  `python-api`: one `solve_qp` call per step from a Python loop (qpsolvers, cvxpy, the native
-  adapters, and the six methods through `rmpbench.solve`), so the time includes Python.
-  `solver-internal`: the sum of the solver's own solve-time clock over the steps of the
-  python-api run, where the solver keeps one. A ranking never mixes tiers.
+_TIERS = " ".join(f"`{t}`: {TIER_LEGEND[t]}." for t in TIERS)
+_LEGEND = f"""\
+- **tier**: how a time was measured, and the only times it may be compared with. {_TIERS}
+  A ranking never mixes tiers.
 - **time [s]**: time of one whole closed-loop trajectory in its tier (median over the
   repeats), as in the paper's Tables II and V; **us_per_step**: the same per control step.
 - **drift_norm**: ‖θ(T) − θ(0)‖₂ [rad] (Tables III, IV). **max_position_error**: max over t of
