@@ -21,9 +21,10 @@ status. These are regressions, each flagged in the table (the flag ends in "!"):
 ``--fail-on-regression`` makes the command exit 1 on any of them (for CI). The table is
 printed and written as Markdown.
 
-Runs are read from their results tables (Parquet, else CSV), so a committed run without its
-case records can be compared. A run of an older rmpbench without timing tiers is read as
-compiled for the PLPE methods and python-api for the others (what it measured).
+Runs are read by the one run loader (:mod:`rmpbench.results`): their case records, else
+their results/cases table (a committed run), into the same tables a report writes. A run of
+an older rmpbench without timing tiers is read as compiled for the PLPE methods and
+python-api for the others (what it measured).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ import pandas as pd
 
 from rmpbench.errors import ConfigError
 from rmpbench.plpe.methods import METHODS
-from rmpbench.results import read_table
+from rmpbench.results import case_rows, tables_of, with_metadata
 
 METRICS = ("time", "drift", "error", "success")
 DEFAULT_THRESHOLDS = {"time": 0.10, "drift": 0.10, "error": 0.10, "success": 0.01}
@@ -112,38 +113,31 @@ def _with_cpu(df: pd.DataFrame, cpu: str | None) -> pd.DataFrame:
 
 
 def load_run(path: str | Path) -> Run:
-    """The timing, tracking and cross-validation tables of a run folder.
+    """The timing, tracking and cross-validation tables of a run folder, made by
+    :func:`rmpbench.results.tables_of` from its cases (the one run loader's).
 
     Raises:
-        ValueError: the folder has no results tables (run `rmpbench report` on it first).
+        StoreError: the folder holds neither a readable case record nor a cases table.
     """
     path = Path(path)
-    timing = read_table(path, "timing")
-    tracking = read_table(path, "tracking")
-    xval = read_table(path, "xval")
-    if timing.empty and tracking.empty and xval.empty:
-        raise ConfigError(
-            f"{path}: no results tables (results/timing, tracking, xval); is it a run folder? "
-            "(`rmpbench report DIR` rebuilds them from its cases)"
-        )
-    cpu = None
-    env = path / "environment.json"
-    if env.is_file():
-        try:
-            cpu = json.loads(env.read_text()).get("cpu")
-        except (OSError, ValueError):
-            cpu = None
+    cases = case_rows(path)
     notes: list[str] = []
-    timing = _with_point(_with_cpu(_with_tier(timing, notes, str(path)), cpu))
-    tracking = _with_point(_with_tier(tracking, [], str(path)))
-    xval = _with_point(xval)
-    settings = None
-    if (path / "settings.json").is_file():
-        try:
-            settings = json.loads((path / "settings.json").read_text())
-        except (OSError, ValueError):
-            settings = None
-    return Run(path, timing, tracking, xval, notes, settings)
+    tables = tables_of(_with_tier(cases, notes, str(path)))
+    timing, tracking, xval = (
+        _with_point(with_metadata(tables[name], cases)) for name in ("timing", "tracking", "xval")
+    )
+    cpu = _json(path / "environment.json").get("cpu")
+    settings = _json(path / "settings.json") or None
+    return Run(path, _with_cpu(timing, cpu), tracking, xval, notes, settings)
+
+
+def _json(path: Path) -> dict:
+    """The JSON object of ``path``; {} when it is missing or unreadable."""
+    try:
+        found = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return found if isinstance(found, dict) else {}
 
 
 def settings_notes(a: Run, b: Run) -> list[str]:

@@ -195,11 +195,40 @@ class Results:
         return list(self.config.get("track_solvers", []))
 
 
-def _case_rows(folder: Path) -> pd.DataFrame:
+def tables_of(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """The tables of a run made from its case rows (:func:`case_rows`): cases, timing,
+    tracking, drift, xval, streams, latency."""
+    from rmpbench.tables import (
+        drift_table,
+        solver_internal_latency,
+        stream_table,
+        timing_table,
+        tracking_table,
+        xval_table,
+    )
+
+    tracking = tracking_table(df)
+    return {
+        "cases": df.drop(columns=[c for c in ("traceback",) if c in df.columns]),
+        "timing": timing_table(df),
+        "tracking": tracking,
+        "drift": drift_table(df),
+        "xval": xval_table(df),
+        "streams": stream_table(df),
+        "latency": pd.concat([tracking, solver_internal_latency(df)], ignore_index=True),
+    }
+
+
+def case_rows(folder: str | Path) -> pd.DataFrame:
     """The folder's case records, else its results/cases table (a committed run keeps its
-    tables, not its cases/ folder)."""
+    tables, not its cases/ folder).
+
+    Raises:
+        StoreError: the folder holds neither a readable case record nor a cases table.
+    """
     from rmpbench.tables import cases_frame
 
+    folder = Path(folder)
     rows = Store(folder).records()
     if rows:
         return cases_frame(rows)
@@ -223,27 +252,8 @@ def load(folder: str | Path) -> Results:
     """
     import json
 
-    from rmpbench.tables import (
-        drift_table,
-        solver_internal_latency,
-        stream_table,
-        timing_table,
-        tracking_table,
-        xval_table,
-    )
-
     folder = Path(folder)
-    df = _case_rows(folder)
-    tracking = tracking_table(df)
-    tables = {
-        "cases": df.drop(columns=[c for c in ("traceback",) if c in df.columns]),
-        "timing": timing_table(df),
-        "tracking": tracking,
-        "drift": drift_table(df),
-        "xval": xval_table(df),
-        "streams": stream_table(df),
-        "latency": pd.concat([tracking, solver_internal_latency(df)], ignore_index=True),
-    }
+    tables = tables_of(case_rows(folder))
 
     def read(name: str) -> dict:
         path = folder / name

@@ -299,12 +299,14 @@ def test_item10_compare_reports_a_main_point_case_lost_while_its_front_points_re
     mine = xval[xval.solver == "daqp-compiled"]
     front = sorted(set(mine.scenario[mine.point == "preset=paper"]))
     assert front, "the reference's front has daqp-compiled at preset=paper"
-    for name in ("timing", "tracking", "xval"):
-        table = pd.read_parquet(b / "results" / f"{name}.parquet")
-        lost = (table.solver == "daqp-compiled") & (table.point == "") & table.scenario.isin(front)
-        assert lost.any()
-        table[~lost].to_parquet(b / "results" / f"{name}.parquet", index=False)
-        (b / "results" / f"{name}.csv").unlink()
+    # B's cases of daqp-compiled at the run's own settings on those scenarios are gone (a run
+    # is read from its cases: the folder's records, else its results/cases table)
+    cases = pd.read_parquet(b / "results" / "cases.parquet")
+    point = cases.point.fillna("").astype(str)
+    lost = (cases.solver == "daqp-compiled") & (point == "") & cases.scenario.isin(front)
+    assert set(cases.kind[lost]) == {"track", "xval"}
+    cases[~lost].to_parquet(b / "results" / "cases.parquet", index=False)
+    (b / "results" / "cases.csv").unlink()
     capsys.readouterr()
     assert main(["compare", str(a), str(b), "--fail-on-regression"]) == 1
     printed = capsys.readouterr().out
