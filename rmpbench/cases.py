@@ -20,7 +20,6 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -35,7 +34,7 @@ from rmpbench.scenario import Scenario, ScenarioSource, with_changes
 from rmpbench.status import Status
 from rmpbench.stream import SubproblemStream, solve_along, subproblems
 from rmpbench.tracking import Trajectory, track
-from rmpbench.words import CaseStatus, Tier
+from rmpbench.words import CaseStatus, Kind, Tier
 
 #: Steps of the untimed passes that compile (or load) a solver's kernels before its timed
 #: loop, and from which the loop's duration is projected.
@@ -47,14 +46,6 @@ PROBE_QPS = 20
 #: slows down and stops at its budget still has its latencies (M3 at tol 1e-7 on
 #: five_star_joint5_limit: some 30 µs a step in its warm-up, 1.4-1.9 ms after 3000 steps).
 TIMED_PASS_STEP = 10e-6
-
-
-class Kind(StrEnum):
-    """What a case does."""
-
-    STREAM = "stream"
-    TRACK = "track"
-    XVAL = "xval"
 
 
 @dataclass(frozen=True)
@@ -417,9 +408,9 @@ def jit_warm_up(scenario: Scenario, solver: str, preset: str) -> dict[str, Any]:
         solve_along(subproblems(scenario, max_steps=WARM_STEPS), solver, preset, warm=True)
     except Exception as exc:
         row = {"status": CaseStatus.ERROR, "message": f"{type(exc).__name__}: {exc}"}
-    row.update(kind="warmup", scenario=scenario.name, solver=solver, tier="", repeat=0)
-    row["status"] = str(row["status"])
-    row["key"] = f"warmup__{solver}"
+    row.update(kind=Kind.WARMUP, scenario=scenario.name, solver=solver, tier="", repeat=0)
+    row["status"], row["kind"] = str(row["status"]), str(row["kind"])
+    row["key"] = f"{Kind.WARMUP}__{solver}"
     row["elapsed"] = time.perf_counter() - start
     return {"row": row, "files": {}}
 

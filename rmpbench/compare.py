@@ -40,6 +40,7 @@ import pandas as pd
 from rmpbench.errors import ConfigError
 from rmpbench.plpe.methods import METHODS
 from rmpbench.results import case_rows, tables_of, with_metadata
+from rmpbench.words import CaseStatus, Tier
 
 METRICS = ("time", "drift", "error", "success")
 DEFAULT_THRESHOLDS = {"time": 0.10, "drift": 0.10, "error": 0.10, "success": 0.01}
@@ -86,7 +87,7 @@ def _with_tier(df: pd.DataFrame, notes: list[str], what: str) -> pd.DataFrame:
     if df.empty or "tier" in df.columns:
         return df
     out = df.copy()
-    out["tier"] = np.where(out["solver"].isin(METHODS), "compiled", "python-api")
+    out["tier"] = np.where(out["solver"].isin(METHODS), Tier.COMPILED, Tier.PYTHON_API)
     notes.append(
         f"{what} has no timing tiers (an older rmpbench): read as compiled for the PLPE "
         "methods, python-api for the others"
@@ -168,11 +169,11 @@ def _quality(run: Run) -> pd.DataFrame:
     of a solver; a solver on the stream only has tier STREAM_ONLY)."""
     tr = run.tracking
     t = run.timing
-    if not tr.empty and not t.empty and "tier" in tr and (t["tier"] == "solver-internal").any():
+    if not tr.empty and not t.empty and "tier" in tr and (t["tier"] == Tier.SOLVER_INTERNAL).any():
         # the solver-internal tier is the solver's clock in the python-api loop: same loop
-        clocked = t.loc[t["tier"] == "solver-internal", _XVAL_KEYS].drop_duplicates()
-        inner = tr[tr["tier"] == "python-api"].merge(clocked, on=_XVAL_KEYS)
-        tr = pd.concat([tr, inner.assign(tier="solver-internal")], ignore_index=True)
+        clocked = t.loc[t["tier"] == Tier.SOLVER_INTERNAL, _XVAL_KEYS].drop_duplicates()
+        inner = tr[tr["tier"] == Tier.PYTHON_API].merge(clocked, on=_XVAL_KEYS)
+        tr = pd.concat([tr, inner.assign(tier=str(Tier.SOLVER_INTERNAL))], ignore_index=True)
     if tr.empty:
         q = pd.DataFrame(columns=[*_KEYS, *_QUALITY])
     else:
@@ -258,7 +259,7 @@ def _quality_flags(row: dict, r: pd.Series | None, th: dict[str, float]) -> list
     for col, what in (("status", "status"), ("xval_status", "xval status")):
         st_a, st_b = _text(r, f"{col}_a"), _text(r, f"{col}_b")
         row[f"{col}_a"], row[f"{col}_b"] = st_a, st_b
-        if st_a == "ok" and st_b is not None and st_b != "ok":
+        if st_a == CaseStatus.OK and st_b is not None and st_b != CaseStatus.OK:
             flags.append(f"{what} ok→{st_b}!")
     return flags
 

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from rmpbench.store import Store, StoreError, differences, to_json, write_atomic
+from rmpbench.words import CaseStatus
 
 
 def _safe(host: str) -> str:
@@ -154,7 +155,7 @@ def _copy_record(
     key, host = row["key"], row.get("host") or ""
     if host in hosts:
         name, status = hosts[host]
-        if status == "error" and row.get("status") != "error":
+        if status == CaseStatus.ERROR and row.get("status") != CaseStatus.ERROR:
             target.copy_case(src, row, name)
             hosts[host] = (name, row.get("status"))
             counts["replaced_errors"] += 1

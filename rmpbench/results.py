@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from rmpbench.store import Store, StoreError, load_npz, write_atomic
+from rmpbench.words import CaseStatus, Kind
 
 #: Columns every Parquet row carries.
 META_COLUMNS = ("host", "cpu", "rmpbench_version", "fingerprint", "git_commit")
@@ -90,7 +91,7 @@ def xval_steps_table(out: str | Path) -> pd.DataFrame:
     (k, status, passed, x_error, …)."""
     frames = []
     for row in Store(out).records():
-        if row.get("kind") != "xval" or row.get("status") == "error":
+        if row.get("kind") != Kind.XVAL or row.get("status") == CaseStatus.ERROR:
             continue
         for rel in row.get("files", []):
             arrays = load_npz(Path(out) / rel)

@@ -46,6 +46,7 @@ import numpy as np
 
 from rmpbench.errors import RmpbenchError
 from rmpbench.records import record_problem
+from rmpbench.words import CaseStatus
 
 try:
     import fcntl
@@ -261,7 +262,7 @@ class Store:
         return {
             r["key"]
             for r in self.records()
-            if r.get("status") != "error" and (fp is None or r.get("fingerprint") == fp)
+            if r.get("status") != CaseStatus.ERROR and (fp is None or r.get("fingerprint") == fp)
         }
 
     def load_stream(self, name: str) -> dict[str, np.ndarray] | None:

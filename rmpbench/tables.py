@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from rmpbench.plpe.methods import METHODS
-from rmpbench.words import Clock, Tier
+from rmpbench.words import CaseStatus, Clock, Kind, Tier
 
 
 def _order(solvers) -> list[str]:
@@ -61,10 +61,10 @@ def timing_table(df: pd.DataFrame) -> pd.DataFrame:
     the loop ran its first ``steps`` of ``steps_total`` only (its projected time exceeded
     the run's budget).
     """
-    tr = _kind(df, "track")
+    tr = _kind(df, Kind.TRACK)
     if tr.empty:
         return pd.DataFrame()
-    tr = tr[tr["status"] != "error"].copy()
+    tr = tr[tr["status"] != CaseStatus.ERROR].copy()
     if "timed" in tr:
         tr = tr[tr["timed"].fillna(True).astype(bool)]
     if tr.empty:
@@ -139,7 +139,7 @@ def _sorted(out: pd.DataFrame) -> pd.DataFrame:
 
 def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
     """Drift norm, max error, iterations, per-step latency and limit checks (repeat 0)."""
-    tr = _kind(df, "track")
+    tr = _kind(df, Kind.TRACK)
     if tr.empty:
         return pd.DataFrame()
     tr = tr[tr["repeat"] == 0]
@@ -173,7 +173,7 @@ def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
 
 def solver_internal_latency(df: pd.DataFrame) -> pd.DataFrame:
     """Per-step solve latency by the solver's own clock (python-api runs, repeat 0) [µs]."""
-    tr = _kind(df, "track")
+    tr = _kind(df, Kind.TRACK)
     if tr.empty or "internal_p50" not in tr:
         return pd.DataFrame()
     rows = solver_internal_rows(tr[tr["repeat"] == 0])
@@ -194,7 +194,7 @@ def _one_tier(tr: pd.DataFrame) -> pd.DataFrame:
 
 def drift_table(df: pd.DataFrame) -> pd.DataFrame:
     """Joint drift θ(T) − θ(0) per joint and its 2-norm [rad] (Tables III, IV), repeat 0."""
-    tr = _kind(df, "track")
+    tr = _kind(df, Kind.TRACK)
     if tr.empty:
         return pd.DataFrame()
     tr = _one_tier(tr[tr["repeat"] == 0])
@@ -214,7 +214,7 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
     ``success_rate`` counts an answer without x as a failure; ``answers_missing`` is how
     many QPs have none; the x_error, objective_gap and violation columns are over every
     answer with an x, whatever its status (NaN when none has)."""
-    xv = _kind(df, "xval")
+    xv = _kind(df, Kind.XVAL)
     if xv.empty:
         return pd.DataFrame()
     cols = [
@@ -253,7 +253,7 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
 
 def stream_table(df: pd.DataFrame) -> pd.DataFrame:
     """Per scenario: how many subproblems, and on what share a bound is active at x*."""
-    st = _kind(df, "stream")
+    st = _kind(df, Kind.STREAM)
     if st.empty:
         return pd.DataFrame()
     return st.reindex(

@@ -28,6 +28,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rmpbench.words import Kind, Tier
+
 JIT, LOOPS, PASSES, UNTIMED, REPORT = (
     "JIT warm-ups",
     "timed loops",
@@ -39,19 +41,19 @@ JIT, LOOPS, PASSES, UNTIMED, REPORT = (
 PHASES = (JIT, LOOPS, PASSES, UNTIMED, REPORT)
 #: The run folder's file holding the report's seconds (``{"report_seconds": s}``).
 REPORT_FILE = "timeline.json"
-_KIND_ORDER = {"warmup": 0, "track": 1, "xval": 2, "stream": 3}
-_TIER_ORDER = {"compiled": 0, "python-api": 1}
+_KIND_ORDER = {Kind.WARMUP: 0, Kind.TRACK: 1, Kind.XVAL: 2, Kind.STREAM: 3}
+_TIER_ORDER = {Tier.COMPILED: 0, Tier.PYTHON_API: 1}
 #: The row of the whole run's cases.
 ALL = "all cases"
 
 
 def phase_of(kind: str, timed: bool) -> str:
     """The phase of a case of ``kind`` (timed or not)."""
-    if kind == "warmup":
+    if kind == Kind.WARMUP:
         return JIT
-    if timed and kind == "track":
+    if timed and kind == Kind.TRACK:
         return LOOPS
-    if timed and kind == "xval":
+    if timed and kind == Kind.XVAL:
         return PASSES
     return UNTIMED
 
@@ -92,9 +94,9 @@ def measured_seconds(cases: pd.DataFrame) -> np.ndarray:
     own = _column(cases, "measured_seconds")
     loop = _column(cases, "total_time")
     passes = _column(cases, "time_median") * _column(cases, "problems")
-    older = np.where(kind == "track", loop, np.where(kind == "xval", passes, np.nan))
+    older = np.where(kind == Kind.TRACK, loop, np.where(kind == Kind.XVAL, passes, np.nan))
     value = np.where(np.isfinite(own), own, older)
-    counted = (timed != 0) & np.isin(kind, ["track", "xval"]) & np.isfinite(value)
+    counted = (timed != 0) & np.isin(kind, [Kind.TRACK, Kind.XVAL]) & np.isfinite(value)
     return np.where(counted, value, 0.0)
 
 
@@ -152,7 +154,7 @@ def _prepared(cases: pd.DataFrame) -> tuple[pd.DataFrame, bool]:
     df["timed"] = df["timed"].fillna(False).astype(bool) if "timed" in df else False
     for col in ("tier", "host", "worker"):
         df[col] = df[col].fillna("").astype(str) if col in df else ""
-    df["tier"] = np.where(df["kind"].isin(["warmup", "stream"]), "", df["tier"])
+    df["tier"] = np.where(df["kind"].isin([Kind.WARMUP, Kind.STREAM]), "", df["tier"])
     when, estimated = stamps(df)
     df[["start", "end"]] = when
     df["task_seconds"] = _column(df, "task_seconds")
@@ -240,7 +242,7 @@ class Eta:
     ) -> None:
         self.jobs = max(1, int(jobs))
         self.left: dict[tuple[str, str], int] = {}
-        self.prior = {"track": loop_budget, "xval": xval_budget, "stream": stream_prior}
+        self.prior = {Kind.TRACK: loop_budget, Kind.XVAL: xval_budget, Kind.STREAM: stream_prior}
         self.seen: dict[tuple[str, str], tuple[float, int]] = {}  # seconds, cases
         for case in cases:
             group = self._group(case)

@@ -7,6 +7,7 @@
   ``compiled`` tier *and* in the ``python-api`` tier;
 - :class:`CaseStatus`: what became of one case of a run (a closed loop, a pass over a
   stream), beside :class:`rmpbench.status.Status`, what became of one solve;
+- :class:`Kind`: what a case does (a closed loop, a pass over a stream, …);
 - :class:`Clock`: whose clock a solver-internal time was read from;
 - :data:`PLPE_METHODS`: the names of the paper's six methods.
 
@@ -29,7 +30,6 @@ class Tier(StrEnum):
 
 #: Every tier, in the order the report shows them.
 TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.SOLVER_INTERNAL, Tier.PYTHON_API)
-#: The tiers a closed loop runs in (solver-internal is read from the python-api run).
 #: What each tier's times are: the one legend of the tiers, which the report renders.
 TIER_LEGEND: dict[Tier, str] = {
     Tier.COMPILED: (
@@ -49,6 +49,7 @@ TIER_LEGEND: dict[Tier, str] = {
         "time includes Python"
     ),
 }
+#: The tiers a closed loop runs in (solver-internal is read from the python-api run).
 LOOP_TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.PYTHON_API)
 
 
@@ -99,6 +100,21 @@ class CaseStatus(StrEnum):
     TIME_LIMIT = "time_limit"
     ERROR = "error"
     NOT_APPLICABLE = "n/a"
+
+
+class Kind(StrEnum):
+    """What a case does.
+
+    - STREAM: make a scenario's subproblem stream and its verified optima;
+    - TRACK: one closed loop of a solver in a tier;
+    - XVAL: one pass of a solver over a stream (the cross-validation);
+    - WARMUP: compile a solver's kernels before the timed cases (untimed).
+    """
+
+    STREAM = "stream"
+    TRACK = "track"
+    XVAL = "xval"
+    WARMUP = "warmup"
 
 
 class Clock(StrEnum):
