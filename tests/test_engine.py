@@ -121,26 +121,27 @@ def test_only_a_task_seen_running_longer_than_its_limit_is_overdue():
         Task("bad", dict, time_limit=0.0)
 
 
-def test_a_compilation_under_way_counts_only_up_to_its_workers_last_heartbeat(monkeypatch):
+def test_a_compilation_under_way_counts_only_up_to_its_workers_last_heartbeat():
     """A worker said "compiling" at t = 10 s (the engine's clock) and then went silent (its
     task in compiled code that holds the GIL: "compiling ended" can never be sent): from its
     last heartbeat, seen at t = 12 s, the task's time counts against its limit again."""
-    from rmpbench.engine.cluster import WorkerView
+    from rmpbench.engine.compiling import CompileClock
 
-    engine = Engine()  # not entered: no cluster, only the bookkeeping
-    engine._jit["k"] = (1.5, 10.0)  # 1.5 s of finished compilations, one under way since 10
-    clock = iter([12.0, 13.0, 14.0])
-    monkeypatch.setattr("rmpbench.engine.core.time.monotonic", lambda: next(clock))
-    view = WorkerView((), ("w",), {"w": "h"}, {"w": "w"}, {"w": None}, last_seen={"w": 5.0})
-    engine._hear(view)  # t = 12: a heartbeat the engine has not seen before
-    engine._hear(view)  # t = 13: the same heartbeat, no news
-    engine._hear(view)  # t = 14: still none
-    assert engine._compiling("k", 20.0, "w") == pytest.approx(1.5 + 2.0)
+    clock = CompileClock()
+    clock.report("k", 1.5, compiling=True, now=10.0)  # 1.5 s finished, one under way since 10
+    clock.hear({"w": 5.0}, now=12.0)  # a heartbeat the engine has not seen before
+    clock.hear({"w": 5.0}, now=13.0)  # the same heartbeat, no news
+    clock.hear({"w": 5.0}, now=14.0)  # still none
+    assert clock.seconds("k", 20.0, "w") == pytest.approx(1.5 + 2.0)
     # a worker that is heard from compiles up to now
-    engine._heard["w"] = (6.0, 19.5)
-    assert engine._compiling("k", 20.0, "w") == pytest.approx(1.5 + 9.5)
-    engine._jit["k"] = (1.5, None)  # its compilations are over: only what it reported
-    assert engine._compiling("k", 20.0, "w") == pytest.approx(1.5)
+    clock.hear({"w": 6.0}, now=19.5)
+    assert clock.seconds("k", 20.0, "w") == pytest.approx(1.5 + 9.5)
+    clock.report("k", 1.5, compiling=False, now=20.0)  # over: only what it reported
+    assert clock.seconds("k", 20.0, "w") == pytest.approx(1.5)
+    clock.hear({}, now=21.0)  # the worker left; a task that never reported compiled nothing
+    assert clock.seconds("other", 21.0, "w") == 0.0
+    clock.forget("k")
+    assert clock.seconds("k", 21.0, "w") == 0.0
 
 
 @pytest.mark.slow

@@ -38,7 +38,8 @@ seconds numba spent compiling during the task (``jit_seconds``).
 Modules: :mod:`~rmpbench.engine.task` (Task, Ref, the errors), :mod:`~rmpbench.engine.worker`
 (the worker side; the preload ``rmpbench.engine`` runs its :func:`dask_setup`),
 :mod:`~rmpbench.engine.cluster` (local workers, connecting, the view of the workers),
-:mod:`~rmpbench.engine.schedule` (the bookkeeping of a run), :mod:`~rmpbench.engine.core`
+:mod:`~rmpbench.engine.schedule` (the bookkeeping of a run), :mod:`~rmpbench.engine.compiling`
+(the compile seconds that do not count against a time limit), :mod:`~rmpbench.engine.core`
 (the Engine and its loop), :mod:`~rmpbench.engine.interrupts` (Ctrl-C at safe points).
 """
 

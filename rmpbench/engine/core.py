@@ -18,6 +18,7 @@ from rmpbench.engine.cluster import (
     connect,
     valid_timeout,
 )
+from rmpbench.engine.compiling import CompileClock
 from rmpbench.engine.interrupts import HeldSignals
 from rmpbench.engine.schedule import Flight, Schedule
 from rmpbench.engine.task import TIMING, EngineError, Ref, Task, TaskFailed, TaskTimedOut
@@ -70,8 +71,7 @@ class Engine:
         self.local: LocalWorkers | None = None
         self._values: dict[str, Any] = {}  # provided results
         self._results: dict[str, Any] = {}  # computed results that waiting tasks need
-        self._jit: dict[str, tuple[float, float | None]] = {}  # dask key -> compile seconds,
-        # and since when (the engine's clock) it compiles now
+        self._jit = CompileClock()  # dask key -> compile seconds; workers' heartbeats
         self._signals = HeldSignals()
         self._custom: dict | None = None
         self._had_workers = time.monotonic()
@@ -79,8 +79,6 @@ class Engine:
         self._unpinned: set[str] = set()  # tasks stranded once: submitted without a place
         self._deaths: list[Death] = []  # local workers that died at work, not yet accounted
         self._kills: dict[str, list[Death]] = {}  # dask key -> the deaths it caused
-        self._heard: dict[str, tuple[float, float]] = {}  # worker → its last heartbeat (the
-        # scheduler's clock) and when the engine first saw that heartbeat (the engine's clock)
 
     # ------------------------------------------------------------------------ lifecycle
 
@@ -142,31 +140,9 @@ class Engine:
     def _on_jit(self, event: tuple[float, dict]) -> None:
         """A task's compile seconds so far (in the client's event loop)."""
         msg = event[1]
-        since = time.monotonic() if msg.get("compiling") else None
-        self._jit[str(msg["key"])] = (float(msg["seconds"]), since)
-
-    def _compiling(self, key: str, now: float, worker: str | None) -> float:
-        """Seconds task ``key`` has spent compiling, as far as its worker told.
-
-        A compilation under way counts only up to the worker's last heartbeat: a worker
-        that compiles is heard from (compiling is Python code, which lets the worker's
-        event loop run); one whose task entered compiled code that holds the GIL is not,
-        and its "compiling" would otherwise never end (the message that it ended cannot
-        leave the process)."""
-        seconds, since = self._jit.get(key, (0.0, None))
-        if since is None:
-            return seconds
-        heard = self._heard.get(worker or "", (0.0, now))[1]
-        return seconds + max(0.0, min(now, heard) - since)
-
-    def _hear(self, view: WorkerView) -> None:
-        """Note, on the engine's clock, each worker's heartbeats that are new."""
-        now = time.monotonic()
-        for addr, seen in view.last_seen.items():
-            if self._heard.get(addr, (None,))[0] != seen:
-                self._heard[addr] = (seen, now)
-        for addr in set(self._heard) - set(view.last_seen):
-            del self._heard[addr]
+        self._jit.report(
+            str(msg["key"]), float(msg["seconds"]), bool(msg.get("compiling")), time.monotonic()
+        )
 
     def _wait_for_workers(self) -> None:
         """Until the work can start: every worker of a local cluster; on an existing one, a
@@ -272,7 +248,7 @@ class Engine:
         work), and the tasks past their time limit stopped."""
         view = self._view()
         view.check_timing_hosts()
-        self._hear(view)
+        self._jit.hear(view.last_seen, time.monotonic())
         wants_timing = plan.wants_timing
         if view.timing or (view.workers and not wants_timing):
             self._had_workers = time.monotonic()
@@ -366,7 +342,7 @@ class Engine:
                 result = TaskFailed(_killed(key, kills) if kills else _describe_failure(exc))
             fut.release()  # the result is here: the cluster keeps nothing (see _submit)
             task = plan.collect(fut, result)
-            self._jit.pop(fut.key, None)
+            self._jit.forget(fut.key)
             self._kills.pop(fut.key, None)
             if plan.needed[task.key] > 0 and not isinstance(result, TaskFailed):
                 self._results[task.key] = result
@@ -388,12 +364,12 @@ class Engine:
         now = time.monotonic()
         for fut in limited:
             worker = where.get(fut.key)
-            plan.running(fut, worker, now, self._compiling(fut.key, now, worker))
+            plan.running(fut, worker, now, self._jit.seconds(fut.key, now, worker))
         for fut, flight in plan.overdue(now):
             if fut.done():
                 continue  # it finished meanwhile: collected next
             self.client.cancel([fut], force=True)
-            self._jit.pop(fut.key, None)
+            self._jit.forget(fut.key)
             note = self._restart_worker(flight, view)
             plan.collect(fut, TaskTimedOut(flight.task.key, flight.task.time_limit, note))
 
