@@ -160,7 +160,12 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
         info = client.scheduler_info(n_workers=-1)["workers"]
         timing = next(a for a, w in info.items() if w.get("resources", {}).get("timing"))
         timing_pid = client.run(os.getpid, workers=[timing])[timing]
-    os.kill(timing_pid, signal.SIGKILL)  # its nanny starts a new one
+        # killed while it runs a timed case (the engine's dask key: the case key, a suffix)
+        while not (running := _timed_keys(client.processing(workers=[timing]).get(timing))):
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.005)
+        os.kill(timing_pid, signal.SIGKILL)  # its nanny starts a new one
+    lost = running[0].rsplit("-", 1)[0]
     _, err = proc.communicate(timeout=PATIENCE)
     assert proc.returncode == 0, err
     cases = pd.read_parquet(out / "results" / "cases.parquet")
@@ -168,10 +173,23 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
     cases = cases[cases.kind != "warmup"]
     assert set(cases.key) == set(expected[expected.kind != "warmup"].key)
     assert (cases.status != "error").all()
-    assert set(cases.pid) - {timing_pid}, "cases ran on the restarted worker"
+    # the case the kill cut short ran again, to its end, in another process
+    retried = cases.set_index("key").loc[lost]
+    status = expected.set_index("key").loc[lost, "status"]
+    assert retried.status == status and retried.pid != timing_pid, retried
+    # every timed case after the kill ran in one process: the restarted timing worker
+    timed = cases[cases.timed.astype(bool)]
+    after = timed[timed.pid != timing_pid]
+    assert lost in set(after.key) and after.pid.nunique() == 1
+    assert len(timed[timed.pid == timing_pid]), "timed cases ran before the kill"
     pd.testing.assert_frame_equal(
         _not_times(local / "run", "tracking"), _not_times(out, "tracking")
     )
+
+
+def _timed_keys(keys) -> list[str]:
+    """The dask keys of timed cases among ``keys`` (closed loops and cross-validations)."""
+    return [str(k) for k in keys or () if str(k).startswith(("track__", "xval__"))]
 
 
 def test_a_solver_that_kills_its_worker_is_retried_then_recorded_and_the_run_goes_on(tmp_path):

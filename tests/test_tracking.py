@@ -138,12 +138,20 @@ def test_a_solver_without_a_kernel_has_no_compiled_tier():
         track(load_scenario("four_petals", **QUICK), "osqp", tier="compiled")
 
 
-def test_drift_free_criterion_reduces_drift():
-    on = track(load_scenario("four_petals", tau=0.005), "E47", preset="high").metrics()
-    off = track(
-        load_scenario("four_petals_no_drift_criterion", tau=0.005), "E47", preset="high"
-    ).metrics()
-    assert on["drift_norm"] < off["drift_norm"]
+def test_drift_free_criterion_leaves_only_the_integrations_first_order_drift():
+    """With the drift-free criterion the joint drift is Euler's error: halving τ halves it
+    (first order). Without it the scheme's own drift stays: at τ = 2.5 ms it is more than
+    twice the drift with the criterion."""
+    on, off = "four_petals", "four_petals_no_drift_criterion"
+    drift = {
+        (name, tau): track(load_scenario(name, tau=tau), "E47", preset="high").metrics()[
+            "drift_norm"
+        ]
+        for name in (on, off)
+        for tau in (0.005, 0.0025)
+    }
+    assert drift[on, 0.005] / drift[on, 0.0025] == pytest.approx(2.0, rel=0.02)
+    assert drift[off, 0.0025] > 2.0 * drift[on, 0.0025]
 
 
 def test_failed_steps_hold_still_and_are_marked():
