@@ -194,3 +194,24 @@ def test_bare_value_errors_only_go_down():
         and node.exc.func.id == "ValueError"
     ]
     assert len(found) <= MAX_BARE_VALUE_ERRORS, found
+
+
+#: ``except`` clauses of the command line that catch ValueError: each turns a bare ValueError
+#: of rmpbench.scenario, rmpbench.stream or rmpbench.export into a usage error (everything
+#: typed is caught once, as RmpbenchError, in rmpbench.cli). Only goes down.
+MAX_CLI_VALUE_ERROR_HANDLERS = 3
+
+
+def test_the_command_line_translates_value_errors_in_few_places():
+    def catches_value_error(handler: ast.ExceptHandler) -> bool:
+        names = handler.type.elts if isinstance(handler.type, ast.Tuple) else [handler.type]
+        return any(isinstance(n, ast.Name) and n.id == "ValueError" for n in names)
+
+    found = [
+        f"{m}:{node.lineno}"
+        for m, p in MODULES.items()
+        if m.startswith("rmpbench.cli")
+        for node in ast.walk(ast.parse(p.read_text()))
+        if isinstance(node, ast.ExceptHandler) and node.type and catches_value_error(node)
+    ]
+    assert len(found) <= MAX_CLI_VALUE_ERROR_HANDLERS, found

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from rmpbench.errors import ConfigError
+
 _SCENARIO_NAMES = "'all', NAME[,NAME...] from `rmpbench list scenarios`, or FILE.toml"
 
 
@@ -13,7 +15,7 @@ def _quick_step() -> str:
 
     try:
         return f"τ = {quick().tau * 1e3:g} ms"
-    except ValueError as exc:  # the command that uses it says so, in one line
+    except ConfigError as exc:  # the command that uses it says so, in one line
         return f"the control step of solvers/run/quick.toml, unreadable here: {exc}"
 
 
@@ -23,7 +25,7 @@ def _profile_run(name: str) -> dict:
 
     try:
         return read_toml(data_dir("solvers") / "run" / f"{name}.toml").get("run", {})
-    except (OSError, ValueError):
+    except (OSError, ConfigError):
         return {}
 
 
@@ -34,7 +36,7 @@ def _preset_words() -> str:
     name = _profile_run("default").get("preset", "?")
     try:
         tol = read_toml(data_dir("solvers") / f"{name}.toml")["preset"]["success_tol"]
-    except (OSError, ValueError, KeyError, TypeError):
+    except (OSError, ConfigError, KeyError, TypeError):
         return f"default: the run profile's, {name}"
     return f"default: the run profile's, {name}: ‖x − x*‖∞ ≤ {tol:g}"
 
