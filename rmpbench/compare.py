@@ -118,7 +118,8 @@ def load_run(path: str | Path) -> Run:
     :func:`rmpbench.results.tables_of` from its cases (the one run loader's).
 
     Raises:
-        StoreError: the folder holds neither a readable case record nor a cases table.
+        ConfigError: (a ValueError) the folder holds neither a readable case record nor a
+            cases table: not a run folder.
     """
     path = Path(path)
     cases = case_rows(path)

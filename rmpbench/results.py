@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rmpbench.store import Store, StoreError, load_npz, write_atomic
+from rmpbench.errors import ConfigError
+from rmpbench.store import Store, load_npz, write_atomic
 from rmpbench.words import CaseStatus, Kind
 
 #: Columns every Parquet row carries.
@@ -225,7 +226,8 @@ def case_rows(folder: str | Path) -> pd.DataFrame:
     tables, not its cases/ folder).
 
     Raises:
-        StoreError: the folder holds neither a readable case record nor a cases table.
+        ConfigError: (a ValueError) the folder holds neither a readable case record nor a
+            cases table: not a run folder.
     """
     from rmpbench.tables import cases_frame
 
@@ -235,7 +237,7 @@ def case_rows(folder: str | Path) -> pd.DataFrame:
         return cases_frame(rows)
     table = read_table(folder, "cases")
     if table.empty or "kind" not in table.columns:
-        raise StoreError(
+        raise ConfigError(
             f"{folder}: no finished cases: no readable case record under {folder}/cases and "
             f"no table {folder}/results/cases.parquet (or .csv); is it a run folder?"
         )
@@ -249,7 +251,8 @@ def load(folder: str | Path) -> Results:
     results/cases, from which the same tables follow.
 
     Raises:
-        StoreError: the folder holds neither a readable case record nor a cases table.
+        ConfigError: (a ValueError) the folder holds neither a readable case record nor a
+            cases table: not a run folder.
     """
     import json
 
