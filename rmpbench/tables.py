@@ -24,6 +24,11 @@ def cases_frame(rows: list[dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+#: The columns that name a case's row and its status: the first of the tracking and
+#: cross-validation tables.
+_CASE_COLUMNS = ("scenario", "solver", "tier", "point", "status")
+
+
 def _kind(df: pd.DataFrame, kind: str) -> pd.DataFrame:
     if df.empty or "kind" not in df:
         return pd.DataFrame()
@@ -144,11 +149,7 @@ def tracking_table(df: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame()
     tr = tr[tr["repeat"] == 0]
     cols = [
-        "scenario",
-        "solver",
-        "tier",
-        "point",
-        "status",
+        *_CASE_COLUMNS,
         "steps",
         "sampled",
         "drift_norm",
@@ -218,11 +219,7 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
     if xv.empty:
         return pd.DataFrame()
     cols = [
-        "scenario",
-        "solver",
-        "tier",
-        "point",
-        "status",
+        *_CASE_COLUMNS,
         "problems",
         "sampled",
         "success_rate",
