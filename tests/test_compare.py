@@ -100,18 +100,19 @@ def test_compare_two_runs_writes_a_table_and_flags_nothing_past_generous_thresho
 
 
 def _made_up_regression(b: Path, dst: Path) -> Path:
+    """A copy of run ``b`` whose case records (what a run is read from) say: E47's compiled
+    loops 1000 times slower (far beyond what load on a shared machine does to the times of
+    two runs), daqp's drift twice as large, E47's success rate 0.2 lower."""
     shutil.copytree(b, dst)
-    r = dst / "results"
-    timing = pd.read_parquet(r / "timing.parquet")
-    # far beyond what load on a shared machine does to the times of two runs
-    timing.loc[(timing.solver == "E47") & (timing.tier == "compiled"), "median_s"] *= 1e3
-    timing.to_parquet(r / "timing.parquet")
-    tracking = pd.read_parquet(r / "tracking.parquet")
-    tracking.loc[tracking.solver == "daqp", "drift_norm"] *= 2.0
-    tracking.to_parquet(r / "tracking.parquet")
-    xval = pd.read_parquet(r / "xval.parquet")
-    xval.loc[xval.solver == "E47", "success_rate"] -= 0.2
-    xval.to_parquet(r / "xval.parquet")
+    for rec in (dst / "cases").glob("*.json"):
+        row = json.loads(rec.read_text())
+        if row["kind"] == "track" and row["solver"] == "E47" and row["tier"] == "compiled":
+            row["total_time"] *= 1e3
+        elif row["kind"] == "track" and row["solver"] == "daqp":
+            row["drift_norm"] *= 2.0
+        elif row["kind"] == "xval" and row["solver"] == "E47":
+            row["success_rate"] -= 0.2
+        rec.write_text(json.dumps(row))
     return dst
 
 
@@ -161,4 +162,4 @@ def test_bad_thresholds_exit_2(runs, bad, capsys):
 def test_compare_of_a_folder_without_results_exits_2(runs, tmp_path, capsys):
     a, _ = runs
     assert main(["compare", str(a), str(tmp_path)]) == 2
-    assert "no results tables" in capsys.readouterr().err
+    assert "no finished cases" in capsys.readouterr().err
