@@ -341,47 +341,69 @@ def test_item02_the_overview_does_not_crown_a_liar(site, tmp_path):
 
 # ------------------------------------------------- item 3 and #17.5: compare's regressions
 
-_TIMING = ["scenario", "solver", "tier", "repeats", "median_s", "us_per_step", "host", "cpu"]
-_TRACKING = ["scenario", "solver", "tier", "status", "drift_norm", "max_position_error"]
-_XVAL = ["scenario", "solver", "tier", "status", "success_rate", "x_error_worst"]
 
-
-def _tables() -> dict[str, pd.DataFrame]:
-    """The tables of a made-up run: E47 (compiled and python-api), daqp (python-api and its
-    solver-internal clock) and cvxpy-osqp (the stream only), on scenarios s and t."""
-    timing, tracking, xval = [], [], []
+def _cases() -> dict[str, pd.DataFrame]:
+    """The cases of a made-up run (what a run is read from), its closed loops and its
+    cross-validations: E47 (compiled and python-api), daqp (python-api, with its own clock:
+    the solver-internal tier) and cvxpy-osqp (the stream only), on scenarios s and t."""
+    track, xval = [], []
     for sc in ("s", "t"):
         for solver, tier, secs in (
             ("E47", "compiled", 0.01),
             ("E47", "python-api", 1.0),
             ("daqp", "python-api", 1.2),
-            ("daqp", "solver-internal", 0.3),
         ):
-            timing.append([sc, solver, tier, 1, secs, secs * 1e6 / 500, "h", "cpu"])
-            if tier != "solver-internal":
-                tracking.append([sc, solver, tier, "ok", 1e-3, 2e-3])
-        xval += [
-            [sc, "E47", "compiled", "ok", 0.95, 2e-4],
-            [sc, "daqp", "python-api", "ok", 1.0, 1e-15],
-            [sc, "cvxpy-osqp", "python-api", "ok", 1.0, 1e-9],
-        ]
-    return {
-        "timing": pd.DataFrame(timing, columns=_TIMING),
-        "tracking": pd.DataFrame(tracking, columns=_TRACKING),
-        "xval": pd.DataFrame(xval, columns=_XVAL),
-    }
+            internal = {"internal_total": 0.3, "clock": "solver"} if solver == "daqp" else {}
+            track.append(
+                {
+                    "kind": "track",
+                    "scenario": sc,
+                    "solver": solver,
+                    "tier": tier,
+                    "point": "",
+                    "repeat": 0,
+                    "status": "ok",
+                    "total_time": secs,
+                    "steps": 500,
+                    "drift_norm": 1e-3,
+                    "max_position_error": 2e-3,
+                    "host": "h",
+                    "cpu": "cpu",
+                    **internal,
+                }
+            )
+        for solver, tier, rate, err in (
+            ("E47", "compiled", 0.95, 2e-4),
+            ("daqp", "python-api", 1.0, 1e-15),
+            ("cvxpy-osqp", "python-api", 1.0, 1e-9),
+        ):
+            xval.append(
+                {
+                    "kind": "xval",
+                    "scenario": sc,
+                    "solver": solver,
+                    "tier": tier,
+                    "point": "",
+                    "status": "ok",
+                    "success_rate": rate,
+                    "x_error_worst": err,
+                    "host": "h",
+                    "cpu": "cpu",
+                }
+            )
+    return {"track": pd.DataFrame(track), "xval": pd.DataFrame(xval)}
 
 
-def _made_up_run(folder: Path, tables: dict[str, pd.DataFrame]) -> Path:
-    write_results(folder, {**tables, "cases": pd.DataFrame()})
+def _made_up_run(folder: Path, cases: dict[str, pd.DataFrame]) -> Path:
+    write_results(folder, {"cases": pd.concat(cases.values(), ignore_index=True)})
     return folder
 
 
 def _compare(tmp_path, change) -> pd.DataFrame:
-    a = _made_up_run(tmp_path / "a", _tables())
-    tables = _tables()
-    change(tables)
-    b = _made_up_run(tmp_path / "b", tables)
+    a = _made_up_run(tmp_path / "a", _cases())
+    cases = _cases()
+    change(cases)
+    b = _made_up_run(tmp_path / "b", cases)
     return compare_runs(load_run(a), load_run(b)).set_index(["scenario", "solver", "tier"])
 
 
@@ -408,13 +430,10 @@ def test_item03_a_solver_missing_from_b_is_a_regression(tmp_path, capsys):
 
 def test_item03_a_scenario_or_one_case_missing_from_b_is_a_regression(tmp_path):
     def drop(t):
-        t["timing"] = t["timing"][t["timing"].scenario != "t"]
-        t["tracking"] = t["tracking"][t["tracking"].scenario != "t"]
+        t["track"] = t["track"][t["track"].scenario != "t"]
         t["xval"] = t["xval"][t["xval"].scenario != "t"]
-        keep = ~((t["tracking"].solver == "E47") & (t["tracking"].tier == "python-api"))
-        t["tracking"] = t["tracking"][keep]
-        keep = ~((t["timing"].solver == "E47") & (t["timing"].tier == "python-api"))
-        t["timing"] = t["timing"][keep]
+        keep = ~((t["track"].solver == "E47") & (t["track"].tier == "python-api"))
+        t["track"] = t["track"][keep]
 
     table = _compare(tmp_path, drop)
     assert table.xs("t", level="scenario").regression.all()
