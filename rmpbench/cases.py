@@ -20,13 +20,13 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from enum import StrEnum
 from typing import Any
 
 import numpy as np
 
+from rmpbench.errors import ConfigError
 from rmpbench.grid import Point
-from rmpbench.metrics import percentiles, shifted_geometric_mean
+from rmpbench.metrics import percentiles, profile_sgm_shift, shifted_geometric_mean
 from rmpbench.naming import KEY_SEPARATOR, key_part
 from rmpbench.quick import quick
 from rmpbench.registry import get_solver
@@ -34,7 +34,7 @@ from rmpbench.scenario import Scenario, ScenarioSource, with_changes
 from rmpbench.status import Status
 from rmpbench.stream import SubproblemStream, solve_along, subproblems
 from rmpbench.tracking import Trajectory, track
-from rmpbench.words import CaseStatus, Tier
+from rmpbench.words import CaseStatus, Kind, Tier
 
 #: Steps of the untimed passes that compile (or load) a solver's kernels before its timed
 #: loop, and from which the loop's duration is projected.
@@ -46,14 +46,6 @@ PROBE_QPS = 20
 #: slows down and stops at its budget still has its latencies (M3 at tol 1e-7 on
 #: five_star_joint5_limit: some 30 µs a step in its warm-up, 1.4-1.9 ms after 3000 steps).
 TIMED_PASS_STEP = 10e-6
-
-
-class Kind(StrEnum):
-    """What a case does."""
-
-    STREAM = "stream"
-    TRACK = "track"
-    XVAL = "xval"
 
 
 @dataclass(frozen=True)
@@ -86,7 +78,7 @@ class CaseSettings:
     xval_budget: float = 5.0
     min_steps: int = 50
     python_api_steps: int = 2000
-    sgm_shift: float = 1e-5
+    sgm_shift: float = field(default_factory=profile_sgm_shift)
     sgm_fail_time: float = 1e-1
     quick: bool = False
 
@@ -96,7 +88,7 @@ class CaseSettings:
         if self.quick:
             sc = with_changes(sc, tau=quick().tau_for(sc))
         if sc.steps < 1:
-            raise ValueError(f"{source.where}: T = {sc.T} s at τ = {sc.tau} s gives no step")
+            raise ConfigError(f"{source.where}: T = {sc.T} s at τ = {sc.tau} s gives no step")
         return sc
 
     def loop_steps(self, steps: int, per_step: float, tier: str) -> int:
@@ -416,9 +408,9 @@ def jit_warm_up(scenario: Scenario, solver: str, preset: str) -> dict[str, Any]:
         solve_along(subproblems(scenario, max_steps=WARM_STEPS), solver, preset, warm=True)
     except Exception as exc:
         row = {"status": CaseStatus.ERROR, "message": f"{type(exc).__name__}: {exc}"}
-    row.update(kind="warmup", scenario=scenario.name, solver=solver, tier="", repeat=0)
-    row["status"] = str(row["status"])
-    row["key"] = f"warmup__{solver}"
+    row.update(kind=Kind.WARMUP, scenario=scenario.name, solver=solver, tier="", repeat=0)
+    row["status"], row["kind"] = str(row["status"]), str(row["kind"])
+    row["key"] = f"{Kind.WARMUP}__{solver}"
     row["elapsed"] = time.perf_counter() - start
     return {"row": row, "files": {}}
 

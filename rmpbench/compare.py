@@ -21,9 +21,10 @@ status. These are regressions, each flagged in the table (the flag ends in "!"):
 ``--fail-on-regression`` makes the command exit 1 on any of them (for CI). The table is
 printed and written as Markdown.
 
-Runs are read from their results tables (Parquet, else CSV), so a committed run without its
-case records can be compared. A run of an older rmpbench without timing tiers is read as
-compiled for the PLPE methods and python-api for the others (what it measured).
+Runs are read by the one run loader (:mod:`rmpbench.results`): their case records, else
+their results/cases table (a committed run), into the same tables a report writes. A run of
+an older rmpbench without timing tiers is read as compiled for the PLPE methods and
+python-api for the others (what it measured).
 """
 
 from __future__ import annotations
@@ -36,8 +37,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rmpbench.errors import ConfigError
 from rmpbench.plpe.methods import METHODS
-from rmpbench.results import read_table
+from rmpbench.results import case_rows, tables_of, with_metadata
+from rmpbench.words import CaseStatus, Tier
 
 METRICS = ("time", "drift", "error", "success")
 DEFAULT_THRESHOLDS = {"time": 0.10, "drift": 0.10, "error": 0.10, "success": 0.01}
@@ -56,15 +59,15 @@ def parse_thresholds(items: list[str] | None) -> dict[str, float]:
         try:
             number = float(value)
         except ValueError:
-            raise ValueError(f"threshold: {value!r} is not a number") from None
+            raise ConfigError(f"threshold: {value!r} is not a number") from None
         if not number >= 0:
-            raise ValueError(f"threshold: must be ≥ 0, got {value!r}")
+            raise ConfigError(f"threshold: must be ≥ 0, got {value!r}")
         if not sep:
             out = dict.fromkeys(METRICS, number)
         elif name in METRICS:
             out[name] = number
         else:
-            raise ValueError(f"threshold: unknown metric {name!r}; valid: {', '.join(METRICS)}")
+            raise ConfigError(f"threshold: unknown metric {name!r}; valid: {', '.join(METRICS)}")
     return out
 
 
@@ -84,7 +87,7 @@ def _with_tier(df: pd.DataFrame, notes: list[str], what: str) -> pd.DataFrame:
     if df.empty or "tier" in df.columns:
         return df
     out = df.copy()
-    out["tier"] = np.where(out["solver"].isin(METHODS), "compiled", "python-api")
+    out["tier"] = np.where(out["solver"].isin(METHODS), Tier.COMPILED, Tier.PYTHON_API)
     notes.append(
         f"{what} has no timing tiers (an older rmpbench): read as compiled for the PLPE "
         "methods, python-api for the others"
@@ -111,38 +114,32 @@ def _with_cpu(df: pd.DataFrame, cpu: str | None) -> pd.DataFrame:
 
 
 def load_run(path: str | Path) -> Run:
-    """The timing, tracking and cross-validation tables of a run folder.
+    """The timing, tracking and cross-validation tables of a run folder, made by
+    :func:`rmpbench.results.tables_of` from its cases (the one run loader's).
 
     Raises:
-        ValueError: the folder has no results tables (run `rmpbench report` on it first).
+        ConfigError: (a ValueError) the folder holds neither a readable case record nor a
+            cases table: not a run folder.
     """
     path = Path(path)
-    timing = read_table(path, "timing")
-    tracking = read_table(path, "tracking")
-    xval = read_table(path, "xval")
-    if timing.empty and tracking.empty and xval.empty:
-        raise ValueError(
-            f"{path}: no results tables (results/timing, tracking, xval); is it a run folder? "
-            "(`rmpbench report DIR` rebuilds them from its cases)"
-        )
-    cpu = None
-    env = path / "environment.json"
-    if env.is_file():
-        try:
-            cpu = json.loads(env.read_text()).get("cpu")
-        except (OSError, ValueError):
-            cpu = None
+    cases = case_rows(path)
     notes: list[str] = []
-    timing = _with_point(_with_cpu(_with_tier(timing, notes, str(path)), cpu))
-    tracking = _with_point(_with_tier(tracking, [], str(path)))
-    xval = _with_point(xval)
-    settings = None
-    if (path / "settings.json").is_file():
-        try:
-            settings = json.loads((path / "settings.json").read_text())
-        except (OSError, ValueError):
-            settings = None
-    return Run(path, timing, tracking, xval, notes, settings)
+    tables = tables_of(_with_tier(cases, notes, str(path)))
+    timing, tracking, xval = (
+        _with_point(with_metadata(tables[name], cases)) for name in ("timing", "tracking", "xval")
+    )
+    cpu = _json(path / "environment.json").get("cpu")
+    settings = _json(path / "settings.json") or None
+    return Run(path, _with_cpu(timing, cpu), tracking, xval, notes, settings)
+
+
+def _json(path: Path) -> dict:
+    """The JSON object of ``path``; {} when it is missing or unreadable."""
+    try:
+        found = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return found if isinstance(found, dict) else {}
 
 
 def settings_notes(a: Run, b: Run) -> list[str]:
@@ -173,11 +170,11 @@ def _quality(run: Run) -> pd.DataFrame:
     of a solver; a solver on the stream only has tier STREAM_ONLY)."""
     tr = run.tracking
     t = run.timing
-    if not tr.empty and not t.empty and "tier" in tr and (t["tier"] == "solver-internal").any():
+    if not tr.empty and not t.empty and "tier" in tr and (t["tier"] == Tier.SOLVER_INTERNAL).any():
         # the solver-internal tier is the solver's clock in the python-api loop: same loop
-        clocked = t.loc[t["tier"] == "solver-internal", _XVAL_KEYS].drop_duplicates()
-        inner = tr[tr["tier"] == "python-api"].merge(clocked, on=_XVAL_KEYS)
-        tr = pd.concat([tr, inner.assign(tier="solver-internal")], ignore_index=True)
+        clocked = t.loc[t["tier"] == Tier.SOLVER_INTERNAL, _XVAL_KEYS].drop_duplicates()
+        inner = tr[tr["tier"] == Tier.PYTHON_API].merge(clocked, on=_XVAL_KEYS)
+        tr = pd.concat([tr, inner.assign(tier=str(Tier.SOLVER_INTERNAL))], ignore_index=True)
     if tr.empty:
         q = pd.DataFrame(columns=[*_KEYS, *_QUALITY])
     else:
@@ -263,7 +260,7 @@ def _quality_flags(row: dict, r: pd.Series | None, th: dict[str, float]) -> list
     for col, what in (("status", "status"), ("xval_status", "xval status")):
         st_a, st_b = _text(r, f"{col}_a"), _text(r, f"{col}_b")
         row[f"{col}_a"], row[f"{col}_b"] = st_a, st_b
-        if st_a == "ok" and st_b is not None and st_b != "ok":
+        if st_a == CaseStatus.OK and st_b is not None and st_b != CaseStatus.OK:
             flags.append(f"{what} ok→{st_b}!")
     return flags
 

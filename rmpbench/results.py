@@ -20,7 +20,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rmpbench.errors import ConfigError
 from rmpbench.store import Store, load_npz, write_atomic
+from rmpbench.words import CaseStatus, Kind
 
 #: Columns every Parquet row carries.
 META_COLUMNS = ("host", "cpu", "rmpbench_version", "fingerprint", "git_commit")
@@ -90,7 +92,7 @@ def xval_steps_table(out: str | Path) -> pd.DataFrame:
     (k, status, passed, x_error, …)."""
     frames = []
     for row in Store(out).records():
-        if row.get("kind") != "xval" or row.get("status") == "error":
+        if row.get("kind") != Kind.XVAL or row.get("status") == CaseStatus.ERROR:
             continue
         for rel in row.get("files", []):
             arrays = load_npz(Path(out) / rel)
@@ -195,17 +197,47 @@ class Results:
         return list(self.config.get("track_solvers", []))
 
 
-def _case_rows(folder: Path) -> pd.DataFrame:
+def tables_of(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """The tables of a run made from its case rows (:func:`case_rows`): cases, timing,
+    tracking, drift, xval, streams, latency."""
+    from rmpbench.tables import (
+        drift_table,
+        solver_internal_latency,
+        stream_table,
+        timing_table,
+        tracking_table,
+        xval_table,
+    )
+
+    tracking = tracking_table(df)
+    return {
+        "cases": df.drop(columns=[c for c in ("traceback",) if c in df.columns]),
+        "timing": timing_table(df),
+        "tracking": tracking,
+        "drift": drift_table(df),
+        "xval": xval_table(df),
+        "streams": stream_table(df),
+        "latency": pd.concat([tracking, solver_internal_latency(df)], ignore_index=True),
+    }
+
+
+def case_rows(folder: str | Path) -> pd.DataFrame:
     """The folder's case records, else its results/cases table (a committed run keeps its
-    tables, not its cases/ folder)."""
+    tables, not its cases/ folder).
+
+    Raises:
+        ConfigError: (a ValueError) the folder holds neither a readable case record nor a
+            cases table: not a run folder.
+    """
     from rmpbench.tables import cases_frame
 
+    folder = Path(folder)
     rows = Store(folder).records()
     if rows:
         return cases_frame(rows)
     table = read_table(folder, "cases")
     if table.empty or "kind" not in table.columns:
-        raise ValueError(
+        raise ConfigError(
             f"{folder}: no finished cases: no readable case record under {folder}/cases and "
             f"no table {folder}/results/cases.parquet (or .csv); is it a run folder?"
         )
@@ -219,31 +251,13 @@ def load(folder: str | Path) -> Results:
     results/cases, from which the same tables follow.
 
     Raises:
-        ValueError: the folder holds neither a readable case record nor a cases table.
+        ConfigError: (a ValueError) the folder holds neither a readable case record nor a
+            cases table: not a run folder.
     """
     import json
 
-    from rmpbench.tables import (
-        drift_table,
-        solver_internal_latency,
-        stream_table,
-        timing_table,
-        tracking_table,
-        xval_table,
-    )
-
     folder = Path(folder)
-    df = _case_rows(folder)
-    tracking = tracking_table(df)
-    tables = {
-        "cases": df.drop(columns=[c for c in ("traceback",) if c in df.columns]),
-        "timing": timing_table(df),
-        "tracking": tracking,
-        "drift": drift_table(df),
-        "xval": xval_table(df),
-        "streams": stream_table(df),
-        "latency": pd.concat([tracking, solver_internal_latency(df)], ignore_index=True),
-    }
+    tables = tables_of(case_rows(folder))
 
     def read(name: str) -> dict:
         path = folder / name

@@ -3,7 +3,7 @@
 A run and a sweep are the same thing here: a :class:`RunConfig` holds one or more
 :class:`CaseSet` s (scenarios × solvers × grid points, and what runs for each); the run's
 own set is the empty point at the run's preset, the paper's comparison and the
-time–accuracy front are sets at other points (:mod:`rmpbench.profile` builds them), and a
+time–accuracy front are sets at other points (:mod:`rmpbench.run_config` builds them), and a
 sweep is one set over a grid. :func:`execute` plans the cases on the engine
 (:mod:`rmpbench.engine`): JIT warm-ups and streams untimed, closed loops and
 cross-validation timed, one at a time per host, every task under the case time limit (a
@@ -21,6 +21,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 from rmpbench.cases import Case, CaseSettings, Kind, has_kernel, jit_warm_up, run_case, stream_file
+from rmpbench.errors import ConfigError
 from rmpbench.grid import SOLVER_PARAMS, Point
 from rmpbench.registry import get_solver
 from rmpbench.scenario import ScenarioSource
@@ -131,7 +132,7 @@ class RunConfig:
         for s in self.case_sets:
             unknown = set(s.scenarios) - set(self.scenarios)
             if unknown:
-                raise ValueError(f"case set {s.name}: scenarios {sorted(unknown)} not in the run")
+                raise ConfigError(f"case set {s.name}: scenarios {sorted(unknown)} not in the run")
 
     @property
     def preset(self) -> str:
@@ -153,7 +154,7 @@ class RunConfig:
                         self.settings.scenario(sources[name], point)
                     except ValueError as exc:
                         at = f" at {point.label}" if point else ""
-                        raise ValueError(f"scenario {name}{at}: {exc}") from None
+                        raise ConfigError(f"scenario {name}{at}: {exc}") from None
         return sources
 
     def solvers(self) -> list[str]:

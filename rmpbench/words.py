@@ -7,7 +7,9 @@
   ``compiled`` tier *and* in the ``python-api`` tier;
 - :class:`CaseStatus`: what became of one case of a run (a closed loop, a pass over a
   stream), beside :class:`rmpbench.status.Status`, what became of one solve;
-- :class:`Clock`: whose clock a solver-internal time was read from.
+- :class:`Kind`: what a case does (a closed loop, a pass over a stream, …);
+- :class:`Clock`: whose clock a solver-internal time was read from;
+- :data:`PLPE_METHODS`: the names of the paper's six methods.
 
 They are ``StrEnum`` s: a member equals its value ("compiled" == Tier.COMPILED), so tables
 keep plain strings and code compares with members.
@@ -19,13 +21,7 @@ from enum import StrEnum
 
 
 class Tier(StrEnum):
-    """How a time was measured.
-
-    - COMPILED: no Python per step; the whole closed loop (FK, Jacobian, QP data, solve,
-      Euler step) is compiled, the solver's kernel inlined;
-    - SOLVER_INTERNAL: the solver's own clock, read in the python-api loop;
-    - PYTHON_API: one ``rmpbench.solve_qp`` call per step from a Python loop.
-    """
+    """How a time was measured; :data:`TIER_LEGEND` says it in words, for every reader."""
 
     COMPILED = "compiled"
     SOLVER_INTERNAL = "solver-internal"
@@ -34,8 +30,32 @@ class Tier(StrEnum):
 
 #: Every tier, in the order the report shows them.
 TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.SOLVER_INTERNAL, Tier.PYTHON_API)
+#: What each tier's times are: the one legend of the tiers, which the report renders.
+TIER_LEGEND: dict[Tier, str] = {
+    Tier.COMPILED: (
+        "the whole closed loop (FK, Jacobian, scheme, solve, integration) in compiled code, "
+        "no Python per step, the solver's kernel inlined: every solver with a kernel (the six "
+        "PLPE methods, the structured dual-newton, the adapters that call an off-the-shelf "
+        "solver's C interface: daqp-compiled, osqp-compiled, quadprog-compiled, and C-ABI and "
+        "numba plug-ins)"
+    ),
+    Tier.SOLVER_INTERNAL: (
+        "the sum of the solver's own solve-time clock over the steps of the python-api run, "
+        "where the solver keeps one"
+    ),
+    Tier.PYTHON_API: (
+        "one `solve_qp` call per step from a Python loop (qpsolvers, the native adapters, "
+        "Python plug-ins, and the solvers with a kernel through `rmpbench.solve_qp`), so the "
+        "time includes Python"
+    ),
+}
 #: The tiers a closed loop runs in (solver-internal is read from the python-api run).
 LOOP_TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.PYTHON_API)
+
+
+#: The paper's six methods in its order; the index is the method code compiled code uses
+#: (``rmpbench.plpe.methods.METHODS`` holds the same names, in the same order).
+PLPE_METHODS: tuple[str, ...] = ("94LVI", "E47", "M3", "M4", "M5", "M6")
 
 
 class Family(StrEnum):
@@ -80,6 +100,21 @@ class CaseStatus(StrEnum):
     TIME_LIMIT = "time_limit"
     ERROR = "error"
     NOT_APPLICABLE = "n/a"
+
+
+class Kind(StrEnum):
+    """What a case does.
+
+    - STREAM: make a scenario's subproblem stream and its verified optima;
+    - TRACK: one closed loop of a solver in a tier;
+    - XVAL: one pass of a solver over a stream (the cross-validation);
+    - WARMUP: compile a solver's kernels before the timed cases (untimed).
+    """
+
+    STREAM = "stream"
+    TRACK = "track"
+    XVAL = "xval"
+    WARMUP = "warmup"
 
 
 class Clock(StrEnum):
