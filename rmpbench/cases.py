@@ -26,7 +26,12 @@ import numpy as np
 
 from rmpbench.errors import ConfigError
 from rmpbench.grid import Point
-from rmpbench.metrics import percentiles, profile_sgm_shift, shifted_geometric_mean
+from rmpbench.metrics import (
+    percentiles,
+    profile_sgm_fail_time,
+    profile_sgm_shift,
+    shifted_geometric_mean,
+)
 from rmpbench.naming import KEY_SEPARATOR, key_part
 from rmpbench.quick import quick
 from rmpbench.registry import get_solver
@@ -79,7 +84,7 @@ class CaseSettings:
     min_steps: int = 50
     python_api_steps: int = 2000
     sgm_shift: float = field(default_factory=profile_sgm_shift)
-    sgm_fail_time: float = 1e-1
+    sgm_fail_time: float = field(default_factory=profile_sgm_fail_time)
     quick: bool = False
 
     def scenario(self, source: ScenarioSource, point: Point | None = None) -> Scenario:

@@ -1,5 +1,5 @@
-"""Summary statistics used by the reports: one shifted geometric mean, whose shift is the
-run profile's ``sgm_shift``."""
+"""Summary statistics used by the reports: one shifted geometric mean, whose shift and
+failure charge are the run profile's ``sgm_shift`` and ``sgm_fail_time``."""
 
 from __future__ import annotations
 
@@ -9,12 +9,22 @@ import numpy as np
 
 
 @cache
+def _profile_run() -> dict:
+    from rmpbench.data import data_dir, read_toml
+
+    return read_toml(data_dir("solvers") / "run" / "default.toml")["run"]
+
+
 def profile_sgm_shift() -> float:
     """The shift [s] of every shifted geometric mean of times: ``sgm_shift`` of the run
     profile's [run] table (solvers/run/default.toml; a run's own is in its config.json)."""
-    from rmpbench.data import data_dir, read_toml
+    return float(_profile_run()["sgm_shift"])
 
-    return float(read_toml(data_dir("solvers") / "run" / "default.toml")["run"]["sgm_shift"])
+
+def profile_sgm_fail_time() -> float:
+    """The time [s] charged to what did not pass, in every shifted geometric mean:
+    ``sgm_fail_time`` of the run profile's [run] table."""
+    return float(_profile_run()["sgm_fail_time"])
 
 
 def shifted_geometric_mean(times, shift: float | None = None) -> float:

@@ -29,13 +29,13 @@ import numpy as np
 import pandas as pd
 
 from rmpbench.front import front_points
-from rmpbench.metrics import shifted_geometric_mean
+from rmpbench.metrics import profile_sgm_fail_time, profile_sgm_shift, shifted_geometric_mean
 from rmpbench.words import TIERS, CaseStatus, Clock, Family, Tier
 
-#: µs per step charged to a scenario that does not count.
-FAIL_US = 1e5
-#: Shift of the shifted geometric mean of the rankings [µs].
-SHIFT_US = 1.0
+#: µs per step charged to a scenario that does not count (the run profile's sgm_fail_time).
+FAIL_US = profile_sgm_fail_time() * 1e6
+#: Shift of the shifted geometric mean of the rankings [µs] (the run profile's sgm_shift).
+SHIFT_US = profile_sgm_shift() * 1e6
 #: Why a solver-internal time by a wrapper's clock is not ranked.
 _WRAPPER = "times by a wrapper's clock, not the solver's own"
 
