@@ -193,3 +193,33 @@ def test_the_abi_measurement_builds_and_times_the_null_solver(monkeypatch):
 def _committed_like() -> dict:
     """The committed reference bench (every section render_bench needs)."""
     return json.loads(BENCH.read_text())
+
+
+def test_the_start_up_table_has_a_row_per_solver_with_its_cold_wall_cpu_and_cached_seconds():
+    from rmpbench.report.bench import _bench_startup
+
+    run = {"process_s": 50.0, "import_s": 1.0, "first_solve_E47_s": 9.0}
+    jit = {
+        "solvers": ["E47", "daqp-compiled"],
+        "first_run": {
+            **run,
+            "first_track_s": {"E47": 30.0, "daqp-compiled": 12.5},
+            "first_track_cpu_s": {"E47": 29.0, "daqp-compiled": 11.25},
+        },
+        "cached_run": {
+            "process_s": 2.0,
+            "import_s": 0.9,
+            "first_solve_E47_s": 0.02,
+            "first_track_s": {"E47": 0.5, "daqp-compiled": 0.25},
+        },
+    }
+    rows = {line.split("|")[1].strip(): line for line in _bench_startup(jit) if "|" in line}
+    cells = [c.strip() for c in rows["first closed loop, daqp-compiled"].split("|")[2:5]]
+    assert cells == ["12.50", "11.2", "0.25"]
+    del jit["first_run"]["first_track_cpu_s"]  # a bench.json of before the CPU seconds
+    rows = {line.split("|")[1].strip(): line for line in _bench_startup(jit) if "|" in line}
+    assert [c.strip() for c in rows["first closed loop, E47"].split("|")[2:5]] == [
+        "30.00",
+        "–",
+        "0.50",
+    ]

@@ -147,7 +147,7 @@ def run_bench(*, quick: bool = False, progress=print) -> dict[str, Any]:
     result["scaling"] = bench_scaling(sizes, scaling_solvers, steps, budget=budget)
     result["scaling_exponents"] = fit_exponents(result["scaling"])
     progress("JIT start-up")
-    result["jit"] = bench_jit()
+    result["jit"] = bench_jit(compiled if not quick else ("E47", "daqp-compiled"))
     return result
 
 

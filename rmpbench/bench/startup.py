@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -12,27 +13,28 @@ from typing import Any
 from rmpbench.registry import available_solvers
 
 _JIT_SNIPPET = """
-import time
+import json, time
 t0 = time.perf_counter()
 import rmpbench
 from rmpbench.tracking import track
-t1 = time.perf_counter()
-out = [t1 - t0]
+out = {{"import_s": time.perf_counter() - t0, "first_track_s": {{}}, "first_track_cpu_s": {{}}}}
 for solver in {solvers!r}:
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     track("four_petals", solver, preset="high", max_steps=10)
-    out.append(time.perf_counter() - t)
+    out["first_track_s"][solver] = time.perf_counter() - t
+    out["first_track_cpu_s"][solver] = time.process_time() - c
 t = time.perf_counter()
 rmpbench.solve("E47", *[__import__("numpy").eye(6), [0.0] * 6, [[1.0] + [0.0] * 5], [0.1],
                [-1.0] * 6, [1.0] * 6])
-out.append(time.perf_counter() - t)
-print(*out)
+out["first_solve_E47_s"] = time.perf_counter() - t
+print(json.dumps(out))
 """
 
 
 def bench_jit(solvers=("E47", "daqp-compiled")) -> dict[str, Any]:
     """Start-up in fresh processes with an empty numba cache, then with it filled: import,
-    the first compiled closed loop of each solver, the first ``rmpbench.solve``."""
+    the first compiled closed loop of each solver in turn (wall and CPU seconds: the cold
+    compile of its loop, issue #27), the first ``rmpbench.solve``."""
     solvers = [s for s in solvers if s in available_solvers()]
     out: dict[str, Any] = {"solvers": solvers}
     with tempfile.TemporaryDirectory() as cache:
@@ -46,11 +48,6 @@ def bench_jit(solvers=("E47", "daqp-compiled")) -> dict[str, Any]:
                 capture_output=True,
                 text=True,
             )
-            values = [float(v) for v in res.stdout.split()]
-            out[label] = {
-                "process_s": time.perf_counter() - t0,
-                "import_s": values[0],
-                "first_track_s": dict(zip(solvers, values[1:-1], strict=True)),
-                "first_solve_E47_s": values[-1],
-            }
+            out[label] = {"process_s": time.perf_counter() - t0}
+            out[label].update(json.loads(res.stdout.strip().splitlines()[-1]))
     return out

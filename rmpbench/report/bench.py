@@ -406,22 +406,29 @@ def _bench_scaling(result: dict[str, Any]) -> list[str]:
 
 def _bench_startup(jit: dict[str, Any]) -> list[str]:
     """Start-up of a fresh process, from an empty numba cache and from a filled one."""
-    lines = ["## Start-up (fresh processes)\n", "| | process [s] | import [s] | "]
-    lines[1] += " | ".join(f"first track({s}) [s]" for s in jit["solvers"])
-    lines[1] += " | first solve(E47) [s] |"
-    lines.append("|---" * (4 + len(jit["solvers"])) + "|")
-    for label in ("first_run", "cached_run"):
-        d = jit[label]
-        cells = [f"{d['first_track_s'][s]:.2f}" for s in jit["solvers"]]
+    first, cached = jit["first_run"], jit["cached_run"]
+    cpu = first.get("first_track_cpu_s", {})  # older bench.json: wall seconds only
+    lines = [
+        "## Start-up (fresh processes)\n",
+        "| | empty cache [s] | its CPU [s] | filled cache [s] |",
+        "|---|---|---|---|",
+        f"| process | {first['process_s']:.2f} | | {cached['process_s']:.2f} |",
+        f"| import rmpbench | {first['import_s']:.2f} | | {cached['import_s']:.2f} |",
+    ]
+    for s in jit["solvers"]:
+        c = f"{cpu[s]:.1f}" if s in cpu else "–"
         lines.append(
-            f"| {label.replace('_', ' ')} | {d['process_s']:.2f} | {d['import_s']:.2f} | "
-            + " | ".join(cells)
-            + f" | {d['first_solve_E47_s']:.2f} |"
+            f"| first closed loop, {s} | {first['first_track_s'][s]:.2f} | {c} | "
+            f"{cached['first_track_s'][s]:.2f} |"
         )
     lines.append(
-        "\nThe first run compiles the kernels it calls and stores them in numba's cache; the "
-        "second process loads them (the batch too: it runs the cached serial pass on one "
-        "thread per chunk).\n"
+        f"| first solve(E47) | {first['first_solve_E47_s']:.2f} | | "
+        f"{cached['first_solve_E47_s']:.2f} |"
+    )
+    lines.append(
+        "\nThe first run compiles the kernels it calls and stores them in numba's cache, one "
+        "solver after the other (a solver's row is what its closed loop compiles beyond "
+        "the rows above it); the second process loads them.\n"
     )
     return lines
 
