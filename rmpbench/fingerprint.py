@@ -47,6 +47,8 @@ def _scenarios(config, sources: dict[str, ScenarioSource]) -> dict[str, Any]:
                     out[f"{head}: {key}"] = value
                 out[f"{head}: kappa"] = sc.kappa
                 out[f"{head}: nu"] = sc.nu
+                for key, value in sc.task.settings().items():  # the QP class (rmpbench.task)
+                    out[f"{head}: task {key}"] = value
     return out
 
 

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from rmpbench.compiled.bundles import LoopOutput, RobotBundle, SchemeBundle, step_qp
+from rmpbench.compiled.bundles import LoopOutput, RobotBundle, SchemeBundle, step_buffers
 from rmpbench.problem import QP
 from rmpbench.registry import solve_qp
 from rmpbench.scheme import build_step
@@ -39,27 +39,29 @@ def python_loop(
     """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called
     from Python each step. ``internal_s`` (N,) receives the solver's solve time [s] (NaN
     where it has none), ``clocks`` (if given) whose clock each was
-    (:class:`rmpbench.words.Clock`), ``dual_out`` (N, m) the equality multiplier ς of each
-    step's answer (NaN where the solver gives none), for the check after the loop
+    (:class:`rmpbench.words.Clock`), ``dual_out`` (N, m_eq) the equality multiplier ς of
+    each step's answer (NaN where the solver gives none; m_eq the QP's equality rows, 0 in
+    the cost form), for the check after the loop
     (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
     The loop acts on the solver's own verdict, as the compiled loop does. It stops before
     the first step that starts at or past ``deadline`` [ns of time.monotonic_ns; 0: none]
     (no step NOT_RUN). Returns (the first failure's message or ""; the steps run)."""
     N = r_d.shape[0] - 1
     n, m = robot.q0.shape[0], r_d.shape[1]
-    qp_arrays = step_qp(n, m)
+    m_eq = 0 if scheme.cost else m  # the QP's equality rows
+    qp_arrays, jac = step_buffers(n, m, m_eq)
     pos, work = np.zeros(m), np.zeros((n + 4, 6))
     out.theta[0] = robot.q0
     previous, message, start = None, "", time.perf_counter()
     for k in range(N + 1):
-        build_step(robot, scheme, out.theta[k], r_d[k], rdot_d[k], qp_arrays, pos, work)
+        build_step(robot, scheme, out.theta[k], r_d[k], rdot_d[k], qp_arrays, pos, work, jac)
         out.r_actual[k] = pos
         if k == N:
             break
         if deadline and k > 0 and time.monotonic_ns() >= deadline:
             return message, k
         if time_limit is not None and time.perf_counter() - start > time_limit:
-            _hold_still(robot, scheme, r_d, rdot_d, out, k, (qp_arrays, pos, work))
+            _hold_still(robot, scheme, r_d, rdot_d, out, k, (qp_arrays, pos, work, jac))
             message = f"time limit of {time_limit:g} s reached at step {k} of {N}"
             break
         qp = QP(*(a.copy() for a in qp_arrays))
@@ -72,7 +74,7 @@ def python_loop(
         out.iterations[k] = -1 if sol.iterations is None else sol.iterations
         if sol.solved and sol.x is not None:
             out.theta_dot[k] = sol.x
-            if sol.dual is not None and np.shape(sol.dual) == (m,):
+            if sol.dual is not None and np.shape(sol.dual) == (m_eq,):
                 dual_out[k] = sol.dual
             previous = sol
         else:
@@ -85,8 +87,8 @@ def python_loop(
 def _hold_still(robot, scheme, r_d, rdot_d, out, k: int, scratch) -> None:
     """Steps k.. of a loop stopped at its time limit: NOT_RUN, θ held at θ_k."""
     N = r_d.shape[0] - 1
-    qp_arrays, pos, work = scratch
+    qp_arrays, pos, work, jac = scratch
     out.status[k:] = Status.NOT_RUN
     out.theta[k + 1 :] = out.theta[k]
-    build_step(robot, scheme, out.theta[N], r_d[N], rdot_d[N], qp_arrays, pos, work)
+    build_step(robot, scheme, out.theta[N], r_d[N], rdot_d[N], qp_arrays, pos, work, jac)
     out.r_actual[k + 1 :] = pos

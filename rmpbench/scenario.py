@@ -33,6 +33,12 @@ A scenario file (scenarios/<name>.toml)::
     plane = "xy"           # xy | xz | yz
     tilt_deg = 0.0
 
+    # optional: the QP class of the task (rmpbench.task); default the equality form
+    # [task]
+    # form = "cost"        # equality | cost
+    # weight = 1.0         # W, a number or one per task axis
+    # damping = 1e-3       # H = JᵀWJ + damping·I (not lambda, the coefficient of eq. (4))
+
 A scenario may not have more control steps round(T/τ) than ``max_steps`` of
 solvers/run/scenario.toml (1 000 000 as shipped, 66 times the paper's 15 000; a closed loop
 holds every step's arrays in memory): a longer one is refused when it is loaded, naming T, τ
@@ -65,6 +71,7 @@ from rmpbench.paths import ClosedPath, make_path
 from rmpbench.robots.chain import Robot
 from rmpbench.robots.urdf_source import ATTACHED, attach_urdf, robot_from_urdf
 from rmpbench.scheme import remark1_nu
+from rmpbench.task import TaskForm, parse_task
 
 _SCENARIO_KEYS = {
     "description",
@@ -96,6 +103,8 @@ class Scenario:
         nu: ν of eq. (9) [1/s].
         source: the file it came from.
         max_steps: the most control steps round(T/τ) it may have (see the module docstring).
+        task: the QP class of the task ([task]: the equality form by default, or the cost
+            form with its weight W and damping; :mod:`rmpbench.task`).
     """
 
     name: str
@@ -109,6 +118,7 @@ class Scenario:
     kappa: float
     source: str
     max_steps: int = 1_000_000
+    task: TaskForm = TaskForm()
 
     @property
     def steps(self) -> int:
@@ -126,6 +136,7 @@ class Scenario:
             "nu": self.nu,
             "kappa": self.kappa,
             "steps": self.steps,
+            **self.task.settings(),
         }
 
 
@@ -312,7 +323,7 @@ def _robot(where: str, raw: dict, rob: dict) -> Robot:
 
 def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
     """Validate a parsed TOML document; errors name ``where``, the key and the problem."""
-    unknown = set(raw) - {"scenario", "robot", "path", ATTACHED}
+    unknown = set(raw) - {"scenario", "robot", "path", "task", ATTACHED}
     if unknown:
         raise ValueError(f"{where}: unknown table(s) {sorted(unknown)}")
     head = _table(where, raw, "scenario", _SCENARIO_KEYS)
@@ -352,6 +363,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
         kappa=kappa,
         source=where,
         max_steps=max_steps,
+        task=parse_task(where, raw.get("task"), robot.m),
     )
 
 

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from rmpbench.checks import checked_status
-from rmpbench.compiled.bundles import robot_bundle, scheme_bundle, step_qp
+from rmpbench.compiled.bundles import robot_bundle, scheme_bundle, step_buffers
 from rmpbench.compiled.ffi import CLOCK_ADDRESS
 from rmpbench.compiled.loop import solve_sequence
 from rmpbench.presets import load_preset
@@ -102,17 +102,18 @@ def subproblems(
     rb = scenario.robot
     t, r_d, rdot_d = reference_arrays(scenario, max_steps)
     n, m, N = rb.n, rb.m, t.shape[0] - 1
+    m_eq = scenario.task.equality_rows(m)  # the QP's equality rows: m, or 0 (cost form)
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
-    qp, pos, work = step_qp(n, m), np.zeros(m), np.zeros((n + 4, 6))
+    (qp, jac), pos, work = step_buffers(n, m, m_eq), np.zeros(m), np.zeros((n + 4, 6))
     theta = np.zeros((N + 1, n))
     theta[0] = rb.q0
     keep = np.arange(0, N, stride)
     out: dict[str, Any] = {f: np.zeros((keep.size, *getattr(qp, f).shape)) for f in _FIELDS}
-    out["x_ref"], out["dual_ref"] = np.zeros((keep.size, n)), np.zeros((keep.size, m))
+    out["x_ref"], out["dual_ref"] = np.zeros((keep.size, n)), np.zeros((keep.size, m_eq))
     out["active"] = np.zeros((keep.size, n), dtype=bool)
     j = 0
     for k in range(N):
-        build_step(robot, scheme, theta[k], r_d[k], rdot_d[k], qp, pos, work)
+        build_step(robot, scheme, theta[k], r_d[k], rdot_d[k], qp, pos, work, jac)
         try:
             ref = reference_qp(QP(*qp))
         except ReferenceFailure as exc:
@@ -300,9 +301,9 @@ def _along_compiled(entry, spec, arrays, warm, settings, deadline=0):
     m = arrays[3].shape[1]
     merged = dict(spec.settings_for(entry.name), **settings)
     H0 = arrays[0][0]
-    if not np.all(arrays[0] == H0):
-        raise ValueError("stream: the compiled tier needs the same H in every QP of the stream")
-    identity = bool(np.array_equal(H0, np.eye(n)))
+    # H = I in every QP: a state for H = I; else one made with the first QP's H, whose
+    # kernel reads each QP's H (the cost form's H changes from QP to QP)
+    identity = bool(np.all(arrays[0] == np.eye(n)))
     state = entry.state(n, m, merged, H=None if identity else H0, warm=warm)
     U = np.zeros((K, n + m))
     status = np.zeros(K, dtype=np.int64)

@@ -28,6 +28,7 @@ from rmpbench.presets import load_preset
 from rmpbench.pyloop import python_loop
 from rmpbench.registry import get_solver
 from rmpbench.scenario import Scenario, load_scenario
+from rmpbench.scheme import first_hessian
 from rmpbench.status import Status
 from rmpbench.verify import relabel_note, verify_steps
 from rmpbench.words import Clock, Tier
@@ -225,7 +226,7 @@ def _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop:
     ``loop``: warm, record_times, deadline [ns] or 0, and preset, settings, time_limit of
     the python-api loop; (its wall time [s], its message, the duals (python-api; else
     None: the compiled loop keeps no dual, the check fits it), the steps run)."""
-    N, m = r_d.shape[0] - 1, r_d.shape[1]
+    N, m = r_d.shape[0] - 1, scenario.task.equality_rows(r_d.shape[1])
     deadline = loop.pop("deadline")
     if tier == COMPILED:
         timing = (loop["record_times"], deadline)
@@ -308,10 +309,12 @@ def _run_compiled(
     steps run)."""
     record_times, deadline = timing
     rb = scenario.robot
-    state = entry.state(rb.n, rb.m, settings, warm=warm)
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
+    m_eq = scenario.task.equality_rows(rb.m)  # m, or 0 in the cost form
+    H = first_hessian(robot, scheme, r_d, rdot_d)  # None: H = I; else H changes per step
+    state = entry.state(rb.n, m_eq, settings, H=H, warm=warm)
     clock = CLOCK_ADDRESS if record_times else 0
-    work = loop_work(rb.n, rb.m)
+    work = loop_work(rb.n, rb.m, m_eq)
     start = time.perf_counter()
     ran = closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock, CLOCK_ADDRESS, deadline)
     total = time.perf_counter() - start

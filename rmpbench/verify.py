@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rmpbench.compiled.bundles import step_qp
+from rmpbench.compiled.bundles import step_buffers
 from rmpbench.scheme import build_step
 from rmpbench.status import Status
 
@@ -271,14 +271,14 @@ def _verdict(status, residuals, feasibility_tol, kkt_tol):
 
 @njit(cache=True)
 def _verify_steps(robot, scheme, theta, r_d, rdot_d, theta_dot, dual, use_dual, status,
-                  feasibility_tol, kkt_tol, residuals, qp, pos, fk, work):  # fmt: skip
+                  feasibility_tol, kkt_tol, residuals, qp, pos, fk, jac, work):  # fmt: skip
     N = status.shape[0]
     for k in range(N):
         for j in range(5):
             residuals[k, j] = np.nan
         if status[k] != _SOLVED:
             continue
-        build_step(robot, scheme, theta[k], r_d[k], rdot_d[k], qp, pos, fk)
+        build_step(robot, scheme, theta[k], r_d[k], rdot_d[k], qp, pos, fk, jac)
         answer_residuals(
             qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub, theta_dot[k], dual[k], use_dual,
             work, residuals[k],
@@ -306,21 +306,23 @@ def verify_steps(
         robot, scheme: the loop's RobotBundle and SchemeBundle.
         theta: θ_k [rad] (N+1, n); theta_dot: the answers θ̇_k [rad/s] (N, n).
         r_d, rdot_d: r_d(t_k) [m], ṙ_d(t_k) [m/s] (N+1, m).
-        dual: the solvers' ς_k (N, m), NaN where a step has none; None: fit every ς (the
-            compiled loop).
+        dual: the solvers' ς_k (N, m_eq), NaN where a step has none (m_eq: m, or 0 in the
+            cost form); None: fit every ς (the compiled loop).
 
     Returns:
         The residuals (N, 5), columns :data:`RESIDUALS`, NaN on steps not labelled solved.
     """
     N, n = theta_dot.shape
     m = r_d.shape[1]
+    m_eq = 0 if scheme.cost else m  # the QP's equality rows (none in the cost form)
     use_dual = dual is not None
-    duals = np.ascontiguousarray(dual, dtype=np.float64) if use_dual else np.full((N, m), np.nan)
+    duals = np.ascontiguousarray(dual, dtype=np.float64) if use_dual else np.full((N, m_eq), np.nan)
     residuals = np.empty((N, len(RESIDUALS)))
+    qp, jac = step_buffers(n, m, m_eq)
     _verify_steps(
         robot, scheme, theta, r_d, rdot_d, theta_dot, duals, use_dual, status,
-        float(feasibility_tol), float(kkt_tol), residuals, step_qp(n, m), np.zeros(m),
-        np.zeros((n + 4, 6)), residual_work(n, m),
+        float(feasibility_tol), float(kkt_tol), residuals, qp, np.zeros(m),
+        np.zeros((n + 4, 6)), jac, residual_work(n, m_eq),
     )  # fmt: skip
     return residuals
 

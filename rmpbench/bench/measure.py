@@ -143,7 +143,8 @@ def fixed_cost(scenario, repeats: int) -> dict[str, float]:
     args = (robot_bundle(rb), scheme_bundle(scenario), null_state(), r_d, rdot_d)
     times = []
     for _ in range(repeats + 1):
-        out, work = loop_output(N, rb.n, rb.m), loop_work(rb.n, rb.m)
+        m_eq = scenario.task.equality_rows(rb.m)
+        out, work = loop_output(N, rb.n, rb.m), loop_work(rb.n, rb.m, m_eq)
         t0 = time.perf_counter()
         closed_loop(*args, out, work, 0)
         times.append(time.perf_counter() - t0)

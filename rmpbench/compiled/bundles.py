@@ -1,7 +1,8 @@
 """Argument bundles of the compiled tier: named tuples that numba passes as one argument.
 
 - :class:`RobotBundle`: the chain and its limits (eqs. (7)-(8)) and θ(0);
-- :class:`SchemeBundle`: the scheme's coefficients λ, ν, κ and the control step τ;
+- :class:`SchemeBundle`: the scheme's coefficients λ, ν, κ, the control step τ and the
+  task's QP class (equality rows, or the cost form's weight W and damping);
 - :class:`StepQP`: the preallocated QP of one control step (paper eqs. (11)-(13)), in the
   field names of :class:`rmpbench.problem.QP`;
 - :class:`LoopOutput`: what a closed loop records per step.
@@ -42,12 +43,19 @@ class SchemeBundle(NamedTuple):
         nu: ν of eq. (9) [1/s].
         kappa: position feedback gain κ [1/s] (0 in the paper).
         tau: control step τ [s].
+        cost: the task as a weighted least-squares cost (m = 0 equality rows,
+            :mod:`rmpbench.task`), else as m equality rows (the paper's).
+        weight: W per task axis (m,) (cost form; ones otherwise).
+        damping: H = JᵀWJ + damping·I (cost form; 0 otherwise).
     """
 
     lam: float
     nu: float
     kappa: float
     tau: float
+    cost: bool
+    weight: np.ndarray
+    damping: float
 
 
 class StepQP(NamedTuple):
@@ -84,7 +92,10 @@ class LoopWork(NamedTuple):
 
     Attributes:
         qp: the step's QP; pos: f(θ_k) [m] (m,); fk: FK scratch (n + 4, 6).
-        U, U_good: the current and the last solved [x; ς] (n+m,).
+        jac: the task Jacobian (m, n): qp.J itself in the equality form, its own array in
+            the cost form (whose qp.J has no rows).
+        U, U_good: the current and the last solved [x; ς] (n + m_eq,), m_eq the QP's
+            equality rows (m, or 0 in the cost form).
         theta, r, rdot: θ_k, r_d(t_k), ṙ_d(t_k) copied in (cheaper than row views).
         timespec: (2,) int64 for the clock.
     """
@@ -92,6 +103,7 @@ class LoopWork(NamedTuple):
     qp: StepQP
     pos: np.ndarray
     fk: np.ndarray
+    jac: np.ndarray
     U: np.ndarray
     U_good: np.ndarray
     theta: np.ndarray
@@ -100,14 +112,17 @@ class LoopWork(NamedTuple):
     timespec: np.ndarray
 
 
-def loop_work(n: int, m: int) -> LoopWork:
-    """Zeroed scratch for a closed loop of n joints and m task rows."""
+def loop_work(n: int, m: int, m_eq: int | None = None) -> LoopWork:
+    """Zeroed scratch for a closed loop of n joints, m task rows and m_eq equality rows
+    (None: m, the equality form; 0: the cost form)."""
+    qp, jac = step_buffers(n, m, m if m_eq is None else m_eq)
     return LoopWork(
-        qp=step_qp(n, m),
+        qp=qp,
         pos=np.zeros(m),
         fk=np.zeros((n + 4, 6)),
-        U=np.zeros(n + m),
-        U_good=np.zeros(n + m),
+        jac=jac,
+        U=np.zeros(n + qp.J.shape[0]),
+        U_good=np.zeros(n + qp.J.shape[0]),
         theta=np.zeros(n),
         r=np.zeros(m),
         rdot=np.zeros(m),
@@ -128,17 +143,31 @@ def robot_bundle(robot) -> RobotBundle:
 
 
 def scheme_bundle(scenario) -> SchemeBundle:
-    """The bundle of a :class:`rmpbench.scenario.Scenario`'s coefficients."""
+    """The bundle of a :class:`rmpbench.scenario.Scenario`'s coefficients and task form."""
+    task = scenario.task
     return SchemeBundle(
         lam=float(scenario.lam),
         nu=float(scenario.nu),
         kappa=float(scenario.kappa),
         tau=float(scenario.tau),
+        cost=bool(task.cost),
+        weight=task.weights(scenario.robot.m),
+        damping=float(task.damping),
     )
 
 
+def step_buffers(n: int, m: int, m_eq: int) -> tuple[StepQP, np.ndarray]:
+    """A zeroed StepQP of m_eq equality rows and the task Jacobian (m, n) that
+    :func:`rmpbench.scheme.build_step` writes: the StepQP's J itself when m_eq = m (the
+    equality form), its own array when m_eq = 0 (the cost form)."""
+    if m_eq not in (0, m):
+        raise ValueError(f"m_eq: must be 0 (cost form) or m = {m} (equality form), got {m_eq}")
+    qp = step_qp(n, m_eq)
+    return qp, qp.J if m_eq == m else np.zeros((m, n))
+
+
 def step_qp(n: int, m: int) -> StepQP:
-    """A zeroed StepQP for n joints and m task rows, with H = I (eq. (11))."""
+    """A zeroed StepQP for n joints and m equality rows, with H = I (eq. (11))."""
     return StepQP(
         H=np.eye(n),
         c=np.zeros(n),

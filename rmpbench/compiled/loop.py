@@ -37,13 +37,14 @@ def past_deadline(k: int, budget_clock: int, deadline: int, timespec: np.ndarray
 def _closed_loop(kernel):
     def body(state, robot, scheme, r_d, rdot_d, out, work, clock, budget_clock, deadline):
         n = robot.q0.shape[0]
-        m = r_d.shape[1]
+        m = r_d.shape[1]  # the task's axes
+        m_eq = work.qp.J.shape[0]  # the QP's equality rows: m, or 0 in the cost form
         N = r_d.shape[0] - 1
         qp = work.qp
         th = work.theta
         U = work.U
         U_good = work.U_good
-        for i in range(n + m):
+        for i in range(n + m_eq):
             U[i] = 0.0
             U_good[i] = 0.0
         for i in range(n):
@@ -54,7 +55,7 @@ def _closed_loop(kernel):
             for r in range(m):
                 work.r[r] = r_d[k, r]
                 work.rdot[r] = rdot_d[k, r]
-            build_step(robot, scheme, th, work.r, work.rdot, qp, work.pos, work.fk)
+            build_step(robot, scheme, th, work.r, work.rdot, qp, work.pos, work.fk, work.jac)
             for r in range(m):
                 out.r_actual[k, r] = work.pos[r]
             if k == N or past_deadline(k, budget_clock, deadline, work.timespec):
@@ -66,7 +67,7 @@ def _closed_loop(kernel):
             out.status[k] = status
             out.iterations[k] = iterations
             solved = status == _SOLVED
-            for i in range(n + m):
+            for i in range(n + m_eq):
                 if solved:
                     U_good[i] = U[i]
                 else:
@@ -113,8 +114,9 @@ _solve_sequence_for = with_kernel(_solve_sequence)
 def _closed_loop_cached(
     robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock, deadline
 ):
-    """Track r_d in closed loop: per step FK, Jacobian, the QP (eqs. (9)-(13)), the solve and
-    the Euler step θ_{k+1} = θ_k + τθ̇_k, all compiled, with no Python per step.
+    """Track r_d in closed loop: per step FK, Jacobian, the QP (eqs. (9)-(13), or the cost
+    form of :mod:`rmpbench.task`), the solve and the Euler step θ_{k+1} = θ_k + τθ̇_k, all
+    compiled, with no Python per step.
 
     Each step warm-starts from the previous step's answer U. A step that is not solved
     holds still (θ̇ = 0) and the next one starts again from the last solved U.

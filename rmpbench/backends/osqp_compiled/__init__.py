@@ -16,7 +16,8 @@ C functions used (OSQP 1.0 API, ``osqp_api_functions.h``):
   ``osqp_setup``, ``osqp_cleanup`` (run by ``weakref.finalize`` when the state's memory is
   collected), ``osqp_version`` and ``osqp_get_dimensions`` (checks);
 - per solve (compiled): ``osqp_update_data_vec`` (q, l, u), ``osqp_update_data_mat`` (the
-  values of A, only when J changed; P is never updated: the state is for one H),
+  values of A when J changed, and of P when H changed: a state made with a dense H takes
+  each QP's H, as the cost form's changes every step),
   ``osqp_warm_start`` or ``osqp_cold_start``, ``osqp_solve``; the answer and the info are
   read from the solver's own ``OSQPSolution`` and ``OSQPInfo`` at pinned offsets.
 
@@ -89,7 +90,8 @@ def osqp_state(
     H: np.ndarray | None = None,
     warm: bool = True,
 ) -> OsqpState:
-    """Set OSQP up for n variables, m equality rows and the fixed H (None: I).
+    """Set OSQP up for n variables, m equality rows and H (None: I, never updated; else
+    a dense P, updated whenever a QP's H differs).
 
     Raises:
         Unavailable: the library cannot be loaded.

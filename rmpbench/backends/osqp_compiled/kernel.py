@@ -1,7 +1,7 @@
 """The kernel of osqp-compiled: one solve through OSQP's C API from compiled code.
 
-Per solve: ``osqp_update_data_vec`` (q, l, u), ``osqp_update_data_mat`` (the values of A,
-only when J changed; P is never updated: the state is for one H), ``osqp_warm_start`` or
+Per solve: ``osqp_update_data_vec`` (q, l, u), ``osqp_update_data_mat`` (the values of A
+when J changed, and of P when H changed, for a state made with a dense H), ``osqp_warm_start`` or
 ``osqp_cold_start``, ``osqp_solve``; the answer and the info are read from the solver's own
 ``OSQPSolution`` and ``OSQPInfo`` at the pinned offsets. The kernel is registered for
 :class:`~rmpbench.backends.osqp_compiled.state.OsqpState` when this module is imported.
@@ -78,11 +78,35 @@ def _send_vectors(state, qp, n, m):
 
 
 @njit(inline="always")
+def _take_h(state, qp, n):
+    """For a state with a dense P (not h_identity): qp.H into state.H and its upper
+    triangle, column by column, into state.Px when it differs from the H last sent;
+    whether it did (P is then sent: the cost form's H changes every step)."""
+    if state.h_identity:
+        return False
+    H, Px = state.H, state.Px
+    changed = False
+    k = 0
+    for j in range(n):
+        for i in range(j + 1):
+            v = qp.H[i, j]
+            if Px[k] != v:
+                Px[k] = v
+                changed = True
+            k += 1
+        for i in range(n):
+            H[i, j] = qp.H[i, j]
+    return changed
+
+
+@njit(inline="always")
 def _send_matrix(state, qp, n, m):
-    """A's values column by column, [J[:, j]; 1], into state.Ax, sent by osqp_update_data_mat
-    when they changed (or the state is dirty); its return code (0 when nothing was sent)."""
+    """A's values column by column, [J[:, j]; 1], into state.Ax, and P's (the upper triangle
+    of H, for a state with a dense P), sent by osqp_update_data_mat when they changed (or
+    the state is dirty); its return code (0 when nothing was sent)."""
     Ax = state.Ax
-    changed = state.dirty[0] != 0
+    dirty = state.dirty[0] != 0
+    changed = dirty
     k = 0
     for j in range(n):
         for r in range(m):
@@ -93,12 +117,13 @@ def _send_matrix(state, qp, n, m):
             k += 1
         Ax[k] = 1.0
         k += 1
-    if not changed:
+    p_changed = _take_h(state, qp, n) or (dirty and not state.h_identity)
+    if not (changed or p_changed):
         return np.int32(0)
     state.dirty[0] = 1
-    rc = _update_mat(
-        state.f_update_mat, (state.solver, 0, 0, np.int32(0), Ax.ctypes.data, 0, np.int32(k))
-    )
+    Px, nP = (state.Px.ctypes.data, np.int32(state.Px.shape[0])) if p_changed else (0, np.int32(0))
+    Ax_p, nA = (Ax.ctypes.data, np.int32(k)) if changed else (0, np.int32(0))
+    rc = _update_mat(state.f_update_mat, (state.solver, Px, 0, nP, Ax_p, 0, nA))
     if rc == 0:
         state.dirty[0] = 0
     return rc

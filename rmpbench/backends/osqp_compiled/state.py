@@ -111,7 +111,9 @@ class OsqpState(NamedTuple):
         a_status_val, a_iter, a_prim_res, a_solve_time, a_polish_time: addresses of those
             OSQPInfo fields; sol_x, sol_y: addresses of the solution arrays (n,), (m+n,).
         warm: start from U (else cold every solve); h_identity: P = I.
-        H: the fixed H (n, n) (I when h_identity), for the warm start's bound multipliers.
+        H: the H last sent (n, n) (I when h_identity), for the warm start's bound
+            multipliers; Px: its upper triangle as P's values (n(n+1)/2,; empty when
+            h_identity), sent by osqp_update_data_mat when a QP's H differs.
         q (n,), lo, up (m+n,): q, l and u, the vectors sent by osqp_update_data_vec.
         Ax: the values of A = [J; I] as OSQP holds them (n(m+1),).
         x0 (n,), y0 (m+n,): the warm start sent by osqp_warm_start.
@@ -138,6 +140,7 @@ class OsqpState(NamedTuple):
     warm: bool
     h_identity: bool
     H: np.ndarray
+    Px: np.ndarray
     q: np.ndarray
     lo: np.ndarray
     up: np.ndarray
@@ -285,6 +288,7 @@ def _state(
         warm=bool(warm),
         h_identity=H is None,
         H=np.eye(n) if H is None else H.copy(),
+        Px=np.zeros(0) if H is None else p_pattern(n, H)[2].copy(),
         q=np.zeros(n),
         lo=np.zeros(m + n),
         up=np.zeros(m + n),
