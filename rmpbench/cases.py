@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from rmpbench.errors import NotApplicable
 from rmpbench.grid import Point
 from rmpbench.metrics import percentiles, shifted_geometric_mean
 from rmpbench.naming import KEY_SEPARATOR, key_part
@@ -177,6 +178,12 @@ class Case:
         return out
 
 
+def _xval_status(status: np.ndarray) -> CaseStatus:
+    """A pass's case status: n/a when the solver said it does not apply, else ok."""
+    n_a = np.any(status == Status.NOT_APPLICABLE)
+    return CaseStatus.NOT_APPLICABLE if n_a else CaseStatus.OK
+
+
 def _point_parts(point: Point) -> list[str]:
     """A point's parts of a key: ``NAME=value``, the value written with key_part (a
     number's text is unchanged by it)."""
@@ -200,7 +207,10 @@ def steps_file(case: Case) -> str:
 
 
 def case_status(status: np.ndarray) -> CaseStatus:
-    """A closed loop's case status from its per-step Status values."""
+    """A closed loop's case status from its per-step Status values (n/a when the solver
+    said it does not apply)."""
+    if np.any(status == Status.NOT_APPLICABLE):
+        return CaseStatus.NOT_APPLICABLE
     if np.any(status == Status.NOT_RUN):
         return CaseStatus.TIME_LIMIT
     if np.any(status != Status.SOLVED):
@@ -345,7 +355,7 @@ def run_xval(s: CaseSettings, case: Case, source: ScenarioSource, stream_result:
     charged = np.where(along.passed, along.time_s, s.sgm_fail_time)
     internal = np.where(along.passed, along.internal_s, s.sgm_fail_time)
     row = {
-        "status": CaseStatus.OK,
+        "status": _xval_status(along.status),
         "tier": along.tier,
         **along.summary(),  # errors over every answer with an x; answers_missing apart
         "stream_problems": len(stream),
@@ -379,6 +389,8 @@ def run_case(s: CaseSettings, case: Case, source: ScenarioSource, stream: Any = 
     start = time.perf_counter()
     try:
         out = RUNNERS[case.kind](s, case, source, stream)
+    except NotApplicable as exc:  # the solver does not apply to the scenario's QPs
+        out = {"row": {"status": CaseStatus.NOT_APPLICABLE, "message": f"n/a: {exc}"}, "files": {}}
     except Exception as exc:
         out = {
             "row": {
@@ -410,6 +422,8 @@ def jit_warm_up(scenario: Scenario, solver: str, preset: str) -> dict[str, Any]:
         compile_loops(scenario, solver, preset, Tier.COMPILED)
         compile_loops(scenario, solver, preset, Tier.PYTHON_API)
         solve_along(subproblems(scenario, max_steps=WARM_STEPS), solver, preset, warm=True)
+    except NotApplicable as exc:
+        row = {"status": CaseStatus.NOT_APPLICABLE, "message": f"n/a: {exc}"}
     except Exception as exc:
         row = {"status": CaseStatus.ERROR, "message": f"{type(exc).__name__}: {exc}"}
     row.update(kind="warmup", scenario=scenario.name, solver=solver, tier="", repeat=0)

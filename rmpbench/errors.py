@@ -19,3 +19,8 @@ class ConfigError(RmpbenchError, ValueError):
 
 class SolverNotFound(RmpbenchError, ValueError):
     """A solver name that is not registered here (the message lists the valid names)."""
+
+
+class NotApplicable(RmpbenchError, ValueError):
+    """A solver that does not apply to the problem (a structured method on a dense H): the
+    case is "n/a", never a failure; the message says why."""

@@ -57,7 +57,7 @@ A scenario's name is its file's stem; it must pass :func:`rmpbench.naming.check_
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -118,7 +118,7 @@ class Scenario:
     kappa: float
     source: str
     max_steps: int = 1_000_000
-    task: TaskForm = TaskForm()
+    task: TaskForm = field(default_factory=TaskForm)
 
     @property
     def steps(self) -> int:

@@ -120,7 +120,7 @@ def parse_task(where: str, table: Any, m: int) -> TaskForm:
     if form == EQUALITY:
         extra = sorted(set(table) & {"weight", "damping"})
         if extra:
-            raise ConfigError(f"{where}: [task] {extra} apply to form = \"cost\" only")
+            raise ConfigError(f'{where}: [task] {extra} apply to form = "cost" only')
         return TaskForm()
     weight = _weight(where, table.get("weight", 1.0), m)
     damping = _number(where, "damping", table.get("damping", 1e-3))

@@ -14,6 +14,9 @@
  * with x in R^n (joint velocities [rad/s]), J an m-by-n matrix (m <= n), H symmetric
  * positive definite (the identity in the RMP scheme; other test families use a diagonal or
  * a dense H). Matrices are row-major (C order) arrays of doubles: H[i*n + j], J[r*n + j].
+ * m may be 0 (the differential-IK "cost form": H = J'WJ + damping I, no equality rows), and
+ * H may then differ from one call to the next: a workspace that keeps a factor of H must
+ * check H at every call.
  *
  * THE FUNCTIONS, with PREFIX a C identifier of the author's choice (e.g. mysolver_setup):
  *

@@ -21,7 +21,12 @@ The kernel contract:
 - ``state.info`` (float64, length ≥ 2) receives the solver's own residual in info[0] and its
   own solve time [s] in info[1] (NaN where it has none);
 - it allocates nothing: everything it needs lives in ``state``;
-- it answers FAILED, touching nothing, for a problem of another size than its state's.
+- it answers FAILED, touching nothing, for a problem of another size than its state's;
+- a state made with an H (not None) reads each QP's H: the H it was made with is the
+  first QP's, and the QPs of one loop or stream may differ in H (the cost form of
+  :mod:`rmpbench.task`, H = JᵀWJ + damping·I, changes every step); a kernel that cannot
+  take a new H answers NOT_APPLICABLE, touching nothing, rather than solve another QP;
+- m may be 0 (the cost form: J of shape (0, n), rdot and the dual part of U empty).
 
 A numba kernel from outside rmpbench (family ``numba-plugin``) enters the compiled tier in
 the same form as the built-in ones, from a plug-in package (an entry point of the group

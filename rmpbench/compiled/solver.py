@@ -26,7 +26,8 @@ from rmpbench.settings import SettingSpec, check_settings
 from rmpbench.status import Status
 from rmpbench.words import Clock
 
-#: make_state(n, m, settings, H, warm) -> a registered state; H None means H = I.
+#: make_state(n, m, settings, H, warm) -> a registered state; H None means H = I, an H
+#: the first QP's (each QP's H is read by the kernel; see rmpbench.compiled.kernels).
 StateFactory = Callable[..., Any]
 
 
@@ -63,7 +64,8 @@ class CompiledSolver:
         self._states: dict[tuple, Any] = {}
 
     def state(self, n: int, m: int, settings: dict[str, Any], *, H=None, warm: bool = True):
-        """A state for problems with n variables and m equality rows (H None: H = I)."""
+        """A state for problems with n variables and m equality rows (m may be 0); H None:
+        H = I in every QP, else the first QP's H (the kernel reads each QP's H)."""
         check_settings(self.name, self.spec, settings)
         return self.make_state(n, m, settings, H=H, warm=warm)
 

@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from rmpbench.compiled.kernels import INFO_SIZE
-from rmpbench.errors import RmpbenchError
+from rmpbench.errors import NotApplicable
 from rmpbench.settings import SettingSpec
 
 NAME = "dual-newton"
@@ -66,10 +66,6 @@ N_COUNTS = 7
 #: Slots of ``state.info`` beyond the contract's residual [0] and solve time [1].
 INFO_LINE_SEARCHES = 2
 INFO_REGULARIZED = 3
-
-
-class NotApplicable(RmpbenchError, ValueError):
-    """dual-newton does not apply to the problem (its H is not diagonal)."""
 
 
 class DualNewtonState(NamedTuple):
