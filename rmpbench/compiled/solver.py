@@ -70,9 +70,10 @@ class CompiledSolver:
         return self.make_state(n, m, settings, H=H, warm=warm)
 
     def _state_for(self, qp: QP, settings: dict[str, Any], warm: bool):
+        # one state for H = I and one for any other H (a state made with an H reads each
+        # QP's: the cost form's H changes at every step)
         identity = bool(np.array_equal(qp.H, np.eye(qp.n)))
-        key = (qp.n, qp.m, repr(sorted(settings.items())), None if identity else qp.H.tobytes())
-        key = (*key, warm)
+        key = (qp.n, qp.m, repr(sorted(settings.items())), identity, warm)
         if key not in self._states:
             if len(self._states) >= 4:  # a few sizes and modes at a time, not a leak
                 self._states.pop(next(iter(self._states)))
