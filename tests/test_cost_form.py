@@ -29,19 +29,33 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
 TASK = '[task]\nform = "cost"\nweight = {weight}\ndamping = {damping}\n\n'
 
 
-def _cost_file(tmp_path, weight="1.0", damping="1e-2", base="four_petals_fast") -> Path:
-    """The catalogue scenario ``base`` with a [task] table of the cost form."""
-    text = (data_dir("scenarios") / f"{base}.toml").read_text()
-    path = tmp_path / f"{base}_cost.toml"
-    path.write_text(text.replace("[path]", TASK.format(weight=weight, damping=damping) + "[path]"))
+#: Velocity limits [rad/s] that the cost form's answers reach on the first steps (at 1.5 no
+#: bound is active there): joints 1 and 3 at ±0.015.
+SLOW = (
+    "qd_max = [0.015, 1.5, 0.015, 1.5, 1.5, 1.5]\n"
+    "qd_min = [-0.015, -1.5, -0.015, -1.5, -1.5, -1.5]\n"
+)
+
+
+def _cost_file(tmp_path, weight="1.0", damping="1e-2", *, slow=False) -> Path:
+    """The fast four-petal scenario with a [task] table of the cost form (``slow``: with the
+    velocity limits :data:`SLOW`)."""
+    text = (data_dir("scenarios") / "four_petals_fast.toml").read_text()
+    text = text.replace("[path]", TASK.format(weight=weight, damping=damping) + "[path]")
+    if slow:
+        text = text.replace("\n\n[task]", "\n" + SLOW + "\n[task]")
+    path = tmp_path / "four_petals_fast_cost.toml"
+    path.write_text(text)
     return path
 
 
 @pytest.fixture(scope="module")
 def cost_stream(tmp_path_factory):
-    """The first STEPS QPs of the fast four-petal path in the cost form, with an independent
+    """The first STEPS QPs of the fast four-petal path in the cost form (joints 1 and 3 at
+    their velocity limits on part of them), with an independent
     optimum of each: qpsolvers' quadprog on (H, c, lb, ub) with no equality rows."""
-    sc = load_scenario(_cost_file(tmp_path_factory.mktemp("cost")))
+    sc = load_scenario(_cost_file(tmp_path_factory.mktemp("cost"), slow=True))
+    assert sc.robot.qd_max[0] == 0.015
     stream = subproblems(sc, max_steps=STEPS)
     x_qp = np.array([_quadprog(stream.qp(k)) for k in range(len(stream))])
     return sc, stream, x_qp
@@ -140,7 +154,7 @@ def test_reference_satisfies_the_kkt_conditions_without_equality_rows(cost_strea
         assert np.all(g[at_lo] >= -1e-10 * scale) and np.all(g[at_hi] <= 1e-10 * scale)
         worst = max(worst, float(np.max(np.abs(x - x_qp[k]))))
     assert worst <= 1e-9
-    assert stream.active_fraction > 0  # the path reaches joint 3's velocity limit
+    assert stream.active_fraction > 0.1  # joints 1 and 3 reach their velocity limits
 
 
 #: The kernels and the python-api solvers checked against the independent optimum, with
@@ -170,11 +184,56 @@ def test_solvers_agree_with_quadprog_on_cost_form_qps(cost_stream, name):
 @pytest.mark.parametrize("name", PLPE)
 def test_plpe_methods_without_equality_rows_reach_the_optimum(cost_stream, name):
     """The six methods' LVI with no equality rows (M = H, Ω the bounds) at a tight tol, in
-    the compiled tier, against quadprog."""
+    the compiled tier, against quadprog, on every 4th QP. The cap is high: M3's step
+    ρ = ‖e‖²/vᵀ(I+M⁻¹)v shrinks with H's smallest eigenvalue (the damping, 1e-2), and it
+    takes up to some 1.7 million iterations where bounds become active."""
     _, stream, x_qp = cost_stream
-    along = solve_along(stream, name, "high", warm=True, tol=1e-9, max_iter=100000)
-    assert np.all(along.status == Status.SOLVED), along.message
-    assert float(np.max(np.abs(along.x - x_qp))) <= 1e-6
+    sel = slice(None, None, 4)
+    along = solve_along(stream, name, "high", warm=True, tol=1e-9, max_iter=3_000_000, sel=sel)
+    solved = along.status == Status.SOLVED
+    assert float(np.max(np.abs(along.x[solved] - x_qp[sel][solved]))) <= 1e-6
+    if name != "M6":
+        assert solved.all(), along.message
+        return
+    # M6 breaks down (test_m6_breaks_down_where_the_papers_iteration_does): FAILED, never
+    # a wrong answer; it solves the first QPs
+    assert solved[:5].all() and np.all(along.status[~solved] == Status.FAILED)
+
+
+def _m6_numpy(H, c, lb, ub, U, tol=1e-9, cap=10_000):
+    """The paper's M6 (27) for M = H, q = c, Ω = [lb, ub] in numpy: U ← U − ρ(I + M⁻¹)e,
+    ρ = ‖e‖²/(eᵀMe + ‖Mᵀe‖²), e = U − P_Ω(U − (MU + q)); (U, iterations, why it stopped)."""
+    Minv = np.linalg.inv(H)
+    with np.errstate(all="ignore"):
+        for it in range(cap):
+            e = U - np.clip(U - (H @ U + c), lb, ub)
+            ee = e @ e
+            if np.sqrt(ee) <= tol:
+                return U, it, "converged"
+            U = U - ee / (e @ H @ e + np.sum((H.T @ e) ** 2)) * (e + Minv @ e)
+            if not np.all(np.isfinite(U)):
+                return U, it, "breakdown"
+    return U, cap, "cap"
+
+
+def test_m6_breaks_down_where_the_papers_iteration_does(cost_stream):
+    """On cost-form QP 20 (H's eigenvalues 1e-2 to 0.6; joint 3's bounds ±0.015 rad/s,
+    x₃* = −0.0142) the literal M6 step overshoots until it is not finite: rmpbench's M6
+    answers FAILED after as many iterations as the numpy iteration takes to break down,
+    cold; on QP 8 both converge to x*."""
+    _, stream, x_qp = cost_stream
+    assert np.max(np.abs(x_qp[8])) > 1e-3
+    for k, why in ((8, "converged"), (20, "breakdown")):
+        qp = stream.qp(k)
+        U, iterations, stopped = _m6_numpy(qp.H, qp.c, qp.lb, qp.ub, np.zeros(qp.n))
+        assert stopped == why, (k, stopped)
+        along = solve_along(stream, "M6", "high", warm=False, tol=1e-9, sel=slice(k, k + 1))
+        if why == "breakdown":
+            assert along.status[0] == Status.FAILED and along.iterations[0] == iterations
+        else:
+            assert along.status[0] == Status.SOLVED
+            assert np.max(np.abs(along.x[0] - x_qp[k])) <= 1e-6
+            assert np.max(np.abs(U - x_qp[k])) <= 1e-6
 
 
 def test_closed_loop_tracks_with_an_error_by_design(cost_stream):

@@ -121,7 +121,9 @@ class QpsolversBackend:
     def solve(self, qp: QP, settings: dict[str, Any], warm_start: Any = None) -> Solution:
         """Solve ``qp``; ``warm_start`` (a Solution or an (n,) x) becomes qpsolvers' initvals."""
         initvals = primal_start(qp, warm_start)
-        problem = qpsolvers.Problem(qp.H, qp.c, None, None, qp.J, qp.rdot, qp.lb, qp.ub)
+        # no equality rows (the cost form): A = b = None, as qpsolvers has it
+        A, b = (qp.J, qp.rdot) if qp.m else (None, None)
+        problem = qpsolvers.Problem(qp.H, qp.c, None, None, A, b, qp.lb, qp.ub)
         start = time.perf_counter()
         try:
             with warnings.catch_warnings(record=True) as caught:
