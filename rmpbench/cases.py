@@ -235,6 +235,7 @@ def run_stream(s: CaseSettings, case: Case, source: ScenarioSource, _: Any = Non
         "seconds": time.perf_counter() - start,
         "steps": sc.steps,
         "tau": sc.tau,
+        "form": sc.task.form,  # the QP class (rmpbench.task): the verdict is given per class
     }
     return {"row": row, "files": {stream_file(case): arrays}}
 

@@ -252,13 +252,13 @@ def xval_table(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def stream_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Per scenario: how many subproblems, and on what share a bound is active at x*."""
+    """Per scenario: how many subproblems, on what share a bound is active at x*, and the
+    QP class of its task ("equality" or "cost", rmpbench.task; NaN in runs before it)."""
     st = _kind(df, "stream")
     if st.empty:
         return pd.DataFrame()
-    return st.reindex(
-        columns=["scenario", "status", "problems", "active_fraction", "message", "host"]
-    ).reset_index(drop=True)
+    columns = ["scenario", "status", "problems", "active_fraction", "message", "host", "form"]
+    return st.reindex(columns=columns).reset_index(drop=True)
 
 
 def paper_comparison(df: pd.DataFrame, point: str = "") -> dict[str, pd.DataFrame]:

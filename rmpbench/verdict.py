@@ -30,6 +30,7 @@ import pandas as pd
 
 from rmpbench.front import front_points
 from rmpbench.metrics import shifted_geometric_mean
+from rmpbench.task import EQUALITY
 from rmpbench.words import TIERS, CaseStatus, Clock, Family, Tier
 
 #: µs per step charged to a scenario that does not count.
@@ -265,6 +266,10 @@ class Verdict:
     front_scenarios: tuple[str, ...]
     families: dict[str, str] = field(default_factory=dict)
     sampled: dict[tuple[str, str, str], str] = field(default_factory=dict)
+    # a run with scenarios of both QP classes (rmpbench.task): form → tier → its verdict
+    # over that class's scenarios, and form → those scenarios; empty with one class
+    classes: dict[str, dict[str, TierVerdict]] = field(default_factory=dict)
+    class_scenarios: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     @property
     def rankings(self) -> dict[str, pd.DataFrame]:
@@ -314,16 +319,41 @@ def verdict(results) -> Verdict:
         scenarios = list(dict.fromkeys(timing["scenario"]))
     loop_solvers = {Tier.PYTHON_API: list(run_set.get("loop_solvers", []))}
     families = families_of(results["cases"])
-    tiers = {}
-    for tier in TIERS:
-        r = ranking(timing, tracking, xval, tier, acc, scenarios, loop_solvers.get(tier))
-        if not r.empty:
-            tiers[tier] = tier_verdict(tier, r, families)
+    tables = (timing, tracking, xval)
+    tiers = _tier_verdicts(tables, acc, scenarios, loop_solvers, families)
+    by_form = classes_of(results["streams"], scenarios)
+    classes = {}
+    if len(by_form) > 1:  # the verdict of each QP class over its own scenarios
+        classes = {form: _tier_verdicts(tables, acc, list(names), loop_solvers, families)
+                   for form, names in by_form.items()}  # fmt: skip
     where = _front_scenarios(results)
     front = front_points(on_host(results["timing"], host), on_host(results["tracking"], host),
                          on_host(results["xval"], host), where)  # fmt: skip
     return Verdict(acc, host, hosts, tuple(scenarios), tiers, front, tuple(where), families,
-                   _sampled(timing))  # fmt: skip
+                   _sampled(timing), classes, by_form if classes else {})  # fmt: skip
+
+
+def _tier_verdicts(tables, acc, scenarios, loop_solvers, families) -> dict[str, TierVerdict]:
+    """tier → its verdict over ``scenarios`` (``tables``: timing, tracking, xval)."""
+    out = {}
+    for tier in TIERS:
+        r = ranking(*tables, tier, acc, scenarios, loop_solvers.get(tier))
+        if not r.empty:
+            out[tier] = tier_verdict(tier, r, families)
+    return out
+
+
+def classes_of(streams: pd.DataFrame, scenarios: list[str]) -> dict[str, tuple[str, ...]]:
+    """QP class ("equality", "cost": rmpbench.task) → the run's scenarios of that class, in
+    the run's order, from the stream table's ``form`` (equality where it has none: a run
+    from before the cost form)."""
+    form = {}
+    if not streams.empty and "form" in streams:
+        form = {r.scenario: r.form for r in streams.itertuples() if isinstance(r.form, str)}
+    out: dict[str, list[str]] = {}
+    for sc in scenarios:
+        out.setdefault(form.get(sc, EQUALITY), []).append(sc)
+    return {k: tuple(v) for k, v in sorted(out.items(), key=lambda kv: kv[0] != EQUALITY)}
 
 
 def _front_scenarios(results) -> list[str]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from rmpbench.compiled.bundles import robot_bundle, scheme_bundle, step_buffers
@@ -15,11 +16,13 @@ from rmpbench.presets import load_preset
 from rmpbench.problem import QP
 from rmpbench.reference import reference_qp
 from rmpbench.registry import available_solvers, get_solver
+from rmpbench.report.overview import sentences
 from rmpbench.scenario import load_scenario
 from rmpbench.scheme import build_step
 from rmpbench.status import Status
 from rmpbench.stream import solve_along, subproblems
 from rmpbench.tracking import reference_arrays, track
+from rmpbench.verdict import verdict
 
 qpsolvers = pytest.importorskip("qpsolvers")
 
@@ -279,3 +282,49 @@ def test_reference_of_a_qp_without_rows_has_an_empty_dual():
     ref = reference_qp(qp)
     np.testing.assert_allclose(ref.x, [1.0, -1.0, -0.5], atol=1e-12)
     assert ref.dual.shape == (0,)
+
+
+class _Results:
+    """The tables of a made-up run for :func:`rmpbench.verdict.verdict`."""
+
+    def __init__(self, tables: dict, scenarios: list[str]) -> None:
+        self.tables, self.scenarios = tables, scenarios
+        self.config = {"preset": "high", "verdict_success": 0.99}
+
+    def __getitem__(self, name: str):
+        return self.tables.get(name, pd.DataFrame())
+
+
+def test_the_verdict_is_given_per_qp_class():
+    """Two equality scenarios and one cost scenario: dual-newton (structured) is the
+    fastest of the equality form and n/a on the cost form, where daqp-compiled is the
+    fastest; each class's sentence counts its own scenarios."""
+    forms = {"e0": "equality", "e1": "equality", "c0": "cost"}
+    timing, tracking, xval = [], [], []
+    for sc in forms:
+        for solver, us in (("dual-newton", 0.2), ("daqp-compiled", 1.0 if sc != "c0" else 3.0)):
+            n_a = solver == "dual-newton" and sc == "c0"
+            if not n_a:
+                timing.append({"scenario": sc, "solver": solver, "tier": "compiled",
+                               "us_per_step": us})  # fmt: skip
+                xval.append({"scenario": sc, "solver": solver, "success_rate": 1.0})
+            tracking.append({"scenario": sc, "solver": solver, "tier": "compiled",
+                             "status": "n/a" if n_a else "ok", "failed_steps": 0})  # fmt: skip
+    cases = pd.DataFrame({"solver": ["dual-newton", "daqp-compiled"],
+                          "family": ["structured", "c-library"]})  # fmt: skip
+    streams = pd.DataFrame({"scenario": list(forms), "form": list(forms.values())})
+    tables = {"timing": pd.DataFrame(timing), "tracking": pd.DataFrame(tracking),
+              "xval": pd.DataFrame(xval), "cases": cases, "streams": streams}  # fmt: skip
+    v = verdict(_Results(tables, list(forms)))
+    assert v.class_scenarios == {"equality": ("e0", "e1"), "cost": ("c0",)}
+    assert v.classes["equality"]["compiled"].fastest == ("dual-newton", pytest.approx(0.2))
+    assert v.classes["cost"]["compiled"].fastest == ("daqp-compiled", pytest.approx(3.0))
+    (line,) = sentences(v)
+    equality, cost = line.split("; cost form (1 scenario): ")
+    assert equality.startswith("**compiled** (no Python per step): equality form (2 scenarios)")
+    assert "of each of the 2 scenarios" in equality and "the fastest is `dual-newton`" in equality
+    assert "the fastest is `daqp-compiled` at 3 µs per step" in cost
+    assert "Not ranked: `dual-newton` (1 of 1 scenarios miss it; c0: n/a)" in cost
+    # one class only: one sentence over every scenario, as before the cost form
+    tables["streams"] = streams.assign(form="equality")
+    assert not verdict(_Results(tables, list(forms))).classes

@@ -45,9 +45,29 @@ def sentence(v: Verdict, tv: TierVerdict, markdown: bool = True) -> str:
     """One tier's verdict as a sentence: the accuracy and the closed-loop rule it holds at,
     the fastest ranked solver with its time, the next ones with their ratios, the
     structured floor, and the solvers not ranked with the first reason."""
-    c = lambda name: code(name, markdown)  # noqa: E731
     tier = f"**{tv.tier}**" if markdown else str(tv.tier)
-    head = f"{tier} ({_TIER_WORDS[tv.tier]}): at {v.accuracy.words(len(v.scenarios))}, "
+    return f"{tier} ({_TIER_WORDS[tv.tier]}): " + _body(v, tv, markdown, len(v.scenarios)) + "."
+
+
+def class_sentence(v: Verdict, tier: str, markdown: bool = True) -> str:
+    """One tier's verdict per QP class (a run with scenarios of both, rmpbench.task):
+    "compiled (…): equality form (7 scenarios): at …; cost form (1 scenario): at …"."""
+    head = f"**{tier}**" if markdown else str(tier)
+    parts = []
+    for form, tiers in v.classes.items():
+        if tier not in tiers:
+            continue
+        count = len(v.class_scenarios[form])
+        what = f"{form} form ({count} scenario{'s' if count != 1 else ''})"
+        parts.append(f"{what}: " + _body(v, tiers[tier], markdown, count))
+    return f"{head} ({_TIER_WORDS[tier]}): " + "; ".join(parts) + "."
+
+
+def _body(v: Verdict, tv: TierVerdict, markdown: bool, scenarios: int) -> str:
+    """A verdict without its tier: the accuracy over ``scenarios`` scenarios, the fastest,
+    the runners-up, the floor, the solvers not ranked."""
+    c = lambda name: code(name, markdown)  # noqa: E731
+    head = f"at {v.accuracy.words(scenarios)}, "
     head += f"with {v.accuracy.loop_words()} in each closed loop, "
     if tv.fastest is None:
         line = head + "no solver of this tier meets that accuracy on every scenario"
@@ -66,7 +86,7 @@ def sentence(v: Verdict, tv: TierVerdict, markdown: bool = True) -> str:
         line += f". Not ranked: {shown}" + (
             f", and {more} more (see the rankings)" if more > 0 else ""
         )
-    return line + "."
+    return line
 
 
 def _floor_words(v: Verdict, tv: TierVerdict, c) -> str:
@@ -85,7 +105,10 @@ def _floor_words(v: Verdict, tv: TierVerdict, c) -> str:
 def sentences(v: Verdict, markdown: bool = True) -> list[str]:
     """The verdict, one sentence per tier (Markdown, or plain text for a console); a merged
     run's sentences first say whose rows they rank."""
-    lines = [sentence(v, v.tiers[t], markdown) for t in TIERS if t in v.tiers]
+    if v.classes:  # scenarios of both QP classes: the verdict per class
+        lines = [class_sentence(v, t, markdown) for t in TIERS if t in v.tiers]
+    else:
+        lines = [sentence(v, v.tiers[t], markdown) for t in TIERS if t in v.tiers]
     if len(v.hosts) > 1 and lines:
         host = code(v.host or "", markdown)
         hosts = f"{len(v.hosts)} hosts in this run; the appendix lists every host's"
