@@ -172,7 +172,7 @@ def test_status_codes_map_to_rmpbench_statuses():
         3: Status.SINGULAR,
         4: Status.FAILED,
         5: Status.INACCURATE,
-        7: Status.FAILED,  # unsupported
+        7: Status.NOT_APPLICABLE,  # unsupported: n/a
         6: Status.FAILED,  # not a code (Status.NOT_RUN's value)
         -1: Status.FAILED,
         42: Status.FAILED,
@@ -248,7 +248,7 @@ def test_infeasible_is_proved_and_a_dense_h_refused(solver, random_problems):
     assert sol.status == Status.INFEASIBLE and "RMPBENCH_INFEASIBLE" in sol.message
     dense = random_problems[0][0]
     sol = solve_qp(NAME, dense, preset="high")
-    assert sol.status == Status.FAILED and "RMPBENCH_UNSUPPORTED" in sol.message
+    assert sol.status == Status.NOT_APPLICABLE and "RMPBENCH_UNSUPPORTED" in sol.message
     assert sol.x is None
     # what make_qp refuses, straight to the kernel: crossed bounds, an H not positive
     state = solver.state(2, 1, {})
@@ -365,7 +365,6 @@ BROKEN = {
     "under": ("x[-1] = 1.0; return RMPBENCH_SOLVED;", "wrote before the start of x"),
     "yunder": ("y[-2] = 1.0; return RMPBENCH_SOLVED;", "wrote before the start of y"),
     "code": ("return 42;", r"returned 42 \(not a status code.*none of rmpbench_solver.h's"),
-    "unsup": ("return RMPBENCH_UNSUPPORTED;", r"returned 7 \(RMPBENCH_UNSUPPORTED\)"),
 }
 
 
@@ -391,6 +390,27 @@ def test_the_compiled_tier_gives_a_broken_solvers_reason_in_its_messages(prefix,
         assert re.search(reason, sol.message), sol.message
     finally:
         unregister(prefix)
+
+
+def test_an_unsupported_problem_is_not_applicable_in_every_tier(tmp_path):
+    # RMPBENCH_UNSUPPORTED (e.g. a dense H for a diagonal-only method, the cost form's) is
+    # n/a with the solver's words, never an answer and never charged as a failure
+    reason = r"returned 7 \(RMPBENCH_UNSUPPORTED\)"
+    entry = c_solver(None, tiny(tmp_path, "unsup", "return RMPBENCH_UNSUPPORTED;"), "unsup")
+    rmpbench.register(entry)
+    try:
+        tr = track("four_petals", "unsup", preset="high", max_steps=5)
+        assert tr.tier == "compiled" and (tr.status == Status.NOT_APPLICABLE).all()
+        assert re.search(r"^step 0 \(t = 0\.0000 s\): n/a: .*" + reason, tr.message), tr.message
+        assert np.array_equal(tr.theta, np.repeat(tr.theta[:1], 6, axis=0))  # held still
+        along = solve_along(subproblems("four_petals", max_steps=6), "unsup", "high")
+        assert (along.status == Status.NOT_APPLICABLE).all() and not along.passed.any()
+        qp = make_qp(np.eye(2), np.zeros(2), [[1.0, 1.0]], [1.0], -np.ones(2), np.ones(2))
+        sol = solve_qp("unsup", qp, preset="high")
+        assert sol.status == Status.NOT_APPLICABLE and sol.x is None
+        assert re.search(reason, sol.message), sol.message
+    finally:
+        unregister("unsup")
 
 
 def test_a_write_before_x_leaves_the_memory_around_the_buffers_intact(tmp_path):

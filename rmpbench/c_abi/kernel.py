@@ -77,6 +77,7 @@ _INFEASIBLE = int(Status.INFEASIBLE)
 _SINGULAR = int(Status.SINGULAR)
 _FAILED = int(Status.FAILED)
 _INACCURATE = int(Status.INACCURATE)
+_NOT_APPLICABLE = int(Status.NOT_APPLICABLE)
 _C_SOLVED = CODES["RMPBENCH_SOLVED"]
 _C_MAX_ITER = CODES["RMPBENCH_MAX_ITER"]
 _C_INFEASIBLE = CODES["RMPBENCH_INFEASIBLE"]
@@ -130,8 +131,9 @@ class CAbiState(NamedTuple):
 @njit(inline="always")
 def status_of(code: int) -> int:
     """rmpbench's Status value of a code PREFIX_solve returned: SOLVED, MAX_ITER,
-    INFEASIBLE, SINGULAR and INACCURATE as their names say; FAILED, UNSUPPORTED and any
-    other value → FAILED."""
+    INFEASIBLE, SINGULAR and INACCURATE as their names say; UNSUPPORTED → NOT_APPLICABLE
+    (the solver does not take this problem: "n/a", e.g. a dense H for a diagonal-only
+    method); FAILED and any other value → FAILED."""
     if code == _C_SOLVED:
         return _SOLVED
     if code == _C_MAX_ITER:
@@ -142,6 +144,8 @@ def status_of(code: int) -> int:
         return _SINGULAR
     if code == _C_INACCURATE:
         return _INACCURATE
+    if code == _C_UNSUPPORTED:
+        return _NOT_APPLICABLE
     return _FAILED
 
 

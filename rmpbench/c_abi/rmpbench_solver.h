@@ -131,8 +131,8 @@ enum rmpbench_status {
     RMPBENCH_FAILED = 4,      /* a breakdown or an error: FAILED                        */
     RMPBENCH_INACCURATE = 5,  /* stopped at a point known to be inaccurate: INACCURATE  */
     RMPBENCH_UNSUPPORTED = 7  /* the solver does not take this problem (e.g. a
-                                 non-diagonal H for a diagonal-only method): FAILED,
-                                 "unsupported" in the message                           */
+                                 non-diagonal H for a diagonal-only method):
+                                 NOT_APPLICABLE ("n/a", never charged as a failure)     */
 };
 
 /* What a solve reports besides its status (24 bytes: two ints, then two doubles). */
