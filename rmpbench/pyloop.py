@@ -40,17 +40,15 @@ def python_loop(
     from Python each step. ``internal_s`` (N,) receives the solver's solve time [s] (NaN
     where it has none), ``clocks`` (if given) whose clock each was
     (:class:`rmpbench.words.Clock`), ``dual_out`` (N, m_eq) the equality multiplier ς of
-    each step's answer (NaN where the solver gives none; m_eq the QP's equality rows, 0 in
-    the cost form), for the check after the loop
-    (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
+    each step's answer (NaN where none; m_eq: m, 0 in the cost form), for the check after
+    the loop (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
     The loop acts on the solver's own verdict, as the compiled loop does. It stops before
     the first step that starts at or past ``deadline`` [ns of time.monotonic_ns; 0: none]
     (no step NOT_RUN). Returns (the first failure's message or ""; the steps run)."""
     N = r_d.shape[0] - 1
     n, m = robot.q0.shape[0], r_d.shape[1]
     m_eq = 0 if scheme.cost else m  # the QP's equality rows
-    qp_arrays, jac = step_buffers(n, m, m_eq)
-    pos, work = np.zeros(m), np.zeros((n + 4, 6))
+    (qp_arrays, jac), pos, work = step_buffers(n, m, m_eq), np.zeros(m), np.zeros((n + 4, 6))
     out.theta[0] = robot.q0
     previous, message, start = None, "", time.perf_counter()
     for k in range(N + 1):
