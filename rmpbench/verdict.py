@@ -321,7 +321,11 @@ def verdict(results) -> Verdict:
     families = families_of(results["cases"])
     tables = (timing, tracking, xval)
     tiers = _tier_verdicts(tables, acc, scenarios, loop_solvers, families)
-    by_form = classes_of(results["streams"], scenarios)
+    try:
+        streams = results["streams"]
+    except KeyError:  # tables made without one (a run always has it)
+        streams = pd.DataFrame()
+    by_form = classes_of(streams, scenarios)
     classes = {}
     if len(by_form) > 1:  # the verdict of each QP class over its own scenarios
         classes = {form: _tier_verdicts(tables, acc, list(names), loop_solvers, families)

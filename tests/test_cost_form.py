@@ -91,7 +91,7 @@ def test_cost_qp_is_the_weighted_least_squares_of_the_task(tmp_path, path, weigh
     sc = load_scenario(file, kappa=kappa)
     rb = sc.robot
     W = np.diag([1.0, 2.0, 0.5]) if path != "panda" else np.eye(3)
-    damping = 3e-3 if path != "panda" else 1e-2
+    damping = 3e-3 if path != "panda" else 1e-3
     _, r_d, rdot_d = reference_arrays(sc, 500)
     k = 400
     theta = rb.q0 + np.random.default_rng(7).uniform(-0.2, 0.2, rb.n)
