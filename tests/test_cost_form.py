@@ -16,7 +16,7 @@ from rmpbench.presets import load_preset
 from rmpbench.problem import QP
 from rmpbench.reference import reference_qp
 from rmpbench.registry import available_solvers, get_solver
-from rmpbench.report.overview import sentences
+from rmpbench.report.overview import ranking_table, sentences
 from rmpbench.scenario import load_scenario
 from rmpbench.scheme import build_step
 from rmpbench.status import Status
@@ -325,6 +325,9 @@ def test_the_verdict_is_given_per_qp_class():
     assert "of each of the 2 scenarios" in equality and "the fastest is `dual-newton`" in equality
     assert "the fastest is `daqp-compiled` at 3 µs per step" in cost
     assert "Not ranked: `dual-newton` (1 of 1 scenarios miss it; c0: n/a)" in cost
+    cost_table = ranking_table(v, "compiled", "cost").set_index("solver")
+    assert "e0" not in cost_table and cost_table.loc["daqp-compiled", "ranked"] == "yes"
+    assert cost_table.loc["dual-newtonˢ", "ranked"].startswith("no: 1 of 1 scenarios miss it")
     # one class only: one sentence over every scenario, as before the cost form
     tables["streams"] = streams.assign(form="equality")
     assert not verdict(_Results(tables, list(forms))).classes

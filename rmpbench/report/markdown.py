@@ -210,9 +210,11 @@ def _overview(run: RunData, ov: Verdict) -> str:
             "only (its times, closed loops and answers); the appendix lists every host's.\n"
         )
     for tier in TIERS:
-        table = ranking_table(ov, tier)
-        if not table.empty:
-            lines += [f"### Tier `{tier}`\n", _md(table, drop=())]
+        for form in ov.classes or [None]:  # a ranking per QP class where the run has both
+            table = ranking_table(ov, tier, form)
+            head = f"### Tier `{tier}`" + (f", {form} form" if form else "")
+            if not table.empty:
+                lines += [head + "\n", _md(table, drop=())]
     lines.append(_img(figures.fig_overview(run.out, ov.rankings), run.out, "overview"))
     return "\n".join(lines)
 

@@ -116,12 +116,16 @@ def sentences(v: Verdict, markdown: bool = True) -> list[str]:
     return lines
 
 
-def ranking_table(ov: Verdict, tier: str) -> pd.DataFrame:
+def ranking_table(ov: Verdict, tier: str, form: str | None = None) -> pd.DataFrame:
     """One tier's ranking as a table: µs per step on each scenario (✗: charged, †: the
     loop's first steps only), the charged shifted geometric mean, × best, × floor (relative
     to the tier's ranked structured method, where there is one) and why a solver is not
-    ranked."""
-    r = ov.rankings.get(tier)
+    ranked; ``form``: that QP class's ranking (a run with both, ``ov.classes``)."""
+    if form is not None:
+        tv = ov.classes.get(form, {}).get(tier)
+        r = None if tv is None else tv.ranking
+    else:
+        r = ov.rankings.get(tier)
     if r is None or r.empty:
         return pd.DataFrame()
     scenarios = list(dict.fromkeys(sc for us in r["us"] for sc in us))
