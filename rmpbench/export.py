@@ -196,9 +196,8 @@ def _write_stream(stream: SubproblemStream, safe: str, problems_dir: Path) -> li
     for k in range(len(stream)):
         name = problem_name(safe, int(stream.step[k]))
         qp = stream.qp(k)
-        problem = qpsolvers.Problem(
-            P=qp.H, q=qp.c, G=None, h=None, A=qp.J, b=qp.rdot, lb=qp.lb, ub=qp.ub
-        )
+        A, b = (qp.J, qp.rdot) if m else (None, None)  # the cost form: no equality rows
+        problem = qpsolvers.Problem(P=qp.H, q=qp.c, G=None, h=None, A=A, b=b, lb=qp.lb, ub=qp.ub)
         problem.save(str(problems_dir / f"{name}.npz"))
         x = stream.x_ref[k]
         rows.append(
