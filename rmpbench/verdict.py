@@ -328,8 +328,10 @@ def verdict(results) -> Verdict:
     by_form = classes_of(streams, scenarios)
     classes = {}
     if len(by_form) > 1:  # the verdict of each QP class over its own scenarios
-        classes = {form: _tier_verdicts(tables, acc, list(names), loop_solvers, families)
-                   for form, names in by_form.items()}  # fmt: skip
+        classes = {
+            form: _tier_verdicts(tables, acc, list(names), loop_solvers, families)
+            for form, names in by_form.items()
+        }
     where = _front_scenarios(results)
     front = front_points(on_host(results["timing"], host), on_host(results["tracking"], host),
                          on_host(results["xval"], host), where)  # fmt: skip

@@ -97,8 +97,17 @@ def test_cost_qp_is_the_weighted_least_squares_of_the_task(tmp_path, path, weigh
     theta = rb.q0 + np.random.default_rng(7).uniform(-0.2, 0.2, rb.n)
     qp, jac = step_buffers(rb.n, rb.m, 0)
     pos = np.zeros(rb.m)
-    build_step(robot_bundle(rb), scheme_bundle(sc), theta, r_d[k], rdot_d[k], qp, pos,
-               np.zeros((rb.n + 4, 6)), jac)  # fmt: skip
+    build_step(
+        robot_bundle(rb),
+        scheme_bundle(sc),
+        theta,
+        r_d[k],
+        rdot_d[k],
+        qp,
+        pos,
+        np.zeros((rb.n + 4, 6)),
+        jac,
+    )
     J = _fd_jacobian(rb, theta)
     rdot = rdot_d[k] + kappa * (r_d[k] - rb.fk(theta))
     np.testing.assert_allclose(qp.H, J.T @ W @ J + damping * np.eye(rb.n), atol=1e-8)
@@ -248,8 +257,11 @@ def test_closed_loop_tracks_with_an_error_by_design(cost_stream):
     err = np.linalg.norm(r_d - np.array([sc.robot.fk(q) for q in stream.theta]), axis=1)
     assert 1e-6 < err.max() < 1e-2
     # (solver, tier, accuracy of each step's θ̇ [rad/s]): θ drifts by at most τ·STEPS·that
-    runs = [("daqp-compiled", "compiled", 1e-9), ("osqp-compiled", "compiled", 1e-6),
-            ("quadprog", "python-api", 1e-9)]  # fmt: skip
+    runs = [
+        ("daqp-compiled", "compiled", 1e-9),
+        ("osqp-compiled", "compiled", 1e-6),
+        ("quadprog", "python-api", 1e-9),
+    ]
     for name, tier, accuracy in runs:
         if name not in available_solvers():
             continue
@@ -305,16 +317,30 @@ def test_the_verdict_is_given_per_qp_class():
         for solver, us in (("dual-newton", 0.2), ("daqp-compiled", 1.0 if sc != "c0" else 3.0)):
             n_a = solver == "dual-newton" and sc == "c0"
             if not n_a:
-                timing.append({"scenario": sc, "solver": solver, "tier": "compiled",
-                               "us_per_step": us})  # fmt: skip
+                timing.append(
+                    {"scenario": sc, "solver": solver, "tier": "compiled", "us_per_step": us}
+                )
                 xval.append({"scenario": sc, "solver": solver, "success_rate": 1.0})
-            tracking.append({"scenario": sc, "solver": solver, "tier": "compiled",
-                             "status": "n/a" if n_a else "ok", "failed_steps": 0})  # fmt: skip
-    cases = pd.DataFrame({"solver": ["dual-newton", "daqp-compiled"],
-                          "family": ["structured", "c-library"]})  # fmt: skip
+            tracking.append(
+                {
+                    "scenario": sc,
+                    "solver": solver,
+                    "tier": "compiled",
+                    "status": "n/a" if n_a else "ok",
+                    "failed_steps": 0,
+                }
+            )
+    cases = pd.DataFrame(
+        {"solver": ["dual-newton", "daqp-compiled"], "family": ["structured", "c-library"]}
+    )
     streams = pd.DataFrame({"scenario": list(forms), "form": list(forms.values())})
-    tables = {"timing": pd.DataFrame(timing), "tracking": pd.DataFrame(tracking),
-              "xval": pd.DataFrame(xval), "cases": cases, "streams": streams}  # fmt: skip
+    tables = {
+        "timing": pd.DataFrame(timing),
+        "tracking": pd.DataFrame(tracking),
+        "xval": pd.DataFrame(xval),
+        "cases": cases,
+        "streams": streams,
+    }
     v = verdict(_Results(tables, list(forms)))
     assert v.class_scenarios == {"equality": ("e0", "e1"), "cost": ("c0",)}
     assert v.classes["equality"]["compiled"].fastest == ("dual-newton", pytest.approx(0.2))
@@ -331,3 +357,26 @@ def test_the_verdict_is_given_per_qp_class():
     # one class only: one sentence over every scenario, as before the cost form
     tables["streams"] = streams.assign(form="equality")
     assert not verdict(_Results(tables, list(forms))).classes
+
+
+def test_the_fingerprint_names_the_task_form():
+    """The run's settings fingerprint covers [task]: form, weight and damping."""
+    from rmpbench.fingerprint import fingerprint_inputs
+    from rmpbench.profile import run_config
+
+    cfg = run_config(
+        ["four_petals_cost", "four_petals_fast"],
+        ["daqp-compiled"],
+        out="unused",
+        preset="paper",
+        quick=True,
+        repeats=None,
+        paper=False,
+        front=False,
+    )
+    inputs = fingerprint_inputs(cfg, cfg.sources())
+    head = "scenario four_petals_cost"
+    assert inputs[f"{head}: task form"] == "cost"
+    assert inputs[f"{head}: task weight"] == 1.0 and inputs[f"{head}: task damping"] == 1e-3
+    assert inputs["scenario four_petals_fast: task form"] == "equality"
+    assert "scenario four_petals_fast: task damping" not in inputs
