@@ -31,6 +31,7 @@ from rmpbench.cli import main
 from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.loop import solve_one
 from rmpbench.compiled.solver import Unavailable
+from rmpbench.data import data_dir
 from rmpbench.errors import RmpbenchError
 from rmpbench.problem import make_qp
 from rmpbench.registry import UNAVAILABLE, register_c_solver, solve_qp, unregister
@@ -650,3 +651,22 @@ def test_a_plugin_state_leaves_the_shared_numba_cache_usable_without_the_plugin(
     indexes = [p for p in cache.rglob("*.nbi")]
     assert any("closed_loop" in p.name for p in indexes)
     assert not any(b"rmpbench_demo_plugin" in p.read_bytes() for p in indexes)
+
+
+def test_the_cost_form_is_not_applicable_to_the_diagonal_only_example(solver, tmp_path):
+    # the cost form (rmpbench.task): H = JᵀWJ + damping·I is dense and there are no
+    # equality rows (m = 0); the example answers RMPBENCH_UNSUPPORTED: n/a in every tier,
+    # the state and its canaries for m = 0 intact
+    text = (data_dir("scenarios") / "four_petals_fast.toml").read_text()
+    cost = tmp_path / "cost.toml"
+    cost.write_text(text.replace("[path]", '[task]\nform = "cost"\n\n[path]'))
+    tr = track(load_scenario(cost), NAME, preset="high", max_steps=5)
+    assert (tr.status == Status.NOT_APPLICABLE).all(), tr.message
+    assert "RMPBENCH_UNSUPPORTED" in tr.message
+    stream = subproblems(load_scenario(cost), max_steps=5)
+    assert stream.J.shape == (5, 0, 6)
+    along = solve_along(stream, NAME, "high")
+    assert (along.status == Status.NOT_APPLICABLE).all() and not along.passed.any()
+    state = solver.state(6, 0, {}, H=stream.H[0])
+    assert solve_one(state, _step(stream.qp(1)), np.zeros(6))[0] == Status.NOT_APPLICABLE
+    assert state.y.tolist() == [ck.CANARY] * (2 * ck.GUARD)
