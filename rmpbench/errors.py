@@ -24,3 +24,8 @@ class SolverNotFound(RmpbenchError, ValueError):
 class InvalidProblem(RmpbenchError, ValueError):
     """QP data that cannot be a problem of the benchmark (a shape that does not match, a NaN,
     H not symmetric positive definite, lb > ub); the message names the array."""
+
+
+class NotApplicable(RmpbenchError, ValueError):
+    """A solver that does not apply to the problem (a structured method on a dense H): the
+    case is "n/a", never a failure; the message says why."""

@@ -21,13 +21,20 @@ from typing import Any
 
 import numpy as np
 
-from rmpbench.compiled.bundles import loop_output, loop_work, robot_bundle, scheme_bundle
+from rmpbench.compiled.bundles import (
+    loop_output,
+    loop_work,
+    robot_bundle,
+    scheme_bundle,
+    step_buffers,
+)
 from rmpbench.compiled.ffi import CLOCK_ADDRESS
 from rmpbench.compiled.loop import closed_loop
 from rmpbench.presets import load_preset
 from rmpbench.pyloop import python_loop
 from rmpbench.registry import get_solver
 from rmpbench.scenario import Scenario, load_scenario
+from rmpbench.scheme import build_step
 from rmpbench.status import Status
 from rmpbench.verify import relabel_note, verify_steps
 from rmpbench.words import Clock, Tier
@@ -225,7 +232,7 @@ def _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop:
     ``loop``: warm, record_times, deadline [ns] or 0, and preset, settings, time_limit of
     the python-api loop; (its wall time [s], its message, the duals (python-api; else
     None: the compiled loop keeps no dual, the check fits it), the steps run)."""
-    N, m = r_d.shape[0] - 1, r_d.shape[1]
+    N, m = r_d.shape[0] - 1, scenario.task.equality_rows(r_d.shape[1])
     deadline = loop.pop("deadline")
     if tier == COMPILED:
         timing = (loop["record_times"], deadline)
@@ -308,10 +315,12 @@ def _run_compiled(
     steps run)."""
     record_times, deadline = timing
     rb = scenario.robot
-    state = entry.state(rb.n, rb.m, settings, warm=warm)
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
+    m_eq = scenario.task.equality_rows(rb.m)  # m, or 0 in the cost form
+    H = first_hessian(robot, scheme, r_d, rdot_d)  # None: H = I; else H changes per step
+    state = entry.state(rb.n, m_eq, settings, H=H, warm=warm)
     clock = CLOCK_ADDRESS if record_times else 0
-    work = loop_work(rb.n, rb.m)
+    work = loop_work(rb.n, rb.m, m_eq)
     start = time.perf_counter()
     ran = closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock, CLOCK_ADDRESS, deadline)
     total = time.perf_counter() - start
@@ -384,3 +393,21 @@ def _trajectory(run: dict, rb, t, r_d, out, internal, total: float, message: str
         failed=failed,
         message=message,
     )
+
+
+def first_hessian(robot, scheme, r_d: np.ndarray, rdot_d: np.ndarray) -> np.ndarray | None:
+    """The H a solver state is made with for a loop or stream (``H`` of
+    :meth:`rmpbench.compiled.solver.CompiledSolver.state`): None in the equality form
+    (H = I), the H of step 0 at θ(0) in the cost form (whose H changes every step).
+
+    Args:
+        robot, scheme: a RobotBundle and a SchemeBundle.
+        r_d, rdot_d: r_d(t_k) [m] and ṙ_d(t_k) [m/s] (N+1, m); row 0 is used.
+    """
+    if not scheme.cost:
+        return None
+    n, m = robot.q0.shape[0], r_d.shape[1]
+    qp, jac = step_buffers(n, m, 0)
+    pos, work = np.zeros(m), np.zeros((n + 4, 6))
+    build_step(robot, scheme, robot.q0, r_d[0], rdot_d[0], qp, pos, work, jac)
+    return qp.H.copy()

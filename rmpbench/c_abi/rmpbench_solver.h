@@ -14,6 +14,9 @@
  * with x in R^n (joint velocities [rad/s]), J an m-by-n matrix (m <= n), H symmetric
  * positive definite (the identity in the RMP scheme; other test families use a diagonal or
  * a dense H). Matrices are row-major (C order) arrays of doubles: H[i*n + j], J[r*n + j].
+ * m may be 0 (the differential-IK "cost form": H = J'WJ + damping I, no equality rows), and
+ * H may then differ from one call to the next: a workspace that keeps a factor of H must
+ * check H at every call.
  *
  * THE FUNCTIONS, with PREFIX a C identifier of the author's choice (e.g. mysolver_setup):
  *
@@ -128,8 +131,8 @@ enum rmpbench_status {
     RMPBENCH_FAILED = 4,      /* a breakdown or an error: FAILED                        */
     RMPBENCH_INACCURATE = 5,  /* stopped at a point known to be inaccurate: INACCURATE  */
     RMPBENCH_UNSUPPORTED = 7  /* the solver does not take this problem (e.g. a
-                                 non-diagonal H for a diagonal-only method): FAILED,
-                                 "unsupported" in the message                           */
+                                 non-diagonal H for a diagonal-only method):
+                                 NOT_APPLICABLE ("n/a", never charged as a failure)     */
 };
 
 /* What a solve reports besides its status (24 bytes: two ints, then two doubles). */

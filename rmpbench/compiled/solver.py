@@ -26,7 +26,8 @@ from rmpbench.settings import SettingSpec, check_settings
 from rmpbench.status import Status
 from rmpbench.words import Clock
 
-#: make_state(n, m, settings, H, warm) -> a registered state; H None means H = I.
+#: make_state(n, m, settings, H, warm) -> a registered state; H None means H = I, an H
+#: the first QP's (each QP's H is read by the kernel; see rmpbench.compiled.kernels).
 StateFactory = Callable[..., Any]
 
 
@@ -63,14 +64,16 @@ class CompiledSolver:
         self._states: dict[tuple, Any] = {}
 
     def state(self, n: int, m: int, settings: dict[str, Any], *, H=None, warm: bool = True):
-        """A state for problems with n variables and m equality rows (H None: H = I)."""
+        """A state for problems with n variables and m equality rows (m may be 0); H None:
+        H = I in every QP, else the first QP's H (the kernel reads each QP's H)."""
         check_settings(self.name, self.spec, settings)
         return self.make_state(n, m, settings, H=H, warm=warm)
 
     def _state_for(self, qp: QP, settings: dict[str, Any], warm: bool):
+        # one state for H = I and one for any other H (a state made with an H reads each
+        # QP's: the cost form's H changes at every step)
         identity = bool(np.array_equal(qp.H, np.eye(qp.n)))
-        key = (qp.n, qp.m, repr(sorted(settings.items())), None if identity else qp.H.tobytes())
-        key = (*key, warm)
+        key = (qp.n, qp.m, repr(sorted(settings.items())), identity, warm)
         if key not in self._states:
             if len(self._states) >= 4:  # a few sizes and modes at a time, not a leak
                 self._states.pop(next(iter(self._states)))
