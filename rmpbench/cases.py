@@ -413,21 +413,27 @@ def run_case(s: CaseSettings, case: Case, source: ScenarioSource, stream: Any = 
     return out
 
 
-def jit_warm_up(scenario: Scenario, solver: str, preset: str) -> dict[str, Any]:
+def jit_warm_up(scenarios: tuple[Scenario, ...], solver: str, preset: str) -> dict[str, Any]:
     """Compile what ``solver``'s cases run (closed loop with and without the per-step clock,
-    python-api solve, stream kernel) on the first steps of ``scenario``, so that numba's
-    cache holds it when the timed cases start. Untimed; never raises."""
+    python-api solve, stream kernel) on the first steps of each of ``scenarios`` (one per
+    QP class of the run: each class has its own specialisations), so that numba's cache
+    holds it when the timed cases start. Untimed; never raises."""
     start = time.perf_counter()
     row: dict[str, Any] = {"status": CaseStatus.OK, "message": ""}
-    try:
-        compile_loops(scenario, solver, preset, Tier.COMPILED)
-        compile_loops(scenario, solver, preset, Tier.PYTHON_API)
-        solve_along(subproblems(scenario, max_steps=WARM_STEPS), solver, preset, warm=True)
-    except NotApplicable as exc:
-        row = {"status": CaseStatus.NOT_APPLICABLE, "message": f"n/a: {exc}"}
-    except Exception as exc:
-        row = {"status": CaseStatus.ERROR, "message": f"{type(exc).__name__}: {exc}"}
-    row.update(kind=Kind.WARMUP, scenario=scenario.name, solver=solver, tier="", repeat=0)
+    skipped = []  # the classes the solver does not apply to (dual-newton: a dense H)
+    for scenario in scenarios:
+        try:
+            compile_loops(scenario, solver, preset, Tier.COMPILED)
+            compile_loops(scenario, solver, preset, Tier.PYTHON_API)
+            solve_along(subproblems(scenario, max_steps=WARM_STEPS), solver, preset, warm=True)
+        except NotApplicable as exc:
+            skipped.append(f"{scenario.name}: n/a: {exc}")
+        except Exception as exc:
+            row = {"status": CaseStatus.ERROR, "message": f"{type(exc).__name__}: {exc}"}
+            break
+    if len(skipped) == len(scenarios):
+        row = {"status": CaseStatus.NOT_APPLICABLE, "message": "; ".join(skipped)}
+    row.update(kind=Kind.WARMUP, scenario=scenarios[0].name, solver=solver, tier="", repeat=0)
     row["status"], row["kind"] = str(row["status"]), str(row["kind"])
     row["key"] = f"{Kind.WARMUP}__{solver}"
     row["elapsed"] = time.perf_counter() - start

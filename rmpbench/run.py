@@ -190,6 +190,15 @@ class RunConfig:
 # --------------------------------------------------------------- execution (client side)
 
 
+def _one_per_class(config: RunConfig, sources: dict[str, ScenarioSource], todo: list[Case]):
+    """The first scenario of ``todo`` of each QP class (equality, cost form), in order."""
+    out: dict[str, Any] = {}
+    for name in dict.fromkeys(c.scenario for c in todo):
+        sc = config.settings.scenario(sources[name])
+        out.setdefault(sc.task.form, sc)
+    return tuple(out.values())
+
+
 def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
     """``plan(todo, done, store, engine)``: the engine's tasks for the cases ``todo``."""
     from rmpbench.engine import Ref, Task
@@ -199,7 +208,7 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
         limit = config.settings.case_time_limit  # every task's, warm-ups included
         warm: dict[str, str] = {}  # solver -> its warm-up's key
         if engine.workers()[1] and todo:
-            first = config.settings.scenario(sources[todo[0].scenario])
+            first = _one_per_class(config, sources, todo)
             # in the order the timed cases come: the first solver's cases can start first
             solvers = dict.fromkeys(
                 c.solver for c in todo if c.timed and c.solver and has_kernel(c.solver)

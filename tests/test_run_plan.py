@@ -12,10 +12,10 @@ from rmpbench.engine import Schedule
 from rmpbench.run import CaseSet, RunConfig, _plan
 
 
-def _tasks(tmp_path):
+def _tasks(tmp_path, scenarios=("four_petals_fast",)):
     config = RunConfig(
-        scenarios=["four_petals_fast"],
-        case_sets=[CaseSet("run", ("four_petals_fast",), ("M4", "E47", "daqp"), ())],
+        scenarios=list(scenarios),
+        case_sets=[CaseSet("run", tuple(scenarios), ("M4", "E47", "daqp"), ())],
         settings=CaseSettings(preset="paper"),
         out=str(tmp_path / "run"),
     )
@@ -46,3 +46,17 @@ def test_warm_ups_take_both_workers_first_and_no_timed_case_runs_beside_one(tmp_
     assert not any(t.timed for t in schedule._ready())
     schedule.collect("warmup__E47", {"row": {}})
     assert any(t.timed for t in schedule._ready())
+
+
+def test_the_warm_ups_compile_one_scenario_of_each_qp_class_of_the_run(tmp_path):
+    """The cost form's dense H is a specialisation of its own: its warm-up is compiled with
+    the others, not in the first timed case of a cost-form scenario."""
+    names = ("four_petals_fast", "five_star", "four_petals_cost")
+    warm = [t for t in _tasks(tmp_path, names) if t.key.startswith("warmup__")]
+    assert len(warm) == 2
+    for t in warm:
+        scenarios = t.args[0]
+        assert [(s.name, s.task.form) for s in scenarios] == [
+            ("four_petals_fast", "equality"),
+            ("four_petals_cost", "cost"),
+        ]
