@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rmpbench.errors import RmpbenchError
+from rmpbench.errors import InvalidProblem, RmpbenchError
 from rmpbench.problem import QP, Solution, make_qp
 
 _ACTIVE_SET_ROUNDS = 60
@@ -246,7 +246,7 @@ def compare_to_optimum(solution: Solution, qp: QP, x_star, tol: float = 1e-6) ->
     x_star = np.asarray(x_star, dtype=np.float64)
     x = None if solution.x is None else np.asarray(solution.x, dtype=np.float64)
     if x is not None and x.shape != x_star.shape:
-        raise ValueError(f"solution: x has shape {x.shape}, reference has {x_star.shape}")
+        raise InvalidProblem(f"solution: x has shape {x.shape}, reference has {x_star.shape}")
     if x is None or not np.all(np.isfinite(x)):
         inf = float("inf")
         return Comparison(solution.status, inf, inf, inf, inf, False, tol)

@@ -66,6 +66,7 @@ import numpy as np
 
 from rmpbench import robots as robot_catalogue
 from rmpbench.data import data_dir, parse_toml, read_toml
+from rmpbench.errors import ConfigError
 from rmpbench.naming import check_scenario_name
 from rmpbench.paths import ClosedPath, make_path
 from rmpbench.robots.chain import Robot
@@ -147,14 +148,14 @@ def available_scenarios() -> list[str]:
 
 def _number(where: str, table: str, key: str, value: Any, *, positive=False, nonneg=False):
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{where}: [{table}] {key} must be a number, got {value!r}")
+        raise ConfigError(f"{where}: [{table}] {key} must be a number, got {value!r}")
     value = float(value)
     if not np.isfinite(value):
-        raise ValueError(f"{where}: [{table}] {key} must be finite, got {value!r}")
+        raise ConfigError(f"{where}: [{table}] {key} must be finite, got {value!r}")
     if positive and value <= 0:
-        raise ValueError(f"{where}: [{table}] {key} must be positive, got {value!r}")
+        raise ConfigError(f"{where}: [{table}] {key} must be positive, got {value!r}")
     if nonneg and value < 0:
-        raise ValueError(f"{where}: [{table}] {key} must be ≥ 0, got {value!r}")
+        raise ConfigError(f"{where}: [{table}] {key} must be ≥ 0, got {value!r}")
     return value
 
 
@@ -165,7 +166,7 @@ def default_max_steps() -> int:
     path = data_dir("solvers") / "run" / "scenario.toml"
     value = read_toml(path).get("scenario", {}).get("max_steps")
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{path}: [scenario] max_steps must be an integer ≥ 1, got {value!r}")
+        raise ConfigError(f"{path}: [scenario] max_steps must be an integer ≥ 1, got {value!r}")
     return value
 
 
@@ -174,7 +175,7 @@ def _max_steps(where: str, head: dict) -> int:
         return default_max_steps()
     value = head["max_steps"]
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{where}: [scenario] max_steps must be an integer ≥ 1, got {value!r}")
+        raise ConfigError(f"{where}: [scenario] max_steps must be an integer ≥ 1, got {value!r}")
     return value
 
 
@@ -184,7 +185,7 @@ def check_steps(where: str, T: float, tau: float, limit: int) -> None:
     if np.isfinite(steps) and round(steps) <= limit:
         return
     count = f"{steps:.3g}" if np.isfinite(steps) else "too many"
-    raise ValueError(
+    raise ConfigError(
         f"{where}: [scenario] T = {T:g} s at tau = {tau:g} s is {count} control steps, more "
         f"than the limit of {limit:,} (max_steps); a closed loop keeps every step in memory. "
         "Shorten T, lengthen tau, or set max_steps = N in the [scenario] table of the "
@@ -195,10 +196,10 @@ def check_steps(where: str, T: float, tau: float, limit: int) -> None:
 def _table(where: str, raw: dict, name: str, allowed: set[str]) -> dict:
     table = raw.get(name)
     if not isinstance(table, dict):
-        raise ValueError(f"{where}: missing table [{name}]")
+        raise ConfigError(f"{where}: missing table [{name}]")
     unknown = set(table) - allowed
     if unknown:
-        raise ValueError(
+        raise ConfigError(
             f"{where}: [{name}] has unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}"
         )
     return table
@@ -214,14 +215,14 @@ def _resolve(name_or_path: str | Path) -> Path:
         if path.is_dir():
             raise folder
         if not path.is_file():
-            raise ValueError(f"scenario: file {str(path)!r} does not exist")
+            raise ConfigError(f"scenario: file {str(path)!r} does not exist")
         return path
     candidate = data_dir("scenarios") / f"{name_or_path}.toml"
     if str(name_or_path) and candidate.is_file():
         return candidate
     if str(name_or_path) and path.is_dir():
         raise folder
-    raise ValueError(
+    raise ConfigError(
         f"scenario: unknown scenario {str(name_or_path)!r}; valid scenarios: "
         f"{', '.join(available_scenarios())} (or a path to a .toml file)"
     )
@@ -270,11 +271,11 @@ def scenario_source(name_or_path: str | Path) -> ScenarioSource:
     try:
         name = check_scenario_name(path.stem)
     except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+        raise ConfigError(f"{path}: {exc}") from None
     try:
         data = path.read_bytes()
     except OSError as exc:
-        raise ValueError(f"scenario: cannot read {str(path)!r}: {exc.strerror or exc}") from None
+        raise ConfigError(f"scenario: cannot read {str(path)!r}: {exc.strerror or exc}") from None
     return ScenarioSource(name=name, where=str(path), data=attach_urdf(data, str(path)))
 
 
@@ -284,7 +285,7 @@ def _scheme_values(where: str, head: dict, robot: Robot) -> tuple:
     T = _number(where, "scenario", "T", head.get("T", 15.0), positive=True)
     tau = _number(where, "scenario", "tau", head.get("tau", 1e-3), positive=True)
     if tau > T:
-        raise ValueError(f"{where}: [scenario] tau = {tau} is longer than T = {T}")
+        raise ConfigError(f"{where}: [scenario] tau = {tau} is longer than T = {T}")
     max_steps = _max_steps(where, head)
     check_steps(where, T, tau, max_steps)
     lam = _number(where, "scenario", "lambda", head.get("lambda", 4.0), nonneg=True)
@@ -293,9 +294,9 @@ def _scheme_values(where: str, head: dict, robot: Robot) -> tuple:
     nu = _number(where, "scenario", "nu", head.get("nu", nu_min), positive=True)
     allow_small = head.get("allow_small_nu", False)
     if not isinstance(allow_small, bool):
-        raise ValueError(f"{where}: [scenario] allow_small_nu must be true or false")
+        raise ConfigError(f"{where}: [scenario] allow_small_nu must be true or false")
     if nu < nu_min * (1.0 - 1e-12) and not allow_small:
-        raise ValueError(
+        raise ConfigError(
             f"{where}: [scenario] nu = {nu:g} is below Remark 1's bound {nu_min:.6g} "
             "(max_i (θ̇ᵢ⁺ − θ̇ᵢ⁻)/(θᵢ⁺ − θᵢ⁻)); set allow_small_nu = true to run it anyway"
         )
@@ -307,17 +308,17 @@ def _robot(where: str, raw: dict, rob: dict) -> Robot:
     if "urdf" in rob:
         return robot_from_urdf(where, raw, rob)
     if "name" not in rob:
-        raise ValueError(f"{where}: [robot] is missing key 'name'")
+        raise ConfigError(f"{where}: [robot] is missing key 'name'")
     params = rob.get("params", {})
     if not isinstance(params, dict):
-        raise ValueError(f"{where}: [robot] params must be a table")
+        raise ConfigError(f"{where}: [robot] params must be a table")
     try:
         robot = robot_catalogue.get(str(rob["name"]), **params)
         limits = {k: rob[k] for k in _LIMIT_KEYS if k in rob}
         if limits:
             robot = robot.with_limits(**limits)
     except ValueError as exc:
-        raise ValueError(f"{where}: [robot] {exc}") from None
+        raise ConfigError(f"{where}: [robot] {exc}") from None
     return robot
 
 
@@ -325,7 +326,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
     """Validate a parsed TOML document; errors name ``where``, the key and the problem."""
     unknown = set(raw) - {"scenario", "robot", "path", "task", ATTACHED}
     if unknown:
-        raise ValueError(f"{where}: unknown table(s) {sorted(unknown)}")
+        raise ConfigError(f"{where}: unknown table(s) {sorted(unknown)}")
     head = _table(where, raw, "scenario", _SCENARIO_KEYS)
     urdf = isinstance(raw.get("robot"), dict) and "urdf" in raw["robot"]
     rob = _table(where, raw, "robot", _URDF_ROBOT_KEYS if urdf else _ROBOT_KEYS)
@@ -333,7 +334,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
     robot = _robot(where, raw, rob)
     T, tau, lam, kappa, nu, max_steps = _scheme_values(where, head, robot)
     if "kind" not in pth:
-        raise ValueError(f"{where}: [path] is missing key 'kind'")
+        raise ConfigError(f"{where}: [path] is missing key 'kind'")
     size = pth.get("size")
     if size is not None:
         size = _number(where, "path", "size", size, positive=True)
@@ -350,7 +351,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
             tilt_deg=_number(where, "path", "tilt_deg", pth.get("tilt_deg", 0.0)),
         )
     except ValueError as exc:
-        raise ValueError(f"{where}: [path] {exc}") from None
+        raise ConfigError(f"{where}: [path] {exc}") from None
     return Scenario(
         name=name,
         description=str(head.get("description", "")),
@@ -382,7 +383,7 @@ def load_scenario(name_or_path: str | Path, **overrides: Any) -> Scenario:
     """
     unknown = set(overrides) - _OVERRIDES
     if unknown:
-        raise ValueError(
+        raise ConfigError(
             f"overrides: unknown key(s) {sorted(unknown)}; allowed: {sorted(_OVERRIDES)}"
         )
     return scenario_source(name_or_path).load(**overrides)
@@ -391,12 +392,12 @@ def load_scenario(name_or_path: str | Path, **overrides: Any) -> Scenario:
 def _from_raw(raw: dict, where: str, name: str, overrides: dict[str, Any]) -> Scenario:
     unknown = set(overrides) - _OVERRIDES
     if unknown:
-        raise ValueError(
+        raise ConfigError(
             f"overrides: unknown key(s) {sorted(unknown)}; allowed: {sorted(_OVERRIDES)}"
         )
     head = raw.setdefault("scenario", {})
     if not isinstance(head, dict):
-        raise ValueError(f"{where}: [scenario] must be a table")
+        raise ConfigError(f"{where}: [scenario] must be a table")
     for key, value in overrides.items():
         if key == "q0":
             raw.setdefault("robot", {})["q0"] = list(np.asarray(value, dtype=float))
@@ -411,10 +412,10 @@ def with_changes(scenario: Scenario, *, allow_small_nu: bool = False, **changes:
     allowed = {"T", "tau", "lam", "kappa", "nu"}
     unknown = set(changes) - allowed
     if unknown:
-        raise ValueError(f"changes: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+        raise ConfigError(f"changes: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
     bound = remark1_nu(scenario.robot)
     if "nu" in changes and float(changes["nu"]) < bound * (1.0 - 1e-12) and not allow_small_nu:
-        raise ValueError(
+        raise ConfigError(
             f"nu: {changes['nu']!r} is below Remark 1's bound {bound:.6g}; pass "
             "allow_small_nu=True to run it anyway"
         )

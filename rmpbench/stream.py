@@ -19,6 +19,7 @@ from rmpbench.checks import checked_status
 from rmpbench.compiled.bundles import robot_bundle, scheme_bundle, step_buffers
 from rmpbench.compiled.ffi import CLOCK_ADDRESS
 from rmpbench.compiled.loop import solve_sequence
+from rmpbench.errors import ConfigError
 from rmpbench.presets import load_preset
 from rmpbench.problem import QP, Solution
 from rmpbench.reference import ReferenceFailure, reference_qp
@@ -97,7 +98,7 @@ def subproblems(
         ReferenceFailure: when the optimum of some step cannot be verified.
     """
     if not isinstance(stride, int) or stride < 1:
-        raise ValueError(f"stride: must be an integer ≥ 1, got {stride!r}")
+        raise ConfigError(f"stride: must be an integer ≥ 1, got {stride!r}")
     scenario = as_scenario(scenario)
     rb = scenario.robot
     t, r_d, rdot_d = reference_arrays(scenario, max_steps)
@@ -236,12 +237,12 @@ def solve_along(
     deadline = loop_deadline(budget)
     if tier == Tier.COMPILED:
         if not compiled:
-            raise ValueError(f"tier: {solver} has no compiled kernel; use tier 'python-api'")
+            raise ConfigError(f"tier: {solver} has no compiled kernel; use tier 'python-api'")
         raw = _along_compiled(entry, spec, arrays, warm, settings, deadline)
     elif tier == Tier.PYTHON_API:
         raw = _along_python(solver, preset, stream, sel, warm, settings, deadline)
     else:
-        raise ValueError(f"tier: must be 'compiled' or 'python-api', got {tier!r}")
+        raise ConfigError(f"tier: must be 'compiled' or 'python-api', got {tier!r}")
     ran = raw["status"].shape[0]  # fewer than asked when the pass stopped at its budget
     arrays = tuple(a[:ran] for a in arrays)
     if tier == Tier.COMPILED:

@@ -30,6 +30,7 @@ from rmpbench.compiled.bundles import (
 )
 from rmpbench.compiled.ffi import CLOCK_ADDRESS
 from rmpbench.compiled.loop import closed_loop
+from rmpbench.errors import ConfigError
 from rmpbench.presets import load_preset
 from rmpbench.pyloop import python_loop
 from rmpbench.registry import get_solver
@@ -240,7 +241,7 @@ def _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop:
         total, message, ran = _run_compiled(*args)
         return total, message, None, ran
     if not loop["warm"]:
-        raise ValueError("warm: a python-api loop is always warm-started")
+        raise ConfigError("warm: a python-api loop is always warm-started")
     keep = ("preset", "settings", "time_limit", "clocks")
     dual = np.full((N, m), np.nan)
     total, message, ran = _run_python_api(entry.name, scenario, r_d, rdot_d, out, internal,
@@ -289,9 +290,9 @@ def _tier(entry, tier: str | None) -> str:
     compiled = getattr(entry, "has_kernel", False)
     tier = tier or (COMPILED if compiled else PYTHON_API)
     if tier not in (COMPILED, PYTHON_API):
-        raise ValueError(f"tier: must be {COMPILED!r} or {PYTHON_API!r}, got {tier!r}")
+        raise ConfigError(f"tier: must be {COMPILED!r} or {PYTHON_API!r}, got {tier!r}")
     if tier == COMPILED and not compiled:
-        raise ValueError(f"tier: {entry.name} has no compiled kernel; use tier {PYTHON_API!r}")
+        raise ConfigError(f"tier: {entry.name} has no compiled kernel; use tier {PYTHON_API!r}")
     return tier
 
 
@@ -301,7 +302,7 @@ def loop_deadline(budget: float | None) -> int:
     if budget is None or not np.isfinite(budget):
         return 0
     if budget < 0:
-        raise ValueError(f"budget: must be a duration >= 0 s, got {budget!r}")
+        raise ConfigError(f"budget: must be a duration >= 0 s, got {budget!r}")
     return time.monotonic_ns() + round(budget * 1e9)
 
 

@@ -178,9 +178,10 @@ def test_the_known_exceptions_are_still_exceptions():
 
 
 #: Bare ``raise ValueError(`` left in the package (126 before configuration errors became
-#: ConfigError). The number may only go down: an error rmpbench raises on purpose is typed
-#: (rmpbench.errors), a ConfigError where a setting, a file or a name is wrong.
-MAX_BARE_VALUE_ERRORS = 58
+#: ConfigError and problem data errors InvalidProblem). The number may only go down: an
+#: error rmpbench raises on purpose is typed (rmpbench.errors), a ConfigError where a
+#: setting, a file or a name is wrong.
+MAX_BARE_VALUE_ERRORS = 11
 
 
 def test_bare_value_errors_only_go_down():

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from rmpbench.backends.feasibility import is_feasible
+from rmpbench.errors import InvalidProblem
 from rmpbench.problem import QP, Solution
 from rmpbench.status import Status
 
@@ -101,7 +102,7 @@ def initial_vector(qp: QP, warm_start: Any) -> np.ndarray:
     if arr.shape == (n,):
         U[:n] = arr
         return _finite(U)
-    raise ValueError(f"warm_start: expected shape ({n + m},) or ({n},), got {arr.shape}")
+    raise InvalidProblem(f"warm_start: expected shape ({n + m},) or ({n},), got {arr.shape}")
 
 
 def primal_start(qp: QP, warm_start: Any) -> np.ndarray | None:
@@ -114,13 +115,13 @@ def primal_start(qp: QP, warm_start: Any) -> np.ndarray | None:
 def _checked(x: Any, n: int, name: str) -> np.ndarray:
     arr = np.asarray(x, dtype=np.float64)
     if arr.shape != (n,):
-        raise ValueError(f"{name}: expected shape ({n},), got {arr.shape}")
+        raise InvalidProblem(f"{name}: expected shape ({n},), got {arr.shape}")
     return arr
 
 
 def _finite(U: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(U)):
-        raise ValueError("warm_start: contains NaN or infinite entries")
+        raise InvalidProblem("warm_start: contains NaN or infinite entries")
     return U
 
 

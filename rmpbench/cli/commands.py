@@ -185,7 +185,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     try:
         path = export_streams(scenarios, Path(args.out), stride=args.stride, quick=args.quick)
-    except ValueError as exc:  # rmpbench.scenario and rmpbench.stream raise bare ValueError
+    except ValueError as exc:  # a TOML decode error, a check of numpy or yourdfpy
         raise UsageError(str(exc)) from None
     except ReferenceFailure as exc:
         print(f"rmpbench: export failed: {exc}", file=sys.stderr)

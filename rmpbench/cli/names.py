@@ -29,7 +29,7 @@ def resolve_scenarios(value: str) -> list[str]:
     for name in names:
         try:
             load_scenario(name)
-        except ValueError as exc:  # rmpbench.scenario's checks raise bare ValueError
+        except ValueError as exc:  # a TOML decode error, a check of numpy or yourdfpy
             raise UsageError(str(exc)) from None
     return names
 

@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from rmpbench.compiled.kernels import INFO_SIZE
-from rmpbench.errors import NotApplicable
+from rmpbench.errors import InvalidProblem, NotApplicable
 from rmpbench.settings import SettingSpec
 
 NAME = "dual-newton"
@@ -124,7 +124,7 @@ def diagonal_of(H: np.ndarray | None, n: int) -> np.ndarray | None:
         return None
     H = np.asarray(H, dtype=np.float64)
     if H.shape != (n, n):
-        raise ValueError(f"{NAME}: H must be ({n}, {n}), got {H.shape}")
+        raise InvalidProblem(f"{NAME}: H must be ({n}, {n}), got {H.shape}")
     d = np.diag(H).copy()
     if np.count_nonzero(H - np.diag(d)):
         raise NotApplicable(
@@ -132,7 +132,7 @@ def diagonal_of(H: np.ndarray | None, n: int) -> np.ndarray | None:
             "(not applicable to a dense H)"
         )
     if not (np.all(np.isfinite(d)) and np.all(d > 0.0)):
-        raise ValueError(f"{NAME}: H's diagonal must be finite and positive")
+        raise InvalidProblem(f"{NAME}: H's diagonal must be finite and positive")
     return d
 
 
@@ -155,7 +155,7 @@ def make_state(
     """
     n, m = int(n), int(m)
     if n < 1 or m < 0:
-        raise ValueError(f"{NAME}: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
+        raise InvalidProblem(f"{NAME}: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
     missing = sorted(set(DUAL_NEWTON_SPEC) - set(settings))
     if missing:
         raise ValueError(f"{NAME}: missing setting(s) {missing} (see [backends.{NAME}])")

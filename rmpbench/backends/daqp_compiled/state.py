@@ -17,6 +17,7 @@ from rmpbench.backends.daqp_compiled import layout
 from rmpbench.backends.daqp_compiled.layout import NAME, PROBLEM, RESULT, SETTINGS, WORKSPACE
 from rmpbench.backends.daqp_compiled.library import LIBRARY, free_workspace
 from rmpbench.compiled.kernels import INFO_SIZE
+from rmpbench.errors import InvalidProblem
 from rmpbench.settings import POSITIVE, SettingSpec
 
 #: The DAQP settings the adapter takes (a preset section [backends.daqp-compiled]); the
@@ -116,7 +117,7 @@ def make_state(
     """
     n, m = int(n), int(m)
     if n < 1 or m < 0:
-        raise ValueError(f"{NAME}: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
+        raise InvalidProblem(f"{NAME}: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
     lib = lib or LIBRARY.open()
     data = _problem_data(n, m, H)
     settings_buf = settings_buffer(SETTINGS, lib.cdll.daqp_default_settings, settings)
@@ -153,7 +154,7 @@ def _problem_data(n: int, m: int, H: np.ndarray | None) -> dict[str, np.ndarray]
     equality rows ACTIVE | IMMUTABLE), and the answer x (n,), lam (n+m,)."""
     Hbuf = np.eye(n) if H is None else np.array(H, dtype=np.float64, order="C", copy=True)
     if Hbuf.shape != (n, n):
-        raise ValueError(f"{NAME}: H must be ({n}, {n}), got {Hbuf.shape}")
+        raise InvalidProblem(f"{NAME}: H must be ({n}, {n}), got {Hbuf.shape}")
     A = np.zeros((m, n))
     for r in range(m):
         A[r, r % n] = 1.0

@@ -24,6 +24,7 @@ from rmpbench.backends.osqp_compiled.layout import (
 )
 from rmpbench.backends.osqp_compiled.library import error_message
 from rmpbench.compiled.kernels import INFO_SIZE
+from rmpbench.errors import InvalidProblem
 from rmpbench.settings import SettingSpec
 
 #: Settings of osqp-compiled (OSQPSettings fields; verbose is always off, warm starting is
@@ -203,11 +204,11 @@ def _checked_problem(n: int, m: int, H: np.ndarray | None):
     """(n, m, H) as ints and a C-contiguous float64 H (n, n) or None; ValueError if not."""
     n, m = int(n), int(m)
     if n < 1 or m < 0 or m > n:
-        raise ValueError(f"{NAME}: need 0 ≤ m ≤ n and n ≥ 1, got n = {n}, m = {m}")
+        raise InvalidProblem(f"{NAME}: need 0 ≤ m ≤ n and n ≥ 1, got n = {n}, m = {m}")
     if H is not None:
         H = np.ascontiguousarray(H, dtype=np.float64)
         if H.shape != (n, n):
-            raise ValueError(f"{NAME}: H has shape {H.shape}, expected ({n}, {n})")
+            raise InvalidProblem(f"{NAME}: H has shape {H.shape}, expected ({n}, {n})")
     return n, m, H
 
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from rmpbench.backends.quadprog_compiled.qpgen2 import inverse_factor, workspace
 from rmpbench.compiled.kernels import INFO_SIZE
+from rmpbench.errors import InvalidProblem
 from rmpbench.status import Status
 
 #: info[INFO_CODE]: qpgen2_'s return value, or one of the codes below.
@@ -67,7 +68,7 @@ def quadprog_state(
 ) -> QuadprogState:
     """A state for problems of n variables, m equality rows and the fixed H (None: I)."""
     if n < 1 or m < 0:
-        raise ValueError(f"n, m: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
+        raise InvalidProblem(f"n, m: need n ≥ 1 and m ≥ 0, got n = {n}, m = {m}")
     q = m + 2 * n
     if H is None:
         H0 = np.eye(n)
@@ -75,7 +76,7 @@ def quadprog_state(
     else:
         H0 = np.array(H, dtype=np.float64, order="C")
         if H0.shape != (n, n):
-            raise ValueError(f"H: shape {H0.shape}, expected ({n}, {n})")
+            raise InvalidProblem(f"H: shape {H0.shape}, expected ({n}, {n})")
         Rinv = inverse_factor(address, H0) if warm else np.eye(n)
     C = np.zeros((q, n))
     C[m : m + n] = np.eye(n)
