@@ -69,5 +69,17 @@ class Status(IntEnum):
         )
 
 
+#: The statuses as the plain ints compiled code returns (numba freezes module globals as
+#: constants): the one place the compiled modules take them from.
+SOLVED_CODE = int(Status.SOLVED)
+MAX_ITER_CODE = int(Status.MAX_ITER)
+INFEASIBLE_CODE = int(Status.INFEASIBLE)
+SINGULAR_CODE = int(Status.SINGULAR)
+FAILED_CODE = int(Status.FAILED)
+INACCURATE_CODE = int(Status.INACCURATE)
+NOT_RUN_CODE = int(Status.NOT_RUN)
+NOT_APPLICABLE_CODE = int(Status.NOT_APPLICABLE)
+
+
 #: Every label, in value order.
 LABELS: tuple[str, ...] = tuple(s.label for s in Status)

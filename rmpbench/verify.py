@@ -26,11 +26,10 @@ from numba import njit
 
 from rmpbench.compiled.bundles import step_buffers
 from rmpbench.scheme import build_step
+from rmpbench.status import FAILED_CODE as _FAILED
+from rmpbench.status import INACCURATE_CODE as _INACCURATE
+from rmpbench.status import SOLVED_CODE as _SOLVED
 from rmpbench.status import Status
-
-_SOLVED = int(Status.SOLVED)
-_FAILED = int(Status.FAILED)
-_INACCURATE = int(Status.INACCURATE)
 
 #: Columns of the residuals array: the scaled KKT residuals of rmpbench.checks, then the
 #: absolute constraint violation max(‖Jx − rdot‖∞, bound violation).

@@ -35,7 +35,13 @@ from numba import njit
 from rmpbench.c_abi.library import CODES, INFO
 from rmpbench.compiled.ffi import c_function, copy_doubles, load_float64, load_int32, load_int64
 from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SOLVE_TIME, register_kernel
-from rmpbench.status import Status
+from rmpbench.status import FAILED_CODE as _FAILED
+from rmpbench.status import INACCURATE_CODE as _INACCURATE
+from rmpbench.status import INFEASIBLE_CODE as _INFEASIBLE
+from rmpbench.status import MAX_ITER_CODE as _MAX_ITER
+from rmpbench.status import NOT_APPLICABLE_CODE as _NOT_APPLICABLE
+from rmpbench.status import SINGULAR_CODE as _SINGULAR
+from rmpbench.status import SOLVED_CODE as _SOLVED
 
 #: Length of a C-ABI state's info array, and its slots past the kernel contract's two.
 INFO_LENGTH = 6
@@ -71,13 +77,6 @@ _CANARY_BITS = int(np.array(CANARY).view(np.int64))
 
 _solve = c_function("i(pppppppppip)")
 
-_SOLVED = int(Status.SOLVED)
-_MAX_ITER = int(Status.MAX_ITER)
-_INFEASIBLE = int(Status.INFEASIBLE)
-_SINGULAR = int(Status.SINGULAR)
-_FAILED = int(Status.FAILED)
-_INACCURATE = int(Status.INACCURATE)
-_NOT_APPLICABLE = int(Status.NOT_APPLICABLE)
 _C_SOLVED = CODES["RMPBENCH_SOLVED"]
 _C_MAX_ITER = CODES["RMPBENCH_MAX_ITER"]
 _C_INFEASIBLE = CODES["RMPBENCH_INFEASIBLE"]

@@ -78,9 +78,9 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from rmpbench.status import Status
-
-_SOLVED = int(Status.SOLVED)
+from rmpbench.status import (
+    SOLVED_CODE as _SOLVED,
+)
 
 #: state class → its kernel.
 _KERNELS: dict[type, Callable] = {}

@@ -17,9 +17,10 @@ from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.ffi import now_ns
 from rmpbench.compiled.kernels import INFO_SOLVE_TIME, with_kernel
 from rmpbench.scheme import build_step
-from rmpbench.status import Status
+from rmpbench.status import (
+    SOLVED_CODE as _SOLVED,
+)
 
-_SOLVED = int(Status.SOLVED)
 #: A loop or pass with a deadline reads the clock before every BUDGET_EVERY-th step
 #: (a power of two): it stops within BUDGET_EVERY − 1 steps past its deadline.
 BUDGET_EVERY = 32

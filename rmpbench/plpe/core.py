@@ -15,13 +15,11 @@ import numpy as np
 from numba import njit
 
 from rmpbench.plpe.blocks import FACTOR_H_NOT_PD, FACTOR_OK, apply_M, factorize
-from rmpbench.status import Status
-
-_SOLVED = int(Status.SOLVED)
-_MAX_ITER = int(Status.MAX_ITER)
-_INFEASIBLE = int(Status.INFEASIBLE)
-_SINGULAR = int(Status.SINGULAR)
-_FAILED = int(Status.FAILED)
+from rmpbench.status import FAILED_CODE as _FAILED
+from rmpbench.status import INFEASIBLE_CODE as _INFEASIBLE
+from rmpbench.status import MAX_ITER_CODE as _MAX_ITER
+from rmpbench.status import SINGULAR_CODE as _SINGULAR
+from rmpbench.status import SOLVED_CODE as _SOLVED
 
 
 @njit(cache=True, inline="always")

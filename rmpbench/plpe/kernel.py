@@ -18,10 +18,8 @@ from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SIZE, register_kernel
 from rmpbench.plpe.blocks import workspace
 from rmpbench.plpe.core import factor_status, iteration
 from rmpbench.plpe.methods import NEEDS_INVERSE, NEEDS_IPM_INVERSE, RULES
-from rmpbench.status import Status
-
-_SOLVED = int(Status.SOLVED)
-_FAILED = int(Status.FAILED)
+from rmpbench.status import FAILED_CODE as _FAILED
+from rmpbench.status import SOLVED_CODE as _SOLVED
 
 
 class PLPEState(NamedTuple):

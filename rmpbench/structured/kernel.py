@@ -10,7 +10,10 @@ import numpy as np
 from numba import njit
 
 from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SOLVE_TIME, register_kernel
-from rmpbench.status import Status
+from rmpbench.status import FAILED_CODE as _FAILED
+from rmpbench.status import INFEASIBLE_CODE as _INFEASIBLE
+from rmpbench.status import NOT_APPLICABLE_CODE as _NOT_APPLICABLE
+from rmpbench.status import SOLVED_CODE as _SOLVED
 from rmpbench.structured.newton import iterate
 from rmpbench.structured.state import (
     COUNT_INFEASIBLE,
@@ -24,11 +27,6 @@ from rmpbench.structured.state import (
     INFO_REGULARIZED,
     DualNewtonState,
 )
-
-_SOLVED = int(Status.SOLVED)
-_INFEASIBLE = int(Status.INFEASIBLE)
-_FAILED = int(Status.FAILED)
-_NOT_APPLICABLE = int(Status.NOT_APPLICABLE)
 
 
 @njit(cache=True, inline="always")

@@ -12,7 +12,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rmpbench.status import Status
+from rmpbench.status import FAILED_CODE as _FAILED
+from rmpbench.status import INACCURATE_CODE as _INACCURATE
+from rmpbench.status import INFEASIBLE_CODE as _INFEASIBLE
+from rmpbench.status import MAX_ITER_CODE as _MAX_ITER
+from rmpbench.status import SOLVED_CODE as _SOLVED
 from rmpbench.structured.evaluation import (
     dual_value,
     evaluate,
@@ -22,12 +26,6 @@ from rmpbench.structured.evaluation import (
 )
 from rmpbench.structured.linesearch import LS_NO_ASCENT, LS_UNBOUNDED, certify, line_search
 from rmpbench.structured.spd import factor, pivoted_solve, solve, solve3
-
-_SOLVED = int(Status.SOLVED)
-_MAX_ITER = int(Status.MAX_ITER)
-_INFEASIBLE = int(Status.INFEASIBLE)
-_FAILED = int(Status.FAILED)
-_INACCURATE = int(Status.INACCURATE)
 
 
 @njit(cache=True, inline="always")

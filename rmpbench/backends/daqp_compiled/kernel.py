@@ -28,13 +28,11 @@ from rmpbench.backends.daqp_compiled.layout import (
 from rmpbench.backends.daqp_compiled.state import DaqpState
 from rmpbench.compiled.ffi import c_function, load_float64, load_int32, load_int64
 from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SOLVE_TIME, register_kernel
-from rmpbench.status import Status
-
-_SOLVED = int(Status.SOLVED)
-_MAX_ITER = int(Status.MAX_ITER)
-_INFEASIBLE = int(Status.INFEASIBLE)
-_FAILED = int(Status.FAILED)
-_INACCURATE = int(Status.INACCURATE)
+from rmpbench.status import FAILED_CODE as _FAILED
+from rmpbench.status import INACCURATE_CODE as _INACCURATE
+from rmpbench.status import INFEASIBLE_CODE as _INFEASIBLE
+from rmpbench.status import MAX_ITER_CODE as _MAX_ITER
+from rmpbench.status import SOLVED_CODE as _SOLVED
 
 _WS_SENSE = WORKSPACE.offsets["sense"]
 _RES_EXITFLAG = RESULT.offsets["exitflag"]  # (an 8-byte slot shared with iter)

@@ -16,7 +16,11 @@ from rmpbench.backends.osqp_compiled.layout import OSQP_INFTY, OSQP_STATUS
 from rmpbench.backends.osqp_compiled.state import OsqpState
 from rmpbench.compiled.ffi import c_function, load_float64, load_int32
 from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SOLVE_TIME, register_kernel
-from rmpbench.status import Status
+from rmpbench.status import FAILED_CODE as _FAILED
+from rmpbench.status import INACCURATE_CODE as _INACCURATE
+from rmpbench.status import INFEASIBLE_CODE as _INFEASIBLE
+from rmpbench.status import MAX_ITER_CODE as _MAX_ITER
+from rmpbench.status import SOLVED_CODE as _SOLVED
 
 _update_vec = c_function("i(pppp)")
 _update_mat = c_function("i(pppippi)")
@@ -24,11 +28,6 @@ _warm_start = c_function("i(ppp)")
 _cold_start = c_function("v(p)")
 _solve = c_function("i(p)")
 
-_SOLVED = int(Status.SOLVED)
-_INACCURATE = int(Status.INACCURATE)
-_INFEASIBLE = int(Status.INFEASIBLE)
-_MAX_ITER = int(Status.MAX_ITER)
-_FAILED = int(Status.FAILED)
 _OSQP_SOLVED = OSQP_STATUS["solved"]
 _OSQP_SOLVED_INACCURATE = OSQP_STATUS["solved inaccurate"]
 _OSQP_PRIMAL_INFEASIBLE = OSQP_STATUS["primal infeasible"]
