@@ -30,25 +30,46 @@ class Tier(StrEnum):
 
 #: Every tier, in the order the report shows them.
 TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.SOLVER_INTERNAL, Tier.PYTHON_API)
-#: What each tier's times are: the one legend of the tiers, which the report renders.
+#: What each tier's times are: the one legend of the tiers. The report renders it, and the
+#: README and docs/report.md hold :func:`tier_legend_markdown` between :data:`LEGEND_MARKERS`
+#: (tests/test_docs.py keeps them equal).
 TIER_LEGEND: dict[Tier, str] = {
     Tier.COMPILED: (
-        "the whole closed loop (FK, Jacobian, scheme, solve, integration) in compiled code, "
-        "no Python per step, the solver's kernel inlined: every solver with a kernel (the six "
-        "PLPE methods, the structured dual-newton, the adapters that call an off-the-shelf "
-        "solver's C interface: daqp-compiled, osqp-compiled, quadprog-compiled, and C-ABI and "
-        "numba plug-ins)"
+        "no Python per step: the whole closed loop (forward kinematics, Jacobian, QP data, "
+        "solve, Euler step) is one numba function with the solver's kernel inlined and its "
+        "workspace kept between steps. It holds the six PLPE methods, the structured "
+        "dual-newton, the adapters that call an off-the-shelf solver's C library "
+        "(daqp-compiled, osqp-compiled, quadprog-compiled: the libraries the installed wheels "
+        "ship, no compiler needed), and C-ABI and numba plug-ins"
     ),
     Tier.SOLVER_INTERNAL: (
-        "the sum of the solver's own solve-time clock over the steps of the python-api run, "
-        "where the solver keeps one"
+        "the solver's own clock, read in the python-api loop: what the solver says its solve "
+        "took (Clarabel's `solve_time`, OSQP's, PIQP's and ProxQP's `run_time`, SCS's setup "
+        "and solve times, DAQP's in `daqp-native`, the compiled adapters' libraries). A "
+        "solver that reports no time of its own (DAQP, quadprog and HiGHS through qpsolvers) "
+        "is timed by a wrapper around its call: its `clock` column says `wrapper`, and its "
+        "time is listed but not ranked beside the solvers' own clocks"
     ),
     Tier.PYTHON_API: (
-        "one `solve_qp` call per step from a Python loop (qpsolvers, the native adapters, "
-        "Python plug-ins, and the solvers with a kernel through `rmpbench.solve_qp`), so the "
-        "time includes Python"
+        "one `rmpbench.solve()` call per step from a Python loop (the qpsolvers, cvxpy and "
+        "native adapters, Python plug-ins, and the solvers with a kernel too, so that every "
+        "tier holds them): the time includes Python"
     ),
 }
+#: The comments that open and close the rendered legend in the README and docs/report.md.
+LEGEND_MARKERS: tuple[str, str] = (
+    "<!-- tier legend: rmpbench.words.tier_legend_markdown() -->",
+    "<!-- end of tier legend -->",
+)
+
+
+def tier_legend_markdown() -> str:
+    """The tiers as a Markdown list, one item per tier in report order, between the
+    :data:`LEGEND_MARKERS` (what the README and docs/report.md hold verbatim)."""
+    items = "\n".join(f"- `{tier}`: {TIER_LEGEND[tier]}." for tier in TIERS)
+    return f"{LEGEND_MARKERS[0]}\n{items}\n{LEGEND_MARKERS[1]}"
+
+
 #: The tiers a closed loop runs in (solver-internal is read from the python-api run).
 LOOP_TIERS: tuple[Tier, ...] = (Tier.COMPILED, Tier.PYTHON_API)
 

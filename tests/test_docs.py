@@ -83,3 +83,19 @@ def test_the_readme_keeps_ci_s_test_command_and_the_reference_run_s_figures():
     quoted = re.findall(r"\d+(?:\.\d+)? µs per step", readme)
     assert len(quoted) >= 3
     assert set(quoted) <= set(re.findall(r"\d+(?:\.\d+)? µs per step", verdict))
+
+
+@pytest.mark.parametrize("page", [README, DOCS / "report.md"], ids=lambda p: p.name)
+def test_the_tier_legend_is_the_one_in_rmpbench_words(page):
+    """The README and docs/report.md hold rmpbench.words.TIER_LEGEND as rendered, between its
+    markers: a legend edited in one place and not the other fails here."""
+    from rmpbench.words import LEGEND_MARKERS, tier_legend_markdown
+
+    text = page.read_text()
+    start, end = LEGEND_MARKERS
+    assert text.count(start) == 1 and text.count(end) == 1, f"{page.name}: no legend markers"
+    held = text[text.index(start) : text.index(end) + len(end)]
+    assert held == tier_legend_markdown(), (
+        f"{page.name}'s tier legend differs from rmpbench.words.TIER_LEGEND; paste "
+        "`python -c 'from rmpbench.words import tier_legend_markdown as t; print(t())'`"
+    )
