@@ -126,6 +126,12 @@ class CaseStatus(StrEnum):
 class Kind(StrEnum):
     """What a case does.
 
+    The concept of a solver driving the arm along the path, one QP per control step, is
+    called the *closed loop* in every text (docstrings, the report, the docs). In code and
+    in stored data it is ``track``: the kind ``track``, the store's ``track__…`` keys, the
+    ``tracking`` table and :func:`rmpbench.tracking.track`. Those names are the store's and
+    the API's, so they stay; "loop" alone means the compiled function that runs one.
+
     - STREAM: make a scenario's subproblem stream and its verified optima;
     - TRACK: one closed loop of a solver in a tier;
     - XVAL: one pass of a solver over a stream (the cross-validation);
