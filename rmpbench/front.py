@@ -55,14 +55,15 @@ def _clean(loop) -> bool:
     return loop.status == CaseStatus.FAILED and loop.failed_steps <= inaccurate
 
 
-def front_points(
+def front_candidates(
     timing: pd.DataFrame, tracking: pd.DataFrame, xval: pd.DataFrame, scenarios: list[str]
 ) -> pd.DataFrame:
-    """Every (tier, solver, point) measured on all of ``scenarios`` (rows of one host):
-    ``us`` (shifted geometric mean of µs per step over them), ``err_worst`` and ``err_p99``
-    (the largest over them of the stream's worst and p99 ‖x − x*‖∞), ``success`` (the least
-    share within success_tol), ``missing`` (QPs answered with no x), ``clean`` (no
-    closed-loop step failed: see :func:`_clean`) and ``on_front``."""
+    """The front's candidates, one row per (tier, solver, point) measured on all of
+    ``scenarios`` (rows of one host): ``us`` (shifted geometric mean of µs per step over
+    them), ``err_worst`` and ``err_p99`` (the largest over them of the stream's worst and
+    p99 ‖x − x*‖∞), ``success`` (the least share within success_tol), ``missing`` (QPs
+    answered with no x), ``clean`` (no closed-loop step failed: see :func:`_clean`) and
+    ``on_front`` (the front itself)."""
     if timing.empty or xval.empty or "x_error_worst" not in xval:
         return pd.DataFrame()
     t = _with_point(timing[timing["scenario"].isin(scenarios)])

@@ -2,16 +2,16 @@
 
 The reference is the solution of the equality-constrained KKT system on an active set of
 bounds, found from an exact active-set solver's answer (DAQP, else quadprog) or by primal-dual
-active-set iterations, and then *verified*: the four KKT conditions
+active-set iterations, and then *verified*: the KKT conditions
 
-    stationarity      H x + c − Jᵀ ς − z⁻ + z⁺ = 0          (15)
+    stationarity      H x + c − Jᵀ ς − ℘⁻ + ℘⁺ = 0          (15)
     primal            J x = rdot,  lb ≤ x ≤ ub              (12)-(13)
-    dual              z⁻ ≥ 0, z⁺ ≥ 0                        (16)
-    complementarity   z⁻ᵢ (xᵢ − lbᵢ) = 0,  z⁺ᵢ (ubᵢ − xᵢ) = 0
+    dual              ℘⁻ ≥ 0, ℘⁺ ≥ 0                        (16)
+    complementarity   ℘⁻ᵢ (xᵢ − lbᵢ) = 0,  ℘⁺ᵢ (ubᵢ − xᵢ) = 0
 
-must hold to ``tol`` (1e-10 by default, relative to the size of the data). A problem whose
-reference cannot be verified raises :class:`ReferenceFailure`; no unverified answer is returned.
-"""
+must hold to ``tol`` (1e-10 by default) by the scaled KKT residuals of :mod:`rmpbench.kkt`
+(the check every answer goes through), with the reference's own ς. A problem whose
+reference cannot be verified raises :class:`ReferenceFailure`; no unverified answer is returned."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rmpbench.errors import InvalidProblem, RmpbenchError
+from rmpbench.kkt import kkt_residuals
 from rmpbench.problem import QP, Solution, make_qp
 
 _ACTIVE_SET_ROUNDS = 60
@@ -46,7 +47,8 @@ class Reference:
         z_lower, z_upper: bound multipliers ℘⁻, ℘⁺ ≥ 0 (eq. (15)).
         active_lower, active_upper: which bounds are active at x*.
         objective: ½x*ᵀHx* + cᵀx*.
-        kkt: the four KKT residuals, each ≤ tol × scale.
+        kkt: the scaled KKT residuals of :func:`rmpbench.kkt.kkt_residuals` (primal,
+            bounds, dual and kkt, their worst), each ≤ tol.
         source: where the active set came from ("daqp", "quadprog", "active-set").
     """
 
@@ -105,26 +107,13 @@ def _kkt_on_active_set(qp: QP, lower: np.ndarray, upper: np.ndarray):
     return x, dual, z
 
 
-def _residuals(qp: QP, x, dual, lower, upper) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
-    z = qp.H @ x + qp.c - qp.J.T @ dual
+def _bound_multipliers(z: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+    """℘⁻, ℘⁺ of eq. (15) on the active set from z = Hx + c − Jᵀς (0 off it); a variable
+    with lb = ub is fixed, so its multiplier may have either sign."""
     both = lower & upper
-    z_lo = np.where(lower, z, 0.0)
-    z_hi = np.where(upper, -z, 0.0)
-    # a variable with lb = ub is fixed: its multiplier may have either sign
-    z_lo = np.where(both, np.maximum(z, 0.0), z_lo)
-    z_hi = np.where(both, np.maximum(-z, 0.0), z_hi)
-    kkt = {
-        "stationarity": float(np.max(np.abs(z - z_lo + z_hi), initial=0.0)),
-        "primal": max(qp.equality_residual(x), qp.bound_violation(x)),
-        "dual": float(max(0.0, -np.min(z_lo, initial=0.0), -np.min(z_hi, initial=0.0))),
-        "complementarity": float(
-            max(
-                np.max(np.abs(z_lo * (x - qp.lb)), initial=0.0),
-                np.max(np.abs(z_hi * (qp.ub - x)), initial=0.0),
-            )
-        ),
-    }
-    return kkt, z_lo, z_hi
+    z_lo = np.where(both, np.maximum(z, 0.0), np.where(lower, z, 0.0))
+    z_hi = np.where(both, np.maximum(-z, 0.0), np.where(upper, -z, 0.0))
+    return z_lo, z_hi
 
 
 def _active_from_point(qp: QP, x: np.ndarray, delta: float):
@@ -156,9 +145,12 @@ def _candidates(qp: QP):
 
 
 def reference_qp(qp: QP, *, tol: float = 1e-10) -> Reference:
-    """The verified optimum of a validated QP (see the module docstring)."""
-    scale = _scale(qp)
-    bound = tol * scale
+    """The verified optimum of a validated QP: the first active set whose KKT solution has
+    every scaled residual of :func:`rmpbench.kkt.kkt_residuals` ≤ ``tol``."""
+    # the active-set update's thresholds: a multiplier counts as positive above tol × the
+    # data's size, a bound as violated beyond tol × the box's (at most the check's tol·x_ref)
+    bound = tol * _scale(qp)
+    box = tol * max(float(np.max(np.abs(qp.lb))), float(np.max(np.abs(qp.ub))))
     width = float(np.max(qp.ub - qp.lb, initial=1.0))
     best: dict[str, float] | None = None
     for source, x0 in _candidates(qp):
@@ -169,26 +161,17 @@ def reference_qp(qp: QP, *, tol: float = 1e-10) -> Reference:
             if key in seen:
                 break
             seen.add(key)
-            x, dual, _ = _kkt_on_active_set(qp, lower, upper)
-            kkt, z_lo, z_hi = _residuals(qp, x, dual, lower, upper)
-            if best is None or max(kkt.values()) < max(best.values()):
+            x, dual, z = _kkt_on_active_set(qp, lower, upper)
+            kkt = kkt_residuals(qp, x, dual)
+            z_lo, z_hi = _bound_multipliers(z, lower, upper)
+            if best is None or kkt["kkt"] < best["kkt"]:
                 best = kkt
-            if max(kkt.values()) <= bound:
-                return Reference(
-                    qp=qp,
-                    x=x,
-                    dual=dual,
-                    z_lower=z_lo,
-                    z_upper=z_hi,
-                    active_lower=lower.copy(),
-                    active_upper=upper.copy(),
-                    objective=qp.objective(x),
-                    kkt=kkt,
-                    source=source,
-                )
+            if kkt["kkt"] <= tol:
+                active = (lower.copy(), upper.copy())
+                return Reference(qp, x, dual, z_lo, z_hi, *active, qp.objective(x), kkt, source)
             # primal-dual active-set update: fix violated bounds, free wrong-sign multipliers
-            new_lower = (lower & (z_lo > bound)) | (~lower & ~upper & (x < qp.lb - bound))
-            new_upper = (upper & (z_hi > bound)) | (~lower & ~upper & (x > qp.ub + bound))
+            new_lower = (lower & (z_lo > bound)) | (~lower & ~upper & (x < qp.lb - box))
+            new_upper = (upper & (z_hi > bound)) | (~lower & ~upper & (x > qp.ub + box))
             new_lower |= lower & (qp.lb == qp.ub)
             new_upper &= ~new_lower
             lower, upper = new_lower, new_upper
@@ -199,7 +182,7 @@ def reference_qp(qp: QP, *, tol: float = 1e-10) -> Reference:
             "no point satisfies Jx = rdot and the bounds (LP check)", best, infeasible=True
         )
     worst = "" if best is None else ", ".join(f"{k} {v:.2e}" for k, v in best.items())
-    raise ReferenceFailure(f"optimum could not be verified to {bound:.1e}: best KKT {worst}", best)
+    raise ReferenceFailure(f"optimum could not be verified to {tol:.1e}: best KKT {worst}", best)
 
 
 def reference(H, c, J, rdot, lb, ub, *, tol: float = 1e-10) -> Reference:

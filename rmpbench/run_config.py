@@ -202,6 +202,14 @@ def check_backend_settings(sets: list[CaseSet], preset: str) -> None:
                     raise ConfigError(f"preset {spec.name!r}, [{table}]: {exc}") from None
 
 
+def solver_front_points(solver: str, front: dict[str, Any]) -> tuple[Point, ...]:
+    """The points of ``solver`` on the front of a profile's [front] table: each ``plpe_tol``
+    for a PLPE method (at the run's preset), each of ``presets`` for every other solver."""
+    if _family(solver) == Family.PLPE:
+        return tuple(Point.of(tol=t) for t in front.get("plpe_tol", []))
+    return tuple(Point.of(preset=p) for p in front.get("presets", []))
+
+
 def _front_sets(front: dict[str, Any], scenarios: tuple[str, ...], loop: tuple[str, ...]):
     """The front's two case sets: the PLPE methods over tol, every other solver in closed
     loop over the presets; on the front's scenarios that the run has (else its first)."""
@@ -209,10 +217,8 @@ def _front_sets(front: dict[str, Any], scenarios: tuple[str, ...], loop: tuple[s
     methods = tuple(s for s in loop if _family(s) == Family.PLPE)
     others = tuple(s for s in loop if s not in methods)
     out = []
-    tols = [Point.of(tol=t) for t in front.get("plpe_tol", [])]
-    if methods and tols:
-        out.append(CaseSet("front", where, methods, methods, tuple(tols), timed_xval=False))
-    presets = [Point.of(preset=p) for p in front.get("presets", [])]
-    if others and presets:
-        out.append(CaseSet("front", where, others, others, tuple(presets), timed_xval=False))
+    for group in (methods, others):
+        points = solver_front_points(group[0], front) if group else ()
+        if points:
+            out.append(CaseSet("front", where, group, group, points, timed_xval=False))
     return out

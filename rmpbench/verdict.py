@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from rmpbench.front import front_points
+from rmpbench.front import front_candidates
 from rmpbench.metrics import profile_sgm_fail_time, profile_sgm_shift, shifted_geometric_mean
 from rmpbench.task import EQUALITY
 from rmpbench.words import TIERS, CaseStatus, Clock, Family, Tier
@@ -41,8 +41,9 @@ SHIFT_US = profile_sgm_shift() * 1e6
 _WRAPPER = "times by a wrapper's clock, not the solver's own"
 
 
-def main_point(table: pd.DataFrame) -> pd.DataFrame:
-    """The rows of the run's own settings (no grid point), all rows of older runs."""
+def main_set_rows(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of the main set: the run's solvers at its own preset (no front or paper
+    point, an empty ``point``); all rows of older runs, which have no ``point`` column."""
     if table.empty or "point" not in table:
         return table
     return table[table["point"].fillna("") == ""]
@@ -308,11 +309,11 @@ def verdict(results) -> Verdict:
     """The verdict of a run (a :class:`rmpbench.results.Results`): the accuracy, the host,
     the ranking of every tier over every scenario of the run, the front."""
     acc = Accuracy(_success_tol(results), float(results.config.get("verdict_success", 0.99)))
-    timing_all = main_point(results["timing"])
+    timing_all = main_set_rows(results["timing"])
     host, hosts = _host(timing_all)
     timing = on_host(timing_all, host)
-    tracking = on_host(main_point(results["tracking"]), host)
-    xval = on_host(main_point(results["xval"]), host)
+    tracking = on_host(main_set_rows(results["tracking"]), host)
+    xval = on_host(main_set_rows(results["xval"]), host)
     run_set = _run_set(results.config)
     scenarios = list(run_set.get("scenarios") or results.scenarios)
     if not scenarios and not timing.empty:
@@ -333,7 +334,7 @@ def verdict(results) -> Verdict:
             for form, names in by_form.items()
         }
     where = _front_scenarios(results)
-    front = front_points(on_host(results["timing"], host), on_host(results["tracking"], host),
+    front = front_candidates(on_host(results["timing"], host), on_host(results["tracking"], host),
                          on_host(results["xval"], host), where)  # fmt: skip
     return Verdict(acc, host, hosts, tuple(scenarios), tiers, front, tuple(where), families,
                    _sampled(timing), classes, by_form if classes else {})  # fmt: skip
@@ -378,7 +379,7 @@ def _sampled(timing: pd.DataFrame) -> dict[tuple[str, str, str], str]:
 
 
 def _success_tol(results) -> float:
-    xval = main_point(results["xval"])
+    xval = main_set_rows(results["xval"])
     if not xval.empty and "success_tol" in xval and xval["success_tol"].notna().any():
         return float(xval["success_tol"].dropna().iloc[0])
     from rmpbench.presets import load_preset

@@ -246,7 +246,7 @@ def test_item02_the_step_check_agrees_with_cross_validations_check(rmp_problems)
     """verify.answer_residuals (numba, the post-pass of a closed loop) against
     rmpbench.checks (what cross-validation uses) on right and wrong answers, with and
     without the solver's dual."""
-    from rmpbench.verify import answer_residuals, residual_work
+    from rmpbench.kkt import answer_residuals, residual_work
 
     rng = np.random.default_rng(3)
     spec = load_preset("high")

@@ -284,9 +284,7 @@ def test_item09_xval_steps_name_the_point_of_each_row(tmp_path):
 # ------------------------------------------------------ item 10: compare and a lost case
 
 
-def test_item10_compare_reports_a_main_point_case_lost_while_its_front_points_remain(
-    tmp_path, capsys
-):
+def test_item10_compare_reports_a_main_set_case_lost_while_its_front_cases_remain(tmp_path, capsys):
     """The issue's reproduction on the committed reference: B loses daqp-compiled's closed
     loops and cross-validation at the run's own settings on the front's scenarios (where it
     keeps its preset=paper and preset=tight rows)."""

@@ -122,7 +122,7 @@ def test_general_solvers_are_read_against_the_structured_floor():
 
 
 def test_a_point_whose_answers_were_mostly_dropped_is_not_exact_on_the_front():
-    from rmpbench.front import front_points
+    from rmpbench.front import front_candidates
 
     scenarios = ["a"]
     timing = pd.DataFrame(
@@ -158,7 +158,7 @@ def test_a_point_whose_answers_were_mostly_dropped_is_not_exact_on_the_front():
              "x_error_p99": 1e-15, "success_rate": 1.0},
         ]
     )  # fmt: skip
-    f = front_points(timing, tracking, xval, scenarios).set_index("solver")
+    f = front_candidates(timing, tracking, xval, scenarios).set_index("solver")
     assert f.loc["loose", "err_worst"] == np.inf
     assert not f.loc["loose", "on_front"]  # no accuracy to offer
     assert f.loc["exact", "on_front"]
@@ -279,7 +279,7 @@ def test_the_front_places_a_loose_point_at_its_measured_error():
     """A loose point (answers far off, but every answer measured, and its loop applied
     them: inaccurate, not failed) is drawn at its worst error and is on the front as the
     fastest; a point with an answer missing or a failed step is drawn but never on it."""
-    from rmpbench.front import front_points
+    from rmpbench.front import front_candidates
 
     pts = {  # solver: (µs, worst error, failed steps, inaccurate steps, answers missing)
         "loose": (0.1, 4e-2, 900, 900, 0),
@@ -295,7 +295,7 @@ def test_the_front_places_a_loose_point_at_its_measured_error():
     xval = pd.DataFrame([{"scenario": "a", "solver": s, "point": "", "x_error_worst": p[1],
                           "x_error_p99": p[1], "success_rate": 0.5, "answers_missing": p[4]}
                          for s, p in pts.items()])  # fmt: skip
-    f = front_points(timing, tracking, xval, ["a"]).set_index("solver")
+    f = front_candidates(timing, tracking, xval, ["a"]).set_index("solver")
     assert f.loc["loose", "err_worst"] == 4e-2 and f.loc["loose", "on_front"]
     assert f.loc["exact", "on_front"]
     assert f.loc["holey", "missing"] == 3 and not f.loc["holey", "on_front"]
@@ -318,7 +318,7 @@ def test_the_fronts_time_is_the_shifted_geometric_mean_at_the_run_profiles_shift
     import tomllib
 
     from rmpbench.data import data_dir
-    from rmpbench.front import front_points
+    from rmpbench.front import front_candidates
     from rmpbench.metrics import profile_sgm_shift
 
     raw = tomllib.loads((data_dir("solvers") / "run" / "default.toml").read_text())
@@ -332,7 +332,7 @@ def test_the_fronts_time_is_the_shifted_geometric_mean_at_the_run_profiles_shift
     )
     answers = {"x_error_worst": 1e-9, "x_error_p99": 1e-9, "success_rate": 1.0}
     xval = pd.DataFrame({**row, **answers, "scenario": sc, "answers_missing": 0} for sc in "ab")
-    f = front_points(timing, pd.DataFrame(), xval, ["a", "b"])
+    f = front_candidates(timing, pd.DataFrame(), xval, ["a", "b"])
     s_us = shift_s * 1e6
     expected = math.sqrt((a_us + s_us) * (b_us + s_us)) - s_us
     assert f.loc[0, "us"] == pytest.approx(expected, rel=1e-12)

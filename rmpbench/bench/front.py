@@ -1,8 +1,9 @@
 """The bench's time–accuracy front: every compiled-tier solver at several accuracies on one
 stream, per-QP ns (warm) against ‖x − x*‖∞ (worst and p99).
 
-The points are those of the run profile's [front] (solvers/run/default.toml): the PLPE
-methods at each tol (at the bench's preset), every other solver at each preset.
+The points are those of the run profile's [front] (solvers/run/default.toml), made by
+:func:`rmpbench.run_config.solver_front_points` as for a run: the PLPE methods at each tol
+(at the bench's preset), every other solver at each preset.
 """
 
 from __future__ import annotations
@@ -10,18 +11,11 @@ from __future__ import annotations
 from typing import Any
 
 from rmpbench.bench.measure import PRESET, bench_stream
-from rmpbench.grid import Point
 from rmpbench.registry import get_solver
 from rmpbench.run import normalised
+from rmpbench.run_config import solver_front_points
 from rmpbench.stream import SubproblemStream
-from rmpbench.words import Family, Tier
-
-
-def front_points_of(solver: str, front: dict[str, Any]) -> list[Point]:
-    """The points of ``solver`` on the front: tol for a PLPE method, else the presets."""
-    if get_solver(solver).family == Family.PLPE:
-        return [Point.of(tol=t) for t in front.get("plpe_tol", [])]
-    return [Point.of(preset=p) for p in front.get("presets", [])]
+from rmpbench.words import Tier
 
 
 def bench_front(
@@ -37,7 +31,7 @@ def bench_front(
     rows = []
     for solver in solvers:
         seen = set()
-        for point in front_points_of(solver, front):
+        for point in solver_front_points(solver, front):
             point = normalised(point, solver, PRESET)
             if point in seen:
                 continue

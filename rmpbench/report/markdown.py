@@ -21,7 +21,7 @@ from rmpbench.results import Results, load, write_results, xval_steps_table
 from rmpbench.tables import paper_comparison
 from rmpbench.text import md_code, md_text, strip_control
 from rmpbench.timeline import store_report_seconds, timeline
-from rmpbench.verdict import Verdict, main_point, verdict
+from rmpbench.verdict import Verdict, main_set_rows, verdict
 from rmpbench.words import TIER_LEGEND, TIERS
 
 _DRIFT_PAIRS = [
@@ -50,8 +50,8 @@ def _img(path: Path | None, out: Path, alt: str) -> str:
 def summary_table(run: Results) -> pd.DataFrame:
     """One line per scenario × solver × timing tier of the run's own settings: time,
     drift, error, cross-validation success. Times compare only within a tier."""
-    timing = main_point(run["timing"])
-    tracking, xval = main_point(run["tracking"]), main_point(run["xval"])
+    timing = main_set_rows(run["timing"])
+    tracking, xval = main_set_rows(run["tracking"]), main_set_rows(run["xval"])
     if timing.empty:
         return pd.DataFrame()
     table = timing[["scenario", "solver", "tier", "median_s", "us_per_step"]].rename(
@@ -326,7 +326,7 @@ def _appendix(run: RunData) -> str:
     lines = ["## Appendix: per scenario\n"]
     for sc in run.scenarios:
         sel = {
-            k: main_point(v)[main_point(v).scenario == sc].drop(columns=["scenario", "point"])
+            k: main_set_rows(v)[main_set_rows(v).scenario == sc].drop(columns=["scenario", "point"])
             if "scenario" in v
             else v
             for k, v in run.tables.items()
@@ -362,7 +362,7 @@ def _scenario_figures(run: RunData, sc: str) -> list[str]:
     return [
         _img(figures.fig_joints(out, sc, methods[0]), out, "joints") if methods else "",
         _img(figures.fig_errors(out, sc, methods + others), out, "errors"),
-        _img(figures.fig_solve_time(out, sc, main_point(run["latency"])), out, "time"),
+        _img(figures.fig_solve_time(out, sc, main_set_rows(run["latency"])), out, "time"),
     ]
 
 
