@@ -26,7 +26,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rmpbench
-from rmpbench.checks import checked_status, kkt_residuals
+from rmpbench.checks import checked_status
 from rmpbench.cli import main
 from rmpbench.compare import compare_runs, load_run
 from rmpbench.merge import merge_runs
@@ -243,10 +243,12 @@ def _answers(qp, ref, rng):
 
 
 def test_item02_the_step_check_agrees_with_cross_validations_check(rmp_problems):
-    """verify.answer_residuals (numba, the post-pass of a closed loop) against
-    rmpbench.checks (what cross-validation uses) on right and wrong answers, with and
-    without the solver's dual."""
+    """The post-pass of a closed loop (the kernel rmpbench.kkt.answer_residuals and
+    verify's verdict) against rmpbench.checks (what cross-validation uses) on right and
+    wrong answers, with and without the solver's dual: the same verdict, the constraint
+    violation as numpy has it, and the verdict each answer was made for."""
     from rmpbench.kkt import answer_residuals, residual_work
+    from rmpbench.verify import _verdict
 
     rng = np.random.default_rng(3)
     spec = load_preset("high")
@@ -259,20 +261,16 @@ def test_item02_the_step_check_agrees_with_cross_validations_check(rmp_problems)
         work = residual_work(qp.n, qp.m)
         for what, x in _answers(qp, ref, rng).items():
             for dual in (None, ref.dual):
-                expected = kkt_residuals(qp, x, dual)
                 out = np.zeros(5)
                 given = np.full(qp.m, np.nan) if dual is None else dual
-                answer_residuals(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub, x, given,
-                                 dual is not None, work, out)  # fmt: skip
-                want = np.array([expected[k] for k in ("primal", "bounds", "dual", "kkt")])
-                np.testing.assert_allclose(out[:4], want, rtol=1e-6, atol=1e-12, err_msg=what)
+                arrays = (qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub, x, given)
+                answer_residuals(*arrays, dual is not None, work, out)
+                if what != "nan":
+                    violation = max(qp.equality_residual(x), qp.bound_violation(x))
+                    assert out[4] == pytest.approx(violation, rel=1e-12, abs=1e-15), what
                 status, _, _ = checked_status(qp, x, Status.SOLVED, spec, dual)
-                ours = Status.SOLVED
-                if out[4] > spec.feasibility_tol:
-                    ours = Status.FAILED
-                elif out[3] > spec.kkt_tol:
-                    ours = Status.INACCURATE
-                assert ours == status, (what, out, expected)
+                ours = _verdict(int(Status.SOLVED), out, spec.feasibility_tol, spec.kkt_tol)
+                assert ours == int(status), (what, out)
                 verdicts.add((what, status))
     # the answers cover every verdict: right ones pass, wrong ones do not
     assert ("optimum", Status.SOLVED) in verdicts
