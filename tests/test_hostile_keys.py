@@ -32,6 +32,7 @@ from rmpbench.fingerprint import fingerprint_inputs
 from rmpbench.grid import Point
 from rmpbench.naming import KEY_FORMAT, check_name, key_part
 from rmpbench.results import xval_steps_table
+from rmpbench.run import normalised
 from rmpbench.run_config import run_config
 from rmpbench.scenario import scenario_source
 from rmpbench.store import Store, StoreError, differences, fingerprint
@@ -246,6 +247,38 @@ def test_item08_both_front_sets_are_in_the_fingerprint():
     other = fingerprint_inputs(cfg, cfg.sources())
     assert fingerprint(base) != fingerprint(other)
     assert any("tol=0.5" in line for line in differences(base, other))
+
+
+def test_the_run_and_the_bench_put_each_solver_on_the_front_points_of_the_profile(monkeypatch):
+    """One builder for the front's points: a run's front sets and the bench's front carry,
+    for a PLPE method and for another solver, the points the profile's [front] names."""
+    import tomllib
+
+    from rmpbench.bench import front as bench
+    from rmpbench.data import data_dir
+
+    table = tomllib.loads((data_dir("solvers") / "run" / "default.toml").read_text())["front"]
+    want = {
+        "E47": [Point.of(tol=t) for t in table["plpe_tol"]],
+        "daqp": [Point.of(preset=p) for p in table["presets"]],
+    }
+    options = {"out": "unused", "preset": "paper", "quick": False, "paper": False}
+    cfg = run_config(["four_petals"], ["E47", "daqp"], front=True, **options)
+    ran = {
+        solver: list(s.points)
+        for s in cfg.case_sets
+        if s.name == "front"
+        for solver in s.loop_solvers
+    }
+    assert ran == want
+    # the bench: each solver's points, made one with the bench's preset as in a run
+    monkeypatch.setattr(bench, "bench_stream", lambda _stream, solver, **_: {"solver": solver})
+    rows = bench.bench_front(None, ["E47", "daqp"], table, cap=1, progress=lambda _: None)
+    for solver, points in want.items():
+        labels = {normalised(p, solver, bench.PRESET).label for p in points}
+        assert [r["point"] for r in rows if r["solver"] == solver] == sorted(
+            labels, key=[normalised(p, solver, bench.PRESET).label for p in points].index
+        )
 
 
 # ------------------------------------------------------------- item 9: xval_steps' point
