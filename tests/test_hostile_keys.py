@@ -275,10 +275,8 @@ def test_the_run_and_the_bench_put_each_solver_on_the_front_points_of_the_profil
     monkeypatch.setattr(bench, "bench_stream", lambda _stream, solver, **_: {"solver": solver})
     rows = bench.bench_front(None, ["E47", "daqp"], table, cap=1, progress=lambda _: None)
     for solver, points in want.items():
-        labels = {normalised(p, solver, bench.PRESET).label for p in points}
-        assert [r["point"] for r in rows if r["solver"] == solver] == sorted(
-            labels, key=[normalised(p, solver, bench.PRESET).label for p in points].index
-        )
+        labels = dict.fromkeys(normalised(p, solver, bench.PRESET).label for p in points)
+        assert [r["point"] for r in rows if r["solver"] == solver] == list(labels)
 
 
 # ------------------------------------------------------------- item 9: xval_steps' point
