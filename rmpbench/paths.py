@@ -39,12 +39,6 @@ def _rest_to_rest(t: np.ndarray, T: float, total: float) -> tuple[np.ndarray, np
     return s, sdot
 
 
-def _embed(r0, u, v, a, b, adot, bdot):
-    r = r0 + np.outer(a, u) + np.outer(b, v)
-    rdot = np.outer(adot, u) + np.outer(bdot, v)
-    return r, rdot
-
-
 @dataclass(frozen=True)
 class ClosedPath:
     """A closed path; :meth:`evaluate` gives (r_d, ṙ_d) at times t.
@@ -71,46 +65,38 @@ class ClosedPath:
         return _KINDS[self.kind](self, np.clip(t, 0.0, self.T))
 
 
-def _four_petals(p: ClosedPath, t):
-    """r_d = r0 + ρ(s)[cos s, sin s], ρ(s) = a sin 2s, s(t) = 2π sin²(πt/(2T))."""
-    s, sdot = _rest_to_rest(t, p.T, 2 * np.pi)
-    rho = p.size * np.sin(2 * s)
-    drho = 2 * p.size * np.cos(2 * s)
-    a = rho * np.cos(s)
-    b = rho * np.sin(s)
-    adot = (drho * np.cos(s) - rho * np.sin(s)) * sdot
-    bdot = (drho * np.sin(s) + rho * np.cos(s)) * sdot
-    return _embed(p.r0, p.u, p.v, a, b, adot, bdot)
+def _planar(curve):
+    """The path of a closed planar ``curve`` (a, b)(s) traced once, s(t) = 2π sin²(πt/(2T)).
+
+    ``curve(s, size)`` gives a, b [m] and their derivatives da/ds, db/ds in the plane's
+    (u, v) coordinates, relative to r0 (0 at s = 0 and s = 2π); ṙ_d = (da/ds, db/ds)·ṡ.
+    """
+
+    def evaluate(p: ClosedPath, t):
+        s, sdot = _rest_to_rest(t, p.T, 2 * np.pi)
+        a, b, da, db = curve(s, p.size)
+        r = p.r0 + np.outer(a, p.u) + np.outer(b, p.v)
+        return r, np.outer(da * sdot, p.u) + np.outer(db * sdot, p.v)
+
+    return evaluate
 
 
-def _circle(p: ClosedPath, t):
-    """A circle of radius R through r0: centre r0 − R u, one turn with s(t) = 2π sin²(πt/(2T))."""
-    s, sdot = _rest_to_rest(t, p.T, 2 * np.pi)
-    R = p.size
-    return _embed(
-        p.r0,
-        p.u,
-        p.v,
-        R * (np.cos(s) - 1),
-        R * np.sin(s),
-        -R * np.sin(s) * sdot,
-        R * np.cos(s) * sdot,
-    )
+def _four_petals(s, a):
+    """ρ(s)[cos s, sin s], ρ(s) = a sin 2s: four petals of length a."""
+    rho = a * np.sin(2 * s)
+    drho = 2 * a * np.cos(2 * s)
+    c, d = np.cos(s), np.sin(s)
+    return rho * c, rho * d, drho * c - rho * d, drho * d + rho * c
 
 
-def _figure_eight(p: ClosedPath, t):
-    """Lemniscate of Gerono through r0: (a sin s, a sin s cos s), s(t) = 2π sin²(πt/(2T))."""
-    s, sdot = _rest_to_rest(t, p.T, 2 * np.pi)
-    A = p.size
-    return _embed(
-        p.r0,
-        p.u,
-        p.v,
-        A * np.sin(s),
-        A * np.sin(s) * np.cos(s),
-        A * np.cos(s) * sdot,
-        A * np.cos(2 * s) * sdot,
-    )
+def _circle(s, R):
+    """A circle of radius R through r0, centre r0 − R u: R(cos s − 1, sin s)."""
+    return R * (np.cos(s) - 1), R * np.sin(s), -R * np.sin(s), R * np.cos(s)
+
+
+def _figure_eight(s, A):
+    """Lemniscate of Gerono through r0: (A sin s, A sin s cos s)."""
+    return A * np.sin(s), A * np.sin(s) * np.cos(s), A * np.cos(s), A * np.cos(2 * s)
 
 
 #: The order in which the pentagram's vertices are visited.
@@ -139,10 +125,10 @@ def _five_star(p: ClosedPath, t):
 
 
 _KINDS = {
-    "four_petals": _four_petals,
+    "four_petals": _planar(_four_petals),
     "five_star": _five_star,
-    "circle": _circle,
-    "figure_eight": _figure_eight,
+    "circle": _planar(_circle),
+    "figure_eight": _planar(_figure_eight),
 }
 
 _DEFAULT_SIZE = {"four_petals": 0.1, "five_star": 0.1, "circle": 0.1, "figure_eight": 0.1}
