@@ -12,6 +12,7 @@ H = I, c = λ(θ − θ(0)), x = θ̇ [rad/s], rdot = ṙ [m/s], lb = ζ⁻ and 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -22,9 +23,30 @@ from rmpbench.status import Status
 _SYMMETRY_RTOL = 1e-10
 
 
-@dataclass(frozen=True)
-class QP:
-    """A validated problem: all arrays float64, C-contiguous, finite and of consistent shape.
+#: The names of the QP's six arrays, in the order in which every solver interface, compiled
+#: kernel, stream and file takes them: H (n×n), c (n,), J (m×n), rdot (m,), lb (n,), ub (n,).
+#: Their meaning and units are :class:`QP`'s. The named tuples of a QP (:class:`QP`,
+#: :class:`rmpbench.compiled.bundles.StepQP`) are built from it, so that their fields and
+#: their order are the same (numba types a named tuple by them; ``QP(*step)`` relies on it).
+QP_FIELDS: tuple[str, ...] = ("H", "c", "J", "rdot", "lb", "ub")
+
+
+def qp_shapes(n: int, m: int) -> dict[str, tuple[int, ...]]:
+    """The shape of each of :data:`QP_FIELDS` for n variables and m equality rows."""
+    return dict(zip(QP_FIELDS, ((n, n), (n,), (m, n), (m,), (n,), (n,)), strict=True))
+
+
+def qp_zeros(n: int, m: int) -> dict[str, np.ndarray]:
+    """Fresh float64 arrays of :data:`QP_FIELDS`, by name, for n variables and m equality
+    rows: H = I (eq. (11)), the others zero; the keywords of a QP named tuple."""
+    arrays = {name: np.zeros(shape) for name, shape in qp_shapes(n, m).items()}
+    arrays["H"] = np.eye(n)
+    return arrays
+
+
+class QP(NamedTuple("QPArrays", [(name, np.ndarray) for name in QP_FIELDS])):
+    """A validated problem (made by :func:`make_qp`): all arrays float64, C-contiguous, finite
+    and of consistent shape; a named tuple of :data:`QP_FIELDS`.
 
     Attributes:
         H: Hessian (n×n), symmetric positive definite; I for the RMP scheme (eq. (11)).
@@ -35,12 +57,7 @@ class QP:
         ub: upper bound ζ⁺ on x (n,) [rad/s] (eq. (10)).
     """
 
-    H: np.ndarray
-    c: np.ndarray
-    J: np.ndarray
-    rdot: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
+    __slots__ = ()
 
     @property
     def n(self) -> int:

@@ -21,7 +21,7 @@ from rmpbench.compiled.ffi import CLOCK_ADDRESS
 from rmpbench.compiled.loop import solve_sequence
 from rmpbench.errors import ConfigError
 from rmpbench.presets import load_preset
-from rmpbench.problem import QP, Solution
+from rmpbench.problem import QP, QP_FIELDS, Solution
 from rmpbench.reference import ReferenceFailure, reference_qp
 from rmpbench.registry import get_solver, solve_qp
 from rmpbench.scenario import Scenario
@@ -29,8 +29,6 @@ from rmpbench.scheme import build_step
 from rmpbench.status import Status
 from rmpbench.tracking import as_scenario, loop_deadline, reference_arrays
 from rmpbench.words import Tier
-
-_FIELDS = ("H", "c", "J", "rdot", "lb", "ub")
 
 
 @dataclass
@@ -61,11 +59,11 @@ class SubproblemStream:
 
     def qp(self, k: int) -> QP:
         """The k-th problem."""
-        return QP(*(getattr(self, f)[k] for f in _FIELDS))
+        return QP(*(getattr(self, f)[k] for f in QP_FIELDS))
 
     def arrays(self, sel=slice(None)) -> tuple[np.ndarray, ...]:
         """(H, c, J, rdot, lb, ub) of the selected problems, C-contiguous."""
-        return tuple(np.ascontiguousarray(getattr(self, f)[sel]) for f in _FIELDS)
+        return tuple(np.ascontiguousarray(getattr(self, f)[sel]) for f in QP_FIELDS)
 
     @property
     def active_fraction(self) -> float:
@@ -109,7 +107,7 @@ def subproblems(
     theta = np.zeros((N + 1, n))
     theta[0] = rb.q0
     keep = np.arange(0, N, stride)
-    out: dict[str, Any] = {f: np.zeros((keep.size, *getattr(qp, f).shape)) for f in _FIELDS}
+    out: dict[str, Any] = {f: np.zeros((keep.size, *getattr(qp, f).shape)) for f in QP_FIELDS}
     out["x_ref"], out["dual_ref"] = np.zeros((keep.size, n)), np.zeros((keep.size, m_eq))
     out["active"] = np.zeros((keep.size, n), dtype=bool)
     j = 0
@@ -123,7 +121,7 @@ def subproblems(
             ) from None
         theta[k + 1] = theta[k] + scenario.tau * ref.x
         if j < keep.size and keep[j] == k:
-            for f in _FIELDS:
+            for f in QP_FIELDS:
                 out[f][j] = getattr(qp, f)
             out["x_ref"][j], out["dual_ref"][j] = ref.x, ref.dual
             out["active"][j] = ref.active_lower | ref.active_upper

@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rmpbench.problem import QP_FIELDS, qp_zeros
 from rmpbench.robots.kinematics import Chain
 
 
@@ -58,15 +59,9 @@ class SchemeBundle(NamedTuple):
     damping: float
 
 
-class StepQP(NamedTuple):
-    """min ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub, as preallocated float64 arrays."""
-
-    H: np.ndarray
-    c: np.ndarray
-    J: np.ndarray
-    rdot: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
+#: min ½xᵀHx + cᵀx s.t. Jx = rdot, lb ≤ x ≤ ub, as preallocated float64 arrays: a named tuple
+#: of :data:`rmpbench.problem.QP_FIELDS`, in that order.
+StepQP = NamedTuple("StepQP", [(name, np.ndarray) for name in QP_FIELDS])
 
 
 class LoopOutput(NamedTuple):
@@ -168,14 +163,7 @@ def step_buffers(n: int, m: int, m_eq: int) -> tuple[StepQP, np.ndarray]:
 
 def step_qp(n: int, m: int) -> StepQP:
     """A zeroed StepQP for n joints and m equality rows, with H = I (eq. (11))."""
-    return StepQP(
-        H=np.eye(n),
-        c=np.zeros(n),
-        J=np.zeros((m, n)),
-        rdot=np.zeros(m),
-        lb=np.zeros(n),
-        ub=np.zeros(n),
-    )
+    return StepQP(**qp_zeros(n, m))
 
 
 def loop_output(N: int, n: int, m: int) -> LoopOutput:

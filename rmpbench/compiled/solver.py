@@ -91,7 +91,7 @@ class CompiledSolver:
         """
         U = initial_vector(qp, warm_start)
         state = self._state_for(qp, settings, warm=warm_start is not None)
-        step = StepQP(qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)
+        step = StepQP(*qp)
         start = time.perf_counter()
         code, iterations = solve_one(state, step, U)
         elapsed = time.perf_counter() - start
