@@ -126,14 +126,7 @@ def check_table(
         ConfigError: not a table, an unknown or a missing key, or a value not admitted; the
             message names the file, the table, the key, the value and what is valid.
     """
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{where}: [{table}] must be a table, got {raw!r}")
-    unknown = sorted(set(raw) - set(keys))
-    if unknown:
-        raise ConfigError(
-            f"{where}: [{table}] has unknown key(s) {', '.join(unknown)}; valid keys: "
-            f"{', '.join(keys)}"
-        )
+    check_keys(where, table, raw, keys)
     missing = [k for k in required if k not in raw]
     if missing:
         raise ConfigError(f"{where}: [{table}] is missing key(s) {', '.join(missing)}")
@@ -152,6 +145,20 @@ def check_table(
             )
         out[key] = _converted(spec, value)
     return out
+
+
+def check_keys(where: str, table: str, raw: Any, allowed: Iterable[str]) -> None:
+    """Refuse a ``raw`` ``[table]`` of the file ``where`` that is not a table, or that has a
+    key other than ``allowed`` (a misspelt one); the message names the file, the table, the
+    unknown keys and the valid ones."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where}: [{table}] must be a table, got {raw!r}")
+    unknown = sorted(set(raw) - set(allowed))
+    if unknown:
+        raise ConfigError(
+            f"{where}: [{table}] has unknown key(s) {', '.join(unknown)}; valid keys: "
+            f"{', '.join(allowed)}"
+        )
 
 
 def _converted(spec: Key, value: Any) -> Any:

@@ -65,7 +65,7 @@ from typing import Any
 import numpy as np
 
 from rmpbench import robots as robot_catalogue
-from rmpbench.data import data_dir, parse_toml, read_toml
+from rmpbench.data import check_keys, data_dir, parse_toml, read_toml
 from rmpbench.errors import ConfigError
 from rmpbench.naming import check_scenario_name
 from rmpbench.paths import ClosedPath, make_path
@@ -195,13 +195,9 @@ def check_steps(where: str, T: float, tau: float, limit: int) -> None:
 
 def _table(where: str, raw: dict, name: str, allowed: set[str]) -> dict:
     table = raw.get(name)
-    if not isinstance(table, dict):
+    if table is None:
         raise ConfigError(f"{where}: missing table [{name}]")
-    unknown = set(table) - allowed
-    if unknown:
-        raise ConfigError(
-            f"{where}: [{name}] has unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}"
-        )
+    check_keys(where, name, table, sorted(allowed))
     return table
 
 

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from rmpbench.data import check_keys
 from rmpbench.errors import ConfigError
 
 EQUALITY = "equality"
@@ -107,13 +108,7 @@ def parse_task(where: str, table: Any, m: int) -> TaskForm:
     axes; ConfigError naming the key for an unknown key or a bad value."""
     if table is None:
         return TaskForm()
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where}: [task] must be a table")
-    unknown = set(table) - TASK_KEYS
-    if unknown:
-        raise ConfigError(
-            f"{where}: [task] has unknown key(s) {sorted(unknown)}; allowed: {sorted(TASK_KEYS)}"
-        )
+    check_keys(where, "task", table, sorted(TASK_KEYS))
     form = table.get("form", EQUALITY)
     if form not in FORMS:
         raise ConfigError(f"{where}: [task] form must be one of {list(FORMS)}, got {form!r}")

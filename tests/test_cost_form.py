@@ -125,7 +125,9 @@ def test_task_table_errors_name_the_key(tmp_path):
         '[task]\nform = "cost"\ndamping = 0.0\n\n': r"\[task\] damping must be > 0",
         '[task]\nform = "cost"\nweight = [1.0, 2.0]\n\n': r"\[task\] weight must be .* 3 numbers",
         '[task]\nform = "cost"\nweight = -1.0\n\n': r"\[task\] weight must be finite and ≥ 0",
-        '[task]\nform = "cost"\nlambda = 1.0\n\n': r"\[task\] has unknown key\(s\) \['lambda'\]",
+        '[task]\nform = "cost"\nlambda = 1.0\n\n': (
+            r"\[task\] has unknown key\(s\) lambda; valid keys: damping, form, weight"
+        ),
         "[task]\ndamping = 1e-3\n\n": r"\[task\] \['damping'\] apply to form = \"cost\" only",
     }
     text = (data_dir("scenarios") / "four_petals_fast.toml").read_text()
