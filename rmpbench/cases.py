@@ -223,7 +223,7 @@ def run_stream(s: CaseSettings, case: Case, source: ScenarioSource, _: Any = Non
     start = time.perf_counter()
     stream = subproblems(sc, stride=s.xval_stride)
     arrays = {"scenario": np.array(case.scenario)}
-    arrays.update({k: v for k, v in stream.__dict__.items() if k != "scenario"})
+    arrays.update(stream.fields())
     row = {
         "status": CaseStatus.OK,
         "problems": len(stream),
@@ -320,9 +320,7 @@ def stream_of(result: Any, case: Case) -> SubproblemStream:
     if arrays is None:
         message = result.get("row", {}).get("message", "") if isinstance(result, dict) else ""
         raise RuntimeError(f"the subproblem stream of {case.scenario} is missing ({message})")
-    fields = dict(arrays)
-    fields["scenario"] = str(fields["scenario"])
-    return SubproblemStream(**fields)
+    return SubproblemStream.from_fields(str(arrays["scenario"]), arrays)
 
 
 def run_xval(s: CaseSettings, case: Case, source: ScenarioSource, stream_result: Any) -> dict:

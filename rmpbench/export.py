@@ -192,7 +192,7 @@ def _write_stream(stream: SubproblemStream, safe: str, problems_dir: Path) -> li
     """Save every QP of ``stream`` and return its rows of optima."""
     rows = []
     previous: str | None = None
-    n, m = stream.c.shape[1], stream.rdot.shape[1]
+    n, m = stream.qps.c.shape[1], stream.qps.rdot.shape[1]
     for k in range(len(stream)):
         name = problem_name(safe, int(stream.step[k]))
         qp = stream.qp(k)

@@ -9,9 +9,10 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -30,24 +31,25 @@ from rmpbench.status import Status
 from rmpbench.tracking import as_scenario, loop_deadline, reference_arrays
 from rmpbench.words import Tier
 
+#: K QPs stacked: each of :data:`rmpbench.problem.QP_FIELDS` with the K problems first,
+#: H (K, n, n), c (K, n), J (K, m, n), rdot (K, m), lb, ub (K, n).
+QPStack = NamedTuple("QPStack", [(name, np.ndarray) for name in QP_FIELDS])
+
 
 @dataclass
 class SubproblemStream:
     """The QPs along a scenario's reference trajectory, with their verified optima.
 
-    Fields are stacked over the K kept steps, in the names of :class:`rmpbench.problem.QP`:
-    H (K, n, n), c (K, n), J (K, m, n), rdot (K, m), lb, ub (K, n); x_ref (K, n) and
-    dual_ref (K, m) are the verified optima, active (K, n) marks the active bounds, step
-    (K,) is each QP's control-step index, theta (N+1, n) is the reference trajectory.
+    Attributes:
+        scenario: the scenario's name.
+        qps: the QPs of the K kept steps, stacked (:data:`QPStack`).
+        x_ref (K, n), dual_ref (K, m): the verified optima; active (K, n): their active
+            bounds; step (K,): each QP's control-step index; theta (N+1, n): the reference
+            trajectory.
     """
 
     scenario: str
-    H: np.ndarray
-    c: np.ndarray
-    J: np.ndarray
-    rdot: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
+    qps: QPStack
     x_ref: np.ndarray
     dual_ref: np.ndarray
     active: np.ndarray
@@ -55,34 +57,46 @@ class SubproblemStream:
     theta: np.ndarray
 
     def __len__(self) -> int:
-        return self.c.shape[0]
+        return self.qps.c.shape[0]
 
     def qp(self, k: int) -> QP:
         """The k-th problem."""
-        return QP(*(getattr(self, f)[k] for f in QP_FIELDS))
+        return QP(*(a[k] for a in self.qps))
 
     def arrays(self, sel=slice(None)) -> tuple[np.ndarray, ...]:
         """(H, c, J, rdot, lb, ub) of the selected problems, C-contiguous."""
-        return tuple(np.ascontiguousarray(getattr(self, f)[sel]) for f in QP_FIELDS)
+        return tuple(np.ascontiguousarray(a[sel]) for a in self.qps)
 
     @property
     def active_fraction(self) -> float:
         """Share of steps whose optimum has at least one active bound."""
         return float(np.mean(np.any(self.active, axis=1))) if len(self) else 0.0
 
+    def fields(self) -> dict[str, np.ndarray]:
+        """Every array by name, the QP's under :data:`QP_FIELDS`, then x_ref … theta: the
+        entries of the stream's file (:meth:`save`) and of a stream case's record."""
+        out = self.qps._asdict()
+        out.update((k, v) for k, v in vars(self).items() if k not in ("scenario", "qps"))
+        return out
+
+    @classmethod
+    def from_fields(cls, scenario: str, fields: Mapping[str, np.ndarray]) -> SubproblemStream:
+        """The stream of ``scenario`` whose arrays are ``fields`` (as :meth:`fields` gives
+        them; a "scenario" entry is ignored)."""
+        rest = {k: v for k, v in fields.items() if k not in QP_FIELDS and k != "scenario"}
+        return cls(scenario=str(scenario), qps=QPStack(*(fields[f] for f in QP_FIELDS)), **rest)
+
     def save(self, path: str | Path) -> None:
-        """Write an .npz file (fields as above)."""
-        fields = {k: v for k, v in self.__dict__.items() if k != "scenario"}
+        """Write an .npz file: the scenario's name and :meth:`fields`."""
         with open(path, "wb") as fh:
-            np.savez_compressed(fh, scenario=np.array(self.scenario), **fields)
+            np.savez_compressed(fh, scenario=np.array(self.scenario), **self.fields())
 
     @classmethod
     def load(cls, path: str | Path) -> SubproblemStream:
         """Read a file written by :meth:`save`."""
         with np.load(path) as data:
             fields = {k: data[k] for k in data.files}
-        fields["scenario"] = str(fields["scenario"])
-        return cls(**fields)
+        return cls.from_fields(str(fields["scenario"]), fields)
 
 
 def subproblems(
@@ -126,7 +140,7 @@ def subproblems(
             out["x_ref"][j], out["dual_ref"][j] = ref.x, ref.dual
             out["active"][j] = ref.active_lower | ref.active_upper
             j += 1
-    return SubproblemStream(scenario=scenario.name, step=keep, theta=theta, **out)
+    return SubproblemStream.from_fields(scenario.name, {**out, "step": keep, "theta": theta})
 
 
 @dataclass
@@ -349,7 +363,7 @@ def _given(x: np.ndarray, status: np.ndarray, warm: bool) -> np.ndarray:
 
 def _along_python(solver, preset, stream, sel, warm, settings, deadline=0):
     idx = np.arange(len(stream))[sel]
-    K, n = idx.size, stream.c.shape[1]
+    K, n = idx.size, stream.qps.c.shape[1]
     status = np.zeros(K, dtype=np.int64)
     iterations = np.full(K, -1, dtype=np.int64)
     x = np.full((K, n), np.nan)

@@ -20,9 +20,9 @@ from rmpbench.fidelity.m3_study import OTHERS, m3_readings
 from rmpbench.fidelity.readings import M3_READINGS
 from rmpbench.plpe.form import dense_rule, plpe_form
 from rmpbench.plpe.methods import METHODS
-from rmpbench.problem import make_qp
+from rmpbench.problem import QP_FIELDS, make_qp
 from rmpbench.scenario import load_scenario
-from rmpbench.stream import SubproblemStream, subproblems
+from rmpbench.stream import QPStack, SubproblemStream, subproblems
 from rmpbench.tracking import track
 
 
@@ -60,11 +60,10 @@ def test_theorem3_check_finds_the_exact_counterexample():
     from rmpbench.fidelity import theorem3_counterexample
 
     ex = theorem3_counterexample()
-    fields = ("H", "c", "J", "rdot", "lb", "ub")
-    qp = make_qp(*(np.array(ex["data"][k], dtype=float) for k in fields))
+    qp = make_qp(*(np.array(ex["data"][k], dtype=float) for k in QP_FIELDS))
     stream = SubproblemStream(
         scenario="counterexample",
-        **{f: getattr(qp, f)[np.newaxis] for f in fields},
+        qps=QPStack(*(a[np.newaxis] for a in qp)),
         x_ref=np.zeros((1, 1)),
         dual_ref=np.zeros((1, 1)),
         active=np.zeros((1, 1), dtype=bool),

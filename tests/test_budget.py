@@ -177,12 +177,9 @@ def _long_stream(sc, K: int) -> SubproblemStream:
     base = subproblems(sc, max_steps=8)
     reps = -(-K // len(base))
     fields = {}
-    for name, value in base.__dict__.items():
-        if name in ("scenario", "theta"):
-            fields[name] = value
-        else:
-            fields[name] = np.concatenate([value] * reps)[:K]
-    return SubproblemStream(**fields)
+    for name, value in base.fields().items():
+        fields[name] = value if name == "theta" else np.concatenate([value] * reps)[:K]
+    return SubproblemStream.from_fields(base.scenario, fields)
 
 
 def test_stream_pass_and_xval_stop_at_their_budget(slow, source):
@@ -196,7 +193,7 @@ def test_stream_pass_and_xval_stop_at_their_budget(slow, source):
     assert np.all(along.passed)
     case = Case(Kind.XVAL, SCENARIO, slow)
     arrays = {"scenario": np.array(SCENARIO)}
-    arrays.update({k: v for k, v in stream.__dict__.items() if k != "scenario"})
+    arrays.update(stream.fields())
     result = {"row": {}, "files": {stream_file(case): arrays}}
     s = CaseSettings(xval_budget=BUDGET)
     out = run_case(s, case, source, result)

@@ -664,9 +664,9 @@ def test_the_cost_form_is_not_applicable_to_the_diagonal_only_example(solver, tm
     assert (tr.status == Status.NOT_APPLICABLE).all(), tr.message
     assert "RMPBENCH_UNSUPPORTED" in tr.message
     stream = subproblems(load_scenario(cost), max_steps=5)
-    assert stream.J.shape == (5, 0, 6)
+    assert stream.qps.J.shape == (5, 0, 6)
     along = solve_along(stream, NAME, "high")
     assert (along.status == Status.NOT_APPLICABLE).all() and not along.passed.any()
-    state = solver.state(6, 0, {}, H=stream.H[0])
+    state = solver.state(6, 0, {}, H=stream.qps.H[0])
     assert solve_one(state, _step(stream.qp(1)), np.zeros(6))[0] == Status.NOT_APPLICABLE
     assert state.y.tolist() == [ck.CANARY] * (2 * ck.GUARD)

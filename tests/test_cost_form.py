@@ -147,8 +147,8 @@ def test_equality_form_is_the_default_and_unchanged(tmp_path):
     a = subproblems("four_petals_fast", max_steps=30)
     b = subproblems(load_scenario(explicit), max_steps=30)
     for field in ("H", "c", "J", "rdot", "lb", "ub", "x_ref", "dual_ref", "theta"):
-        assert np.array_equal(getattr(a, field), getattr(b, field)), field
-    assert a.J.shape[1] == 3 and np.array_equal(a.H[5], np.eye(6))
+        assert np.array_equal(a.fields()[field], b.fields()[field]), field
+    assert a.qps.J.shape[1] == 3 and np.array_equal(a.qps.H[5], np.eye(6))
 
 
 def test_reference_satisfies_the_kkt_conditions_without_equality_rows(cost_stream):
@@ -158,7 +158,8 @@ def test_reference_satisfies_the_kkt_conditions_without_equality_rows(cost_strea
     assert stream.dual_ref.shape == (len(stream), 0)
     worst = 0.0
     for k in range(len(stream)):
-        H, c, lb, ub, x = stream.H[k], stream.c[k], stream.lb[k], stream.ub[k], stream.x_ref[k]
+        H, c, _, _, lb, ub = stream.qp(k)
+        x = stream.x_ref[k]
         g = H @ x + c
         scale = 1.0 + np.max(np.abs(c))
         assert np.all(x >= lb - 1e-12) and np.all(x <= ub + 1e-12)

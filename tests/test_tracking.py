@@ -70,12 +70,12 @@ def test_step_qp_is_eqs_9_to_13():
     rb = sc.robot
     for k, j in enumerate(range(0, sc.steps, 50)):
         theta = stream.theta[j]
-        assert np.allclose(stream.c[k], sc.lam * (theta - rb.q0))
-        assert np.allclose(stream.J[k], rb.jacobian(theta))
+        assert np.allclose(stream.qps.c[k], sc.lam * (theta - rb.q0))
+        assert np.allclose(stream.qps.J[k], rb.jacobian(theta))
         _, rdot = sc.path.evaluate([j * sc.tau])
-        assert np.allclose(stream.rdot[k], rdot[0])
-        assert np.allclose(stream.lb[k], np.maximum(rb.qd_min, sc.nu * (rb.q_min - theta)))
-        assert np.allclose(stream.ub[k], np.minimum(rb.qd_max, sc.nu * (rb.q_max - theta)))
+        assert np.allclose(stream.qps.rdot[k], rdot[0])
+        assert np.allclose(stream.qps.lb[k], np.maximum(rb.qd_min, sc.nu * (rb.q_min - theta)))
+        assert np.allclose(stream.qps.ub[k], np.minimum(rb.qd_max, sc.nu * (rb.q_max - theta)))
 
 
 def test_compiled_loop_matches_a_python_loop_with_the_same_method():
