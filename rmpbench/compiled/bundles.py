@@ -1,9 +1,9 @@
 """Argument bundles of the compiled tier: named tuples that numba passes as one argument.
 
-- :class:`RobotBundle`: the chain and its limits (eqs. (7)-(8)) and θ(0);
+- :data:`RobotBundle`: the chain and its limits (eqs. (7)-(8)) and θ(0);
 - :class:`SchemeBundle`: the scheme's coefficients λ, ν, κ, the control step τ and the
   task's QP class (equality rows, or the cost form's weight W and damping);
-- :class:`StepQP`: the preallocated QP of one control step (paper eqs. (11)-(13)), in the
+- :data:`StepQP`: the preallocated QP of one control step (paper eqs. (11)-(13)), in the
   field names of :class:`rmpbench.problem.QP`;
 - :class:`LoopOutput`: what a closed loop records per step.
 """
@@ -15,25 +15,14 @@ from typing import NamedTuple
 import numpy as np
 
 from rmpbench.problem import QP_FIELDS, qp_zeros
+from rmpbench.robots.chain import JOINT_ARRAYS
 from rmpbench.robots.kinematics import Chain
 
-
-class RobotBundle(NamedTuple):
-    """A robot as compiled code reads it.
-
-    Attributes:
-        chain: the DH chain and task axes.
-        q_min, q_max: joint limits θ⁻, θ⁺ [rad] (eq. (7)).
-        qd_min, qd_max: joint-velocity limits θ̇⁻, θ̇⁺ [rad/s] (eq. (8)).
-        q0: start configuration θ(0) [rad].
-    """
-
-    chain: Chain
-    q_min: np.ndarray
-    q_max: np.ndarray
-    qd_min: np.ndarray
-    qd_max: np.ndarray
-    q0: np.ndarray
+#: A robot as compiled code reads it: the DH chain and task axes (``chain``), then the robot's
+#: :data:`rmpbench.robots.chain.JOINT_ARRAYS` (joint and joint-velocity limits, θ(0)).
+RobotBundle = NamedTuple(
+    "RobotBundle", [("chain", Chain), *((name, np.ndarray) for name in JOINT_ARRAYS)]
+)
 
 
 class SchemeBundle(NamedTuple):
@@ -127,14 +116,7 @@ def loop_work(n: int, m: int, m_eq: int | None = None) -> LoopWork:
 
 def robot_bundle(robot) -> RobotBundle:
     """The bundle of a :class:`rmpbench.robots.Robot`."""
-    return RobotBundle(
-        chain=robot.chain(),
-        q_min=robot.q_min,
-        q_max=robot.q_max,
-        qd_min=robot.qd_min,
-        qd_max=robot.qd_max,
-        q0=robot.q0,
-    )
+    return RobotBundle(robot.chain(), *(getattr(robot, name) for name in JOINT_ARRAYS))
 
 
 def scheme_bundle(scenario) -> SchemeBundle:

@@ -50,6 +50,12 @@ def dh_transforms(
     return rot, trans
 
 
+#: The robot's per-joint arrays (n,), float64 and contiguous: the joint limits θ⁻, θ⁺ [rad]
+#: (eq. (7)), the joint-velocity limits θ̇⁻, θ̇⁺ [rad/s] (eq. (8)) and θ(0) [rad]; compiled
+#: code reads them in this order (:data:`rmpbench.compiled.bundles.RobotBundle`).
+JOINT_ARRAYS: tuple[str, ...] = ("q_min", "q_max", "qd_min", "qd_max", "q0")
+
+
 @dataclass(frozen=True)
 class Robot:
     """A serial chain whose task is the tip position (or some of its axes).
@@ -80,7 +86,7 @@ class Robot:
         # one layout for every robot, so that one compiled loop serves them all (a column
         # of a URDF's limit table is a strided view, which numba types apart and compiles
         # every loop again for)
-        for key in ("q_min", "q_max", "qd_min", "qd_max", "q0"):
+        for key in JOINT_ARRAYS:
             value = np.ascontiguousarray(getattr(self, key), dtype=np.float64)
             object.__setattr__(self, key, value)
 
@@ -132,10 +138,8 @@ class Robot:
         """A copy with some of q_min, q_max, qd_min, qd_max, q0 replaced."""
         fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
         for key, value in overrides.items():
-            if key not in ("q_min", "q_max", "qd_min", "qd_max", "q0"):
-                raise ConfigError(
-                    f"{key}: not a limit of a robot (q_min, q_max, qd_min, qd_max, q0)"
-                )
+            if key not in JOINT_ARRAYS:
+                raise ConfigError(f"{key}: not a limit of a robot ({', '.join(JOINT_ARRAYS)})")
             arr = np.asarray(value, dtype=np.float64)
             if arr.shape != (self.n,):
                 raise ConfigError(
@@ -148,7 +152,7 @@ class Robot:
 
     def validate(self) -> None:
         """Check shapes, finite values, q_min < q_max, qd_min < 0 < qd_max, q0 in limits."""
-        for key in ("q_min", "q_max", "qd_min", "qd_max", "q0"):
+        for key in JOINT_ARRAYS:
             arr = getattr(self, key)
             if arr.shape != (self.n,) or not np.all(np.isfinite(arr)):
                 raise ConfigError(f"{key}: expected {self.n} finite values for {self.name}")

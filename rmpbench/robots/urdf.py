@@ -20,11 +20,10 @@ import io
 import numpy as np
 
 from rmpbench.errors import ConfigError
-from rmpbench.robots.chain import Robot
+from rmpbench.robots.chain import JOINT_ARRAYS, Robot
 
 #: URDF joint types the chain takes, and whether each is prismatic.
 _MOVING = {"revolute": False, "continuous": False, "prismatic": True}
-_LIMITS = ("q_min", "q_max", "qd_min", "qd_max", "q0")
 
 
 def _parse(text: bytes | str, where: str):
@@ -188,9 +187,9 @@ def urdf_robot(
         ConfigError: a malformed URDF, an unknown link, a tip not below the base, a joint
             the chain cannot take (floating, planar, mimic), a missing limit, bad limits.
     """
-    unknown = set(limits) - set(_LIMITS)
+    unknown = set(limits) - set(JOINT_ARRAYS)
     if unknown:
-        raise ConfigError(f"{sorted(unknown)}: not limits of a robot ({', '.join(_LIMITS)})")
+        raise ConfigError(f"{sorted(unknown)}: not limits of a robot ({', '.join(JOINT_ARRAYS)})")
     offset = np.asarray(tip_xyz, dtype=np.float64)
     if offset.shape != (3,) or not np.all(np.isfinite(offset)):
         raise ConfigError(f"tip_xyz: expected 3 finite values [m], got {tip_xyz!r}")
