@@ -101,20 +101,20 @@ def make_chain(
 
 
 @njit(cache=True, inline="always")
+def _turned(a, b, c, s):
+    """(a, b) of one row of R, the entries of the two axes that turn, turned by the angle
+    of cosine c and sine s."""
+    return c * a + s * b, -s * a + c * b
+
+
+@njit(cache=True, inline="always")
 def _turn_z(R, ct, st):
     """R times Rz(θ): its x and y axes turned by θ."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-    return (
-        ct * r00 + st * r01,
-        -st * r00 + ct * r01,
-        r02,
-        ct * r10 + st * r11,
-        -st * r10 + ct * r11,
-        r12,
-        ct * r20 + st * r21,
-        -st * r20 + ct * r21,
-        r22,
-    )
+    x0, y0 = _turned(r00, r01, ct, st)
+    x1, y1 = _turned(r10, r11, ct, st)
+    x2, y2 = _turned(r20, r21, ct, st)
+    return (x0, y0, r02, x1, y1, r12, x2, y2, r22)
 
 
 @njit(cache=True, inline="always")
@@ -126,17 +126,10 @@ def _turn_x(R, ca, sa):
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     if ca == 0.0:
         return (r00, sa * r02, -sa * r01, r10, sa * r12, -sa * r11, r20, sa * r22, -sa * r21)
-    return (
-        r00,
-        ca * r01 + sa * r02,
-        -sa * r01 + ca * r02,
-        r10,
-        ca * r11 + sa * r12,
-        -sa * r11 + ca * r12,
-        r20,
-        ca * r21 + sa * r22,
-        -sa * r21 + ca * r22,
-    )
+    y0, z0 = _turned(r01, r02, ca, sa)
+    y1, z1 = _turned(r11, r12, ca, sa)
+    y2, z2 = _turned(r21, r22, ca, sa)
+    return (r00, y0, z0, r10, y1, z1, r20, y2, z2)
 
 
 @njit(cache=True, inline="always")
