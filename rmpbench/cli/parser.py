@@ -59,8 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
         "manipulators: the six PLPE methods of Zhang et al. and off-the-shelf solvers.",
     )
     sub = p.add_subparsers(dest="command", required=True)
-    for add in (_run, _sweep, _list, _report, _merge, _compare, _bench, _analyze, _export):
-        add(sub)
+    for name, (add_options, summary, description) in _COMMANDS.items():
+        add_options(sub.add_parser(name, help=summary, description=description))
     return p
 
 
@@ -90,15 +90,7 @@ def _engine_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _run(sub) -> None:
-    run = sub.add_parser(
-        "run",
-        help="run the benchmark and write the report",
-        description="Track every scenario in closed loop with every solver, "
-        "cross-validate every solver on the subproblem stream against the "
-        "verified optimum, and write CSV and Parquet tables, figures, report.md and "
-        "report.html.",
-    )
+def _run(run: argparse.ArgumentParser) -> None:
     run.add_argument("--scenarios", default="all", help=f"{_SCENARIO_NAMES} (default: all)")
     run.add_argument(
         "--solvers",
@@ -143,15 +135,7 @@ def _run(sub) -> None:
     )
 
 
-def _sweep(sub) -> None:
-    sw = sub.add_parser(
-        "sweep",
-        help="closed loops over a grid of scenario, solver and robot parameters",
-        description="Track scenarios with solvers at every point of a grid (lam, tau, T, kappa, "
-        "nu; tol, max_iter, preset; robot.NAME such as robot.n of the planar arm); writes "
-        "results/sweep.parquet (one row per case, every parameter a column), results/sweep.csv "
-        "and one figure per swept parameter. Resumable like a run.",
-    )
+def _sweep(sw: argparse.ArgumentParser) -> None:
     sw.add_argument("--file", default=None, help="a sweep TOML file ([sweep] and [grid])")
     sw.add_argument(
         "--grid",
@@ -188,10 +172,7 @@ def _sweep(sub) -> None:
     _engine_options(sw)
 
 
-def _list(sub) -> None:
-    lst = sub.add_parser(
-        "list", help="list scenarios, solvers or presets, or print the C ABI's header"
-    )
+def _list(lst: argparse.ArgumentParser) -> None:
     lst.add_argument("what", choices=["scenarios", "solvers", "presets", "abi"])
     lst.add_argument(
         "--solvers",
@@ -200,32 +181,16 @@ def _list(sub) -> None:
     )
 
 
-def _report(sub) -> None:
-    rep = sub.add_parser(
-        "report", help="rebuild report.md, report.html and the tables of a run folder"
-    )
+def _report(rep: argparse.ArgumentParser) -> None:
     rep.add_argument("dir", help="a folder written by `rmpbench run`")
 
 
-def _merge(sub) -> None:
-    mg = sub.add_parser(
-        "merge",
-        help="combine run folders made on several machines into one folder and report",
-        description="Copy the case records of run folders of one settings fingerprint into "
-        "OUT (records of one case from different hosts are all kept) and write its report.",
-    )
+def _merge(mg: argparse.ArgumentParser) -> None:
     mg.add_argument("out", help="the merged folder (new, or of the same settings)")
     mg.add_argument("dirs", nargs="+", help="run folders to merge")
 
 
-def _compare(sub) -> None:
-    cp = sub.add_parser(
-        "compare",
-        help="B against A: time ratios, drift, error and success rate per scenario and solver",
-        description="Compare run B with run A per (scenario, solver, tier): time ratio (same "
-        "tier and CPU model only), drift, max error, success rate and status; flag changes "
-        "past the thresholds; print and write a Markdown table.",
-    )
+def _compare(cp: argparse.ArgumentParser) -> None:
     cp.add_argument("a", help="the baseline run folder")
     cp.add_argument("b", help="the run folder to check")
     cp.add_argument(
@@ -244,15 +209,7 @@ def _compare(sub) -> None:
     cp.add_argument("--out", default=None, help="Markdown file to write (default: B/compare.md)")
 
 
-def _bench(sub) -> None:
-    bench = sub.add_parser(
-        "bench",
-        help="like-for-like performance: ns/QP, closed-loop µs/step, latency, per tier",
-        description="Performance benchmark at preset high, like for like: every compiled-tier "
-        "solver (the six methods and the compiled adapters) cold and warm on the streams and in "
-        "closed loop, python-api peers, the fixed cost of a step, batch rate, scaling and JIT "
-        "start-up; writes bench.md, bench.json and its figures.",
-    )
+def _bench(bench: argparse.ArgumentParser) -> None:
     bench.add_argument(
         "--quick",
         action="store_true",
@@ -268,14 +225,7 @@ def _bench(sub) -> None:
     bench.add_argument("--out", default="reports/bench", help="output folder")
 
 
-def _analyze(sub) -> None:
-    ana = sub.add_parser(
-        "analyze",
-        help="check the paper's claims with data (convergence, Theorem 3, λ, tol/τ/κ, stress)",
-        description="Convergence, Theorem 3 and its smallest counterexample, M3's readings, "
-        "drift against λ, accuracy against tol/τ/κ and the constraint-active scenarios; writes "
-        "OUT/analysis/. Pointed at a run folder, that run's report gains the analysis section.",
-    )
+def _analyze(ana: argparse.ArgumentParser) -> None:
     ana.add_argument(
         "--scenarios",
         default="four_petals,five_star,five_star_joint5_limit,four_petals_joint5_limit",
@@ -290,14 +240,7 @@ def _analyze(sub) -> None:
     ana.add_argument("--out", default="reports/analysis", help="output folder")
 
 
-def _export(sub) -> None:
-    exp = sub.add_parser(
-        "export",
-        help="write the verified subproblem streams as a qpbenchmark test set",
-        description="Write every QP along the scenarios' reference trajectories (one .npz "
-        "per QP), a qpbenchmark TestSet over them (rmp_streams.py), their verified optima "
-        "(optima.parquet) and a README into --out.",
-    )
+def _export(exp: argparse.ArgumentParser) -> None:
     exp.add_argument("--scenarios", required=True, help=_SCENARIO_NAMES)
     exp.add_argument(
         "--stride", type=int, default=1, help="keep every K-th control step (default: 1)"
@@ -314,3 +257,62 @@ def _export(sub) -> None:
         "replaced); a run's or sweep's folder is refused, as qpbenchmark's results/ would mix "
         "with the run's",
     )
+
+
+#: The commands, in the order of ``rmpbench --help``: name → (the function adding its
+#: options, the one-line help, the description of ``rmpbench NAME --help``, or None).
+_COMMANDS = {
+    "run": (
+        _run,
+        "run the benchmark and write the report",
+        "Track every scenario in closed loop with every solver, "
+        "cross-validate every solver on the subproblem stream against the "
+        "verified optimum, and write CSV and Parquet tables, figures, report.md and "
+        "report.html.",
+    ),
+    "sweep": (
+        _sweep,
+        "closed loops over a grid of scenario, solver and robot parameters",
+        "Track scenarios with solvers at every point of a grid (lam, tau, T, kappa, "
+        "nu; tol, max_iter, preset; robot.NAME such as robot.n of the planar arm); writes "
+        "results/sweep.parquet (one row per case, every parameter a column), results/sweep.csv "
+        "and one figure per swept parameter. Resumable like a run.",
+    ),
+    "list": (_list, "list scenarios, solvers or presets, or print the C ABI's header", None),
+    "report": (_report, "rebuild report.md, report.html and the tables of a run folder", None),
+    "merge": (
+        _merge,
+        "combine run folders made on several machines into one folder and report",
+        "Copy the case records of run folders of one settings fingerprint into "
+        "OUT (records of one case from different hosts are all kept) and write its report.",
+    ),
+    "compare": (
+        _compare,
+        "B against A: time ratios, drift, error and success rate per scenario and solver",
+        "Compare run B with run A per (scenario, solver, tier): time ratio (same "
+        "tier and CPU model only), drift, max error, success rate and status; flag changes "
+        "past the thresholds; print and write a Markdown table.",
+    ),
+    "bench": (
+        _bench,
+        "like-for-like performance: ns/QP, closed-loop µs/step, latency, per tier",
+        "Performance benchmark at preset high, like for like: every compiled-tier "
+        "solver (the six methods and the compiled adapters) cold and warm on the streams and in "
+        "closed loop, python-api peers, the fixed cost of a step, batch rate, scaling and JIT "
+        "start-up; writes bench.md, bench.json and its figures.",
+    ),
+    "analyze": (
+        _analyze,
+        "check the paper's claims with data (convergence, Theorem 3, λ, tol/τ/κ, stress)",
+        "Convergence, Theorem 3 and its smallest counterexample, M3's readings, "
+        "drift against λ, accuracy against tol/τ/κ and the constraint-active scenarios; writes "
+        "OUT/analysis/. Pointed at a run folder, that run's report gains the analysis section.",
+    ),
+    "export": (
+        _export,
+        "write the verified subproblem streams as a qpbenchmark test set",
+        "Write every QP along the scenarios' reference trajectories (one .npz "
+        "per QP), a qpbenchmark TestSet over them (rmp_streams.py), their verified optima "
+        "(optima.parquet) and a README into --out.",
+    ),
+}
