@@ -101,35 +101,47 @@ def make_chain(
 
 
 @njit(cache=True, inline="always")
+def _columns(R):
+    """The x, y and z columns (3-tuples) of a row-major 3×3 R."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    return (r00, r10, r20), (r01, r11, r21), (r02, r12, r22)
+
+
+@njit(cache=True, inline="always")
+def _matrix(x, y, z):
+    """The row-major 3×3 matrix of columns x, y and z."""
+    return (x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2])
+
+
+@njit(cache=True, inline="always")
 def _turned(a, b, c, s):
-    """(a, b) of one row of R, the entries of the two axes that turn, turned by the angle
-    of cosine c and sine s."""
-    return c * a + s * b, -s * a + c * b
+    """Columns a, b turned by the angle of cosine c and sine s: c a + s b and −s a + c b."""
+    return (
+        (c * a[0] + s * b[0], c * a[1] + s * b[1], c * a[2] + s * b[2]),
+        (-s * a[0] + c * b[0], -s * a[1] + c * b[1], -s * a[2] + c * b[2]),
+    )
 
 
 @njit(cache=True, inline="always")
 def _turn_z(R, ct, st):
-    """R times Rz(θ): its x and y axes turned by θ."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-    x0, y0 = _turned(r00, r01, ct, st)
-    x1, y1 = _turned(r10, r11, ct, st)
-    x2, y2 = _turned(r20, r21, ct, st)
-    return (x0, y0, r02, x1, y1, r12, x2, y2, r22)
+    """R times Rz(θ): its x and y columns turned by θ."""
+    x, y, z = _columns(R)
+    x, y = _turned(x, y, ct, st)
+    return _matrix(x, y, z)
 
 
 @njit(cache=True, inline="always")
 def _turn_x(R, ca, sa):
-    """R times Rx(α) (cos α = ca, sin α = sa): its y and z axes turned by α; an exchange
-    with a sign for cos α = 0 (the same values as the products with 1, 0 and ±1)."""
+    """R times Rx(α) (cos α = ca, sin α = sa): its y and z columns turned by α; for cos α = 0
+    an exchange with a sign, y = sa z and z = −sa y (the values of the products with 0 and
+    ±1)."""
     if sa == 0.0 and ca == 1.0:
         return R
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    x, y, z = _columns(R)
     if ca == 0.0:
-        return (r00, sa * r02, -sa * r01, r10, sa * r12, -sa * r11, r20, sa * r22, -sa * r21)
-    y0, z0 = _turned(r01, r02, ca, sa)
-    y1, z1 = _turned(r11, r12, ca, sa)
-    y2, z2 = _turned(r21, r22, ca, sa)
-    return (r00, y0, z0, r10, y1, z1, r20, y2, z2)
+        return _matrix(x, (sa * z[0], sa * z[1], sa * z[2]), (-sa * y[0], -sa * y[1], -sa * y[2]))
+    y, z = _turned(y, z, ca, sa)
+    return _matrix(x, y, z)
 
 
 @njit(cache=True, inline="always")
