@@ -22,8 +22,9 @@ def test_stream_round_trips_through_npz(tmp_path):
     stream.save(tmp_path / "s.npz")
     back = SubproblemStream.load(tmp_path / "s.npz")
     assert len(back) == len(stream)
+    assert sorted(back.fields()) == sorted(stream.fields())
     for field in ("H", "c", "J", "rdot", "lb", "ub", "x_ref", "dual_ref", "active", "step"):
-        assert np.array_equal(getattr(back, field), getattr(stream, field))
+        assert np.array_equal(back.fields()[field], stream.fields()[field])
     assert np.array_equal(back.step, np.arange(0, 1500, 10))
     ref = reference_qp(back.qp(3))
     assert np.allclose(ref.x, back.x_ref[3], atol=1e-12)
