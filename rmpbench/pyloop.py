@@ -34,7 +34,7 @@ def python_loop(
     settings: dict,
     time_limit: float | None,
     clocks: set[str] | None = None,
-    deadline: int = 0,
+    budget_ns: int = 0,
 ) -> tuple[str, int]:
     """Run the loop of :func:`rmpbench.compiled.loop.closed_loop` with ``solver`` called
     from Python each step. ``internal_s`` (N,) receives the solver's solve time [s] (NaN
@@ -43,20 +43,23 @@ def python_loop(
     each step's answer (NaN where none; m_eq: m, 0 in the cost form), for the check after
     the loop (:mod:`rmpbench.verify`). Steps after ``time_limit`` [s] are NOT_RUN and hold still.
     The loop acts on the solver's own verdict, as the compiled loop does. It stops before
-    the first step that starts at or past ``deadline`` [ns of time.monotonic_ns; 0: none]
-    (no step NOT_RUN). Returns (the first failure's message or ""; the steps run)."""
+    the first step that starts ``budget_ns`` [ns; 0: none] or more after the first step
+    ended (the first call may compile; no step NOT_RUN). Returns (the first failure's
+    message or ""; the steps run)."""
     N = r_d.shape[0] - 1
     n, m = robot.q0.shape[0], r_d.shape[1]
     m_eq = 0 if scheme.cost else m  # the QP's equality rows
     (qp_arrays, jac), pos, work = step_buffers(n, m, m_eq), np.zeros(m), np.zeros((n + 4, 6))
     out.theta[0] = robot.q0
-    previous, message, start = None, "", time.perf_counter()
+    previous, message, start, deadline = None, "", time.perf_counter(), 0
     for k in range(N + 1):
         build_step(robot, scheme, out.theta[k], r_d[k], rdot_d[k], qp_arrays, pos, work, jac)
         out.r_actual[k] = pos
         if k == N:
             break
-        if deadline and k > 0 and time.monotonic_ns() >= deadline:
+        if k == 1 and budget_ns:
+            deadline = time.monotonic_ns() + budget_ns
+        if budget_ns and k > 0 and time.monotonic_ns() >= deadline:
             return message, k
         if time_limit is not None and time.perf_counter() - start > time_limit:
             _hold_still(robot, scheme, r_d, rdot_d, out, k, (qp_arrays, pos, work, jac))

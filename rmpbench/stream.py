@@ -28,7 +28,7 @@ from rmpbench.registry import get_solver, solve_qp
 from rmpbench.scenario import Scenario
 from rmpbench.scheme import build_step
 from rmpbench.status import Status
-from rmpbench.tracking import as_scenario, loop_deadline, reference_arrays
+from rmpbench.tracking import as_scenario, budget_ns, reference_arrays
 from rmpbench.words import Tier
 
 #: K QPs stacked: each of :data:`rmpbench.problem.QP_FIELDS` with the K problems first,
@@ -246,13 +246,13 @@ def solve_along(
     tier = tier or (Tier.COMPILED if compiled else Tier.PYTHON_API)
     spec = load_preset(preset)
     arrays = stream.arrays(sel)
-    deadline = loop_deadline(budget)
+    budget = budget_ns(budget)
     if tier == Tier.COMPILED:
         if not compiled:
             raise ConfigError(f"tier: {solver} has no compiled kernel; use tier 'python-api'")
-        raw = _along_compiled(entry, spec, arrays, warm, settings, deadline)
+        raw = _along_compiled(entry, spec, arrays, warm, settings, budget)
     elif tier == Tier.PYTHON_API:
-        raw = _along_python(solver, preset, stream, sel, warm, settings, deadline)
+        raw = _along_python(solver, preset, stream, sel, warm, settings, budget)
     else:
         raise ConfigError(f"tier: must be 'compiled' or 'python-api', got {tier!r}")
     ran = raw["status"].shape[0]  # fewer than asked when the pass stopped at its budget
@@ -309,7 +309,7 @@ def _scored(raw, arrays, x_ref, solver, preset, tier, warm, spec) -> AlongResult
     )
 
 
-def _along_compiled(entry, spec, arrays, warm, settings, deadline=0):
+def _along_compiled(entry, spec, arrays, warm, settings, budget=0):
     K, n = arrays[1].shape
     m = arrays[3].shape[1]
     merged = dict(spec.settings_for(entry.name), **settings)
@@ -324,7 +324,7 @@ def _along_compiled(entry, spec, arrays, warm, settings, deadline=0):
     step_ns = np.full(K, -1, dtype=np.int64)
     internal = np.full(K, np.nan)
     records = (U, status, iterations, step_ns, internal)
-    K = solve_sequence(state, *arrays, *records, warm, CLOCK_ADDRESS, CLOCK_ADDRESS, deadline)
+    K = solve_sequence(state, *arrays, *records, warm, CLOCK_ADDRESS, CLOCK_ADDRESS, budget)
     U, status, iterations, step_ns, internal = (a[:K] for a in records)
     from rmpbench.tracking import compiled_failure
 
@@ -361,7 +361,7 @@ def _given(x: np.ndarray, status: np.ndarray, warm: bool) -> np.ndarray:
     return kept & np.all(np.isfinite(x), axis=1)
 
 
-def _along_python(solver, preset, stream, sel, warm, settings, deadline=0):
+def _along_python(solver, preset, stream, sel, warm, settings, budget=0):
     idx = np.arange(len(stream))[sel]
     K, n = idx.size, stream.qps.c.shape[1]
     status = np.zeros(K, dtype=np.int64)
@@ -371,9 +371,11 @@ def _along_python(solver, preset, stream, sel, warm, settings, deadline=0):
     internal = np.full(K, np.nan)
     kkt = np.full(K, np.nan)
     previous: Solution | None = None
-    message = ""
+    message, deadline = "", 0
     for j, k in enumerate(idx):
-        if deadline and j > 0 and time.monotonic_ns() >= deadline:
+        if j == 1 and budget:  # the budget starts after the first solve (it may compile)
+            deadline = time.monotonic_ns() + budget
+        if budget and j > 0 and time.monotonic_ns() >= deadline:
             status, iterations, x, time_s, internal, kkt = (
                 a[:j] for a in (status, iterations, x, time_s, internal, kkt)
             )

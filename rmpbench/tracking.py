@@ -203,7 +203,7 @@ def track(
     t, r_d, rdot_d = reference_arrays(scenario, max_steps)
     N = t.shape[0] - 1
     out, internal = loop_output(N, scenario.robot.n, scenario.robot.m), np.full(N, np.nan)
-    loop = {"warm": warm, "record_times": record_times, "deadline": loop_deadline(budget)}
+    loop = {"warm": warm, "record_times": record_times, "budget_ns": budget_ns(budget)}
     loop.update(preset=preset, settings=settings, time_limit=time_limit, clocks=set())
     total, message, dual, ran = _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out,
                                           internal, **loop)  # fmt: skip
@@ -230,13 +230,13 @@ def loop_clock(clocks: set[str]) -> str | None:
 
 def _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop: Any):
     """The loop of ``entry`` in ``tier`` into the records ``out`` and ``internal``;
-    ``loop``: warm, record_times, deadline [ns] or 0, and preset, settings, time_limit of
+    ``loop``: warm, record_times, budget_ns [ns] or 0, and preset, settings, time_limit of
     the python-api loop; (its wall time [s], its message, the duals (python-api; else
     None: the compiled loop keeps no dual, the check fits it), the steps run)."""
     N, m = r_d.shape[0] - 1, scenario.task.equality_rows(r_d.shape[1])
-    deadline = loop.pop("deadline")
+    budget = loop.pop("budget_ns")
     if tier == COMPILED:
-        timing = (loop["record_times"], deadline)
+        timing = (loop["record_times"], budget)
         args = (entry, scenario, merged, r_d, rdot_d, out, loop["warm"], timing)
         total, message, ran = _run_compiled(*args)
         return total, message, None, ran
@@ -245,7 +245,7 @@ def _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop:
     keep = ("preset", "settings", "time_limit", "clocks")
     dual = np.full((N, m), np.nan)
     total, message, ran = _run_python_api(entry.name, scenario, r_d, rdot_d, out, internal,
-                                          dual, deadline, **{k: loop[k] for k in keep})  # fmt: skip
+                                          dual, budget, **{k: loop[k] for k in keep})  # fmt: skip
     return total, message, dual, ran
 
 
@@ -296,14 +296,15 @@ def _tier(entry, tier: str | None) -> str:
     return tier
 
 
-def loop_deadline(budget: float | None) -> int:
-    """The deadline [ns, CLOCK_MONOTONIC: time.monotonic_ns and the compiled clock] of a
-    loop starting now with ``budget`` [s]; 0 (none) for None or inf."""
+def budget_ns(budget: float | None) -> int:
+    """``budget`` [s] of a loop or pass in ns; 0 (none) for None or inf. The budget starts
+    when the loop does: in compiled code at its entry (after any compile or cache load), in
+    a Python loop after its first solve (which may compile)."""
     if budget is None or not np.isfinite(budget):
         return 0
     if budget < 0:
         raise ConfigError(f"budget: must be a duration >= 0 s, got {budget!r}")
-    return time.monotonic_ns() + round(budget * 1e9)
+    return max(1, round(budget * 1e9))
 
 
 def _run_compiled(
@@ -311,10 +312,10 @@ def _run_compiled(
 ) -> tuple[float, str, int]:
     """The compiled-tier loop (no Python per step) into the records ``out``, with the state
     ``entry.state(n, m, settings, warm=warm)``; ``timing``: (record_times: each step timed
-    by the compiled clock, deadline [ns] or 0); (the loop's wall time [s], its message: the
+    by the compiled clock, budget [ns] or 0); (the loop's wall time [s], its message: the
     first failed step's reason where the solver keeps one (:func:`compiled_failure`), the
     steps run)."""
-    record_times, deadline = timing
+    record_times, budget = timing
     rb = scenario.robot
     robot, scheme = robot_bundle(rb), scheme_bundle(scenario)
     m_eq = scenario.task.equality_rows(rb.m)  # m, or 0 in the cost form
@@ -323,7 +324,7 @@ def _run_compiled(
     clock = CLOCK_ADDRESS if record_times else 0
     work = loop_work(rb.n, rb.m, m_eq)
     start = time.perf_counter()
-    ran = closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock, CLOCK_ADDRESS, deadline)
+    ran = closed_loop(robot, scheme, state, r_d, rdot_d, out, work, clock, CLOCK_ADDRESS, budget)
     total = time.perf_counter() - start
     tau = scenario.tau
     where = lambda k: f"step {k} (t = {k * tau:.4f} s)"  # noqa: E731 (as in _trajectory)
@@ -351,17 +352,17 @@ def _run_python_api(
     out,
     internal,
     dual,
-    deadline: int,
+    budget: int,
     **loop_settings,
 ) -> tuple[float, str, int]:
     """The python-api loop (one ``solve_qp`` call per step) of ``solver`` into the records
     ``out``, ``internal`` and ``dual`` (see :func:`rmpbench.pyloop.python_loop`;
-    ``deadline`` [ns] or 0; ``loop_settings``: preset, settings, time_limit); (the loop's
+    ``budget`` [ns] or 0; ``loop_settings``: preset, settings, time_limit); (the loop's
     wall time [s], its message, the steps run)."""
     robot, scheme = robot_bundle(scenario.robot), scheme_bundle(scenario)
     start = time.perf_counter()
     message, ran = python_loop(
-        robot, scheme, solver, r_d, rdot_d, out, internal, dual, deadline=deadline, **loop_settings
+        robot, scheme, solver, r_d, rdot_d, out, internal, dual, budget_ns=budget, **loop_settings
     )
     return time.perf_counter() - start, message, ran
 

@@ -10,6 +10,7 @@ stop at its budget; nothing asserts a time, only what ran (steps, flags, loops r
 
 from __future__ import annotations
 
+import time
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -203,3 +204,45 @@ def test_stream_pass_and_xval_stop_at_their_budget(slow, source):
     assert row["problems"] == kept["k"].size < K
     np.testing.assert_array_equal(kept["k"], np.arange(kept["k"].size))  # every QP, first ones
     assert row["success_rate"] == 1.0
+
+
+class FreshSlowState(NamedTuple):
+    """SlowState's fields as a type of its own: its loop and pass are compiled afresh."""
+
+    inner: Any
+    calls: np.ndarray
+    sink: np.ndarray
+    info: np.ndarray
+
+
+register_kernel(FreshSlowState, slow_kernel)
+
+
+def _fresh_state(n, m, settings, H=None, warm=True) -> FreshSlowState:
+    inner = get_solver(INNER).state(n, m, {}, H=H, warm=warm)
+    return FreshSlowState(inner, np.zeros(1, dtype=np.int64), np.zeros(1), inner.info)
+
+
+@pytest.mark.parametrize("kind", ["pass", "loop"])
+def test_a_compile_does_not_spend_the_budget(source, kind):
+    """A first pass or loop of a state type this process never compiled: its compile (seconds,
+    far over BUDGET) happens before the budget starts, so the fast first FAST_CALLS solves
+    all run and the budget stops it in the slow part, as on a warm process."""
+    name = f"slow-fresh-{kind}"
+    register(CompiledSolver(name, Family.NUMBA_PLUGIN, {}, _fresh_state), replace=True)
+    try:
+        sc = source.load()
+        if kind == "pass":
+            stream = _long_stream(sc, 4000)
+            start = time.perf_counter()
+            along = solve_along(stream, name, "high", budget=BUDGET)
+            steps, status = along.status.shape[0], along.status
+        else:
+            start = time.perf_counter()
+            tr = track(sc, name, preset="high", tier="compiled", budget=BUDGET)
+            steps, status = tr.steps, tr.status
+        took = time.perf_counter() - start
+    finally:
+        unregister(name)
+    assert took > 2 * BUDGET  # it compiled: this call took longer than the budget allows
+    _check_sampled(steps, 4000 if kind == "pass" else sc.steps, status)

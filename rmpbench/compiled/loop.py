@@ -21,8 +21,9 @@ from rmpbench.status import (
     SOLVED_CODE as _SOLVED,
 )
 
-#: A loop or pass with a deadline reads the clock before every BUDGET_EVERY-th step
-#: (a power of two): it stops within BUDGET_EVERY − 1 steps past its deadline.
+#: A loop or pass with a budget reads the clock before every BUDGET_EVERY-th step
+#: (a power of two): it stops within BUDGET_EVERY − 1 steps past its deadline. The budget
+#: starts when the compiled code does, so a compile or a cache load never spends it.
 BUDGET_EVERY = 32
 
 
@@ -36,7 +37,8 @@ def past_deadline(k: int, budget_clock: int, deadline: int, timespec: np.ndarray
 
 
 def _closed_loop(kernel):
-    def body(state, robot, scheme, r_d, rdot_d, out, work, clock, budget_clock, deadline):
+    def body(state, robot, scheme, r_d, rdot_d, out, work, clock, budget_clock, budget_ns):
+        deadline = 0 if budget_ns <= 0 else now_ns(budget_clock, work.timespec) + budget_ns
         n = robot.q0.shape[0]
         m = r_d.shape[1]  # the task's axes
         m_eq = work.qp.J.shape[0]  # the QP's equality rows: m, or 0 in the cost form
@@ -83,7 +85,8 @@ def _closed_loop(kernel):
 
 def _solve_sequence(kernel):
     def body(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-             Uk, ts, budget_clock, deadline):  # fmt: skip
+             Uk, ts, budget_clock, budget_ns):  # fmt: skip
+        deadline = 0 if budget_ns <= 0 else now_ns(budget_clock, ts) + budget_ns
         K, n = c.shape
         m = rdot.shape[1]
         for k in range(K):
@@ -113,7 +116,7 @@ _solve_sequence_for = with_kernel(_solve_sequence)
 
 @njit(cache=True)
 def _closed_loop_cached(
-    robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock, deadline
+    robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock, budget_ns
 ):
     """Track r_d in closed loop: per step FK, Jacobian, the QP (eqs. (9)-(13), or the cost
     form of :mod:`rmpbench.task`), the solve and the Euler step θ_{k+1} = θ_k + τθ̇_k, all
@@ -127,23 +130,24 @@ def _closed_loop_cached(
         r_d, rdot_d: r_d(t_k) [m] and ṙ_d(t_k) [m/s], (N+1, m).
         out: LoopOutput of N steps, written; work: LoopWork (scratch).
         clock: address of clock_gettime to time each solve into out.step_ns, or 0 (untimed).
-        budget_clock, deadline: stop before the first step k (a multiple of BUDGET_EVERY)
-            that starts at or past ``deadline`` [ns, CLOCK_MONOTONIC through clock_gettime
-            at address ``budget_clock``]; deadline 0: run every step. The clock is read
-            every BUDGET_EVERY steps only, so an untimed loop stays untimed per step.
+        budget_clock, budget_ns: stop before the first step k (a multiple of BUDGET_EVERY)
+            that starts ``budget_ns`` [ns] or more after the loop began (CLOCK_MONOTONIC
+            through clock_gettime at address ``budget_clock``); 0: run every step. The
+            clock is read every BUDGET_EVERY steps only, so an untimed loop stays untimed
+            per step.
 
     Returns:
         The steps run: N, or the k it stopped before (records past k are left as given).
     """
     return _closed_loop_for(
-        state, robot, scheme, r_d, rdot_d, out, work, clock, budget_clock, deadline
+        state, robot, scheme, r_d, rdot_d, out, work, clock, budget_clock, budget_ns
     )
 
 
 @njit(cache=True, nogil=True)
 def _solve_sequence_cached(
     state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-    budget_clock, deadline,
+    budget_clock, budget_ns,
 ):  # fmt: skip
     """Solve the stacked QPs k = 0..K−1 in order (arrays (K, …) in StepQP's field names).
 
@@ -151,7 +155,7 @@ def _solve_sequence_cached(
     (and always without ``warm``) from U[k] as given. U[k] receives answer k; status,
     iterations, the solver's own solve time [s] (internal, NaN where it has none) and,
     with a clock address, the kernel's time [ns] (step_ns) are written per problem.
-    ``budget_clock``, ``deadline``: as in :func:`_closed_loop_cached`; returns the problems
+    ``budget_clock``, ``budget_ns``: as in :func:`_closed_loop_cached`; returns the problems
     solved (K, or the k it stopped before).
     """
     # the scratch is allocated here: the body runs without reference counting
@@ -159,7 +163,7 @@ def _solve_sequence_cached(
     ts = np.zeros(2, dtype=np.int64)
     return _solve_sequence_for(
         state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-        Uk, ts, budget_clock, deadline,
+        Uk, ts, budget_clock, budget_ns,
     )  # fmt: skip
 
 
@@ -181,24 +185,24 @@ def _entry(cached, state):
 
 
 def closed_loop(
-    robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock: int = 0, deadline: int = 0
+    robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock: int = 0, budget_ns: int = 0
 ) -> int:
     """The compiled closed loop (see :func:`_closed_loop_cached`), cached on disk for the
     package's solver states and compiled per process for a plug-in's; the steps run."""
     loop = _entry(_closed_loop_cached, state)
-    return int(loop(robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock, deadline))
+    return int(loop(robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock, budget_ns))
 
 
 def solve_sequence(
     state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-    budget_clock: int = 0, deadline: int = 0,
+    budget_clock: int = 0, budget_ns: int = 0,
 ) -> int:  # fmt: skip
     """The compiled pass over stacked QPs (see :func:`_solve_sequence_cached`), cached on
     disk for the package's solver states and compiled per process for a plug-in's; the
     problems solved."""
     run = _entry(_solve_sequence_cached, state)
     arrays = (H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal)
-    return int(run(state, *arrays, warm, clock, budget_clock, deadline))
+    return int(run(state, *arrays, warm, clock, budget_clock, budget_ns))
 
 
 def solve_parallel(states, H, c, J, rdot, lb, ub, U, status, iterations) -> None:
