@@ -251,14 +251,16 @@ def test_infeasible_is_proved_and_a_dense_h_refused(solver, random_problems):
     sol = solve_qp(NAME, dense, preset="high")
     assert sol.status == Status.NOT_APPLICABLE and "RMPBENCH_UNSUPPORTED" in sol.message
     assert sol.x is None
-    # what make_qp refuses, straight to the kernel: crossed bounds, an H not positive
+    # what make_qp refuses, straight to the kernel: crossed bounds, an H not positive (a
+    # state made with an H: one made for H = I keeps the identity and copies no H)
     state = solver.state(2, 1, {})
     J, r = np.array([[1.0, 1.0]]), np.array([0.0])
     crossed = StepQP(np.eye(2), np.zeros(2), J, r, np.array([0.5, -1.0]), np.array([0.4, 1.0]))
     assert solve_one(state, crossed, np.zeros(3))[0] == Status.INFEASIBLE
     negative = StepQP(np.diag([1.0, -1.0]), np.zeros(2), J, r, -np.ones(2), np.ones(2))
     U = np.zeros(3)
-    assert solve_one(state, negative, U)[0] == Status.FAILED and not U.any()
+    with_h = solver.state(2, 1, {}, H=negative.H)
+    assert solve_one(with_h, negative, U)[0] == Status.FAILED and not U.any()
 
 
 def test_settings_reach_the_library_and_are_checked(solver, rmp_problems):
@@ -412,6 +414,45 @@ def test_an_unsupported_problem_is_not_applicable_in_every_tier(tmp_path):
         assert re.search(reason, sol.message), sol.message
     finally:
         unregister("unsup")
+
+
+#: PREFIX_solve writing into every input (against the header's "read only"), after x has
+#: the box's midpoint: H, c, J and rdot scrambled, the bounds widened to ±1e3.
+SCRIBBLE = """
+    double *in[] = {(double *)H, (double *)c, (double *)J, (double *)rdot};
+    int len[] = {n * n, n, m * n, m};
+    for (int a = 0; a < 4; a++) for (int i = 0; i < len[a]; i++) in[a][i] = 7.5 + i;
+    for (int i = 0; i < n; i++) { ((double *)lb)[i] = -1e3; ((double *)ub)[i] = 1e3; }
+    x[0] = 10.0;  /* outside the true box, inside the widened one */
+    return RMPBENCH_SOLVED;
+"""
+
+
+def test_a_library_writing_into_its_inputs_changes_no_other_solvers_results(tmp_path):
+    # its answers are refused against the true bounds, the stream's arrays and a QP given
+    # to solve_qp come back bit for bit, and dual-newton's answers along the same stream
+    # object after it equal those before it
+    stream = subproblems("four_petals", max_steps=40)
+    before = [np.copy(a) for a in stream.arrays()]
+    dn_before = solve_along(stream, "dual-newton", "high")
+    entry = c_solver("scribble-c", tiny(tmp_path, "scribble", SCRIBBLE), "scribble")
+    rmpbench.register(entry)
+    try:
+        along = solve_along(stream, "scribble-c", "high")
+        assert (along.status == Status.FAILED).all(), along.message
+        assert "x[0] lies outside" in along.message, along.message
+        qp = stream.qp(3)
+        kept = [np.copy(a) for a in (qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)]
+        sol = solve_qp("scribble-c", qp, preset="high")
+        assert sol.status == Status.FAILED and sol.x is None, sol.message
+        for a, b in zip((qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub), kept, strict=True):
+            assert np.array_equal(a, b)
+    finally:
+        unregister("scribble-c")
+    for a, b in zip(stream.arrays(), before, strict=True):
+        assert np.array_equal(a, b)
+    dn_after = solve_along(stream, "dual-newton", "high")
+    assert np.array_equal(dn_after.x, dn_before.x) and dn_after.passed.all()
 
 
 def test_a_write_before_x_leaves_the_memory_around_the_buffers_intact(tmp_path):

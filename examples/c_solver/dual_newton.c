@@ -28,7 +28,8 @@
  * deficient on them) is regularised by a small multiple of I. A QP with no feasible point
  * is proved infeasible by a Farkas certificate w (w'rdot > max over the box of w'J x),
  * taken from the direction in which y runs off. A warm start is the y given (the last
- * answer); the workspace keeps only buffers. A non-diagonal H is refused
+ * answer); the workspace keeps buffers and the last H it took (with its inverse
+ * diagonal: an H equal to it is not inverted again). A non-diagonal H is refused
  * (RMPBENCH_UNSUPPORTED).
  *
  * Settings (in this order, exported as dual_newton_settings): max_iter, the Newton steps
@@ -72,7 +73,8 @@ enum {
 typedef struct {
     int n, m, max_iter, own_clock;
     double gsize; /* the size of the terms of the last g(y) computed (for its rounding) */
-    double *h, *hinv, *x, *xt, *F, *Ft, *Fs, *Fst, *d, *yt, *M, *w;
+    int have_H;   /* 1: Hc holds the last H accepted, and h, hinv are its diagonal's    */
+    double *Hc, *h, *hinv, *x, *xt, *F, *Ft, *Fs, *Fst, *d, *yt, *M, *w;
     unsigned char *free_set, *free_t;
 } workspace;
 
@@ -91,6 +93,7 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
     ws->max_iter = n_settings > 0 ? (int)settings[0] : DEFAULT_MAX_ITER;
     ws->own_clock = n_settings > 1 ? settings[1] != 0.0 : DEFAULT_OWN_CLOCK;
     size_t nn = (size_t)n, mm = (size_t)(m > 0 ? m : 1);
+    ws->Hc = malloc(nn * nn * sizeof(double));
     ws->h = malloc(nn * sizeof(double));
     ws->hinv = malloc(nn * sizeof(double));
     ws->x = malloc(nn * sizeof(double));
@@ -105,7 +108,7 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
     ws->M = malloc(mm * mm * sizeof(double));
     ws->free_set = malloc(nn);
     ws->free_t = malloc(nn);
-    if (ws->max_iter < 1 || !ws->h || !ws->hinv || !ws->x || !ws->xt || !ws->F || !ws->Ft || !ws->Fs || !ws->Fst || !ws->d ||
+    if (ws->max_iter < 1 || !ws->Hc || !ws->h || !ws->hinv || !ws->x || !ws->xt || !ws->F || !ws->Ft || !ws->Fs || !ws->Fst || !ws->d ||
         !ws->yt || !ws->w || !ws->M || !ws->free_set || !ws->free_t) {
         dual_newton_free(ws);
         return NULL;
@@ -116,6 +119,7 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
 void dual_newton_free(void *p) {
     workspace *ws = p;
     if (!ws) return;
+    free(ws->Hc);
     free(ws->h);
     free(ws->hinv);
     free(ws->x);
@@ -281,9 +285,14 @@ static void newton_step(workspace *ws, const double *J) {
     }
 }
 
-/* H diagonal with positive entries: its inverse into hinv; else the DN_* code refusing it. */
+/* H diagonal with positive entries: its inverse into hinv; else the DN_* code refusing it.
+ * H is checked at every call: bit for bit the H last accepted (one memcmp; the RMP
+ * scheme's H = I at every step) keeps h and hinv, any other is checked and inverted. */
 static int take_hessian(workspace *ws, const double *H) {
     int n = ws->n;
+    size_t bytes = (size_t)n * (size_t)n * sizeof(double);
+    if (ws->have_H && memcmp(H, ws->Hc, bytes) == 0) return DN_CONVERGED;
+    ws->have_H = 0;
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++)
             if (i != j && H[i * n + j] != 0.0) return DN_NOT_DIAGONAL;
@@ -292,6 +301,8 @@ static int take_hessian(workspace *ws, const double *H) {
         ws->h[i] = H[i * n + i];
         ws->hinv[i] = 1.0 / H[i * n + i];
     }
+    memcpy(ws->Hc, H, bytes);
+    ws->have_H = 1;
     return DN_CONVERGED;
 }
 

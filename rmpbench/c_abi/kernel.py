@@ -5,14 +5,25 @@ Per solve the kernel copies the StepQP into the state's own contiguous buffers (
 library only ever sees rmpbench's copies; inlined 32-byte moves, no call), puts the warm
 start U = [x; y] into x and y (zero for a cold state), fills ``rmpbench_info`` with
 "unknown" and calls ``PREFIX_solve`` at its run-time address
-(:func:`rmpbench.compiled.ffi.c_function`). The answer is accepted only when the status is
+(:func:`rmpbench.compiled.ffi.c_function`). H is copied only by a state made with an H
+(``copy_H``); a state made for H = I in every QP (``H=None``, as every compiled state is
+told, :meth:`rmpbench.compiled.solver.CompiledSolver.state`) keeps the identity it was
+made with and skips the n² copy. A library that writes into H against the header's
+"read only" can therefore change only the H of its own later solves: the buffer is that
+state's alone, and every answer is judged against rmpbench's own QP (the stream's
+arrays, the loop's rebuilt step), never against the state's buffers, so the harm shows
+in that solver's record and nowhere else. The other inputs change from QP to QP and are
+copied at every call. The answer is accepted only when the status is
 RMPBENCH_SOLVED and it passes the checks: the canaries intact (nothing written before x[0]
-or y[0], nor past x[n−1] or y[m−1]), every x and y finite and lb − tol ≤ x ≤ ub + tol.
-The checks are one branch-free pass each over the canaries and over x and y; only a failed
-pass looks again for which check failed and where. Otherwise the status is FAILED (or the
-solver's own non-solved status) and U is left as it was. The canaries on both sides of x
-and y are armed when the state is made (:func:`arm_guards`) and again after a solve that
-hit one: an intact canary needs no rewriting.
+or y[0], nor past x[n−1] or y[m−1]), every x and y finite and lb − tol ≤ x ≤ ub + tol,
+with the StepQP's own lb and ub (a library that writes into its copies of the bounds
+does not move them).
+The checks are one branch-free pass each over the canaries and over x and y (integer
+tests ORed and summed, which the compiler may reorder: no chain of float additions);
+only a failed pass looks again for which check failed and where. Otherwise the status
+is FAILED (or the solver's own non-solved status) and U is left as it was. The canaries
+on both sides of x and y are armed when the state is made (:func:`arm_guards`) and again
+after a solve that hit one: an intact canary needs no rewriting.
 
 ``state.info`` (length :data:`INFO_LENGTH`): [0] the solver's residual, [1] its solve time
 [s], [2] the code PREFIX_solve returned, [3] the check that failed (a ``CHECK_*``, 0 for
@@ -74,6 +85,8 @@ GUARD = 4
 #: The value written there (finite, and not one a solver computes by chance).
 CANARY = -7.0e307
 _CANARY_BITS = int(np.array(CANARY).view(np.int64))
+#: The exponent bits of a float64: all set in an infinity or a NaN, and only there.
+_EXPONENT = 0x7FF0000000000000
 
 _solve = c_function("i(pppppppppip)")
 
@@ -96,6 +109,8 @@ class CAbiState(NamedTuple):
 
     Attributes:
         n, m: sizes; warm: pass the warm start and warm = 1 (else zeros and warm = 0).
+        copy_H: copy each QP's H (a state made with an H); False: H = I in every QP, the
+            state's H stays the identity it was made with.
         solve_fn: address of PREFIX_solve; ws: the workspace PREFIX_setup returned.
         bound_tol: how far x may lie outside [lb, ub] [units of x] in a SOLVED answer.
         H (n, n), c (n,), J (m, n), rdot (m,), lb, ub (n,): the copies the library reads.
@@ -109,6 +124,7 @@ class CAbiState(NamedTuple):
     n: int
     m: int
     warm: bool
+    copy_H: bool
     solve_fn: int
     ws: int
     bound_tol: float
@@ -192,7 +208,8 @@ def _send(state, qp, U):
     """The StepQP into the state's copies, the warm start (or zeros) into x and y,
     rmpbench_info as "unknown" (the canaries are armed already)."""
     n, m = state.n, state.m
-    _copy2(state.H, qp.H, n, n)
+    if state.copy_H:
+        _copy2(state.H, qp.H, n, n)
     _copy2(state.J, qp.J, m, n)
     _copy1(state.c, qp.c, n)
     _copy1(state.lb, qp.lb, n)
@@ -235,22 +252,22 @@ def _guards_intact(state) -> bool:
 
 
 @njit(inline="always")
-def _answer_fits(state) -> bool:
+def _answer_fits(state, lb, ub) -> bool:
     """Whether every x and y is finite and lb − tol ≤ x ≤ ub + tol, in one branch-free
-    pass: the bound tests are counted, and v − v, summed, is NaN when a v is not finite."""
+    pass: an entry whose exponent bits are all set (an infinity or a NaN) and each bound
+    test that fails add one to an integer count (integer sums: no chain of float adds).
+    ``lb``, ``ub``: the StepQP's own (not the copies the library was given and may have
+    written)."""
     tol = state.bound_tol
     x_at, y_at = state.x.ctypes.data + 8 * GUARD, state.y.ctypes.data + 8 * GUARD
-    lb_at, ub_at = state.lb.ctypes.data, state.ub.ctypes.data
-    outside = 0
-    zero = 0.0
+    refused = 0
     for i in range(state.n):
         v = load_float64(x_at + 8 * i)
-        outside += (v < load_float64(lb_at + 8 * i) - tol) + (v > load_float64(ub_at + 8 * i) + tol)
-        zero += v - v
+        refused += (load_int64(x_at + 8 * i) & _EXPONENT) == _EXPONENT
+        refused += (v < lb[i] - tol) + (v > ub[i] + tol)
     for r in range(state.m):
-        v = load_float64(y_at + 8 * r)
-        zero += v - v
-    return outside == 0 and zero == 0.0
+        refused += (load_int64(y_at + 8 * r) & _EXPONENT) == _EXPONENT
+    return refused == 0
 
 
 @njit(inline="never")
@@ -268,7 +285,7 @@ def _which_guard(state) -> tuple:
 
 
 @njit(inline="never")
-def _which_entry(state) -> tuple:
+def _which_entry(state, lb, ub) -> tuple:
     """(CHECK_NOT_FINITE or CHECK_BOUNDS, where) of the first entry of x or y refused."""
     n, x, y = state.n, state.x, state.y
     for i in range(n):
@@ -279,13 +296,13 @@ def _which_entry(state) -> tuple:
             return CHECK_NOT_FINITE, -(r + 1)
     tol = state.bound_tol
     for i in range(n):
-        if not (state.lb[i] - tol <= x[GUARD + i] <= state.ub[i] + tol):
+        if not (lb[i] - tol <= x[GUARD + i] <= ub[i] + tol):
             return CHECK_BOUNDS, i
     return CHECK_BOUNDS, 0
 
 
 @njit(inline="always")
-def _checked(state, code):
+def _checked(state, qp, code):
     """The status of a solve that returned ``code``, after the checks (see the module
     docstring); info[INFO_CHECK] and info[INFO_WHERE] say which failed."""
     info = state.info
@@ -296,9 +313,9 @@ def _checked(state, code):
         arm_guards(state)
         return _refuse(info, check, where)
     if code == _C_SOLVED:
-        if _answer_fits(state):
+        if _answer_fits(state, qp.lb, qp.ub):
             return _SOLVED
-        check, where = _which_entry(state)
+        check, where = _which_entry(state, qp.lb, qp.ub)
         return _refuse(info, check, where)
     if not known_code(code):
         return _refuse(info, CHECK_UNKNOWN_CODE, -1)
@@ -362,7 +379,7 @@ def c_abi_kernel(state, qp, U):
         info[INFO_SOLVE_TIME] = seconds if seconds >= 0.0 and seconds - seconds == 0.0 else np.nan
         residual = state.cinfo_f[_INFO_RESIDUAL]
         info[INFO_RESIDUAL] = residual if residual - residual == 0.0 else np.nan
-        status = _checked(state, code)
+        status = _checked(state, qp, code)
         if status == _SOLVED:
             if U.strides[0] == 8:
                 copy_doubles(U.ctypes.data, state.x.ctypes.data + 8 * GUARD, n)

@@ -40,7 +40,12 @@
  *       Solve one problem; returns a status code (below). Called from compiled code, once
  *       per control step: it should not allocate, print or block.
  *       H (n*n), c (n), J (m*n), rdot (m), lb (n), ub (n): the problem, read only (they are
- *           rmpbench's copies; a solver must not keep the pointers between calls).
+ *           rmpbench's copies, this workspace's own; a solver must not keep the pointers
+ *           between calls). c, J, rdot, lb and ub are copied before every call; H too where
+ *           it can change (the cost form), and where the run's H is I at every step (the
+ *           RMP scheme) H is the identity the buffer was made with, not copied again. A
+ *           solver that writes into them harms only its own later solves: rmpbench checks
+ *           x against its own lb and ub, and judges every answer on its own QP.
  *       x (n), y (m): on entry, when warm != 0, the starting point rmpbench has (the last
  *           answer of this workspace's sequence, zero at the first solve); on return with
  *           RMPBENCH_SOLVED, the answer: x* and the equality multipliers y in rmpbench's

@@ -148,8 +148,8 @@ class CSolver(CompiledSolver):
         self, n: int, m: int, settings: dict[str, Any], H=None, warm: bool = True
     ) -> k.CAbiState:
         """A workspace from PREFIX_setup for n variables and m rows (``settings`` checked
-        by the caller against the spec; the others take their defaults); H is given to the
-        library with every solve, not here.
+        by the caller against the spec; the others take their defaults); H None: H = I in
+        every QP (the state's H stays the identity), else each solve copies its QP's H.
 
         Raises:
             Unavailable: the library cannot be loaded here.
@@ -167,7 +167,7 @@ class CSolver(CompiledSolver):
                 f"{self.name}: {self.prefix}_setup(n = {n}, m = {m}, {len(values)} settings) "
                 "returned NULL"
             )
-        state = _state(lib, ws, n, m, bool(warm), self.bound_tol)
+        state = _state(lib, ws, n, m, bool(warm), self.bound_tol, copy_H=H is not None)
         free = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(lib.free_address())
         _WORKSPACES.own(state.cinfo, ws, free, ctypes.c_void_p(ws))
         return state
@@ -220,13 +220,15 @@ def _check_message(check: int, where: float, bound_tol: float) -> str:
     }.get(check, "")
 
 
-def _state(lib: CLibrary, ws: int, n: int, m: int, warm: bool, bound_tol: float):
-    """A CAbiState around the workspace ``ws``: fresh buffers, the canaries armed."""
+def _state(lib: CLibrary, ws: int, n: int, m: int, warm: bool, bound_tol: float, copy_H: bool):
+    """A CAbiState around the workspace ``ws``: fresh buffers (H the identity, what a state
+    for H = I keeps), the canaries armed; ``copy_H``: copy each QP's H into it."""
     cinfo = np.zeros(3, dtype=np.int64)
     state = k.CAbiState(
         n=n,
         m=m,
         warm=warm,
+        copy_H=copy_H,
         solve_fn=lib.solve,
         ws=ws,
         bound_tol=bound_tol,

@@ -136,21 +136,29 @@ def copy_bytes(typingctx, dst, src, count):
 
 
 _copy32 = _copy_fixed(32)
+_copy16 = _copy_fixed(16)
 _copy8 = _copy_fixed(8)
 
 
 @njit(cache=True, inline="always")
 def copy_doubles(dst: int, src: int, count: int) -> None:
     """Copy ``count`` doubles from address ``src`` to address ``dst`` (buffers that do not
-    overlap), 4 at a time in inlined 32-byte moves: no call, unlike a memcpy of a size
-    known only at run time (some 2 ns per call at the sizes of a QP step)."""
-    done = 0
-    while done + 4 <= count:
-        _copy32(dst + 8 * done, src + 8 * done)
-        done += 4
-    while done < count:
-        _copy8(dst + 8 * done, src + 8 * done)
-        done += 1
+    overlap) in inlined 32-byte moves, the last one ending at the last double (it may
+    overlap the one before, as a libc memcpy's tail does): no call, unlike a memcpy of a
+    size known only at run time, and no loop over a remainder (fewer than 4 doubles: one
+    or two 16-byte moves, or one 8-byte move). Nothing outside [0, count) is read or
+    written."""
+    if count >= 4:
+        done = 0
+        while done + 4 < count:
+            _copy32(dst + 8 * done, src + 8 * done)
+            done += 4
+        _copy32(dst + 8 * (count - 4), src + 8 * (count - 4))
+    elif count >= 2:
+        _copy16(dst, src)
+        _copy16(dst + 8 * (count - 2), src + 8 * (count - 2))
+    elif count == 1:
+        _copy8(dst, src)
 
 
 load_int32 = _load(types.int32)
