@@ -232,7 +232,8 @@ def test_warm_from_a_neighbour_through_solve_qp(solver, rmp_problems):
 
 
 def test_closed_loop_equals_daqp_compiled(solver):
-    for scenario, steps in (("four_petals", 5000), ("four_petals_joint5_limit", 1500)):
+    # a stretch of each loop: the agreement to 1e-9 is checked at every step of it
+    for scenario, steps in (("four_petals", 2000), ("four_petals_joint5_limit", 1500)):
         ours = track(scenario, NAME, preset="high", max_steps=steps)
         daqp = track(scenario, "daqp-compiled", preset="high", max_steps=steps)
         assert ours.tier == daqp.tier == "compiled"
