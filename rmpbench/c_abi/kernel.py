@@ -46,6 +46,7 @@ from numba import njit
 from rmpbench.c_abi.library import CODES, INFO
 from rmpbench.compiled.ffi import c_function, copy_doubles, load_float64, load_int32, load_int64
 from rmpbench.compiled.kernels import INFO_RESIDUAL, INFO_SOLVE_TIME, register_kernel
+from rmpbench.problem import QP_FIELDS
 from rmpbench.status import FAILED_CODE as _FAILED
 from rmpbench.status import INACCURATE_CODE as _INACCURATE
 from rmpbench.status import INFEASIBLE_CODE as _INFEASIBLE
@@ -104,43 +105,29 @@ _INFO_RESIDUAL = INFO.offsets["residual"] // 8
 _INFO_UNKNOWN_WORD = 0xFFFFFFFF
 
 
-class CAbiState(NamedTuple):
-    """One workspace of a C-ABI solver for problems of n variables and m equality rows.
+_FIELDS = [("n", int), ("m", int), ("warm", bool), ("copy_H", bool), ("solve_fn", int)]
+_FIELDS += [("ws", int), ("bound_tol", float), *((f, np.ndarray) for f in QP_FIELDS)]
+_FIELDS += [(f, np.ndarray) for f in ("x", "y", "cinfo", "cinfo_f", "info", "first", "calls")]
 
-    Attributes:
-        n, m: sizes; warm: pass the warm start and warm = 1 (else zeros and warm = 0).
-        copy_H: copy each QP's H (a state made with an H); False: H = I in every QP, the
-            state's H stays the identity it was made with.
-        solve_fn: address of PREFIX_solve; ws: the workspace PREFIX_setup returned.
-        bound_tol: how far x may lie outside [lb, ub] [units of x] in a SOLVED answer.
-        H (n, n), c (n,), J (m, n), rdot (m,), lb, ub (n,): the copies the library reads.
-        x (GUARD + n + GUARD,), y (GUARD + m + GUARD,): the answer buffers, canaries on
-            both sides (the library gets the addresses of x[GUARD] and y[GUARD]).
-        cinfo (3,) int64 and cinfo_f, a float64 view of it: the rmpbench_info struct.
-        info (INFO_LENGTH,), first (FIRST_LENGTH,), calls (1,) int64: see the module
-            docstring (calls: how many calls the state made).
-    """
 
-    n: int
-    m: int
-    warm: bool
-    copy_H: bool
-    solve_fn: int
-    ws: int
-    bound_tol: float
-    H: np.ndarray
-    c: np.ndarray
-    J: np.ndarray
-    rdot: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    cinfo: np.ndarray
-    cinfo_f: np.ndarray
-    info: np.ndarray
-    first: np.ndarray
-    calls: np.ndarray
+CAbiState = NamedTuple("CAbiState", _FIELDS)
+CAbiState.__doc__ = """One workspace of a C-ABI solver for problems of n variables and m
+equality rows.
+
+Attributes:
+    n, m: sizes; warm: pass the warm start and warm = 1 (else zeros and warm = 0).
+    copy_H: copy each QP's H (a state made with an H); False: H = I in every QP, the
+        state's H stays the identity it was made with.
+    solve_fn: address of PREFIX_solve; ws: the workspace PREFIX_setup returned.
+    bound_tol: how far x may lie outside [lb, ub] [units of x] in a SOLVED answer.
+    H (n, n), c (n,), J (m, n), rdot (m,), lb, ub (n,) (:data:`rmpbench.problem.QP_FIELDS`):
+        the copies the library reads.
+    x (GUARD + n + GUARD,), y (GUARD + m + GUARD,): the answer buffers, canaries on both
+        sides (the library gets the addresses of x[GUARD] and y[GUARD]).
+    cinfo (3,) int64 and cinfo_f, a float64 view of it: the rmpbench_info struct.
+    info (INFO_LENGTH,), first (FIRST_LENGTH,), calls (1,) int64: see the module docstring
+        (calls: how many calls the state made).
+"""
 
 
 @njit(inline="always")

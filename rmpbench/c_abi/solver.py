@@ -23,6 +23,7 @@ from rmpbench.c_abi import kernel as k
 from rmpbench.c_abi.library import CODES, CLibrary, check_prefix, open_library
 from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.errors import ConfigError, InvalidProblem
+from rmpbench.problem import qp_zeros
 from rmpbench.settings import SettingSpec
 from rmpbench.status import Status
 from rmpbench.words import Family
@@ -232,12 +233,7 @@ def _state(lib: CLibrary, ws: int, n: int, m: int, warm: bool, bound_tol: float,
         solve_fn=lib.solve,
         ws=ws,
         bound_tol=bound_tol,
-        H=np.eye(n),
-        c=np.zeros(n),
-        J=np.zeros((m, n)),
-        rdot=np.zeros(m),
-        lb=np.zeros(n),
-        ub=np.zeros(n),
+        **qp_zeros(n, m),
         x=np.zeros(k.GUARD + n + k.GUARD),
         y=np.zeros(k.GUARD + m + k.GUARD),
         cinfo=cinfo,
