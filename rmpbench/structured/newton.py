@@ -244,7 +244,8 @@ def iterate(state, qp):
     relative ‖F‖ at the last iterate.
     """
     floor = rounding_floor(qp.c.shape[0], qp.rdot.shape[0])
-    b, t = 0, 1
+    # int64, not the literals 0 and 1: a literal b would compile each callee twice
+    b, t = np.int64(0), np.int64(1)
     res = evaluate(state, qp, b)
     steps = searches = regularized = 0
     status = _SOLVED
