@@ -236,7 +236,7 @@ def test_numba_compiling_on_a_slow_machine_does_not_count_against_the_time_limit
 def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
     """A cross-validation whose solver never returns is ended at the case time limit (its
     worker restarted) and stored as "time_limit"; the run goes on and stores the rest."""
-    limit = 20.0
+    limit = 12.0
     import rmpbench
     from rmpbench.cases import CaseSettings
     from rmpbench.run import CaseSet, RunConfig, execute
@@ -259,7 +259,8 @@ def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
             scenarios=[str(toml)],
             case_sets=[CaseSet("run", ("brief",), (), ("never-returns", "daqp"))],
             # far above what the other cases take on a slow, busy machine (a first task
-            # imports the solvers; 2 s stopped the stream there): only the hang reaches it
+            # imports the solvers; 2 s stopped the stream there, and 5 s on a machine 4.5
+            # times slower than when idle, where 10 s did not): only the hang reaches it
             settings=CaseSettings(preset="paper", case_time_limit=limit),
             out=str(tmp_path / "run"),
         )
@@ -562,8 +563,9 @@ def _assert_innocent(records: dict) -> None:
 @pytest.mark.slow
 def test_item28_1_a_solver_that_hangs_in_its_warm_up_is_stopped_and_the_others_run(tmp_path):
     # from its 5th call: in the warm-up's compiled-tier loop, where compiled code holds the
-    # GIL (the worker is not heard from); a limit far above what the other tasks take
-    limit = 30.0
+    # GIL (the worker is not heard from); a limit far above what the other tasks take (it
+    # passed on a machine some 4.5 times slower than when idle, the numba cache empty)
+    limit = 15.0
     records = _run_beside_daqp(tmp_path, _bad_library(tmp_path, HANG, 5), jobs=2, limit=limit)
     _assert_innocent(records)
     hung = records[("xval", "bad-c")]
