@@ -97,6 +97,9 @@ def factorize(H, J, n, m, F, col, rcond, h_identity, need_minv=True, need_ipm_in
     allows (J rank-deficient); (I+M)⁻¹ is always available, since K = I + J (I+H)⁻¹ Jᵀ is
     positive definite.
     """
+    # the slots of F as int64, not literal ints: a literal compiles each helper once per slot
+    f0, f1, f2, f3 = np.int64(0), np.int64(1), np.int64(2), np.int64(3)
+    f4, f5 = np.int64(4), np.int64(5)
     if h_identity:
         for r in range(m):
             for i in range(n):
@@ -108,9 +111,9 @@ def factorize(H, J, n, m, F, col, rcond, h_identity, need_minv=True, need_ipm_in
                 F[0, i, j] = H[i, j]
                 F[2, i, j] = H[i, j]
             F[2, i, i] += 1.0
-        if not cholesky_inplace(F, 0, n, rcond):
+        if not cholesky_inplace(F, f0, n, rcond):
             return FACTOR_H_NOT_PD
-        cholesky_inplace(F, 2, n, 0.0)
+        cholesky_inplace(F, f2, n, 0.0)
         for r in range(m):
             for i in range(n):
                 col[i] = J[r, i]
@@ -124,16 +127,16 @@ def factorize(H, J, n, m, F, col, rcond, h_identity, need_minv=True, need_ipm_in
                 F[5, i, r] = col[i]
     if need_ipm_inv:
         # K = I + J (I+H)⁻¹ Jᵀ (always positive definite) and its inverse into F[3]
-        _gram(J, n, m, F, 5, 1.0, 3)
-        cholesky_inplace(F, 3, m, 0.0)
-        invert_inplace(F, 3, m, col)
+        _gram(J, n, m, F, f5, 1.0, f3)
+        cholesky_inplace(F, f3, m, 0.0)
+        invert_inplace(F, f3, m, col)
     if not need_minv:
         return FACTOR_OK
     # S = J H⁻¹ Jᵀ and its inverse into F[1]
-    _gram(J, n, m, F, 4, 0.0, 1)
-    if not cholesky_inplace(F, 1, m, rcond):
+    _gram(J, n, m, F, f4, 0.0, f1)
+    if not cholesky_inplace(F, f1, m, rcond):
         return FACTOR_S_SINGULAR
-    invert_inplace(F, 1, m, col)
+    invert_inplace(F, f1, m, col)
     return FACTOR_OK
 
 
