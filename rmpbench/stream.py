@@ -309,7 +309,19 @@ def _scored(raw, arrays, x_ref, solver, preset, tier, warm, spec) -> AlongResult
     )
 
 
+def private_arrays(entry, arrays: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """``arrays`` for a compiled pass of ``entry``: a copy of them (C-contiguous, one bulk
+    copy each) when the solver ``needs_private_inputs`` (a C-ABI library reads the arrays
+    themselves and may write into them against the header's "read only": then only its
+    own pass sees it), else ``arrays`` themselves (a numba kernel never writes its QP)."""
+    if not getattr(entry, "needs_private_inputs", False):
+        return arrays
+    return tuple(np.array(a, dtype=np.float64, order="C") for a in arrays)
+
+
 def _along_compiled(entry, spec, arrays, warm, settings, budget=0):
+    """The compiled pass of ``entry`` over ``arrays`` (its private copy where it needs one,
+    made before the pass: the checks and scores then read the stream's own arrays)."""
     K, n = arrays[1].shape
     m = arrays[3].shape[1]
     merged = dict(spec.settings_for(entry.name), **settings)
@@ -324,7 +336,8 @@ def _along_compiled(entry, spec, arrays, warm, settings, budget=0):
     step_ns = np.full(K, -1, dtype=np.int64)
     internal = np.full(K, np.nan)
     records = (U, status, iterations, step_ns, internal)
-    K = solve_sequence(state, *arrays, *records, warm, CLOCK_ADDRESS, CLOCK_ADDRESS, budget)
+    given = private_arrays(entry, arrays)
+    K = solve_sequence(state, *given, *records, warm, CLOCK_ADDRESS, CLOCK_ADDRESS, budget)
     U, status, iterations, step_ns, internal = (a[:K] for a in records)
     from rmpbench.tracking import compiled_failure
 

@@ -430,24 +430,35 @@ SCRIBBLE = """
 
 
 def test_a_library_writing_into_its_inputs_changes_no_other_solvers_results(tmp_path):
-    # its answers are refused against the true bounds, the stream's arrays and a QP given
-    # to solve_qp come back bit for bit, and dual-newton's answers along the same stream
-    # object after it equal those before it
+    # the library reads rmpbench's arrays in place (no copy per call) and widens its bounds:
+    # the kernel's bound check (on the widened bounds) lets x[0] = 10 through, and the
+    # checks on rmpbench's own QP fail every answer; the stream's arrays and a QP given to
+    # solve_qp come back bit for bit, and dual-newton's answers along the same stream object
+    # after it equal those before it
     stream = subproblems("four_petals", max_steps=40)
     before = [np.copy(a) for a in stream.arrays()]
     dn_before = solve_along(stream, "dual-newton", "high")
     entry = c_solver("scribble-c", tiny(tmp_path, "scribble", SCRIBBLE), "scribble")
     rmpbench.register(entry)
+    violates = "reported solved, but the point violates the constraints"
     try:
         along = solve_along(stream, "scribble-c", "high")
         assert (along.status == Status.FAILED).all(), along.message
-        assert "x[0] lies outside" in along.message, along.message
+        assert along.message.startswith(f"QP 0: {violates}"), along.message
+        assert (along.x[:, 0] == 10.0).all()  # its own answers, measured on the true QPs
+        assert (along.violation >= 10.0 - stream.qps.ub[:, 0]).all()
         qp = stream.qp(3)
         kept = [np.copy(a) for a in (qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub)]
         sol = solve_qp("scribble-c", qp, preset="high")
-        assert sol.status == Status.FAILED and sol.x is None, sol.message
+        assert sol.status == Status.FAILED and sol.message.startswith(violates), sol.message
         for a, b in zip((qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub), kept, strict=True):
             assert np.array_equal(a, b)
+        # the closed loop: the loop's own buffer is scrambled, its steps are applied, and
+        # the check after the loop (each step's QP rebuilt from θ) fails every one
+        tr = track("four_petals", "scribble-c", preset="high", max_steps=5)
+        assert (tr.status == Status.FAILED).all(), tr.message
+        tau = load_scenario("four_petals").tau
+        assert np.allclose(np.diff(tr.theta[:, 0]), 10.0 * tau)  # applied, then judged
     finally:
         unregister("scribble-c")
     for a, b in zip(stream.arrays(), before, strict=True):

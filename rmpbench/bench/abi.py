@@ -7,7 +7,10 @@ example are built here with the system C compiler (``cc``, else ``gcc``) into a 
 folder; without one, or without the example's source (an installed rmpbench has no
 examples/), the result says so instead of a figure. Each solver runs the compiled stream
 pass (warm, no clock per QP) over the same QPs; its ns per QP is the pass's wall time over
-the QPs, the minimum over interleaved repeats (a busy machine only adds time).
+the QPs, the minimum over interleaved repeats (a busy machine only adds time). Each row
+runs over its own copy of the stream's arrays, made before the first pass: the C ABI hands
+a library the arrays themselves (:mod:`rmpbench.c_abi.kernel`), and a library that writes
+into them changes only its own row's QPs.
 """
 
 from __future__ import annotations
@@ -97,12 +100,15 @@ def abi_overhead(stream: SubproblemStream, repeats: int) -> dict[str, Any]:
             states, note = _states(Path(tmp), cc, n, m)
         except subprocess.CalledProcessError as exc:
             return {**base, "note": f"{cc} failed to build a C solver: {exc.stderr.strip()}"}
+        # each row reads its own copy of the stream (a C solver reads the arrays it is
+        # given, not copies of them, and may write into them; every row is served alike)
+        own = {label: tuple(a.copy() for a in arrays) for label in states}
         outs = {label: (np.zeros((K, n + m)), np.zeros(K, np.int64), np.zeros(K, np.int64),
                         np.zeros(K, np.int64), np.zeros(K)) for label in states}  # fmt: skip
         times = {label: [] for label in states}
         for r in range(repeats + 1):  # the first pass compiles and warms up
             for label, state in states.items():
-                ns = _pass(state, arrays, outs[label])
+                ns = _pass(state, own[label], outs[label])
                 if r:
                     times[label].append(ns)
     ns = {label: min(t) for label, t in times.items()}

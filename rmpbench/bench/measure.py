@@ -16,7 +16,7 @@ from rmpbench.metrics import percentiles
 from rmpbench.presets import load_preset
 from rmpbench.registry import available_solvers, get_solver
 from rmpbench.status import Status
-from rmpbench.stream import SubproblemStream, solve_along
+from rmpbench.stream import SubproblemStream, private_arrays, solve_along
 from rmpbench.tracking import reference_arrays, track
 from rmpbench.words import Tier
 
@@ -161,6 +161,7 @@ def ns_per_iteration(stream: SubproblemStream, method: str, repeats: int, sample
     m = arrays[3].shape[1]
     cfg = load_preset(PRESET).settings_for(method)
     entry = get_solver(method)
+    arrays = private_arrays(entry, arrays)
 
     def passes(settings):
         state = entry.state(n, m, settings, warm=False)
@@ -193,7 +194,9 @@ def batch_rate(stream: SubproblemStream, solver: str, repeats: int, sample: int)
     K, n = arrays[1].shape
     m = arrays[3].shape[1]
     cfg = load_preset(PRESET).settings_for(solver)
-    states = tuple(get_solver(solver).state(n, m, cfg, warm=False) for _ in range(thread_count()))
+    entry = get_solver(solver)
+    arrays = private_arrays(entry, arrays)  # the threads' chunks: that solver's own QPs
+    states = tuple(entry.state(n, m, cfg, warm=False) for _ in range(thread_count()))
     rates = []
     for _ in range(repeats + 1):
         U = np.zeros((K, n + m))

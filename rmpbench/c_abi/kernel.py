@@ -1,23 +1,39 @@
 """The kernel of every C-ABI solver: one call of PREFIX_solve from compiled code, and the
 checks of what it returns (see ``rmpbench_solver.h``).
 
-Per solve the kernel copies the StepQP into the state's own contiguous buffers (the
-library only ever sees rmpbench's copies; inlined 32-byte moves, no call), puts the warm
-start U = [x; y] into x and y (zero for a cold state), fills ``rmpbench_info`` with
-"unknown" and calls ``PREFIX_solve`` at its run-time address
-(:func:`rmpbench.compiled.ffi.c_function`). H is copied only by a state made with an H
-(``copy_H``); a state made for H = I in every QP (``H=None``, as every compiled state is
-told, :meth:`rmpbench.compiled.solver.CompiledSolver.state`) keeps the identity it was
-made with and skips the n² copy. A library that writes into H against the header's
-"read only" can therefore change only the H of its own later solves: the buffer is that
-state's alone, and every answer is judged against rmpbench's own QP (the stream's
-arrays, the loop's rebuilt step), never against the state's buffers, so the harm shows
-in that solver's record and nowhere else. The other inputs change from QP to QP and are
-copied at every call. The answer is accepted only when the status is
-RMPBENCH_SOLVED and it passes the checks: the canaries intact (nothing written before x[0]
-or y[0], nor past x[n−1] or y[m−1]), every x and y finite and lb − tol ≤ x ≤ ub + tol,
-with the StepQP's own lb and ub (a library that writes into its copies of the bounds
-does not move them).
+Per solve the kernel puts the warm start U = [x; y] into the state's answer buffers (zero
+for a cold state), fills ``rmpbench_info`` with "unknown" and calls ``PREFIX_solve`` at its
+run-time address (:func:`rmpbench.compiled.ffi.c_function`) with the addresses of the
+StepQP's own arrays c, J, rdot, lb and ub: nothing is copied per call (a StepQP whose
+array is not C-contiguous has it copied into the state's buffer of that field). H is the
+QP's own in a state made with an H (``copy_H``); a state made for H = I in every QP
+(``H=None``, as every compiled state is told,
+:meth:`rmpbench.compiled.solver.CompiledSolver.state`) passes the identity it was made
+with.
+
+The inputs are read only for the library; one that writes into them anyway changes only
+arrays that are its own, because rmpbench hands it no others
+(:attr:`rmpbench.compiled.solver.CompiledSolver.needs_private_inputs`):
+
+- the stream pass runs over a private copy of the stream's arrays
+  (:func:`rmpbench.stream.private_arrays`, one bulk copy before the pass, outside its
+  clock), and its answers are checked and scored against the stream's own arrays;
+- the python-api tier (:meth:`rmpbench.compiled.solver.CompiledSolver.solve`) solves a
+  copy of the caller's QP, and solve_qp checks the answer on the caller's;
+- the closed loop's StepQP is the loop's own buffer (``LoopWork.qp``), and
+  :func:`rmpbench.scheme.build_step` rewrites c, J, rdot, lb and ub at every step (and H
+  in the cost form); only the equality form's H = I is written once, and the library is
+  given the state's identity instead. A scrambled field therefore changes at most that
+  solver's own following steps, and the check after the loop (:mod:`rmpbench.verify`)
+  rebuilds every step's QP from the trajectory and judges the answers on it;
+- the bench's passes (:mod:`rmpbench.bench.abi`, :func:`rmpbench.bench.measure.batch_rate`)
+  give a C-ABI state its own copy of the stream.
+
+The answer is accepted only when the status is RMPBENCH_SOLVED and it passes the checks:
+the canaries intact (nothing written before x[0] or y[0], nor past x[n−1] or y[m−1]),
+every x and y finite and lb − tol ≤ x ≤ ub + tol with the StepQP's lb and ub (the arrays
+the library was given: one that widened them passes this check, and the checks on
+rmpbench's own QP above refuse its answer).
 The checks are one branch-free pass each over the canaries and over x and y (integer
 tests ORed and summed, which the compiler may reorder: no chain of float additions);
 only a failed pass looks again for which check failed and where. Otherwise the status
@@ -41,7 +57,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from rmpbench.c_abi.library import CODES, INFO
 from rmpbench.compiled.ffi import c_function, copy_doubles, load_float64, load_int32, load_int64
@@ -116,12 +133,13 @@ equality rows.
 
 Attributes:
     n, m: sizes; warm: pass the warm start and warm = 1 (else zeros and warm = 0).
-    copy_H: copy each QP's H (a state made with an H); False: H = I in every QP, the
-        state's H stays the identity it was made with.
+    copy_H: pass each QP's H (a state made with an H); False: H = I in every QP, the
+        library gets the state's H, the identity it was made with.
     solve_fn: address of PREFIX_solve; ws: the workspace PREFIX_setup returned.
     bound_tol: how far x may lie outside [lb, ub] [units of x] in a SOLVED answer.
     H (n, n), c (n,), J (m, n), rdot (m,), lb, ub (n,) (:data:`rmpbench.problem.QP_FIELDS`):
-        the copies the library reads.
+        H the identity a state for H = I hands the library; each buffer holds the copy of
+        a StepQP array that is not C-contiguous (a contiguous one is passed itself).
     x (GUARD + n + GUARD,), y (GUARD + m + GUARD,): the answer buffers, canaries on both
         sides (the library gets the addresses of x[GUARD] and y[GUARD]).
     cinfo (3,) int64 and cinfo_f, a float64 view of it: the rmpbench_info struct.
@@ -157,25 +175,39 @@ def known_code(code: int) -> bool:
     return (_C_SOLVED <= code <= _C_INACCURATE) or code == _C_UNSUPPORTED
 
 
-@njit(inline="always")
-def _copy1(dst, src, count):
-    """dst[:count] = src[:count] (1-D float64): one memcpy when src is contiguous."""
-    if src.strides[0] == 8:
-        copy_doubles(dst.ctypes.data, src.ctypes.data, count)
-    else:
-        for i in range(count):
-            dst[i] = src[i]
+def c_layout(a) -> bool:
+    """Whether numba types ``a`` as a C-contiguous array (a constant of the compiled code:
+    no test at run time; False for any other layout, which may still be contiguous)."""
+    return bool(a.flags.c_contiguous)
+
+
+@overload(c_layout, inline="always")
+def _c_layout(a):
+    layout = isinstance(a, types.Array) and a.layout == "C"
+    return lambda a: layout
 
 
 @njit(inline="always")
-def _copy2(dst, src, rows, cols):
-    """dst = src for a (rows, cols) float64 matrix: one memcpy when src is C-contiguous."""
-    if src.strides[1] == 8 and src.strides[0] == 8 * cols:
-        copy_doubles(dst.ctypes.data, src.ctypes.data, rows * cols)
-    else:
-        for r in range(rows):
-            for j in range(cols):
-                dst[r, j] = src[r, j]
+def _address1(buffer, src, count) -> int:
+    """The address the library reads a 1-D float64 input at: ``src``'s own when it is
+    contiguous (no copy), else ``buffer``'s after copying src[:count] into it."""
+    if c_layout(src) or src.strides[0] == 8:
+        return src.ctypes.data
+    for i in range(count):
+        buffer[i] = src[i]
+    return buffer.ctypes.data
+
+
+@njit(inline="always")
+def _address2(buffer, src, rows, cols) -> int:
+    """The address the library reads a (rows, cols) float64 matrix at: ``src``'s own when
+    it is C-contiguous (no copy), else ``buffer``'s after copying src into it."""
+    if c_layout(src) or (src.strides[1] == 8 and src.strides[0] == 8 * cols):
+        return src.ctypes.data
+    for r in range(rows):
+        for j in range(cols):
+            buffer[r, j] = src[r, j]
+    return buffer.ctypes.data
 
 
 @njit(inline="always")
@@ -192,16 +224,20 @@ def arm_guards(state):
 
 @njit(inline="always")
 def _send(state, qp, U):
-    """The StepQP into the state's copies, the warm start (or zeros) into x and y,
-    rmpbench_info as "unknown" (the canaries are armed already)."""
+    """The warm start (or zeros) into x and y, rmpbench_info as "unknown" (the canaries are
+    armed already); the addresses of H, c, J, rdot, lb and ub the library reads: the
+    StepQP's own arrays (no copy; a strided one is copied into the state's buffer), H the
+    state's identity in a state for H = I."""
     n, m = state.n, state.m
-    if state.copy_H:
-        _copy2(state.H, qp.H, n, n)
-    _copy2(state.J, qp.J, m, n)
-    _copy1(state.c, qp.c, n)
-    _copy1(state.lb, qp.lb, n)
-    _copy1(state.ub, qp.ub, n)
-    _copy1(state.rdot, qp.rdot, m)
+    H_at = _address2(state.H, qp.H, n, n) if state.copy_H else state.H.ctypes.data
+    addresses = (
+        H_at,
+        _address1(state.c, qp.c, n),
+        _address2(state.J, qp.J, m, n),
+        _address1(state.rdot, qp.rdot, m),
+        _address1(state.lb, qp.lb, n),
+        _address1(state.ub, qp.ub, n),
+    )
     x_at, y_at = state.x.ctypes.data + 8 * GUARD, state.y.ctypes.data + 8 * GUARD
     if state.warm and U.strides[0] == 8:
         copy_doubles(x_at, U.ctypes.data, n)
@@ -214,6 +250,7 @@ def _send(state, qp, U):
     state.cinfo[0] = _INFO_UNKNOWN_WORD
     state.cinfo_f[_INFO_SOLVE_TIME] = np.nan
     state.cinfo_f[_INFO_RESIDUAL] = np.nan
+    return addresses
 
 
 @njit(inline="always")
@@ -243,8 +280,8 @@ def _answer_fits(state, lb, ub) -> bool:
     """Whether every x and y is finite and lb − tol ≤ x ≤ ub + tol, in one branch-free
     pass: an entry whose exponent bits are all set (an infinity or a NaN) and each bound
     test that fails add one to an integer count (integer sums: no chain of float adds).
-    ``lb``, ``ub``: the StepQP's own (not the copies the library was given and may have
-    written)."""
+    ``lb``, ``ub``: the StepQP's, the arrays the library was given (see the module
+    docstring for why one that widened them gains nothing)."""
     tol = state.bound_tol
     x_at, y_at = state.x.ctypes.data + 8 * GUARD, state.y.ctypes.data + 8 * GUARD
     refused = 0
@@ -310,18 +347,20 @@ def _checked(state, qp, code):
 
 
 @njit(inline="always")
-def _call(state) -> int:
-    """PREFIX_solve on the state's buffers; the code it returned."""
+def _call(state, addresses) -> int:
+    """PREFIX_solve on the inputs at ``addresses`` (H, c, J, rdot, lb, ub) and the state's
+    answer buffers; the code it returned."""
+    H_at, c_at, J_at, rdot_at, lb_at, ub_at = addresses
     return _solve(
         state.solve_fn,
         (
             state.ws,
-            state.H.ctypes.data,
-            state.c.ctypes.data,
-            state.J.ctypes.data,
-            state.rdot.ctypes.data,
-            state.lb.ctypes.data,
-            state.ub.ctypes.data,
+            H_at,
+            c_at,
+            J_at,
+            rdot_at,
+            lb_at,
+            ub_at,
             state.x.ctypes.data + 8 * GUARD,
             state.y.ctypes.data + 8 * GUARD,
             np.int32(1 if state.warm else 0),
@@ -356,8 +395,7 @@ def c_abi_kernel(state, qp, U):
             info[j] = np.nan
         status, iterations = _refuse(info, CHECK_SIZE, -1), -1
     else:
-        _send(state, qp, U)
-        code = _call(state)
+        code = _call(state, _send(state, qp, U))
         address = state.cinfo.ctypes.data
         iterations = load_int32(address + _INFO_ITERATIONS)
         info[INFO_CODE] = code

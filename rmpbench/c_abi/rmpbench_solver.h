@@ -39,13 +39,16 @@
  *                    double *x, double *y, int warm, rmpbench_info *info);
  *       Solve one problem; returns a status code (below). Called from compiled code, once
  *       per control step: it should not allocate, print or block.
- *       H (n*n), c (n), J (m*n), rdot (m), lb (n), ub (n): the problem, read only (they are
- *           rmpbench's copies, this workspace's own; a solver must not keep the pointers
- *           between calls). c, J, rdot, lb and ub are copied before every call; H too where
- *           it can change (the cost form), and where the run's H is I at every step (the
- *           RMP scheme) H is the identity the buffer was made with, not copied again. A
- *           solver that writes into them harms only its own later solves: rmpbench checks
- *           x against its own lb and ub, and judges every answer on its own QP.
+ *       H (n*n), c (n), J (m*n), rdot (m), lb (n), ub (n): the problem, READ ONLY. They
+ *           are rmpbench's own arrays, handed over without a copy (so a call costs what a
+ *           built-in solver's does), and valid for this call only: a solver must not keep
+ *           the pointers between calls (the next call's problem may lie elsewhere, and the
+ *           arrays may be freed). Where the run's H is I at every step (the RMP scheme), H
+ *           is an identity of this workspace's own. rmpbench gives each solver arrays no
+ *           other solver and no caller reads (a private copy of the subproblem stream, the
+ *           closed loop's own buffer, a copy of a QP given to solve_qp): a solver that
+ *           writes into them anyway changes only its own later problems, and gains
+ *           nothing, since every answer is judged on rmpbench's own copy of the problem.
  *       x (n), y (m): on entry, when warm != 0, the starting point rmpbench has (the last
  *           answer of this workspace's sequence, zero at the first solve); on return with
  *           RMPBENCH_SOLVED, the answer: x* and the equality multipliers y in rmpbench's
@@ -93,7 +96,9 @@
  *   - after each solve: the status code is one of those below; with RMPBENCH_SOLVED, every
  *     x and y is finite and lb - tol <= x <= ub + tol (tol: the bound_tol of the
  *     registration, 1e-6 by default, in the units of x; a solver whose iterates only
- *     approach the box projects x onto it before returning); nothing was written before
+ *     approach the box projects x onto it before returning; lb and ub as the solver was
+ *     given them, and the checks below judge x again on rmpbench's own copy of the
+ *     problem); nothing was written before
  *     x[0] or y[0] nor past x[n-1] or y[m-1] (canaries on both sides of x and y, checked
  *     after every call). A violation turns the solve into FAILED, with the reason in the
  *     message;

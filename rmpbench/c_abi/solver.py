@@ -111,8 +111,11 @@ class CSolver(CompiledSolver):
         library: the library already loaded from ``library_path`` (None: loaded when first
             needed).
 
-    The library is loaded when it is first needed (:meth:`library`), once per process.
+    The library is loaded when it is first needed (:meth:`library`), once per process. It
+    reads each QP's own arrays (no copy per call), so it ``needs_private_inputs``.
     """
+
+    needs_private_inputs = True
 
     def __init__(
         self,

@@ -44,9 +44,15 @@ class CompiledSolver:
         spec: the settings it takes (name → SettingSpec).
         make_state: ``make_state(n, m, settings, H=None, warm=True)``.
         describe: ``describe(status, iterations, info) -> str``, the message of an answer.
+        needs_private_inputs: the kernel hands the QP's own arrays to code rmpbench does
+            not control (a C-ABI library reads them where they lie, no copy): whoever runs
+            it gives it arrays of its own, never ones another solver or the caller reads
+            afterwards (:func:`rmpbench.stream.private_arrays`; :meth:`solve` copies the
+            caller's QP). False for numba kernels, which read their QP and never write it.
     """
 
     has_kernel = True
+    needs_private_inputs = False
 
     def __init__(
         self,
@@ -87,11 +93,16 @@ class CompiledSolver:
 
         Without a warm start the solve is cold (a state in cold mode: nothing carried over
         from an earlier call); with one, the state is in warm mode and keeps what the
-        solver keeps between calls (DAQP its working set, OSQP its iterates).
+        solver keeps between calls (DAQP its working set, OSQP its iterates). A solver that
+        ``needs_private_inputs`` solves a copy of ``qp``'s arrays: the caller's are never
+        handed to it.
         """
         U = initial_vector(qp, warm_start)
         state = self._state_for(qp, settings, warm=warm_start is not None)
-        step = StepQP(*qp)
+        if self.needs_private_inputs:
+            step = StepQP(*(np.array(a, dtype=np.float64, order="C") for a in qp))
+        else:
+            step = StepQP(*qp)
         start = time.perf_counter()
         code, iterations = solve_one(state, step, U)
         elapsed = time.perf_counter() - start
