@@ -467,6 +467,31 @@ def test_a_library_writing_into_its_inputs_changes_no_other_solvers_results(tmp_
     assert np.array_equal(dn_after.x, dn_before.x) and dn_after.passed.all()
 
 
+def test_a_strided_qp_is_copied_for_the_library_and_solved_as_the_contiguous_one(solver):
+    # the library reads C-contiguous arrays in place; a StepQP of strided views (every
+    # other double) is copied into the state's buffers first: the same answers, bit for
+    # bit, as from its contiguous twin, and the verified optima
+    stream = subproblems("four_petals_joint5_limit", max_steps=30)
+    n, m = stream.qps.c.shape[1], stream.qps.rdot.shape[1]
+
+    def strided(a):
+        wide = np.zeros((*a.shape, 2))
+        wide[..., 0] = a
+        return wide[..., 0]
+
+    for H in (None, np.eye(n)):  # the state's identity, and each QP's H read
+        state = solver.state(n, m, {}, H=H, warm=False)
+        for k in range(len(stream)):
+            qp = stream.qp(k)
+            views = StepQP(*(strided(a) for a in qp))
+            assert not any(v.flags.c_contiguous for v in views if v.size > 1)
+            U, U_views = np.zeros(n + m), np.zeros(n + m)
+            assert solve_one(state, _step(qp), U)[0] == Status.SOLVED
+            assert solve_one(state, views, U_views)[0] == Status.SOLVED
+            assert np.array_equal(U, U_views), k
+            assert float(np.max(np.abs(U[:n] - stream.x_ref[k]))) <= X_TOL, k
+
+
 def test_a_write_before_x_leaves_the_memory_around_the_buffers_intact(tmp_path):
     # the canaries sit inside rmpbench's buffers: a write of x[-1] lands on one, not on
     # the allocator's header (before, it corrupted the heap); the next solve is clean
