@@ -67,12 +67,7 @@ def python_loop(
             break
         qp = QP(*(a.copy() for a in qp_arrays))
         sol = solve_qp(solver, qp, preset=preset, warm_start=previous, verify=False, **settings)
-        out.step_ns[k] = round(sol.wall_time * 1e9)  # the solver's call, not rmpbench's checks
-        internal_s[k] = np.nan if sol.solve_time is None else sol.solve_time
-        if clocks is not None and sol.solve_time is not None:  # whose clock that time is
-            clocks.add(sol.clock or Clock.WRAPPER)
-        out.status[k] = sol.status
-        out.iterations[k] = -1 if sol.iterations is None else sol.iterations
+        _record(sol, k, out, internal_s, clocks)
         if sol.solved and sol.x is not None:
             out.theta_dot[k] = sol.x
             if sol.dual is not None and np.shape(sol.dual) == (m_eq,):
@@ -83,6 +78,16 @@ def python_loop(
             message = message or f"step {k}: {sol.status.label}: {sol.message}"
         out.theta[k + 1] = out.theta[k] + scheme.tau * out.theta_dot[k]
     return message, N
+
+
+def _record(sol, k: int, out: LoopOutput, internal_s: np.ndarray, clocks: set | None) -> None:
+    """Step k's times, status and iterations from its Solution ``sol``."""
+    out.step_ns[k] = round(sol.wall_time * 1e9)  # the solver's call, not rmpbench's checks
+    internal_s[k] = np.nan if sol.solve_time is None else sol.solve_time
+    if clocks is not None and sol.solve_time is not None:  # whose clock that time is
+        clocks.add(sol.clock or Clock.WRAPPER)
+    out.status[k] = sol.status
+    out.iterations[k] = -1 if sol.iterations is None else sol.iterations
 
 
 def _hold_still(robot, scheme, r_d, rdot_d, out, k: int, scratch) -> None:
