@@ -35,6 +35,7 @@ from rmpbench.scenario import load_scenario
 from rmpbench.stream import SubproblemStream, solve_along, subproblems
 from rmpbench.sweep import SweepSpec, sweep_frame
 from rmpbench.tracking import track
+from rmpbench.words import CaseStatus
 
 #: Error levels ‖e(U)‖ at which the convergence table counts iterations.
 LEVELS = (1e-3, 1e-6, 1e-9)
@@ -205,7 +206,7 @@ def theorem3(stream: SubproblemStream, steps: list[int], iterations: int) -> pd.
 def _swept(spec: SweepSpec) -> pd.DataFrame:
     """The sweep's table, run in this process; a case that raised is an error here."""
     table = sweep_frame(spec)
-    bad = table[table.status == "error"]
+    bad = table[table.status == CaseStatus.ERROR]
     if not bad.empty:
         raise RuntimeError(f"sweep case {bad.key.iloc[0]}: {bad.message.iloc[0]}")
     return table

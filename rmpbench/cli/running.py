@@ -17,6 +17,7 @@ from pathlib import Path
 
 from rmpbench.cli.names import UsageError, resolve_preset, resolve_scenarios, resolve_solvers
 from rmpbench.errors import ConfigError
+from rmpbench.words import CaseStatus
 
 #: exit status of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT).
 EXIT_INTERRUPTED = 130
@@ -99,7 +100,7 @@ def _with_progress(
     def progress(case, row):
         if describe:
             bars[0].set_description(f"{case.scenario} · {case.solver or 'stream'}")
-        if row.get("status") == "error":
+        if row.get("status") == CaseStatus.ERROR:
             tqdm.write(f"{case.key}: error: {row.get('message')}")
         eta.done(case, row.get("task_seconds"))
         left = eta.seconds()  # inf: a budget without end (a sweep's), and nothing seen yet

@@ -22,7 +22,7 @@ from rmpbench.tables import paper_comparison
 from rmpbench.text import md_code, md_text, strip_control
 from rmpbench.timeline import store_report_seconds, timeline
 from rmpbench.verdict import Verdict, main_set_rows, verdict
-from rmpbench.words import TIER_LEGEND, TIERS
+from rmpbench.words import TIER_LEGEND, TIERS, CaseStatus
 
 _DRIFT_PAIRS = [
     ("four_petals_no_drift_criterion", "four_petals"),
@@ -368,7 +368,7 @@ def _scenario_figures(run: RunData, sc: str) -> list[str]:
 
 def _errors(run: RunData) -> str:
     df = run.df
-    errors = df[df.status == "error"] if "status" in df else df.iloc[0:0]
+    errors = df[df.status == CaseStatus.ERROR] if "status" in df else df.iloc[0:0]
     if errors.empty:
         return ""
     return "## Cases that raised\n\n" + "\n".join(
