@@ -21,23 +21,73 @@ from rmpbench.words import CaseStatus
 #: another type (``"status": 5``, ``"success_rate": "high"``) is unreadable. Fields not named
 #: here are not checked; None (JSON null) is admitted wherever a value may be missing.
 _TEXT_FIELDS = frozenset(
-    {"key", "kind", "scenario", "solver", "tier", "status", "message", "fingerprint", "host",
-     "cpu", "worker", "record", "rmpbench_version", "git_commit", "finished",
-     "numba_cache_dir", "traceback", "clock"}
-)  # fmt: skip
+    {
+        "key",
+        "kind",
+        "scenario",
+        "solver",
+        "tier",
+        "status",
+        "message",
+        "fingerprint",
+        "host",
+        "cpu",
+        "worker",
+        "record",
+        "rmpbench_version",
+        "git_commit",
+        "finished",
+        "numba_cache_dir",
+        "traceback",
+        "clock",
+    }
+)
 _INTEGER_FIELDS = frozenset(
-    {"repeat", "pid", "cores", "steps", "problems", "failed_steps", "inaccurate_steps",
-     "iterations_max"}
-)  # fmt: skip
+    {
+        "repeat",
+        "pid",
+        "cores",
+        "steps",
+        "problems",
+        "failed_steps",
+        "inaccurate_steps",
+        "iterations_max",
+    }
+)
 _NUMBER_FIELDS = frozenset(
-    {"drift_norm", "max_position_error", "final_position_error", "joint_limit_violation",
-     "velocity_limit_violation", "iterations_mean", "total_time", "tau", "success_rate",
-     "solved_rate", "x_error_median", "x_error_worst", "objective_gap_worst",
-     "violation_worst", "time_median", "internal_median", "kkt_worst", "time_sgm",
-     "internal_sgm", "success_tol", "active_fraction", "seconds", "elapsed", "jit_seconds",
-     "task_seconds", "cpu_seconds", "us_per_step", "started_at", "ended_at",
-     "measured_seconds"}
-)  # fmt: skip
+    {
+        "drift_norm",
+        "max_position_error",
+        "final_position_error",
+        "joint_limit_violation",
+        "velocity_limit_violation",
+        "iterations_mean",
+        "total_time",
+        "tau",
+        "success_rate",
+        "solved_rate",
+        "x_error_median",
+        "x_error_worst",
+        "objective_gap_worst",
+        "violation_worst",
+        "time_median",
+        "internal_median",
+        "kkt_worst",
+        "time_sgm",
+        "internal_sgm",
+        "success_tol",
+        "active_fraction",
+        "seconds",
+        "elapsed",
+        "jit_seconds",
+        "task_seconds",
+        "cpu_seconds",
+        "us_per_step",
+        "started_at",
+        "ended_at",
+        "measured_seconds",
+    }
+)
 #: Families of number fields, by prefix (drift_1 …, latency_p50 …, internal_total …).
 _NUMBER_PREFIXES = ("drift_", "latency_", "internal_")
 _FLAG_FIELDS = frozenset({"timed"})
