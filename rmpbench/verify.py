@@ -44,8 +44,25 @@ def _verdict(status, residuals, feasibility_tol, kkt_tol):
 
 
 @njit(cache=True)
-def _verify_steps(robot, scheme, theta, r_d, rdot_d, theta_dot, dual, use_dual, status,
-                  feasibility_tol, kkt_tol, residuals, qp, pos, fk, jac, work):  # fmt: skip
+def _verify_steps(
+    robot,
+    scheme,
+    theta,
+    r_d,
+    rdot_d,
+    theta_dot,
+    dual,
+    use_dual,
+    status,
+    feasibility_tol,
+    kkt_tol,
+    residuals,
+    qp,
+    pos,
+    fk,
+    jac,
+    work,
+):
     N = status.shape[0]
     for k in range(N):
         for j in range(5):
@@ -54,9 +71,18 @@ def _verify_steps(robot, scheme, theta, r_d, rdot_d, theta_dot, dual, use_dual, 
             continue
         build_step(robot, scheme, theta[k], r_d[k], rdot_d[k], qp, pos, fk, jac)
         answer_residuals(
-            qp.H, qp.c, qp.J, qp.rdot, qp.lb, qp.ub, theta_dot[k], dual[k], use_dual,
-            work, residuals[k],
-        )  # fmt: skip
+            qp.H,
+            qp.c,
+            qp.J,
+            qp.rdot,
+            qp.lb,
+            qp.ub,
+            theta_dot[k],
+            dual[k],
+            use_dual,
+            work,
+            residuals[k],
+        )
         status[k] = _verdict(status[k], residuals[k], feasibility_tol, kkt_tol)
 
 
@@ -94,10 +120,24 @@ def verify_steps(
     residuals = np.empty((N, len(RESIDUALS)))
     qp, jac = step_buffers(n, m, m_eq)
     _verify_steps(
-        robot, scheme, theta, r_d, rdot_d, theta_dot, duals, use_dual, status,
-        float(feasibility_tol), float(kkt_tol), residuals, qp, np.zeros(m),
-        np.zeros((n + 4, 6)), jac, residual_work(n, m_eq),
-    )  # fmt: skip
+        robot,
+        scheme,
+        theta,
+        r_d,
+        rdot_d,
+        theta_dot,
+        duals,
+        use_dual,
+        status,
+        float(feasibility_tol),
+        float(kkt_tol),
+        residuals,
+        qp,
+        np.zeros(m),
+        np.zeros((n + 4, 6)),
+        jac,
+        residual_work(n, m_eq),
+    )
     return residuals
 
 
