@@ -158,9 +158,17 @@ def run_config(
     if paper and methods and settings.preset != paper_preset:
         point = Point.of(preset=paper_preset)
         sets.append(
-            CaseSet("paper", names, methods, methods, (point,), prof.paper.get("repeats", reps),
-                    both_tiers=False, timed_xval=False)
-        )  # fmt: skip
+            CaseSet(
+                "paper",
+                names,
+                methods,
+                methods,
+                (point,),
+                prof.paper.get("repeats", reps),
+                both_tiers=False,
+                timed_xval=False,
+            )
+        )
     if front:
         sets += _front_sets(prof.front, names, loop)
     check_backend_settings(sets, settings.preset)
