@@ -41,8 +41,9 @@ def fig_front(points: pd.DataFrame, families: dict[str, str], tier: str, path: P
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
     sub = points[np.isfinite(points["err_worst"]) & (points["us"] > 0)]
     if sub.empty:  # nothing to draw on log axes: every point's answers were dropped
-        ax.text(0.5, 0.5, "no point with a finite error and time", ha="center",
-                transform=ax.transAxes)  # fmt: skip
+        ax.text(
+            0.5, 0.5, "no point with a finite error and time", ha="center", transform=ax.transAxes
+        )
         ax.set_title(f"tier {tier}: the time–accuracy front", fontsize=9)
         return save(fig, path)
     worst = np.maximum(sub["err_worst"].to_numpy(float), EXACT)
@@ -57,8 +58,9 @@ def fig_front(points: pd.DataFrame, families: dict[str, str], tier: str, path: P
         fy = np.maximum(front["err_worst"].to_numpy(float), EXACT)
         ax.step(front["us"], fy, where="post", color="k", lw=0.8, zorder=1)
         for x, y, s, p in zip(front["us"], fy, front["solver"], front["point"], strict=True):
-            ax.annotate(f"{s} {p}".strip(), (x, y), fontsize=6, xytext=(3, 3),
-                        textcoords="offset points")  # fmt: skip
+            ax.annotate(
+                f"{s} {p}".strip(), (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points"
+            )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("µs per closed-loop step (shifted geometric mean)")
