@@ -133,9 +133,12 @@ def fig_solve_time(out: Path, scenario: str, tracking: pd.DataFrame) -> Path | N
     tiers = [tier for tier in TIERS if tier in set(t.tier)]
     widths = [max(2.5, 0.5 * int((t.tier == tier).sum()) + 1.5) for tier in tiers]
     fig, axes = plt.subplots(
-        1, len(tiers), figsize=(sum(widths) + 1, 3.6), squeeze=False,
+        1,
+        len(tiers),
+        figsize=(sum(widths) + 1, 3.6),
+        squeeze=False,
         gridspec_kw={"width_ratios": widths},
-    )  # fmt: skip
+    )
     for ax, tier in zip(axes[0], tiers, strict=True):
         sub = t[t.tier == tier]
         x = np.arange(len(sub))
@@ -162,9 +165,12 @@ def fig_overview(out: Path, rankings: dict[str, pd.DataFrame]) -> Path | None:
         return None
     heights = [max(1.5, 0.32 * len(rankings[t]) + 1.0) for t in tiers]
     fig, axes = plt.subplots(
-        len(tiers), 1, figsize=(9, sum(heights) + 0.6), squeeze=False,
+        len(tiers),
+        1,
+        figsize=(9, sum(heights) + 0.6),
+        squeeze=False,
         gridspec_kw={"height_ratios": heights},
-    )  # fmt: skip
+    )
     for ax, tier in zip(axes[:, 0], tiers, strict=True):
         r = rankings[tier]
         cols = list(dict.fromkeys(sc for us in r["us"] for sc in us))
@@ -178,13 +184,20 @@ def fig_overview(out: Path, rankings: dict[str, pd.DataFrame]) -> Path | None:
         for i in range(values.shape[0]):
             for j in range(values.shape[1]):
                 if np.isfinite(values[i, j]):
-                    ax.text(j, i, f"{values[i, j]:.3g}" + (" ✗" if failed[i, j] else ""),
-                            ha="center", va="center", fontsize=6.5,
-                            color="white" if np.log10(ratio[i, j]) > 1.5 else "black")  # fmt: skip
+                    ax.text(
+                        j,
+                        i,
+                        f"{values[i, j]:.3g}" + (" ✗" if failed[i, j] else ""),
+                        ha="center",
+                        va="center",
+                        fontsize=6.5,
+                        color="white" if np.log10(ratio[i, j]) > 1.5 else "black",
+                    )
         ax.set_xticks(range(len(cols)), [short_name(c) for c in cols], fontsize=7)
         ax.set_yticks(range(len(r)), r["solver"], fontsize=7)
-        ax.set_title(f"tier: {tier} — µs per step (colour: × the scenario's best; ✗: charged)",
-                     fontsize=8)  # fmt: skip
+        ax.set_title(
+            f"tier: {tier} — µs per step (colour: × the scenario's best; ✗: charged)", fontsize=8
+        )
         fig.colorbar(im, ax=ax, label="log10(× best)", shrink=0.8)
     return save(fig, out / "figures" / "overview.png")
 
