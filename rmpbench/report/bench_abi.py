@@ -7,6 +7,11 @@ from __future__ import annotations
 import pandas as pd
 
 
+def target_row(target: str, measured: str, limit: str, met: bool) -> dict:
+    """One row of bench.md's targets table: what is asked, what was measured, the limit."""
+    return {"target": target, "measured": measured, "limit": limit, "met": "yes" if met else "no"}
+
+
 def abi_targets(abi: dict | None, lim: dict) -> list[dict]:
     """The C ABI's overhead per call and the example C solver's ratio to dual-newton."""
     if not abi or "ns_per_qp" not in abi:
@@ -14,14 +19,12 @@ def abi_targets(abi: dict | None, lim: dict) -> list[dict]:
     out = []
     if "abi_overhead_ns" in lim:
         v, x = abi["overhead_ns"], lim["abi_overhead_ns"]
-        out.append({"target": f"C ABI per call ≤ the null kernel + {x:g} ns (null C solver)",
-                    "measured": f"{v:.1f} ns", "limit": f"{x:g} ns",
-                    "met": "yes" if v <= x else "no"})  # fmt: skip
+        target = f"C ABI per call ≤ the null kernel + {x:g} ns (null C solver)"
+        out.append(target_row(target, f"{v:.1f} ns", f"{x:g} ns", v <= x))
     if "example_c_ratio" in lim and "example_ratio" in abi:
         r, x = abi["example_ratio"], lim["example_c_ratio"]
-        out.append({"target": f"example C solver ns/QP ≤ {x:g}× dual-newton's",
-                    "measured": f"{r:.2f}×", "limit": f"{x:g}×",
-                    "met": "yes" if r <= x else "no"})  # fmt: skip
+        target = f"example C solver ns/QP ≤ {x:g}× dual-newton's"
+        out.append(target_row(target, f"{r:.2f}×", f"{x:g}×", r <= x))
     return out
 
 
@@ -33,9 +36,15 @@ def abi_section(abi: dict | None) -> list[str]:
     head = [f"## C ABI: the cost of the call (compiled tier, stream `{abi['stream']}`, warm)\n"]
     if "ns_per_qp" not in abi:
         return [*head, f"Not measured: {abi['note']}.\n"]
-    rows = [{"solver": label, "what": abi["rows"][label], "ns/QP": f"{ns:.1f}",
-             "solved": f"{abi['solved'][label]:.0%}"}
-            for label, ns in abi["ns_per_qp"].items()]  # fmt: skip
+    rows = [
+        {
+            "solver": label,
+            "what": abi["rows"][label],
+            "ns/QP": f"{ns:.1f}",
+            "solved": f"{abi['solved'][label]:.0%}",
+        }
+        for label, ns in abi["ns_per_qp"].items()
+    ]
     lines = [
         *head,
         pd.DataFrame(rows).to_markdown(index=False) + "\n",
