@@ -14,7 +14,7 @@ from typing import Any
 import pandas as pd
 
 from rmpbench.front import pareto
-from rmpbench.report.bench_abi import abi_section, abi_targets
+from rmpbench.report.bench_abi import abi_section, abi_targets, target_row
 from rmpbench.report.plotting import plt, save
 from rmpbench.words import TIERS as _TIERS
 from rmpbench.words import Tier
@@ -184,20 +184,18 @@ def targets(result: dict[str, Any], limits: dict[str, float] | None = None) -> p
         return None
 
     def add(target, measured, limit, met):
-        rows.append(
-            {"target": target, "measured": measured, "limit": limit, "met": "yes" if met else "no"}
-        )
+        rows.append(target_row(target, measured, limit, met))
 
     loop, qp = loop_ns("daqp-compiled"), stream_row("daqp-compiled")
     if loop is not None and qp is not None and "daqp_loop_overhead_ns" in lim:
         limit = qp["ns_per_qp"]["median"] + lim["daqp_loop_overhead_ns"]
-        add(f"daqp-compiled closed loop ≤ its warm ns/QP + {lim['daqp_loop_overhead_ns']:g} ns",
-            f"{loop:.0f} ns/step", f"{limit:.0f} ns", loop <= limit)  # fmt: skip
+        target = f"daqp-compiled closed loop ≤ its warm ns/QP + {lim['daqp_loop_overhead_ns']:g} ns"
+        add(target, f"{loop:.0f} ns/step", f"{limit:.0f} ns", loop <= limit)
     fixed = result["fixed_cost_ns"]["median"]
     if "fixed_cost_ns" in lim:
         f_lim = lim["fixed_cost_ns"]
-        add(f"fixed cost of a step (no solver) ≤ {f_lim:g} ns", f"{fixed:.0f} ns",
-            f"{f_lim:g} ns", fixed <= f_lim)  # fmt: skip
+        target = f"fixed cost of a step (no solver) ≤ {f_lim:g} ns"
+        add(target, f"{fixed:.0f} ns", f"{f_lim:g} ns", fixed <= f_lim)
     e47 = next((r for r in result["ns_per_iteration"] if r["method"] == "E47"), None)
     if e47 and "e47_ns_per_iteration" in lim:
         v, e_lim = e47["ns_per_iteration"], lim["e47_ns_per_iteration"]
@@ -206,8 +204,8 @@ def targets(result: dict[str, Any], limits: dict[str, float] | None = None) -> p
         fast, slow = loop_ns(solver), loop_ns(peer, Tier.PYTHON_API)
         if fast and slow and "compiled_speedup" in lim:
             x = lim["compiled_speedup"]
-            add(f"{solver} ≥ {x:g}× faster per step than {peer} (python-api)",
-                f"{slow / fast:.1f}×", f"{x:g}×", slow / fast >= x)  # fmt: skip
+            target = f"{solver} ≥ {x:g}× faster per step than {peer} (python-api)"
+            add(target, f"{slow / fast:.1f}×", f"{x:g}×", slow / fast >= x)
     rows += _structured_targets(result, lim, stream_row, loop_ns)
     rows += abi_targets(result.get("abi"), lim)
     return pd.DataFrame(rows)
@@ -224,20 +222,17 @@ def _structured_targets(result, lim, stream_row, loop_ns) -> list[dict]:
         if "structured_qp_ratio" in lim:
             r = mine["ns_per_qp"]["median"] / daqp["ns_per_qp"]["median"]
             x = lim["structured_qp_ratio"]
-            out.append({"target": f"dual-newton warm ns/QP ≤ {x:g}× daqp-compiled's ({s['name']})",
-                        "measured": f"{r:.2f}×", "limit": f"{x:g}×",
-                        "met": "yes" if r <= x else "no"})  # fmt: skip
+            target = f"dual-newton warm ns/QP ≤ {x:g}× daqp-compiled's ({s['name']})"
+            out.append(target_row(target, f"{r:.2f}×", f"{x:g}×", r <= x))
         if "structured_worst_error" in lim:
             e, x = mine["worst_x_error"], lim["structured_worst_error"]
-            out.append({"target": f"dual-newton worst ‖x − x*‖∞ ≤ {x:g} ({s['name']})",
-                        "measured": f"{e:.1e}", "limit": f"{x:g}",
-                        "met": "yes" if e <= x else "no"})  # fmt: skip
+            target = f"dual-newton worst ‖x − x*‖∞ ≤ {x:g} ({s['name']})"
+            out.append(target_row(target, f"{e:.1e}", f"{x:g}", e <= x))
     mine, daqp = loop_ns("dual-newton"), loop_ns("daqp-compiled")
     if mine and daqp and "structured_loop_ratio" in lim:
         r, x = mine / daqp, lim["structured_loop_ratio"]
-        out.append({"target": f"dual-newton closed loop ≤ {x:g}× daqp-compiled's",
-                    "measured": f"{r:.2f}×", "limit": f"{x:g}×",
-                    "met": "yes" if r <= x else "no"})  # fmt: skip
+        target = f"dual-newton closed loop ≤ {x:g}× daqp-compiled's"
+        out.append(target_row(target, f"{r:.2f}×", f"{x:g}×", r <= x))
     return out
 
 
@@ -291,9 +286,14 @@ def render_bench(result: dict[str, Any]) -> str:
             f"## Stream `{s['name']}`: per-QP solve\n",
             _md(stream_table(result["stream_rows"], s["name"])),
             f"### `{s['name']}`: closed loop\n",
-            _md(loop_table(result["loop_rows"], s["name"],
-                           stream_accuracy(result["stream_rows"], s["name"]))),
-        ]  # fmt: skip
+            _md(
+                loop_table(
+                    result["loop_rows"],
+                    s["name"],
+                    stream_accuracy(result["stream_rows"], s["name"]),
+                )
+            ),
+        ]
     parts += _bench_front(result)
     parts += abi_section(result.get("abi"))
     parts += [*_bench_kernels(result), *_bench_scaling(result), *_bench_startup(result["jit"])]
@@ -353,8 +353,14 @@ def plot_front(rows: list[dict], path: Path) -> Path | None:
     fig, ax = plt.subplots(figsize=(6.5, 4.6))
     for solver, sub in table.groupby("solver", sort=False):
         (line,) = ax.plot(sub["ns/QP"], sub["worst"].clip(lower=EXACT), "o", ms=4, label=solver)
-        ax.plot(sub["ns/QP"], sub["p99"].clip(lower=EXACT), "o", ms=4, mfc="none",
-                color=line.get_color())  # fmt: skip
+        ax.plot(
+            sub["ns/QP"],
+            sub["p99"].clip(lower=EXACT),
+            "o",
+            ms=4,
+            mfc="none",
+            color=line.get_color(),
+        )
     front = table[table["on front"]].sort_values("ns/QP")
     ax.step(front["ns/QP"], front["worst"].clip(lower=EXACT), where="post", color="k", lw=0.8)
     ax.set_xscale("log")
