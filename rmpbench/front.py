@@ -83,9 +83,19 @@ def front_candidates(
             continue
         ok = all(clean.get((sc, solver, _loop_tier(tier), point), True) for sc in sub.scenario)
         us = shifted_geometric_mean(sub["us_per_step"].to_numpy() * 1e-6) * 1e6
-        rows.append({"tier": tier, "solver": solver, "point": point, "us": us,
-                     "err_worst": a.err_worst, "err_p99": a.err_p99, "success": a.success,
-                     "missing": int(a.missing), "clean": ok})  # fmt: skip
+        rows.append(
+            {
+                "tier": tier,
+                "solver": solver,
+                "point": point,
+                "us": us,
+                "err_worst": a.err_worst,
+                "err_p99": a.err_p99,
+                "success": a.success,
+                "missing": int(a.missing),
+                "clean": ok,
+            }
+        )
     out = pd.DataFrame(rows)
     if out.empty:
         return out
