@@ -284,8 +284,15 @@ def _front_config(args: argparse.Namespace, out: str):
     scenarios = resolve_scenarios(args.scenarios or "four_petals")
     solvers = resolve_solvers(args.solvers or "all")
     preset = resolve_preset(args.preset) if args.preset else None
-    return front_config(scenarios, solvers, out=out, preset=preset, jobs=args.jobs,
-                        scheduler=args.scheduler, worker_timeout=args.worker_timeout)  # fmt: skip
+    return front_config(
+        scenarios,
+        solvers,
+        out=out,
+        preset=preset,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        worker_timeout=args.worker_timeout,
+    )
 
 
 def cmd_sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
@@ -310,8 +317,10 @@ def cmd_sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
     table = tables[0]
     print_workers(Path(out))
     cases = config.cases()
-    print(f"{len(cases)} cases ({len(table)} closed loops stored) in "
-          f"{time.perf_counter() - start:.1f} s")  # fmt: skip
+    print(
+        f"{len(cases)} cases ({len(table)} closed loops stored) in "
+        f"{time.perf_counter() - start:.1f} s"
+    )
     print(Path(out) / "results" / "sweep.parquet")
     errors = table["status"].eq("error").sum() if "status" in table else 0
     if len(table) and errors == len(table):
