@@ -164,8 +164,10 @@ def ranking(
     rows = []
     for solver in names:
         us = {sc: float(times.get((sc, solver), math.nan)) for sc in scenarios}
-        reasons = {sc: _cell(loop_rows.get((sc, solver)), us[sc], success.get((sc, solver)),
-                             acc) for sc in scenarios}  # fmt: skip
+        reasons = {
+            sc: _cell(loop_rows.get((sc, solver)), us[sc], success.get((sc, solver)), acc)
+            for sc in scenarios
+        }
         clock = clocks.get(solver, str(Clock.SOLVER))
         if clock == Clock.WRAPPER:
             reasons = dict.fromkeys(scenarios, _WRAPPER)
@@ -334,10 +336,25 @@ def verdict(results) -> Verdict:
             for form, names in by_form.items()
         }
     where = _front_scenarios(results)
-    front = front_candidates(on_host(results["timing"], host), on_host(results["tracking"], host),
-                         on_host(results["xval"], host), where)  # fmt: skip
-    return Verdict(acc, host, hosts, tuple(scenarios), tiers, front, tuple(where), families,
-                   _sampled(timing), classes, by_form if classes else {})  # fmt: skip
+    front = front_candidates(
+        on_host(results["timing"], host),
+        on_host(results["tracking"], host),
+        on_host(results["xval"], host),
+        where,
+    )
+    return Verdict(
+        acc,
+        host,
+        hosts,
+        tuple(scenarios),
+        tiers,
+        front,
+        tuple(where),
+        families,
+        _sampled(timing),
+        classes,
+        by_form if classes else {},
+    )
 
 
 def _tier_verdicts(tables, acc, scenarios, loop_solvers, families) -> dict[str, TierVerdict]:
@@ -374,8 +391,10 @@ def _sampled(timing: pd.DataFrame) -> dict[tuple[str, str, str], str]:
     if timing.empty or "sampled" not in timing:
         return {}
     rows = timing[timing["sampled"].fillna(False).astype(bool)]
-    return {(r.tier, r.solver, r.scenario): f"{int(r.steps)} of {int(r.steps_total)}"
-            for r in rows.itertuples()}  # fmt: skip
+    return {
+        (r.tier, r.solver, r.scenario): f"{int(r.steps)} of {int(r.steps_total)}"
+        for r in rows.itertuples()
+    }
 
 
 def _success_tol(results) -> float:
