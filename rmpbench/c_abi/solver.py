@@ -184,8 +184,12 @@ class CSolver(CompiledSolver):
         if first[k.FIRST_CALL] < 0:
             return None
         info = np.full(k.INFO_LENGTH, np.nan)
-        pairs = ((k.INFO_CODE, k.FIRST_CODE), (k.INFO_CHECK, k.FIRST_CHECK),
-                 (k.INFO_OWN_CODE, k.FIRST_OWN_CODE), (k.INFO_WHERE, k.FIRST_WHERE))  # fmt: skip
+        pairs = (
+            (k.INFO_CODE, k.FIRST_CODE),
+            (k.INFO_CHECK, k.FIRST_CHECK),
+            (k.INFO_OWN_CODE, k.FIRST_OWN_CODE),
+            (k.INFO_WHERE, k.FIRST_WHERE),
+        )
         for slot, kept in pairs:
             info[slot] = first[kept]
         status = Status(int(first[k.FIRST_STATUS]))
