@@ -193,8 +193,9 @@ def _dynamic_symbols(data: bytes) -> list[str]:
     """The names of the defined global or weak symbols of .dynsym (ELF64, little-endian)."""
     (shoff,) = _struct.unpack_from("<Q", data, 0x28)
     shentsize, shnum = _struct.unpack_from("<HH", data, 0x3A)
-    sections = [_struct.unpack_from("<IIQQQQIIQQ", data, shoff + j * shentsize)
-                for j in range(shnum)]  # fmt: skip
+    sections = [
+        _struct.unpack_from("<IIQQQQIIQQ", data, shoff + j * shentsize) for j in range(shnum)
+    ]
     names = []
     for sec in sections:
         if sec[1] != 11:  # SHT_DYNSYM
