@@ -95,8 +95,9 @@ class SweepSpec:
     def __post_init__(self) -> None:
         if not self.grid:
             raise GridError("grid: a sweep needs at least one parameter (--grid NAME=V1,V2)")
-        self.grid = {k: check_axis(k, list(v) if isinstance(v, tuple) else v)
-                     for k, v in self.grid.items()}  # fmt: skip
+        self.grid = {
+            k: check_axis(k, list(v) if isinstance(v, tuple) else v) for k, v in self.grid.items()
+        }
         if isinstance(self.repeats, bool) or not isinstance(self.repeats, int) or self.repeats < 1:
             raise ConfigError(f"repeats: must be an integer ≥ 1, got {self.repeats!r}")
         limit = self.case_time_limit
@@ -179,8 +180,16 @@ def front_config(
     name here, all of them run)."""
     from rmpbench.run_config import run_config
 
-    config = run_config(scenarios, solvers, out=out, preset=preset, paper=False, jobs=jobs,
-                        scheduler=scheduler, worker_timeout=worker_timeout)  # fmt: skip
+    config = run_config(
+        scenarios,
+        solvers,
+        out=out,
+        preset=preset,
+        paper=False,
+        jobs=jobs,
+        scheduler=scheduler,
+        worker_timeout=worker_timeout,
+    )
     asked = tuple(config.scenarios)
     fronts = [replace(s, scenarios=asked) for s in config.case_sets if s.name == "front"]
     config.case_sets = fronts or config.case_sets[:1]
