@@ -278,8 +278,14 @@ def _timed_loop(s: CaseSettings, case: Case, sc: Scenario, **run: Any) -> Trajec
     per_step = run.pop("per_step")
     compiled0 = case.tier == Tier.COMPILED and case.repeat == 0
     one_pass = compiled0 and s.one_timed_pass(run["max_steps"], per_step)
-    tr = track(sc, case.solver, time_limit=s.case_time_limit, budget=s.loop_budget,
-               record_times=one_pass, **run)  # fmt: skip
+    tr = track(
+        sc,
+        case.solver,
+        time_limit=s.case_time_limit,
+        budget=s.loop_budget,
+        record_times=one_pass,
+        **run,
+    )
     if compiled0 and not one_pass and tr.steps == run["max_steps"]:
         timed = track(sc, case.solver, record_times=True, budget=s.loop_budget, **run)
         tr.step_time = np.full(tr.steps, np.nan)
@@ -391,14 +397,9 @@ def run_case(s: CaseSettings, case: Case, source: ScenarioSource, stream: Any = 
     except NotApplicable as exc:  # the solver does not apply to the scenario's QPs
         out = {"row": {"status": CaseStatus.NOT_APPLICABLE, "message": f"n/a: {exc}"}, "files": {}}
     except Exception as exc:
-        out = {
-            "row": {
-                "status": CaseStatus.ERROR,
-                "message": f"{type(exc).__name__}: {exc}",
-                "traceback": traceback.format_exc(limit=5),
-            },
-            "files": {},
-        }
+        error = {"status": CaseStatus.ERROR, "message": f"{type(exc).__name__}: {exc}"}
+        error["traceback"] = traceback.format_exc(limit=5)
+        out = {"row": error, "files": {}}
     row = out["row"]
     tier = row.get("tier")
     row.update(case.fields())
