@@ -205,8 +205,9 @@ def track(
     out, internal = loop_output(N, scenario.robot.n, scenario.robot.m), np.full(N, np.nan)
     loop = {"warm": warm, "record_times": record_times, "budget_ns": budget_ns(budget)}
     loop.update(preset=preset, settings=settings, time_limit=time_limit, clocks=set())
-    total, message, dual, ran = _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out,
-                                          internal, **loop)  # fmt: skip
+    total, message, dual, ran = _run_loop(
+        entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop
+    )
     if ran < N:  # stopped at its budget: the steps run, as with max_steps = ran
         t, r_d, rdot_d, internal, out = _first_steps(ran, t, r_d, rdot_d, internal, out)
         dual = None if dual is None else dual[:ran]
@@ -244,8 +245,9 @@ def _run_loop(entry, tier, scenario, merged, r_d, rdot_d, out, internal, **loop:
         raise ConfigError("warm: a python-api loop is always warm-started")
     keep = ("preset", "settings", "time_limit", "clocks")
     dual = np.full((N, m), np.nan)
-    total, message, ran = _run_python_api(entry.name, scenario, r_d, rdot_d, out, internal,
-                                          dual, budget, **{k: loop[k] for k in keep})  # fmt: skip
+    total, message, ran = _run_python_api(
+        entry.name, scenario, r_d, rdot_d, out, internal, dual, budget, **{k: loop[k] for k in keep}
+    )
     return total, message, dual, ran
 
 
@@ -262,9 +264,17 @@ def _checked(scenario: Scenario, spec, t, r_d, rdot_d, out, dual, message: str):
     the loop's message or the first relabelled step's)."""
     solved = out.status == Status.SOLVED
     residuals = verify_steps(
-        robot_bundle(scenario.robot), scheme_bundle(scenario), out.theta, r_d, rdot_d,
-        out.theta_dot, out.status, spec.feasibility_tol, spec.kkt_tol, dual,
-    )  # fmt: skip
+        robot_bundle(scenario.robot),
+        scheme_bundle(scenario),
+        out.theta,
+        r_d,
+        rdot_d,
+        out.theta_dot,
+        out.status,
+        spec.feasibility_tol,
+        spec.kkt_tol,
+        dual,
+    )
     return residuals, _with_check(message, t, out.status, solved, residuals, spec)
 
 
