@@ -84,8 +84,26 @@ def _closed_loop(kernel):
 
 
 def _solve_sequence(kernel):
-    def body(state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-             Uk, ts, budget_clock, budget_ns):  # fmt: skip
+    def body(
+        state,
+        H,
+        c,
+        J,
+        rdot,
+        lb,
+        ub,
+        U,
+        status,
+        iterations,
+        step_ns,
+        internal,
+        warm,
+        clock,
+        Uk,
+        ts,
+        budget_clock,
+        budget_ns,
+    ):
         deadline = 0 if budget_ns <= 0 else now_ns(budget_clock, ts) + budget_ns
         K, n = c.shape
         m = rdot.shape[1]
@@ -146,9 +164,23 @@ def _closed_loop_cached(
 
 @njit(cache=True, nogil=True)
 def _solve_sequence_cached(
-    state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-    budget_clock, budget_ns,
-):  # fmt: skip
+    state,
+    H,
+    c,
+    J,
+    rdot,
+    lb,
+    ub,
+    U,
+    status,
+    iterations,
+    step_ns,
+    internal,
+    warm,
+    clock,
+    budget_clock,
+    budget_ns,
+):
     """Solve the stacked QPs k = 0..K−1 in order (arrays (K, …) in StepQP's field names).
 
     ``warm``: problem k starts from problem k−1's answer when that one was solved, else
@@ -162,9 +194,25 @@ def _solve_sequence_cached(
     Uk = np.zeros(c.shape[1] + rdot.shape[1])
     ts = np.zeros(2, dtype=np.int64)
     return _solve_sequence_for(
-        state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-        Uk, ts, budget_clock, budget_ns,
-    )  # fmt: skip
+        state,
+        H,
+        c,
+        J,
+        rdot,
+        lb,
+        ub,
+        U,
+        status,
+        iterations,
+        step_ns,
+        internal,
+        warm,
+        clock,
+        Uk,
+        ts,
+        budget_clock,
+        budget_ns,
+    )
 
 
 #: Uncached twins of the cached entries, compiled on first use, for state classes from
@@ -194,9 +242,23 @@ def closed_loop(
 
 
 def solve_sequence(
-    state, H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal, warm, clock,
-    budget_clock: int = 0, budget_ns: int = 0,
-) -> int:  # fmt: skip
+    state,
+    H,
+    c,
+    J,
+    rdot,
+    lb,
+    ub,
+    U,
+    status,
+    iterations,
+    step_ns,
+    internal,
+    warm,
+    clock,
+    budget_clock: int = 0,
+    budget_ns: int = 0,
+) -> int:
     """The compiled pass over stacked QPs (see :func:`_solve_sequence_cached`), cached on
     disk for the package's solver states and compiled per process for a plug-in's; the
     problems solved."""
