@@ -97,9 +97,8 @@ def _loop_rows(result: dict, compiled, peers, cfg: dict, quick: bool, progress) 
         sc = _scenario(name, quick)
         for solver in compiled:
             progress(f"{name}: {solver} closed loop (compiled)")
-            slow = solver in capped
-            rows.append(bench_loop(sc, solver, tier=COMPILED, repeats=1 if slow else cfg["repeats"],
-                                   max_steps=2000 if slow else None))  # fmt: skip
+            repeats, steps = (1, 2000) if solver in capped else (cfg["repeats"], None)
+            rows.append(bench_loop(sc, solver, tier=COMPILED, repeats=repeats, max_steps=steps))
         for solver in peers:
             progress(f"{name}: {solver} closed loop (python-api)")
             steps = cfg["python_api_steps"]
@@ -139,8 +138,9 @@ def run_bench(*, quick: bool = False, progress=print) -> dict[str, Any]:
     parallel = [s for s in compiled if s != "osqp-compiled"]
     result["batch"] = [batch_rate(stream0, s, cfg["repeats"], sample) for s in parallel]
     front = load_profile(quick).front
-    result["front_rows"] = bench_front(stream0, compiled, front, cap=cfg["front_cap"],
-                                       progress=progress)  # fmt: skip
+    result["front_rows"] = bench_front(
+        stream0, compiled, front, cap=cfg["front_cap"], progress=progress
+    )
     progress("scaling")
     scaling_solvers = [*compiled, *(s for s in ("daqp", "osqp", "quadprog") if s in peers)]
     sizes, steps, budget = cfg["scaling_sizes"], cfg["scaling_steps"], cfg["scaling_budget"]
