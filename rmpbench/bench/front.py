@@ -37,8 +37,14 @@ def bench_front(
                 continue
             seen.add(point)
             progress(f"front: {solver} {point.label or 'preset ' + PRESET}")
-            row = bench_stream(stream, solver, warm=True, tier=Tier.COMPILED,
-                               preset=point.preset(PRESET), settings=point.solver_settings(),
-                               slow_cap=cap)  # fmt: skip
+            row = bench_stream(
+                stream,
+                solver,
+                warm=True,
+                tier=Tier.COMPILED,
+                preset=point.preset(PRESET),
+                settings=point.solver_settings(),
+                slow_cap=cap,
+            )
             rows.append({**row, "point": point.label, "family": str(get_solver(solver).family)})
     return rows
