@@ -65,6 +65,17 @@ def _pass(state, arrays, out) -> float:
     return (time.perf_counter_ns() - start) / status.shape[0]
 
 
+def _pass_output(K: int, n: int, m: int) -> tuple[np.ndarray, ...]:
+    """The arrays a pass over K QPs writes: U, status, iterations, step_ns, internal."""
+    return (
+        np.zeros((K, n + m)),
+        np.zeros(K, np.int64),
+        np.zeros(K, np.int64),
+        np.zeros(K, np.int64),
+        np.zeros(K),
+    )
+
+
 def _states(folder: Path, cc: str, n: int, m: int) -> tuple[dict, str]:
     """label → state of each solver that could be built, and a note on those that could not."""
     spec = load_preset("high")
@@ -103,8 +114,7 @@ def abi_overhead(stream: SubproblemStream, repeats: int) -> dict[str, Any]:
         # each row reads its own copy of the stream (a C solver reads the arrays it is
         # given, not copies of them, and may write into them; every row is served alike)
         own = {label: tuple(a.copy() for a in arrays) for label in states}
-        outs = {label: (np.zeros((K, n + m)), np.zeros(K, np.int64), np.zeros(K, np.int64),
-                        np.zeros(K, np.int64), np.zeros(K)) for label in states}  # fmt: skip
+        outs = {label: _pass_output(K, n, m) for label in states}
         times = {label: [] for label in states}
         for r in range(repeats + 1):  # the first pass compiles and warms up
             for label, state in states.items():
@@ -112,9 +122,15 @@ def abi_overhead(stream: SubproblemStream, repeats: int) -> dict[str, Any]:
                 if r:
                     times[label].append(ns)
     ns = {label: min(t) for label, t in times.items()}
-    result = {**base, "compiler": cc, "repeats": repeats, "ns_per_qp": ns, "note": note,
-              "solved": {label: float(np.mean(o[1] == 0)) for label, o in outs.items()},
-              "overhead_ns": ns["null C"] - ns["null numba"]}  # fmt: skip
+    result = {
+        **base,
+        "compiler": cc,
+        "repeats": repeats,
+        "ns_per_qp": ns,
+        "note": note,
+        "solved": {label: float(np.mean(o[1] == 0)) for label, o in outs.items()},
+        "overhead_ns": ns["null C"] - ns["null numba"],
+    }
     if "example C" in ns:
         result["example_ratio"] = ns["example C"] / ns["dual-newton"]
         x_c, x_dn = outs["example C"][0][:, :n], outs["dual-newton"][0][:, :n]
