@@ -223,3 +223,15 @@ def test_the_start_up_table_has_a_row_per_solver_with_its_cold_wall_cpu_and_cach
         "–",
         "0.50",
     ]
+
+
+def test_a_start_up_study_that_failed_is_a_line_of_the_bench_not_its_end():
+    """A fresh process that exits with an error (e.g. a solver it cannot see) leaves the bench
+    a 'Not measured' line with the process's last message, not a traceback."""
+    from rmpbench.report.bench import _bench_startup
+
+    run = {"process_s": 1.0, "error": "exit status 1: KeyError: 'mine'"}
+    lines = _bench_startup({"solvers": ["E47"], "first_run": run, "cached_run": dict(run)})
+    text = "\n".join(lines)
+    assert "Not measured: first_run: exit status 1: KeyError: 'mine'" in text
+    assert "|" not in text  # no table of figures that were not measured

@@ -10,7 +10,8 @@ import tempfile
 import time
 from typing import Any
 
-from rmpbench.registry import available_solvers
+from rmpbench.registry import available_solvers, get_solver
+from rmpbench.words import Family
 
 _JIT_SNIPPET = """
 import json, time
@@ -35,8 +36,12 @@ def bench_jit(solvers=("E47", "daqp-compiled")) -> dict[str, Any]:
     """Start-up in fresh processes with an empty numba cache, then with it filled: import,
     the first compiled closed loop of each solver in turn (wall and CPU seconds: the cold
     compile of its loop, issue #27), the first ``rmpbench.solve``."""
-    solvers = [s for s in solvers if s in available_solvers()]
-    out: dict[str, Any] = {"solvers": solvers}
+    # a fresh process has the package's solvers and its plug-ins, not a C library named on
+    # this process's command line
+    here = [s for s in solvers if s in available_solvers()]
+    solvers = [s for s in here if get_solver(s).family != Family.C_ABI]
+    skipped = [s for s in here if s not in solvers]
+    out: dict[str, Any] = {"solvers": solvers, "not_measured": skipped}
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for label in ("first_run", "cached_run"):
@@ -44,10 +49,13 @@ def bench_jit(solvers=("E47", "daqp-compiled")) -> dict[str, Any]:
             res = subprocess.run(
                 [sys.executable, "-c", _JIT_SNIPPET.format(solvers=solvers)],
                 env=env,
-                check=True,
                 capture_output=True,
                 text=True,
             )
             out[label] = {"process_s": time.perf_counter() - t0}
+            if res.returncode != 0:  # the study's failure is a row of the bench, not its end
+                tail = (res.stderr.strip().splitlines() or ["no message"])[-1]
+                out[label]["error"] = f"exit status {res.returncode}: {tail}"
+                continue
             out[label].update(json.loads(res.stdout.strip().splitlines()[-1]))
     return out

@@ -413,6 +413,9 @@ def _bench_scaling(result: dict[str, Any]) -> list[str]:
 def _bench_startup(jit: dict[str, Any]) -> list[str]:
     """Start-up of a fresh process, from an empty numba cache and from a filled one."""
     first, cached = jit["first_run"], jit["cached_run"]
+    failed = [f"{k}: {jit[k]['error']}" for k in ("first_run", "cached_run") if "error" in jit[k]]
+    if failed:
+        return ["## Start-up (fresh processes)\n", f"Not measured: {'; '.join(failed)}.\n"]
     cpu = first.get("first_track_cpu_s", {})  # older bench.json: wall seconds only
     lines = [
         "## Start-up (fresh processes)\n",
@@ -423,10 +426,8 @@ def _bench_startup(jit: dict[str, Any]) -> list[str]:
     ]
     for s in jit["solvers"]:
         c = f"{cpu[s]:.1f}" if s in cpu else "–"
-        lines.append(
-            f"| first closed loop, {s} | {first['first_track_s'][s]:.2f} | {c} | "
-            f"{cached['first_track_s'][s]:.2f} |"
-        )
+        t0, t1 = first["first_track_s"][s], cached["first_track_s"][s]
+        lines.append(f"| first closed loop, {s} | {t0:.2f} | {c} | {t1:.2f} |")
     lines.append(
         f"| first solve(E47) | {first['first_solve_E47_s']:.2f} | | "
         f"{cached['first_solve_E47_s']:.2f} |"
@@ -434,7 +435,8 @@ def _bench_startup(jit: dict[str, Any]) -> list[str]:
     lines.append(
         "\nThe first run compiles the kernels it calls and stores them in numba's cache, one "
         "solver after the other (a solver's row is what its closed loop compiles beyond "
-        "the rows above it); the second process loads them.\n"
+        "the rows above it); the second process loads them. Not measured (a C library "
+        f"named on the command line): {', '.join(jit.get('not_measured', [])) or 'none'}.\n"
     )
     return lines
 
