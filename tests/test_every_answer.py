@@ -112,7 +112,8 @@ def test_an_answer_without_x_is_a_failure_counted_apart(tmp_path):
     try:
         along = solve_along(short, "planted", "high")
         case = Case(Kind.XVAL, "five_star_joint5_limit", "planted")
-        out = run_case(CaseSettings(), case, None, {"files": {stream_file(case): vars(short)}})
+        arrays = {"scenario": np.array(short.scenario), **short.fields()}
+        out = run_case(CaseSettings(), case, None, {"files": {stream_file(case): arrays}})
     finally:
         unregister("planted")
     s = along.summary()
