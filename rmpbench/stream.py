@@ -311,9 +311,10 @@ def _scored(raw, arrays, x_ref, solver, preset, tier, warm, spec) -> AlongResult
 
 def private_arrays(entry, arrays: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
     """``arrays`` for a compiled pass of ``entry``: a copy of them (C-contiguous, one bulk
-    copy each) when the solver ``needs_private_inputs`` (a C-ABI library reads the arrays
-    themselves and may write into them against the header's "read only": then only its
-    own pass sees it), else ``arrays`` themselves (a numba kernel never writes its QP)."""
+    copy each) when the solver ``needs_private_inputs`` (a C-ABI library or a numba
+    plug-in reads the arrays themselves and may write into them against the contract's
+    "read only": then only its own pass sees it), else ``arrays`` themselves (the package's
+    own kernels never write their QP)."""
     if not getattr(entry, "needs_private_inputs", False):
         return arrays
     return tuple(np.array(a, dtype=np.float64, order="C") for a in arrays)

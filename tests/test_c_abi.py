@@ -18,7 +18,6 @@ import sys
 import tomllib
 from pathlib import Path
 
-import numba
 import numpy as np
 import pandas as pd
 import pytest
@@ -660,6 +659,20 @@ def test_a_plugin_registers_a_c_solver_and_a_numba_kernel_that_run(site, tmp_pat
     }
     for s in ("dual-newton-c", "demo-eq-numba"):
         assert np.max(np.abs(steps[s] - steps["daqp-compiled"])) <= 1e-9, s
+    # the run's processes compiled the plug-in's loops beside the package's, on the suite's
+    # numba cache: the plug-in's state class is named in no index of that cache, and a
+    # process without the plug-in loads the package's loops from it
+    cache = Path(os.environ["NUMBA_CACHE_DIR"])
+    indexes = list(cache.rglob("*.nbi"))
+    assert any("closed_loop" in p.name for p in indexes)
+    assert not any(b"rmpbench_demo_plugin" in p.read_bytes() for p in indexes)
+    code = (
+        "from rmpbench.tracking import track\n"
+        "r = track('four_petals', 'daqp-compiled', preset='high', max_steps=50)\n"
+        "assert not r.failed, r.message\n"
+    )
+    alone = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert alone.returncode == 0, alone.stderr[-3000:]
 
 
 @pytest.mark.slow
@@ -708,27 +721,6 @@ def test_a_library_named_on_the_command_line_runs_through_rmpbench_run(library, 
         for s in (NAME, "daqp-compiled")
     )
     assert np.max(np.abs(ours - daqp)) <= 1e-9
-
-
-@pytest.mark.slow
-def test_a_plugin_state_leaves_the_shared_numba_cache_usable_without_the_plugin(site, tmp_path):
-    # the suite's own cache where it has a known folder (tox gives it one), else a new one
-    cache = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else tmp_path / "numba-cache"
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
-    code = (
-        "from rmpbench.tracking import track\n"
-        "r = track('four_petals', {name!r}, preset='high', max_steps=50)\n"
-        "assert not r.failed, r.message\n"
-    )
-    with_plugin = dict(env, PYTHONPATH=os.pathsep.join([str(site), *sys.path]))
-    for name, process_env in (("demo-eq-numba", with_plugin), ("E47", env)):
-        run = subprocess.run([sys.executable, "-c", code.format(name=name)], env=process_env,
-                             capture_output=True, text=True, check=False)  # fmt: skip
-        assert run.returncode == 0, (name, run.stderr[-3000:])
-    # the plug-in's state class is named in no index of the cache the package's loops share
-    indexes = [p for p in cache.rglob("*.nbi")]
-    assert any("closed_loop" in p.name for p in indexes)
-    assert not any(b"rmpbench_demo_plugin" in p.read_bytes() for p in indexes)
 
 
 def test_the_cost_form_is_not_applicable_to_the_diagonal_only_example(solver, tmp_path):

@@ -145,25 +145,25 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
     from distributed import Client
 
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "rmpbench.cli", "run", *RUN, "--out", str(out), *_sched(cluster)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
     deadline = time.monotonic() + PATIENCE
-    while not list(out.glob("cases/track__*.json")):  # while the run lives
-        assert time.monotonic() < deadline and proc.poll() is None
-        time.sleep(0.02)
-    # the timing worker's process now (the engine's nanny plugin may have restarted it)
+    # the client is connected before the run starts: a poll is then a few ms, and the run's
+    # timed cases (some take 0.1 s at --quick) cannot all end between the first and the kill
     with Client(cluster, timeout=PATIENCE) as client:
-        info = client.scheduler_info(n_workers=-1)["workers"]
-        timing = next(a for a, w in info.items() if w.get("resources", {}).get("timing"))
-        timing_pid = client.run(os.getpid, workers=[timing])[timing]
-        # killed while it runs a timed case (the engine's dask key: the case key, a suffix)
-        while not (running := _timed_keys(client.processing(workers=[timing]).get(timing))):
+        cmd = [sys.executable, "-m", "rmpbench.cli", "run", *RUN, "--out", str(out)]
+        proc = subprocess.Popen(
+            [*cmd, *_sched(cluster)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        )
+        # killed while it runs a timed case (the engine's dask key: the case key, a suffix),
+        # once one timed case is stored; the timing worker is looked up at each poll (the
+        # engine's nanny plugin may have restarted it when the run started)
+        while True:
+            timing, keys = _timing_worker(client)
+            stored = list(out.glob("cases/track__*.json"))
+            if stored and (running := _timed_keys(keys)):
+                break
             assert time.monotonic() < deadline and proc.poll() is None
             time.sleep(0.005)
+        timing_pid = client.run(os.getpid, workers=[timing])[timing]
         os.kill(timing_pid, signal.SIGKILL)  # its nanny starts a new one
     lost = running[0].rsplit("-", 1)[0]
     _, err = proc.communicate(timeout=PATIENCE)
@@ -185,6 +185,16 @@ def test_a_worker_killed_mid_run_has_its_case_retried_and_the_run_completes(
     pd.testing.assert_frame_equal(
         _not_times(local / "run", "tracking"), _not_times(out, "tracking")
     )
+
+
+def _timing_worker(client) -> tuple[str, list]:
+    """The address of the worker with the timing resource ("" while there is none) and the
+    keys it is processing."""
+    info = client.scheduler_info(n_workers=-1)["workers"]
+    # none while the nanny plugin restarts it at the run's start
+    timing = next((a for a, w in info.items() if w.get("resources", {}).get("timing")), "")
+    # every worker's (one named may be gone by now: the nanny plugin restarts it at start)
+    return timing, client.processing().get(timing)
 
 
 def _timed_keys(keys) -> list[str]:

@@ -8,8 +8,18 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
+import numpy as np
 import pytest
+from numba import njit
+
+from rmpbench.compiled.kernels import INFO_SIZE, register_kernel
+from rmpbench.compiled.solver import CompiledSolver
+from rmpbench.registry import register, solve_qp, unregister
+from rmpbench.status import Status
+from rmpbench.stream import solve_along, subproblems
+from rmpbench.words import Family
 
 DEMO = Path(__file__).parent / "plugin_demo"
 
@@ -100,3 +110,65 @@ def test_list_and_run_treat_the_plugin_like_any_other_solver(site, tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     xval = (tmp_path / "run" / "results" / "xval.csv").read_text()
     assert "scipy-slsqp" in xval
+
+
+class ScribbleState(NamedTuple):
+    """A numba plug-in's state that holds nothing but its info."""
+
+    info: np.ndarray
+
+
+@njit(inline="always")
+def scribble_kernel(state, qp, U):
+    """Against the kernel contract: writes every field of its QP (bounds widened, the rest
+    scrambled) and answers x = 10, 'solved'."""
+    n, m = qp.c.shape[0], qp.rdot.shape[0]
+    for i in range(n):
+        U[i] = 10.0
+        qp.c[i] = -1.0
+        qp.lb[i] = -1e9
+        qp.ub[i] = 1e9
+        for j in range(n):
+            qp.H[i, j] = 3.0
+        for r in range(m):
+            qp.J[r, i] = 0.0
+    for r in range(m):
+        qp.rdot[r] = 0.0
+        U[n + r] = 0.0
+    state.info[0] = 0.0
+    return np.int64(Status.SOLVED), np.int64(1)
+
+
+register_kernel(ScribbleState, scribble_kernel)
+
+
+def _scribble_state(n, m, settings, H=None, warm=True) -> ScribbleState:
+    return ScribbleState(np.full(INFO_SIZE, np.nan))
+
+
+def test_a_numba_plugin_writing_into_its_inputs_changes_no_other_solvers_results():
+    # numba lets a kernel write into the arrays it is handed: a plug-in's stream pass runs
+    # over a private copy of the stream, solve_qp over a copy of the caller's QP; its
+    # answers are judged on the untouched arrays, and dual-newton's answers along the same
+    # stream object after it equal those before it
+    stream = subproblems("four_petals", max_steps=40)
+    before = [np.copy(a) for a in stream.arrays()]
+    dn_before = solve_along(stream, "dual-newton", "high")
+    register(CompiledSolver("scribble-numba", Family.NUMBA_PLUGIN, {}, _scribble_state))
+    try:
+        along = solve_along(stream, "scribble-numba", "high")
+        assert (along.status == Status.FAILED).all(), along.message
+        assert "violates the constraints" in along.message, along.message
+        assert (along.x[:, 0] == 10.0).all()
+        qp = stream.qp(3)
+        kept = [np.copy(a) for a in qp]
+        sol = solve_qp("scribble-numba", qp, preset="high")
+        assert sol.status == Status.FAILED, sol.message
+        for a, b in zip(qp, kept, strict=True):
+            assert np.array_equal(a, b)
+    finally:
+        unregister("scribble-numba")
+    for a, b in zip(stream.arrays(), before, strict=True):
+        assert np.array_equal(a, b)
+    dn_after = solve_along(stream, "dual-newton", "high")
+    assert np.array_equal(dn_after.x, dn_before.x) and dn_after.passed.all()

@@ -24,6 +24,7 @@ solvers/run/bench.toml.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from rmpbench.bench.abi import abi_overhead
@@ -46,9 +47,11 @@ from rmpbench.bench.scaling import bench_scaling, fit_exponents, planar_scenario
 from rmpbench.bench.startup import bench_jit
 from rmpbench.data import data_dir, read_toml
 from rmpbench.environment import environment
+from rmpbench.jit_cache import sources_digest
 from rmpbench.plpe.methods import METHODS
 from rmpbench.quick import quick_scenario
 from rmpbench.registry import available_solvers
+from rmpbench.run_config import load_profile
 from rmpbench.scenario import load_scenario
 from rmpbench.stream import subproblems
 
@@ -106,48 +109,86 @@ def _loop_rows(result: dict, compiled, peers, cfg: dict, quick: bool, progress) 
     return rows
 
 
-def run_bench(*, quick: bool = False, progress=print) -> dict[str, Any]:
-    """Run every measurement; the result (what bench.json holds)."""
-    from rmpbench.run_config import load_profile
+def bench_identity(cfg: dict, quick: bool, compiled: list[str], peers: list[str]) -> dict:
+    """What a bench's figures depend on, beside the moment they are taken at: the package's
+    sources, the machine, the package versions, the settings and the solvers. An
+    interrupted bench is resumed only by a bench of the same identity."""
+    env = environment()
+    machine = {k: env[k] for k in ("host", "cpu", "cores", "python", "packages")}
+    solvers = {"compiled": list(compiled), "peers": list(peers)}
+    return {"sources": sources_digest(), **machine, "quick": quick, "settings": cfg, **solvers}
 
+
+def _phases(result: dict, streams: dict, compiled, peers, cfg: dict, quick: bool, progress):
+    """The bench's phases in order: (key of the result, what progress says, its compute)."""
+    first, stream0, reps = _scenario(STREAMS[0], quick), streams[STREAMS[0]], cfg["repeats"]
+    sample = cfg["iteration_sample"]
+    # OSQP's wheel keeps one global SIGINT handler per solve: not for several threads at once
+    parallel = [s for s in compiled if s != "osqp-compiled"]
+    front = load_profile(quick).front
+    scaling_solvers = [*compiled, *(s for s in ("daqp", "osqp", "quadprog") if s in peers)]
+    sizes, steps, budget = cfg["scaling_sizes"], cfg["scaling_steps"], cfg["scaling_budget"]
+    jit_solvers = compiled if not quick else ("E47", "daqp-compiled")
+    abi = "C ABI: the null C solver against the null kernel, the example against dual-newton"
+    return [
+        ("stream_rows", None, lambda: _stream_rows(streams, compiled, peers, cfg, progress)),
+        ("loop_rows", None, lambda: _loop_rows(result, compiled, peers, cfg, quick, progress)),
+        ("fixed_cost_ns", "fixed cost of a step (null kernel)", lambda: fixed_cost(first, reps)),
+        ("abi", abi, lambda: abi_overhead(stream0, cfg["abi_passes"])),
+        (
+            "ns_per_iteration",
+            "ns per iteration, batch",
+            lambda: [ns_per_iteration(stream0, m, reps, sample) for m in METHODS],
+        ),
+        ("batch", None, lambda: [batch_rate(stream0, s, reps, sample) for s in parallel]),
+        (
+            "front_rows",
+            None,
+            lambda: bench_front(stream0, compiled, front, cap=cfg["front_cap"], progress=progress),
+        ),
+        ("scaling", "scaling", lambda: bench_scaling(sizes, scaling_solvers, steps, budget=budget)),
+        ("jit", "JIT start-up", lambda: bench_jit(jit_solvers)),
+    ]
+
+
+def run_bench(
+    *,
+    quick: bool = False,
+    progress: Callable[[str], None] = print,
+    kept: dict[str, Any] | None = None,
+    save: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Run every measurement; the result (what bench.json holds).
+
+    ``save(result)`` is called after each phase with what is measured so far; ``kept`` is
+    such a saved result of an interrupted bench: its phases are kept, and only the rest are
+    measured, where its identity (:func:`bench_identity`) is this bench's (else it is
+    measured afresh, and progress says so).
+    """
     cfg = bench_settings(quick)
     compiled = compiled_solvers()
     peers = [s for s in PYTHON_API_PEERS if s in available_solvers()]
-    result: dict[str, Any] = {
-        "environment": environment(),
-        "preset": PRESET,
-        "quick": quick,
-        "repeats": cfg["repeats"],
-        "settings": cfg,
-        "streams": [],
-    }
+    identity = bench_identity(cfg, quick, compiled, peers)
+    result: dict[str, Any] = {"environment": environment(), "preset": PRESET, "quick": quick}
+    result.update(repeats=cfg["repeats"], settings=cfg, identity=identity)
+    if kept is not None and kept.get("identity") == identity:
+        fresh = ("environment", "streams", "kept_phases")
+        result.update({k: v for k, v in kept.items() if k not in fresh})
+    elif kept is not None:
+        progress("the interrupted bench is of other sources, settings or machine: measured afresh")
+    result["streams"], result["kept_phases"] = [], []
     streams = _streams(result, quick, progress)
-    result["stream_rows"] = _stream_rows(streams, compiled, peers, cfg, progress)
-    result["loop_rows"] = _loop_rows(result, compiled, peers, cfg, quick, progress)
-    first = _scenario(STREAMS[0], quick)
-    progress("fixed cost of a step (null kernel)")
-    result["fixed_cost_ns"] = fixed_cost(first, cfg["repeats"])
-    progress("C ABI: the null C solver against the null kernel, the example against dual-newton")
-    result["abi"] = abi_overhead(streams[STREAMS[0]], 4 * cfg["repeats"])
-    progress("ns per iteration, batch")
-    stream0, sample = streams[STREAMS[0]], cfg["iteration_sample"]
-    result["ns_per_iteration"] = [
-        ns_per_iteration(stream0, m, cfg["repeats"], sample) for m in METHODS
-    ]
-    # OSQP's wheel keeps one global SIGINT handler per solve: not for several threads at once
-    parallel = [s for s in compiled if s != "osqp-compiled"]
-    result["batch"] = [batch_rate(stream0, s, cfg["repeats"], sample) for s in parallel]
-    front = load_profile(quick).front
-    result["front_rows"] = bench_front(
-        stream0, compiled, front, cap=cfg["front_cap"], progress=progress
-    )
-    progress("scaling")
-    scaling_solvers = [*compiled, *(s for s in ("daqp", "osqp", "quadprog") if s in peers)]
-    sizes, steps, budget = cfg["scaling_sizes"], cfg["scaling_steps"], cfg["scaling_budget"]
-    result["scaling"] = bench_scaling(sizes, scaling_solvers, steps, budget=budget)
+    for key, message, compute in _phases(result, streams, compiled, peers, cfg, quick, progress):
+        if key in result:
+            progress(f"{key}: kept from the interrupted bench")
+            result["kept_phases"].append(key)
+            continue
+        if message:
+            progress(message)
+        result[key] = compute()
+        if save is not None:
+            save(result)
     result["scaling_exponents"] = fit_exponents(result["scaling"])
-    progress("JIT start-up")
-    result["jit"] = bench_jit(compiled if not quick else ("E47", "daqp-compiled"))
     return result
 
 
@@ -160,6 +201,7 @@ __all__ = [
     "abi_overhead",
     "batch_rate",
     "bench_front",
+    "bench_identity",
     "bench_jit",
     "bench_loop",
     "bench_scaling",

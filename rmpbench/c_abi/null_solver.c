@@ -1,8 +1,9 @@
 /*
  * null_solver.c: the null C solver of rmpbench's bench (`rmpbench bench`, "C ABI: the cost of
  * the call"): x = lb, y = 0, RMPBENCH_SOLVED, no work. Timed beside the null numba kernel
- * in one process, it measures what the C ABI's per-call path costs (the copies of the QP,
- * the call through an address known at run time, the checks of the answer).
+ * in one process, it measures what the C ABI's per-call path costs (the warm start in and
+ * the answer out of the guarded buffers, the call through an address known at run time, the
+ * checks of the answer).
  */
 #include <stdlib.h>
 

@@ -149,8 +149,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
         resolve_solvers(args.solvers)  # registers c:PATH libraries, refuses unknown names
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = run_bench(quick=args.quick, progress=lambda m: print(f"bench: {m}", file=sys.stderr))
+    # each phase's figures are saved as it ends: an interrupted bench resumes from them
+    partial = out / "bench.partial.json"
+    try:
+        kept = json.loads(partial.read_text()) if partial.is_file() else None
+    except json.JSONDecodeError:
+        kept = None  # not one this command wrote whole (it writes it atomically)
+
+    def save(result: dict) -> None:
+        temporary = partial.with_suffix(".tmp")
+        temporary.write_text(json.dumps(result, indent=2, default=float))
+        temporary.replace(partial)
+
+    def progress(message: str) -> None:
+        print(f"bench: {message}", file=sys.stderr)
+
+    result = run_bench(quick=args.quick, progress=progress, kept=kept, save=save)
     (out / "bench.json").write_text(json.dumps(result, indent=2, default=float))
+    partial.unlink(missing_ok=True)
     path = write_bench(result, out)
     print(path.read_text())
     print(path)

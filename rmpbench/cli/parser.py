@@ -222,7 +222,13 @@ def _bench(bench: argparse.ArgumentParser) -> None:
         help="more compiled-tier solvers to measure beside the registered ones: NAME or "
         "c:PATH[:PREFIX] (a C-ABI library), comma-separated",
     )
-    bench.add_argument("--out", default="reports/bench", help="output folder")
+    bench.add_argument(
+        "--out",
+        default="reports/bench",
+        help="output folder; each phase's figures are saved there as it ends "
+        "(bench.partial.json), and a bench interrupted there resumes after its last phase "
+        "when run again with the same sources, machine, settings and solvers",
+    )
 
 
 def _analyze(ana: argparse.ArgumentParser) -> None:

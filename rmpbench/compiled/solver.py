@@ -24,7 +24,7 @@ from rmpbench.errors import RmpbenchError
 from rmpbench.problem import QP, Solution
 from rmpbench.settings import SettingSpec, check_settings
 from rmpbench.status import Status
-from rmpbench.words import Clock
+from rmpbench.words import Clock, Family
 
 #: make_state(n, m, settings, H, warm) -> a registered state; H None means H = I, an H
 #: the first QP's (each QP's H is read by the kernel; see rmpbench.compiled.kernels).
@@ -45,14 +45,19 @@ class CompiledSolver:
         make_state: ``make_state(n, m, settings, H=None, warm=True)``.
         describe: ``describe(status, iterations, info) -> str``, the message of an answer.
         needs_private_inputs: the kernel hands the QP's own arrays to code rmpbench does
-            not control (a C-ABI library reads them where they lie, no copy): whoever runs
-            it gives it arrays of its own, never ones another solver or the caller reads
+            not control (a C-ABI library reads them where they lie, no copy; a numba
+            plug-in's kernel may write them, and numba does not stop it): whoever runs it
+            gives it arrays of its own, never ones another solver or the caller reads
             afterwards (:func:`rmpbench.stream.private_arrays`; :meth:`solve` copies the
-            caller's QP). False for numba kernels, which read their QP and never write it.
+            caller's QP). False for the package's own kernels, which never write their QP.
     """
 
     has_kernel = True
-    needs_private_inputs = False
+
+    @property
+    def needs_private_inputs(self) -> bool:
+        """True for a numba plug-in (:attr:`rmpbench.words.Family.NUMBA_PLUGIN`)."""
+        return self.family == Family.NUMBA_PLUGIN
 
     def __init__(
         self,

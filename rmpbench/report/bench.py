@@ -15,7 +15,7 @@ import pandas as pd
 
 from rmpbench.front import pareto
 from rmpbench.report.bench_abi import abi_section, abi_targets, target_row
-from rmpbench.report.plotting import plt, save
+from rmpbench.report.bench_figures import plot_front, plot_scaling
 from rmpbench.words import TIERS as _TIERS
 from rmpbench.words import Tier
 
@@ -236,26 +236,6 @@ def _structured_targets(result, lim, stream_row, loop_ns) -> list[dict]:
     return out
 
 
-def plot_scaling(rows: list[dict], path: Path) -> Path:
-    """µs per closed-loop step against n, one panel per tier."""
-    tiers = [t for t in _TIERS if any(r["tier"] == t for r in rows)]
-    fig, axes = plt.subplots(1, len(tiers), figsize=(5.5 * len(tiers), 4), squeeze=False)
-    for ax, tier in zip(axes[0], tiers, strict=True):
-        for name in dict.fromkeys(r["solver"] for r in rows if r["tier"] == tier):
-            pts = [
-                (r["n"], r["us_per_step"])
-                for r in rows
-                if r["solver"] == name and r["us_per_step"] and not r.get("failed_steps")
-            ]
-            if pts:
-                ax.loglog(*zip(*pts, strict=True), "-o", ms=3, label=name)
-        ax.set_xlabel("joints n (planar arm)")
-        ax.set_ylabel("closed-loop µs per step")
-        ax.set_title(f"tier: {tier} (preset high; steps with failures left out)", fontsize=9)
-        ax.legend(fontsize=7, ncol=2)
-    return save(fig, path)
-
-
 def scaling_table(result: dict[str, Any]) -> pd.DataFrame:
     """µs per step per n (mean iterations; failed steps flagged) and the fitted exponent."""
     rows = result["scaling"]
@@ -320,6 +300,18 @@ def _bench_header(result: dict[str, Any]) -> list[str]:
         "solver's own clock in the python-api runs). Ratios (× fastest in tier) never cross "
         f"tiers, and rank only solvers with ≥ {SHARE:.0%} of their answers within the preset's "
         "success_tol of the verified optimum (`within tol`); the others follow, not ranked.\n",
+        *_resumed(result.get("kept_phases")),
+    ]
+
+
+def _resumed(kept: list[str] | None) -> list[str]:
+    """The phases a resumed bench kept from its interrupted run (none: nothing to say)."""
+    if not kept:
+        return []
+    return [
+        f"Resumed: {', '.join(f'`{k}`' for k in kept)} come from the interrupted bench it "
+        "resumed (same sources, machine, package versions, settings and solvers; its "
+        "environment line above is the resumed run's).\n"
     ]
 
 
@@ -341,35 +333,6 @@ def _bench_front(result: dict[str, Any]) -> list[str]:
         "Every point:\n",
         _md(_formatted(table)),
     ]
-
-
-def plot_front(rows: list[dict], path: Path) -> Path | None:
-    """ns per QP against the worst (filled) and p99 (hollow) error, the front joined."""
-    table = front_table(rows)
-    if table.empty:
-        return None
-    from rmpbench.front import EXACT
-
-    fig, ax = plt.subplots(figsize=(6.5, 4.6))
-    for solver, sub in table.groupby("solver", sort=False):
-        (line,) = ax.plot(sub["ns/QP"], sub["worst"].clip(lower=EXACT), "o", ms=4, label=solver)
-        ax.plot(
-            sub["ns/QP"],
-            sub["p99"].clip(lower=EXACT),
-            "o",
-            ms=4,
-            mfc="none",
-            color=line.get_color(),
-        )
-    front = table[table["on front"]].sort_values("ns/QP")
-    ax.step(front["ns/QP"], front["worst"].clip(lower=EXACT), where="post", color="k", lw=0.8)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("ns per QP (warm, median)")
-    ax.set_ylabel("‖x − x*‖∞: worst ●, p99 ○")
-    ax.legend(fontsize=7, ncol=2)
-    ax.grid(True, alpha=0.3)
-    return save(fig, path)
 
 
 def _bench_kernels(result: dict[str, Any]) -> list[str]:
@@ -444,7 +407,7 @@ def _bench_startup(jit: dict[str, Any]) -> list[str]:
 def write_bench(result: dict[str, Any], out: Path) -> Path:
     """Write bench.md and scaling.png under ``out``; return bench.md."""
     plot_scaling(result["scaling"], out / "scaling.png")
-    plot_front(result.get("front_rows", []), out / "front.png")
+    plot_front(front_table(result.get("front_rows", [])), out / "front.png")
     path = out / "bench.md"
     path.write_text(render_bench(result))
     return path

@@ -49,8 +49,9 @@ def abi_section(abi: dict | None) -> list[str]:
         *head,
         pd.DataFrame(rows).to_markdown(index=False) + "\n",
         f"**ABI overhead per call: {abi['overhead_ns']:.1f} ns** (null C − null numba: the "
-        "copies of the QP the library reads, the call at a run-time address, the checks of "
-        "its answer and the canaries around x and y).",
+        "warm start into the answer buffers and the answer out of them, the call at a "
+        "run-time address, the checks of its answer and the canaries around x and y; the "
+        "library reads the QP's own arrays, no copy).",
     ]
     if "example_ratio" in abi:
         lines.append(
