@@ -209,16 +209,22 @@ def test_the_example_matches_the_reference_warm_along_a_stream(solver):
     assert warm.iterations.mean() < 0.7 * cold.iterations.mean()
 
 
-@pytest.mark.parametrize("scenario", ["four_petals", "five_star_joint5_limit"])
-def test_the_example_gives_dual_newtons_answers_along_a_stream(solver, scenario):
-    # the C port and the numba kernel are one method: the same answers to rounding, QP by
-    # QP, warm along a stream with bounds coming and going (its speed is the bench's)
-    stream = subproblems(load_scenario(scenario), max_steps=3000)
+@pytest.mark.parametrize(
+    "scenario, steps", [("four_petals", 3000), ("five_star_joint5_limit", 6100)]
+)
+def test_the_example_gives_dual_newtons_answers_along_a_stream(solver, scenario, steps):
+    # the C port and the numba kernel are one method: the same answers to rounding and the
+    # same Newton steps, QP by QP, warm along a stream with bounds coming and going (its
+    # speed is the bench's); five_star_joint5_limit's QP 6000 is the star's corner, where
+    # the optimum is near zero and x a difference of much larger terms (a port that sized
+    # F's rounding by |J x| never saw F vanish there and ran to max_iter)
+    stream = subproblems(load_scenario(scenario), max_steps=steps)
     ours = solve_along(stream, NAME, "high", warm=True)
     theirs = solve_along(stream, "dual-newton", "high", warm=True)
     assert ours.tier == theirs.tier == "compiled"
     assert (ours.status == Status.SOLVED).all() and (theirs.status == Status.SOLVED).all()
     assert float(np.max(np.abs(ours.x - theirs.x))) <= 1e-12
+    np.testing.assert_array_equal(ours.iterations, theirs.iterations)
 
 
 def test_warm_from_a_neighbour_through_solve_qp(solver, rmp_problems):

@@ -75,6 +75,7 @@ typedef struct {
     double gsize; /* the size of the terms of the last g(y) computed (for its rounding) */
     int have_H;   /* 1: Hc holds the last H accepted, and h, hinv are its diagonal's    */
     double *Hc, *h, *hinv, *x, *xt, *F, *Ft, *Fs, *Fst, *d, *yt, *M, *w;
+    double *xs; /* the size of what each x_i of the last x(y) is computed from */
     unsigned char *free_set, *free_t;
 } workspace;
 
@@ -98,6 +99,7 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
     ws->hinv = malloc(nn * sizeof(double));
     ws->x = malloc(nn * sizeof(double));
     ws->xt = malloc(nn * sizeof(double));
+    ws->xs = malloc(nn * sizeof(double));
     ws->F = malloc(mm * sizeof(double));
     ws->Ft = malloc(mm * sizeof(double));
     ws->Fs = malloc(mm * sizeof(double));
@@ -108,7 +110,7 @@ void *dual_newton_setup(int n, int m, const double *settings, int n_settings) {
     ws->M = malloc(mm * mm * sizeof(double));
     ws->free_set = malloc(nn);
     ws->free_t = malloc(nn);
-    if (ws->max_iter < 1 || !ws->Hc || !ws->h || !ws->hinv || !ws->x || !ws->xt || !ws->F || !ws->Ft || !ws->Fs || !ws->Fst || !ws->d ||
+    if (ws->max_iter < 1 || !ws->Hc || !ws->h || !ws->hinv || !ws->x || !ws->xt || !ws->xs || !ws->F || !ws->Ft || !ws->Fs || !ws->Fst || !ws->d ||
         !ws->yt || !ws->w || !ws->M || !ws->free_set || !ws->free_t) {
         dual_newton_free(ws);
         return NULL;
@@ -124,6 +126,7 @@ void dual_newton_free(void *p) {
     free(ws->hinv);
     free(ws->x);
     free(ws->xt);
+    free(ws->xs);
     free(ws->F);
     free(ws->Ft);
     free(ws->Fs);
@@ -137,20 +140,28 @@ void dual_newton_free(void *p) {
     free(ws);
 }
 
-/* x = clip(H^-1 (J'y - c), lb, ub), its free set, F = J x - rdot and the size of each
- * row's terms Fs = |rdot| + sum |J x| (for its rounding); returns g(y) (the size of its
- * terms into ws->gsize). */
+/* x = clip(H^-1 (J'y - c), lb, ub), its free set, F = J x - rdot and the size of what each
+ * row is computed from, Fs = |rdot| + sum_i |J_ri| xs_i with xs_i = |x_i| at a bound and
+ * (|c_i| + sum_r |J_ri y_r|) / h_i for a free x_i (dual-newton's `evaluate`: near a zero
+ * optimum x is a difference of much larger terms); returns g(y) (the size of its terms
+ * into ws->gsize). */
 static double primal(workspace *ws, const double *c, const double *J, const double *rdot,
                      const double *lb, const double *ub, const double *y, double *x,
                      unsigned char *free_set, double *F, double *Fs) {
     int n = ws->n, m = ws->m;
     double g = 0.0, size = 0.0;
     for (int i = 0; i < n; i++) {
-        double s = -c[i];
-        for (int r = 0; r < m; r++) s += J[r * n + i] * y[r];
+        double s = -c[i], terms = fabs(c[i]);
+        for (int r = 0; r < m; r++) {
+            double p = J[r * n + i] * y[r];
+            s += p;
+            terms += fabs(p);
+        }
         double z = ws->hinv[i] * s;
         free_set[i] = (unsigned char)(z > lb[i] && z < ub[i]);
         x[i] = z < lb[i] ? lb[i] : (z > ub[i] ? ub[i] : z);
+        /* a free x_i is a difference of terms this large; one at a bound is exact */
+        ws->xs[i] = free_set[i] ? ws->hinv[i] * terms : fabs(x[i]);
         double q = 0.5 * ws->h[i] * x[i] * x[i];
         g += q + c[i] * x[i];
         size += q + fabs(c[i] * x[i]);
@@ -158,9 +169,8 @@ static double primal(workspace *ws, const double *c, const double *J, const doub
     for (int r = 0; r < m; r++) {
         double s = -rdot[r], size_r = fabs(rdot[r]);
         for (int i = 0; i < n; i++) {
-            double t = J[r * n + i] * x[i];
-            s += t;
-            size_r += fabs(t);
+            s += J[r * n + i] * x[i];
+            size_r += fabs(J[r * n + i]) * ws->xs[i];
         }
         F[r] = s;
         Fs[r] = size_r;
@@ -318,7 +328,12 @@ static void accept(workspace *ws) {
 static int iterate(workspace *ws, const double *c, const double *J, const double *rdot,
                    const double *lb, const double *ub, double *y, int *steps) {
     int n = ws->n, m = ws->m;
+    /* F at the floor of its own rounding, (n + m + 2) u relative to its terms (u = eps / 2):
+     * nothing a step could improve, whatever the free set (dual-newton's rounding_floor) */
+    double floor = 0.5 * (double)(n + m + 2);
     double g = primal(ws, c, J, rdot, lb, ub, y, ws->x, ws->free_set, ws->F, ws->Fs);
+    *steps = 0;
+    if (vanished(ws, floor)) return DN_CONVERGED;
     for (*steps = 1; *steps <= ws->max_iter; ++*steps) {
         newton_step(ws, J);
         double slope = 0.0; /* g's derivative along d: -F'd >= 0 */
@@ -336,7 +351,7 @@ static int iterate(workspace *ws, const double *c, const double *J, const double
         memcpy(y, ws->yt, (size_t)m * sizeof(double));
         accept(ws);
         g = gt;
-        if (same && vanished(ws, 256.0)) return DN_CONVERGED;
+        if (vanished(ws, floor) || (same && vanished(ws, 256.0))) return DN_CONVERGED;
         if (same && max_abs(ws->F, m) > 0.5 * before) {
             for (int r = 0; r < m; r++) ws->w[r] = -ws->F[r];
             if (certifies(ws, J, rdot, lb, ub, ws->w) || certifies(ws, J, rdot, lb, ub, y))
