@@ -9,23 +9,29 @@ from rmpbench.problem import make_qp
 from rmpbench.reference import reference_qp
 from rmpbench.sample_problems import random_qps, rmp_qps
 
-#: The test files that take longest (seconds of one run on 2 cores, numba's cache empty at
-#: the start: c_abi 183, solvers 144, settings_and_checks 137, analysis 106, hostile_engine
-#: 87, cluster 82, fidelity 81, store 60), run first: the suite runs one file per process
-#: (``--dist loadfile``), and a long file handed out last keeps one core busy alone. The
-#: order changes nothing but the suite's wall time.
+#: The test files that take longest, run first: the suite runs one file per process
+#: (``--dist loadfile``), and a long file handed out last keeps one core busy alone. Seconds
+#: of one run on 2 cores under coverage (`tox -e cov`, numba's cache empty at the start):
+#: c_abi 477, analysis 422, solvers 342, fidelity 291, hostile_engine 177, budget 163,
+#: preset_fairness 159, cluster 144, store 138, compare 113. Most of it is numba compiling
+#: into the shared cache, so the order also decides who compiles: analysis is handed out
+#: after c_abi and fidelity, which compile the closed loops it needs (daqp-compiled,
+#: dual-newton, M3-literal), so that it mostly loads them instead of compiling them beside
+#: those files at the same time. The order changes nothing but the suite's wall time.
 LONGEST_FIRST = (
     "test_c_abi.py",
     "test_solvers.py",
-    "test_settings_and_checks.py",
-    "test_analysis.py",
+    "test_fidelity.py",
     "test_hostile_engine.py",
     "test_cluster.py",
-    "test_fidelity.py",
+    "test_analysis.py",
+    "test_budget.py",
+    "test_preset_fairness.py",
     "test_store.py",
+    "test_compare.py",
+    "test_settings_and_checks.py",
     "test_hostile.py",
     "test_kill.py",
-    "test_compare.py",
 )
 
 
