@@ -59,8 +59,8 @@ def iteration(rule):
     ``iterate(state, qp, U, h_identity) -> (status, iterations, ‖e(U)‖₂ at exit)``.
 
     It runs from U (updated in place); state.F must hold the factors; ``state.trace``
-    receives ‖e(U_k)‖₂ for k = 0, 1, … up to its length; ``h_identity`` (the state's flag,
-    read once per solve) says H = I.
+    receives ‖e(U_k)‖₂ for k = 0, 1, … up to its length; ``h_identity`` (a constant where
+    the caller can make it one) says H = I.
     """
 
     @njit(inline="always")

@@ -3,9 +3,7 @@
 Each method has its own state class, a subclass of :class:`PLPEState`, and its own kernel
 made from the one iteration core with its rule (the table
 :data:`rmpbench.plpe.methods.RULES`): each method is compiled on its own, with its rule
-inlined. Whether H = I (the RMP scheme, whose kernel skips every product with H) is the
-state's flag ``h_identity``, read once per solve: one specialisation serves both forms
-(the branches on it are loop-invariant, and the compiler takes them out of the loops).
+inlined, and nothing is decided per iteration.
 """
 
 from __future__ import annotations
@@ -31,8 +29,8 @@ class PLPEState(NamedTuple):
         tol: stop at ‖e(U)‖₂ ≤ tol (Algorithm 1); max_iter: iteration cap.
         omega: ω, the finite stand-in for +∞ on the dual box (eq. (18)).
         rcond: pivot ratio under which S = J H⁻¹ Jᵀ counts as singular.
-        h_identity: H = I (the RMP scheme: the kernel skips every product with H), else
-            any H, read from each QP.
+        h_identity: H = I (the RMP scheme; then the class is PLPEState_<method>, whose
+            kernel skips every product with H), else any H (PLPEState_<method>_H).
         warm: start from U as given (else from U = 0 at every solve).
         F: factor workspace (6, n+m, n+m); V: five vectors (n+m,).
         trace: receives ‖e(U_k)‖₂ per iteration up to its length (empty: off).
@@ -51,12 +49,12 @@ class PLPEState(NamedTuple):
     info: np.ndarray
 
 
-def plpe_kernel(rule, need_minv: bool, need_ipm_inv: bool):
+def plpe_kernel(rule, need_minv: bool, need_ipm_inv: bool, h_identity: bool):
     """The kernel of the method with (Q, ρ) rule ``rule``: factorise (M⁻¹'s factors with
     ``need_minv``, (I+M)⁻¹'s with ``need_ipm_inv``), then iterate from U (eqs. (21)-(27)).
 
-    The rule and the factors are compile-time constants of the kernel; ``state.h_identity``
-    (H = I, the RMP scheme, with H folded away) is read once per solve.
+    The rule, the factors and ``h_identity`` (H = I, the RMP scheme, with H folded away)
+    are compile-time constants of the kernel.
     """
     iterate = iteration(rule)
 
@@ -66,7 +64,6 @@ def plpe_kernel(rule, need_minv: bool, need_ipm_inv: bool):
             return _FAILED, 0
         if not state.warm:
             U[:] = 0.0
-        h_identity = state.h_identity
         status = factor_status(
             qp.H, qp.J, state.F, state.V[0], state.rcond, h_identity, need_minv, need_ipm_inv
         )
@@ -80,22 +77,24 @@ def plpe_kernel(rule, need_minv: bool, need_ipm_inv: bool):
     return kernel
 
 
-#: method name → its state class.
-STATE_CLASSES: dict[str, type] = {}
+#: (method name, H = I) → its state class.
+STATE_CLASSES: dict[tuple[str, bool], type] = {}
 
 
 def register_method(
     name: str, rule, *, module: str, need_minv: bool, need_ipm_inv: bool = False
 ) -> None:
-    """Make ``name`` a PLPE method with (Q, ρ) rule ``rule``: a state class of its own,
-    ``PLPEState_<name>``, in the module named ``module`` (where pickle, and so numba's
-    cache, finds it), with the kernel :func:`plpe_kernel` makes for it."""
-    cls = type(f"PLPEState_{name}", (PLPEState,), {"__slots__": ()})
-    cls.__module__ = module
-    cls.__doc__ = f"The state of PLPE method {name}."
-    setattr(sys.modules[module], cls.__name__, cls)
-    register_kernel(cls, plpe_kernel(rule, need_minv, need_ipm_inv))
-    STATE_CLASSES[name] = cls
+    """Make ``name`` a PLPE method with (Q, ρ) rule ``rule``: two state classes of its own,
+    ``PLPEState_<name>`` (H = I, the RMP scheme) and ``PLPEState_<name>_H`` (any H), in the
+    module named ``module`` (where pickle, and so numba's cache, finds them), each with the
+    kernel :func:`plpe_kernel` makes for it. Each is compiled only where it is used."""
+    for h_identity, suffix in ((True, ""), (False, "_H")):
+        cls = type(f"PLPEState_{name}{suffix}", (PLPEState,), {"__slots__": ()})
+        cls.__module__ = module
+        cls.__doc__ = f"The state of PLPE method {name} ({'H = I' if h_identity else 'any H'})."
+        setattr(sys.modules[module], cls.__name__, cls)
+        register_kernel(cls, plpe_kernel(rule, need_minv, need_ipm_inv, h_identity))
+        STATE_CLASSES[name, h_identity] = cls
 
 
 for _name, _rule in RULES.items():
@@ -120,7 +119,7 @@ def plpe_state(
 ) -> PLPEState:
     """A state for ``method`` on n variables and m equality rows under ``settings``."""
     F, V = workspace(n, m)
-    return STATE_CLASSES[method](
+    return STATE_CLASSES[method, bool(h_identity)](
         tol=float(settings["tol"]),
         max_iter=int(settings["max_iter"]),
         omega=float(settings["omega"]),
