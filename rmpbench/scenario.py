@@ -275,9 +275,10 @@ def scenario_source(name_or_path: str | Path) -> ScenarioSource:
     return ScenarioSource(name=name, where=str(path), data=attach_urdf(data, str(path)))
 
 
-def _scheme_values(where: str, head: dict, robot: Robot) -> tuple:
-    """T, τ, λ, κ, ν and max_steps of the [scenario] table, checked (ν against Remark 1's
-    bound unless allow_small_nu; round(T/τ) against max_steps)."""
+def _scheme_values(where: str, head: dict, robot: Robot) -> dict[str, Any]:
+    """T, τ, λ, κ, ν and max_steps of the [scenario] table by Scenario's field names,
+    checked (ν against Remark 1's bound unless allow_small_nu; round(T/τ) against
+    max_steps)."""
     T = _number(where, "scenario", "T", head.get("T", 15.0), positive=True)
     tau = _number(where, "scenario", "tau", head.get("tau", 1e-3), positive=True)
     if tau > T:
@@ -296,7 +297,7 @@ def _scheme_values(where: str, head: dict, robot: Robot) -> tuple:
             f"{where}: [scenario] nu = {nu:g} is below Remark 1's bound {nu_min:.6g} "
             "(max_i (θ̇ᵢ⁺ − θ̇ᵢ⁻)/(θᵢ⁺ − θᵢ⁻)); set allow_small_nu = true to run it anyway"
         )
-    return T, tau, lam, kappa, nu, max_steps
+    return {"T": T, "tau": tau, "lam": lam, "kappa": kappa, "nu": nu, "max_steps": max_steps}
 
 
 def _robot(where: str, raw: dict, rob: dict) -> Robot:
@@ -328,7 +329,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
     rob = _table(where, raw, "robot", _URDF_ROBOT_KEYS if urdf else _ROBOT_KEYS)
     pth = _table(where, raw, "path", _PATH_KEYS)
     robot = _robot(where, raw, rob)
-    T, tau, lam, kappa, nu, max_steps = _scheme_values(where, head, robot)
+    scheme = _scheme_values(where, head, robot)
     if "kind" not in pth:
         raise ConfigError(f"{where}: [path] is missing key 'kind'")
     size = pth.get("size")
@@ -341,7 +342,7 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
         path = make_path(
             str(pth["kind"]),
             r0,
-            T,
+            scheme["T"],
             size=size,
             plane=str(pth.get("plane", "xy")),
             tilt_deg=_number(where, "path", "tilt_deg", pth.get("tilt_deg", 0.0)),
@@ -353,14 +354,9 @@ def parse_scenario(raw: dict, where: str, name: str) -> Scenario:
         description=str(head.get("description", "")),
         robot=robot,
         path=path,
-        T=T,
-        tau=tau,
-        lam=lam,
-        nu=nu,
-        kappa=kappa,
         source=where,
-        max_steps=max_steps,
         task=parse_task(where, raw.get("task"), robot.m),
+        **scheme,
     )
 
 

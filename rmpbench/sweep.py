@@ -171,25 +171,15 @@ def front_config(
     *,
     out: str,
     preset: str | None = None,
-    jobs: int = 1,
-    scheduler: str | None = None,
-    worker_timeout: float | None = None,
+    **engine: Any,
 ) -> RunConfig:
     """``rmpbench sweep --front``: the run profile's time–accuracy front alone, on every
     scenario asked for (a run's front covers the profile's front scenarios; asked for by
-    name here, all of them run)."""
+    name here, all of them run); ``engine`` is run_config's jobs, scheduler and
+    worker_timeout."""
     from rmpbench.run_config import run_config
 
-    config = run_config(
-        scenarios,
-        solvers,
-        out=out,
-        preset=preset,
-        paper=False,
-        jobs=jobs,
-        scheduler=scheduler,
-        worker_timeout=worker_timeout,
-    )
+    config = run_config(scenarios, solvers, out=out, preset=preset, paper=False, **engine)
     asked = tuple(config.scenarios)
     fronts = [replace(s, scenarios=asked) for s in config.case_sets if s.name == "front"]
     config.case_sets = fronts or config.case_sets[:1]

@@ -44,25 +44,12 @@ def _verdict(status, residuals, feasibility_tol, kkt_tol):
 
 
 @njit(cache=True)
-def _verify_steps(
-    robot,
-    scheme,
-    theta,
-    r_d,
-    rdot_d,
-    theta_dot,
-    dual,
-    use_dual,
-    status,
-    feasibility_tol,
-    kkt_tol,
-    residuals,
-    qp,
-    pos,
-    fk,
-    jac,
-    work,
-):
+def _verify_steps(robot, scheme, steps, status, tolerances, residuals, scratch):
+    """The body of :func:`verify_steps`: ``steps`` is (θ, r_d, ṙ_d, θ̇, ς, use_dual),
+    ``tolerances`` (feasibility_tol, kkt_tol), ``scratch`` the step's buffers."""
+    theta, r_d, rdot_d, theta_dot, dual, use_dual = steps
+    feasibility_tol, kkt_tol = tolerances
+    qp, pos, fk, jac, work = scratch
     N = status.shape[0]
     for k in range(N):
         for j in range(5):
@@ -119,25 +106,10 @@ def verify_steps(
     duals = np.ascontiguousarray(dual, dtype=np.float64) if use_dual else np.full((N, m_eq), np.nan)
     residuals = np.empty((N, len(RESIDUALS)))
     qp, jac = step_buffers(n, m, m_eq)
-    _verify_steps(
-        robot,
-        scheme,
-        theta,
-        r_d,
-        rdot_d,
-        theta_dot,
-        duals,
-        use_dual,
-        status,
-        float(feasibility_tol),
-        float(kkt_tol),
-        residuals,
-        qp,
-        np.zeros(m),
-        np.zeros((n + 4, 6)),
-        jac,
-        residual_work(n, m_eq),
-    )
+    steps = (theta, r_d, rdot_d, theta_dot, duals, use_dual)
+    scratch = (qp, np.zeros(m), np.zeros((n + 4, 6)), jac, residual_work(n, m_eq))
+    tolerances = (float(feasibility_tol), float(kkt_tol))
+    _verify_steps(robot, scheme, steps, status, tolerances, residuals, scratch)
     return residuals
 
 

@@ -17,7 +17,6 @@ PACKAGE = Path(__file__).resolve().parent.parent / "rmpbench"
 MAX_MODULE_LINES = 450
 MAX_FUNCTION_LINES = 60
 #: Data tables typed in from the paper, and struct layouts pinned to C headers: long by nature.
-DATA_MODULES = {"rmpbench.paper"}
 ARCHITECTURE = PACKAGE.parent / "docs" / "architecture.md"
 #: Imports that run against the stated layer order, in modules being reworked elsewhere; each
 #: is a ``(module, imported)`` pair, to be removed as its import moves. A new upward import
@@ -71,7 +70,7 @@ def test_no_module_is_longer_than_450_lines():
     long = {
         m: n
         for m, p in MODULES.items()
-        if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES and m not in DATA_MODULES
+        if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES
     }
     assert not long, long
 

@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from rmpbench.cli.names import UsageError, resolve_preset, resolve_scenarios, resolve_solvers
 from rmpbench.errors import ConfigError
@@ -180,6 +181,12 @@ def _execute(config, args, argv, command: str) -> bool:
     )
 
 
+def engine_options(args: argparse.Namespace) -> dict[str, Any]:
+    """--jobs, --scheduler and --worker-timeout as the engine's keyword arguments (one
+    spelling for run, sweep and sweep --front)."""
+    return {"jobs": args.jobs, "scheduler": args.scheduler, "worker_timeout": args.worker_timeout}
+
+
 def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
     """``rmpbench run``: the case matrix into ``--out``, then the report; the console ends
     with the verdict per tier and the report's path."""
@@ -200,9 +207,7 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None) -> int:
         repeats=args.repeats,
         paper=not args.no_paper,
         front=not args.no_front,
-        jobs=args.jobs,
-        scheduler=args.scheduler,
-        worker_timeout=args.worker_timeout,
+        **engine_options(args),
     )
     start = time.perf_counter()
     if not _execute(config, args, argv, "run"):
@@ -265,14 +270,7 @@ def _sweep_spec(args: argparse.Namespace, out: str):
     if args.accuracy:
         spec_kw["accuracy"] = True
     try:
-        return SweepSpec(
-            grid=grid,
-            out=out,
-            jobs=args.jobs,
-            scheduler=args.scheduler,
-            worker_timeout=args.worker_timeout,
-            **spec_kw,
-        )
+        return SweepSpec(grid=grid, out=out, **engine_options(args), **spec_kw)
     except TypeError as exc:
         raise UsageError(str(exc)) from None
 
@@ -284,15 +282,7 @@ def _front_config(args: argparse.Namespace, out: str):
     scenarios = resolve_scenarios(args.scenarios or "four_petals")
     solvers = resolve_solvers(args.solvers or "all")
     preset = resolve_preset(args.preset) if args.preset else None
-    return front_config(
-        scenarios,
-        solvers,
-        out=out,
-        preset=preset,
-        jobs=args.jobs,
-        scheduler=args.scheduler,
-        worker_timeout=args.worker_timeout,
-    )
+    return front_config(scenarios, solvers, out=out, preset=preset, **engine_options(args))
 
 
 def cmd_sweep(args: argparse.Namespace, argv: list[str] | None) -> int:

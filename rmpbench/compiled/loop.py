@@ -84,26 +84,9 @@ def _closed_loop(kernel):
 
 
 def _solve_sequence(kernel):
-    def body(
-        state,
-        H,
-        c,
-        J,
-        rdot,
-        lb,
-        ub,
-        U,
-        status,
-        iterations,
-        step_ns,
-        internal,
-        warm,
-        clock,
-        Uk,
-        ts,
-        budget_clock,
-        budget_ns,
-    ):
+    def body(state, qps, records, warm, clock, Uk, ts, budget_clock, budget_ns):
+        H, c, J, rdot, lb, ub = qps
+        U, status, iterations, step_ns, internal = records
         deadline = 0 if budget_ns <= 0 else now_ns(budget_clock, ts) + budget_ns
         K, n = c.shape
         m = rdot.shape[1]
@@ -163,25 +146,9 @@ def _closed_loop_cached(
 
 
 @njit(cache=True, nogil=True)
-def _solve_sequence_cached(
-    state,
-    H,
-    c,
-    J,
-    rdot,
-    lb,
-    ub,
-    U,
-    status,
-    iterations,
-    step_ns,
-    internal,
-    warm,
-    clock,
-    budget_clock,
-    budget_ns,
-):
-    """Solve the stacked QPs k = 0..K−1 in order (arrays (K, …) in StepQP's field names).
+def _solve_sequence_cached(state, qps, records, warm, clock, budget_clock, budget_ns):
+    """Solve the stacked QPs k = 0..K−1 in order: ``qps`` holds StepQP's six fields, each
+    stacked (K, …); ``records`` (U, status, iterations, step_ns, internal) receives them.
 
     ``warm``: problem k starts from problem k−1's answer when that one was solved, else
     (and always without ``warm``) from U[k] as given. U[k] receives answer k; status,
@@ -191,28 +158,9 @@ def _solve_sequence_cached(
     solved (K, or the k it stopped before).
     """
     # the scratch is allocated here: the body runs without reference counting
-    Uk = np.zeros(c.shape[1] + rdot.shape[1])
+    Uk = np.zeros(qps[1].shape[1] + qps[3].shape[1])
     ts = np.zeros(2, dtype=np.int64)
-    return _solve_sequence_for(
-        state,
-        H,
-        c,
-        J,
-        rdot,
-        lb,
-        ub,
-        U,
-        status,
-        iterations,
-        step_ns,
-        internal,
-        warm,
-        clock,
-        Uk,
-        ts,
-        budget_clock,
-        budget_ns,
-    )
+    return _solve_sequence_for(state, qps, records, warm, clock, Uk, ts, budget_clock, budget_ns)
 
 
 #: Uncached twins of the cached entries, compiled on first use, for state classes from
@@ -263,8 +211,9 @@ def solve_sequence(
     disk for the package's solver states and compiled per process for a plug-in's; the
     problems solved."""
     run = _entry(_solve_sequence_cached, state)
-    arrays = (H, c, J, rdot, lb, ub, U, status, iterations, step_ns, internal)
-    return int(run(state, *arrays, warm, clock, budget_clock, budget_ns))
+    qps = (H, c, J, rdot, lb, ub)
+    records = (U, status, iterations, step_ns, internal)
+    return int(run(state, qps, records, warm, clock, budget_clock, budget_ns))
 
 
 def solve_parallel(states, H, c, J, rdot, lb, ub, U, status, iterations) -> None:
