@@ -14,15 +14,16 @@ from typing import TYPE_CHECKING, Any
 
 from rmpbench.jit_cache import key_numba_cache
 
-# numpy's modules, imported now: ``reference`` (and ``compare``) must be the functions, not
-# the submodules of those names that a later import would otherwise put in their place
-from rmpbench.presets import available_presets, load_preset
-from rmpbench.problem import QP, Solution, make_qp
-from rmpbench.reference import Comparison, Reference, ReferenceFailure, compare, reference
-from rmpbench.status import Status
+# before any of rmpbench's kernels is made: numba picks a cached function's folder when its
+# dispatcher is created, at the import of its module (rmpbench.kkt's, imported just below)
+key_numba_cache()
 
-key_numba_cache()  # before any of rmpbench's kernels is compiled or loaded (none of the above
-# imports numba)
+# imported now: ``reference`` (and ``compare``) must be the functions, not the submodules of
+# those names that a later import would otherwise put in their place
+from rmpbench.presets import available_presets, load_preset  # noqa: E402
+from rmpbench.problem import QP, Solution, make_qp  # noqa: E402
+from rmpbench.reference import Comparison, Reference, ReferenceFailure, compare, reference  # noqa: E402
+from rmpbench.status import Status  # noqa: E402
 
 if TYPE_CHECKING:  # the registry's names are imported on first use (:func:`__getattr__`)
     from rmpbench.registry import (

@@ -54,3 +54,36 @@ def test_numba_caches_under_the_sources_folder_in_every_process(tmp_path):
     code = "import numba, rmpbench; print(numba.config.CACHE_DIR)"
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert done.stdout.strip() == first, done.stderr
+
+
+_EVERY_CACHED_FUNCTION = """
+import importlib, pkgutil, sys
+import numba, rmpbench
+from numba.core.caching import NullCache
+from numba.core.dispatcher import Dispatcher
+for info in pkgutil.walk_packages(rmpbench.__path__, "rmpbench."):
+    if not info.name.endswith("__main__"):
+        importlib.import_module(info.name)
+for name, module in sorted(sys.modules.items()):
+    if name.split(".")[0] == "rmpbench":
+        for value in vars(module).values():
+            cache = getattr(value, "_cache", None)
+            if isinstance(value, Dispatcher) and not isinstance(cache, NullCache):
+                print(value.py_func.__module__, value.py_func.__name__, cache._cache_path)
+"""
+
+
+def test_every_cached_kernel_of_the_package_caches_under_the_keyed_folder(tmp_path):
+    # numba fixes a cached function's folder when its module is imported: a module
+    # imported by rmpbench/__init__.py before the folder is keyed would cache beside its
+    # source (__pycache__), where an edit of a helper it inlines is not seen
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    run = [sys.executable, "-c", _EVERY_CACHED_FUNCTION]
+    done = subprocess.run(run, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    rows = [line.split(" ", 2) for line in done.stdout.splitlines()]
+    assert len(rows) > 50  # the package's cached kernels were found (kkt's among them)
+    assert any(module == "rmpbench.kkt" for module, _, _ in rows)
+    folder = str(tmp_path / f"{PREFIX}{sources_digest(PACKAGE)}")
+    elsewhere = [row for row in rows if not row[2].startswith(folder + os.sep)]
+    assert not elsewhere, elsewhere
