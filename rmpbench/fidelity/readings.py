@@ -13,6 +13,7 @@ from rmpbench.plpe.kernel import plpe_state, register_method
 from rmpbench.plpe.linalg import dot
 from rmpbench.plpe.methods import direction_i_plus_minv, rule_m3
 from rmpbench.plpe.solver import PLPE_SPEC, describe
+from rmpbench.words import Family
 
 
 @njit(cache=True, inline="always")
@@ -67,4 +68,4 @@ def reading_solver(name: str) -> CompiledSolver:
             name, n, m, settings, h_identity=H is None, trace=settings.get("trace"), warm=warm
         )
 
-    return CompiledSolver(name, "plpe", PLPE_SPEC, make_state, describe)
+    return CompiledSolver(name, Family.PLPE, PLPE_SPEC, make_state, describe)

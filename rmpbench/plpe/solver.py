@@ -9,6 +9,7 @@ from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.plpe.kernel import plpe_state
 from rmpbench.settings import POSITIVE, SettingSpec
 from rmpbench.status import Status
+from rmpbench.words import Family
 
 #: What each method takes (a preset gives all four; ``trace`` is for the analysis).
 PLPE_SPEC: dict[str, SettingSpec] = {
@@ -47,4 +48,4 @@ def plpe_solver(method: str) -> CompiledSolver:
             warm=warm,
         )
 
-    return CompiledSolver(method, "plpe", PLPE_SPEC, make_state, describe)
+    return CompiledSolver(method, Family.PLPE, PLPE_SPEC, make_state, describe)
