@@ -16,7 +16,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / "rmpbench"
 MAX_MODULE_LINES = 450
 MAX_FUNCTION_LINES = 60
-#: Data tables typed in from the paper, and struct layouts pinned to C headers: long by nature.
+#: The stated layer order, read from its table.
 ARCHITECTURE = PACKAGE.parent / "docs" / "architecture.md"
 #: Imports that run against the stated layer order, in modules being reworked elsewhere; each
 #: is a ``(module, imported)`` pair, to be removed as its import moves. A new upward import
