@@ -115,7 +115,7 @@ def _cli(site: Path, *args: str, cwd: Path | None = None) -> subprocess.Complete
     )
 
 
-# ------------------------------------------------------------------ items 1 and 15: names
+# ------------------------------------------------------------------ names
 
 BAD_SOLVER_NAMES = [
     "q__daqp",  # the key separator (item 1)
@@ -135,7 +135,7 @@ BAD_SOLVER_NAMES = [
 
 
 @pytest.mark.parametrize("name", BAD_SOLVER_NAMES)
-def test_item01_15_a_solver_name_that_cannot_be_a_file_name_is_refused(name, register_solver):
+def test_a_solver_name_that_cannot_be_a_file_name_is_refused(name, register_solver):
     class Named:
         family = "plugin"
 
@@ -152,13 +152,13 @@ def test_item01_15_a_solver_name_that_cannot_be_a_file_name_is_refused(name, reg
 
 
 @pytest.mark.parametrize("name", ["daqp", "E47", "cvxpy-clarabel", "scipy-slsqp", "my solver"])
-def test_item01_ordinary_solver_names_pass(name):
+def test_ordinary_solver_names_pass(name):
     from rmpbench.naming import check_name
 
     assert check_name("solver", name) == name
 
 
-def test_item01_scenario_names_keep_the_separator_but_not_control_characters(tmp_path):
+def test_scenario_names_keep_the_separator_but_not_control_characters(tmp_path):
     assert scenario_source(tiny_toml(tmp_path, "p__q")).name == "p__q"
     for bad in ("a\x01b", "   ", ".hidden"):
         with pytest.raises(ValueError, match="cannot be used"):
@@ -177,7 +177,7 @@ _PART = st.text(alphabet="ab_-.", min_size=1, max_size=6)
     scenarios=st.lists(_PART, min_size=1, max_size=4, unique=True),
     solvers=st.lists(_PART, min_size=1, max_size=4, unique=True),
 )
-def test_item01_no_two_cases_share_a_key_whatever_the_accepted_names(scenarios, solvers):
+def test_no_two_cases_share_a_key_whatever_the_accepted_names(scenarios, solvers):
     from rmpbench.cases import Case, Kind
     from rmpbench.grid import Point
     from rmpbench.naming import check_name, check_scenario_name
@@ -206,7 +206,7 @@ def test_item01_no_two_cases_share_a_key_whatever_the_accepted_names(scenarios, 
     assert len(set(keys)) == len(keys)
 
 
-def test_item01_15_plugins_with_refused_names_are_listed_as_not_available(site, tmp_path):
+def test_plugins_with_refused_names_are_listed_as_not_available(site, tmp_path):
     listing = _cli(site, "list", "solvers")
     assert listing.returncode == 0, listing.stderr[-2000:]
     lines = listing.stdout.splitlines()
@@ -224,7 +224,7 @@ def test_item01_15_plugins_with_refused_names_are_listed_as_not_available(site, 
     assert not out.exists()
 
 
-# ------------------------------------------------------ item 2: the loop trusts "solved"
+# ------------------------------------------------------ the loop trusts "solved"
 
 
 def _answers(qp, ref, rng):
@@ -242,7 +242,7 @@ def _answers(qp, ref, rng):
     }
 
 
-def test_item02_the_step_check_agrees_with_cross_validations_check(rmp_problems):
+def test_the_step_check_agrees_with_cross_validations_check(rmp_problems):
     """The post-pass of a closed loop (the kernel rmpbench.kkt.answer_residuals and
     verify's verdict) against rmpbench.checks (what cross-validation uses) on right and
     wrong answers, with and without the solver's dual: the same verdict, the constraint
@@ -299,7 +299,7 @@ def _zero_is_right(sc) -> np.ndarray:
     return np.array(out)
 
 
-def test_item02_a_compiled_loop_that_lies_is_failed_step_by_step(tmp_path):
+def test_a_compiled_loop_that_lies_is_failed_step_by_step(tmp_path):
     """E47 with tol = 1e3 stops before its first iteration: x = 0 (its start) "solved" on
     every step. Each step on which x = 0 is not the answer must come out failed."""
     sc = load_scenario(tiny_toml(tmp_path))
@@ -313,7 +313,7 @@ def test_item02_a_compiled_loop_that_lies_is_failed_step_by_step(tmp_path):
     np.testing.assert_array_equal(liar.status == Status.SOLVED, right)
 
 
-def test_item02_a_python_api_liar_is_failed_and_never_crowned(tmp_path, register_solver):
+def test_a_python_api_liar_is_failed_and_never_crowned(tmp_path, register_solver):
     name = register_solver(_evil().Liar())
     sc = load_scenario(tiny_toml(tmp_path))
     tr = track(sc, name)
@@ -323,7 +323,7 @@ def test_item02_a_python_api_liar_is_failed_and_never_crowned(tmp_path, register
 
 
 @pytest.mark.slow
-def test_item02_the_overview_does_not_crown_a_liar(site, tmp_path):
+def test_the_overview_does_not_crown_a_liar(site, tmp_path):
     out = tmp_path / "run"
     args = ["--solvers", "daqp,evil-liar", "--quick", "--no-front", "--jobs", "1"]
     run = _cli(site, "run", "--scenarios", str(tiny_toml(tmp_path)), *args, "--out", str(out))
@@ -337,7 +337,7 @@ def test_item02_the_overview_does_not_crown_a_liar(site, tmp_path):
     assert "the fastest is `daqp`" in line and "Not ranked: `evil-liar`" in line, line
 
 
-# ------------------------------------------------- item 3 and #17.5: compare's regressions
+# ------------------------------------------------- compare's regressions
 
 
 def _cases() -> dict[str, pd.DataFrame]:
@@ -405,13 +405,13 @@ def _compare(tmp_path, change) -> pd.DataFrame:
     return compare_runs(load_run(a), load_run(b)).set_index(["scenario", "solver", "tier"])
 
 
-def test_item03_the_same_tables_are_no_regression(tmp_path):
+def test_the_same_tables_are_no_regression(tmp_path):
     table = _compare(tmp_path, lambda t: None)
     assert not table.regression.any(), table["flags"].tolist()
     assert main(["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--fail-on-regression"]) == 0
 
 
-def test_item03_a_solver_missing_from_b_is_a_regression(tmp_path, capsys):
+def test_a_solver_missing_from_b_is_a_regression(tmp_path, capsys):
     def drop_e47(t):
         for name in t:
             t[name] = t[name][t[name].solver != "E47"]
@@ -426,7 +426,7 @@ def test_item03_a_solver_missing_from_b_is_a_regression(tmp_path, capsys):
     assert "B lacks every row of solver(s) E47" in capsys.readouterr().out
 
 
-def test_item03_a_scenario_or_one_case_missing_from_b_is_a_regression(tmp_path):
+def test_a_scenario_or_one_case_missing_from_b_is_a_regression(tmp_path):
     def drop(t):
         t["track"] = t["track"][t["track"].scenario != "t"]
         t["xval"] = t["xval"][t["xval"].scenario != "t"]
@@ -439,7 +439,7 @@ def test_item03_a_scenario_or_one_case_missing_from_b_is_a_regression(tmp_path):
     assert not table.loc[("s", "E47", "compiled"), "regression"]
 
 
-def test_item03_a_cross_validation_that_ended_in_error_is_a_regression(tmp_path):
+def test_a_cross_validation_that_ended_in_error_is_a_regression(tmp_path):
     def error(t):
         xv = t["xval"]
         sel = (xv.scenario == "s") & (xv.solver == "daqp")
@@ -452,7 +452,7 @@ def test_item03_a_cross_validation_that_ended_in_error_is_a_regression(tmp_path)
     assert "success 1→NaN!" in row["flags"] and "xval status ok→error!" in row["flags"]
 
 
-def test_item03_a_stream_only_solver_is_compared_too(tmp_path):
+def test_a_stream_only_solver_is_compared_too(tmp_path):
     def worse(t):
         t["xval"].loc[t["xval"].solver == "cvxpy-osqp", "success_rate"] = 0.5
 
@@ -462,7 +462,7 @@ def test_item03_a_stream_only_solver_is_compared_too(tmp_path):
     assert rows["flags"].str.contains("success 1→0.5!", regex=False).all()
 
 
-def test_item17_5_a_rise_in_worst_error_or_a_drop_in_success_is_a_regression(tmp_path):
+def test_a_rise_in_worst_error_or_a_drop_in_success_is_a_regression(tmp_path):
     def worse(t):
         xv = t["xval"]
         xv.loc[(xv.scenario == "s") & (xv.solver == "E47"), "x_error_worst"] = 2e-3
@@ -478,7 +478,7 @@ def test_item17_5_a_rise_in_worst_error_or_a_drop_in_success_is_a_regression(tmp
     assert not table.loc[("s", "daqp", "python-api"), "regression"]
 
 
-def test_item03_a_solver_only_in_b_is_flagged_not_a_regression(tmp_path):
+def test_a_solver_only_in_b_is_flagged_not_a_regression(tmp_path):
     def more(t):
         extra = t["xval"][t["xval"].solver == "daqp"].assign(solver="osqp")
         t["xval"] = pd.concat([t["xval"], extra], ignore_index=True)
@@ -488,7 +488,7 @@ def test_item03_a_solver_only_in_b_is_flagged_not_a_regression(tmp_path):
     assert (osqp["flags"] == "only in B").all() and not osqp.regression.any()
 
 
-# ------------------------------------------------------------- item 7: a refused merge
+# ------------------------------------------------------------- a refused merge
 
 
 def _fake_store(folder: Path, settings: dict, keys: list[str], host: str = "h") -> Path:
@@ -507,7 +507,7 @@ def _tree(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
 
-def test_item07_a_merge_refused_half_way_leaves_out_as_it_was(tmp_path):
+def test_a_merge_refused_half_way_leaves_out_as_it_was(tmp_path):
     settings = {"preset": "paper", "solvers": ["E47"]}
     good = _fake_store(
         tmp_path / "good", settings, [f"track__s__E47__compiled__r{i}" for i in range(11)]
@@ -531,7 +531,7 @@ def test_item07_a_merge_refused_half_way_leaves_out_as_it_was(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad", "good", "out"]
 
 
-def test_item07_a_merge_into_an_existing_out_adds_to_it(tmp_path):
+def test_a_merge_into_an_existing_out_adds_to_it(tmp_path):
     settings = {"preset": "paper"}
     one = _fake_store(tmp_path / "one", settings, ["track__s__E47__compiled__r0"])
     two = _fake_store(tmp_path / "two", settings, ["track__s__E47__compiled__r0"], host="h2")
@@ -544,12 +544,10 @@ def test_item07_a_merge_into_an_existing_out_adds_to_it(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["one", "out", "two"]
 
 
-# ---------------------------------------------------------- item 9: the number of steps
+# ---------------------------------------------------------- the number of steps
 
 
-def test_item09_a_scenario_with_too_many_steps_is_refused_naming_t_tau_and_the_limit(
-    tmp_path, capsys
-):
+def test_a_scenario_with_too_many_steps_is_refused_naming_t_tau_and_the_limit(tmp_path, capsys):
     huge = tiny_toml(tmp_path, "huge", T="1e6")
     with pytest.raises(ValueError) as err:
         load_scenario(huge)
@@ -563,7 +561,7 @@ def test_item09_a_scenario_with_too_many_steps_is_refused_naming_t_tau_and_the_l
         with_changes(load_scenario(tiny_toml(tmp_path)), T=2e3)
 
 
-def test_item09_the_limit_is_overridden_in_the_scenario_file(tmp_path):
+def test_the_limit_is_overridden_in_the_scenario_file(tmp_path):
     text = tiny_toml(tmp_path, "long", T="2000.0").read_text()
     path = tmp_path / "long.toml"
     with pytest.raises(ValueError, match="max_steps"):
@@ -595,7 +593,7 @@ def tiny_run(tmp_path_factory) -> Path:
     return out
 
 
-# -------------------------------------------------------- item 11: sweep folders
+# -------------------------------------------------------- sweep folders
 
 
 @pytest.fixture(scope="module")
@@ -608,7 +606,7 @@ def tiny_sweep(tmp_path_factory) -> Path:
     return out
 
 
-def test_item11_report_rebuilds_an_interrupted_sweeps_table(tiny_sweep, tmp_path, capsys):
+def test_report_rebuilds_an_interrupted_sweeps_table(tiny_sweep, tmp_path, capsys):
     folder = tmp_path / "sweep"
     shutil.copytree(tiny_sweep, folder)
     before = pd.read_parquet(folder / "results" / "sweep.parquet")
@@ -622,19 +620,17 @@ def test_item11_report_rebuilds_an_interrupted_sweeps_table(tiny_sweep, tmp_path
     pd.testing.assert_frame_equal(after[cols], before[cols])
 
 
-def test_item11_merge_of_sweep_folders_writes_the_sweep_table(tiny_sweep, tmp_path):
+def test_merge_of_sweep_folders_writes_the_sweep_table(tiny_sweep, tmp_path):
     out = tmp_path / "merged"
     assert main(["merge", str(out), str(tiny_sweep)]) == 0
     table = pd.read_parquet(out / "results" / "sweep.parquet")
     assert len(table) == 2 and set(table["solver"]) == {"daqp"}
 
 
-# ------------------------------------------------------- item 16: wrong-typed records
+# ------------------------------------------------------- wrong-typed records
 
 
-def test_item16_a_record_with_wrong_typed_fields_is_unreadable_and_run_again(
-    tiny_run, tmp_path, capsys
-):
+def test_a_record_with_wrong_typed_fields_is_unreadable_and_run_again(tiny_run, tmp_path, capsys):
     folder = tmp_path / "run"
     shutil.copytree(tiny_run, folder)
     rec = next((folder / "cases").glob("xval__*.json"))
@@ -657,10 +653,10 @@ def test_item16_a_record_with_wrong_typed_fields_is_unreadable_and_run_again(
             assert key not in store.done_keys()
 
 
-# ------------------------------------------------------ item 20: NaN and short answers
+# ------------------------------------------------------ NaN and short answers
 
 
-def test_item20_nan_or_short_answers_are_failed_naming_the_solver(tmp_path, register_solver):
+def test_nan_or_short_answers_are_failed_naming_the_solver(tmp_path, register_solver):
     evil = _evil()
     qp = rmp_qps(1)[0]
     for solver, problem in ((evil.NanAnswer(), "NaN"), (evil.ShortAnswer(), "shape (5,)")):
@@ -673,10 +669,10 @@ def test_item20_nan_or_short_answers_are_failed_naming_the_solver(tmp_path, regi
         assert name in tr.message and problem in tr.message and "warm_start" not in tr.message
 
 
-# ------------------------------------------------ item 21: scenario messages
+# ------------------------------------------------ scenario messages
 
 
-def test_item21_a_wrong_type_names_its_key_and_a_folder_is_not_missing(tmp_path):
+def test_a_wrong_type_names_its_key_and_a_folder_is_not_missing(tmp_path):
     big = tiny_toml(tmp_path, "big", size='"big"')
     with pytest.raises(ValueError, match=r"\[path\] size must be a number, got 'big'"):
         load_scenario(big)
@@ -689,10 +685,10 @@ def test_item21_a_wrong_type_names_its_key_and_a_folder_is_not_missing(tmp_path)
         load_scenario(tmp_path / "mine")
 
 
-# ------------------------------------------------------ item 22: compare into read-only B
+# ------------------------------------------------------ compare into read-only B
 
 
-def test_item22_compare_says_so_when_it_cannot_write(tiny_run, capsys, monkeypatch):
+def test_compare_says_so_when_it_cannot_write(tiny_run, capsys, monkeypatch):
     target = tiny_run / "compare.md"
     real = Path.write_text
 
@@ -709,12 +705,10 @@ def test_item22_compare_says_so_when_it_cannot_write(tiny_run, capsys, monkeypat
     assert not target.exists()
 
 
-# ------------------------------------------------------ item 23: export into a run folder
+# ------------------------------------------------------ export into a run folder
 
 
-def test_item23_export_into_a_run_folder_does_not_call_its_tables_qpbenchmark_results(
-    tiny_run, tmp_path
-):
+def test_export_into_a_run_folder_does_not_call_its_tables_qpbenchmark_results(tiny_run, tmp_path):
     from rmpbench.export import export_streams
 
     folder = tmp_path / "run"
@@ -734,10 +728,10 @@ def test_item23_export_into_a_run_folder_does_not_call_its_tables_qpbenchmark_re
         export_streams([str(scenario)], target, stride=5, quick=True)
 
 
-# ---------------------------------------------- item 25: the console's workers table
+# ---------------------------------------------- the console's workers table
 
 
-def test_item25_the_workers_table_after_a_resume_that_ran_cases(tiny_run, tmp_path, capsys):
+def test_the_workers_table_after_a_resume_that_ran_cases(tiny_run, tmp_path, capsys):
     folder = tmp_path / "run"
     shutil.copytree(tiny_run, folder)
     config = json.loads((folder / "config.json").read_text())
@@ -753,10 +747,10 @@ def test_item25_the_workers_table_after_a_resume_that_ran_cases(tiny_run, tmp_pa
     assert sum(int(r.split("|")[3]) for r in rows) == workers["cases"].sum()
 
 
-# -------------------------------------------------- item 27: names in report.md
+# -------------------------------------------------- names in report.md
 
 
-def test_item27_report_md_shows_an_html_name_as_text_and_keeps_its_figures(tiny_run):
+def test_report_md_shows_an_html_name_as_text_and_keeps_its_figures(tiny_run):
     from urllib.parse import unquote
 
     from markdown_it import MarkdownIt
@@ -775,10 +769,10 @@ def test_item27_report_md_shows_an_html_name_as_text_and_keeps_its_figures(tiny_
     assert "missing figure" not in page
 
 
-# ----------------------------------------------------------- #20.8: export's templates
+# ----------------------------------------------------------- export's templates
 
 
-def test_item20_8_export_renders_its_files_from_the_packaged_templates(tmp_path):
+def test_export_renders_its_files_from_the_packaged_templates(tmp_path):
     from rmpbench import export
 
     templates = Path(export.__file__).parent / "templates"

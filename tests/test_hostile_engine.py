@@ -131,7 +131,7 @@ def cluster():
 QUICK_RUN = ["run", "--scenarios", "four_petals", "--solvers", "daqp", "--quick"]
 
 
-# --------------------------------------------------------------- issue 19, item 4: one per host
+# --------------------------------------------------------------- one per host
 
 
 @pytest.mark.slow
@@ -173,7 +173,7 @@ def test_a_second_timing_worker_joining_during_the_run_stops_it(cluster, tmp_pat
     assert reported == [], "a time taken beside a second timing worker is not reported"
 
 
-# ------------------------------------------------------------ issue 19, item 8: time limits
+# ------------------------------------------------------------ time limits
 
 
 @pytest.mark.slow
@@ -274,7 +274,7 @@ def test_a_case_past_its_time_limit_is_stored_with_status_time_limit(tmp_path):
     assert records["xval__brief__daqp"]["status"] == "ok"
 
 
-# ------------------------------------------------------------ issue 19, item 13: a bad address
+# ------------------------------------------------------------ a bad address
 
 
 def test_a_scheduler_address_that_is_not_one_is_refused_before_anything_is_made(tmp_path, capsys):
@@ -289,7 +289,7 @@ def test_a_scheduler_address_that_is_not_one_is_refused_before_anything_is_made(
     assert not out.exists()
 
 
-# ------------------------------------------------- issue 19, item 17: untimed needs no timing
+# ------------------------------------------------- untimed needs no timing
 
 
 @pytest.mark.slow
@@ -312,7 +312,7 @@ def test_an_untimed_sweep_runs_on_a_cluster_without_a_timing_worker(cluster, tmp
     assert sorted(table["lam"]) == [0, 4] and (table["status"] == "ok").all()
 
 
-# --------------------------------------------------------------- issue 19, item 24: Ctrl-C
+# --------------------------------------------------------------- Ctrl-C
 
 _CTRL_C = """
 import os, signal, sys, threading, time
@@ -350,7 +350,7 @@ def test_ctrl_c_while_the_client_is_busy_prints_no_dask_traceback(tmp_path):
     assert "Traceback" not in res.stderr and "NameError" not in res.stderr, res.stderr[-3000:]
 
 
-# ------------------------------------------------------------ issue 19, item 26: refused port
+# ------------------------------------------------------------ refused port
 
 
 def test_a_refused_scheduler_port_fails_at_once_saying_so():
@@ -360,7 +360,7 @@ def test_a_refused_scheduler_port_fails_at_once_saying_so():
     assert "Timed out" not in str(caught.value), "it did not wait for a timeout"
 
 
-# ------------------------------------------------------------------ issue 22: a slow machine
+# ------------------------------------------------------------------ a slow machine
 
 
 @pytest.mark.slow
@@ -460,7 +460,7 @@ def test_local_workers_import_what_the_client_imports(tmp_path, monkeypatch):
     sys.modules.pop("here_module", None)
 
 
-# --------------------------------- issue 28, items 1-3 and 6: a bad solver harms only itself
+# --------------------------------------------------------- a bad solver harms only itself
 
 #: A C-ABI solver (rmpbench_solver.h) that answers the box's midpoint, and from its
 #: NTH call in a process does WHAT: hangs in a loop, or writes through a null pointer.
@@ -561,7 +561,7 @@ def _assert_innocent(records: dict) -> None:
 
 
 @pytest.mark.slow
-def test_item28_1_a_solver_that_hangs_in_its_warm_up_is_stopped_and_the_others_run(tmp_path):
+def test_a_solver_that_hangs_in_its_warm_up_is_stopped_and_the_others_run(tmp_path):
     # from its 5th call: in the warm-up's compiled-tier loop, where compiled code holds the
     # GIL (the worker is not heard from); a limit far above what the other tasks take (it
     # passed on a machine some 4.5 times slower than when idle, the numba cache empty)
@@ -574,7 +574,7 @@ def test_item28_1_a_solver_that_hangs_in_its_warm_up_is_stopped_and_the_others_r
 
 
 @pytest.mark.slow
-def test_item28_2_3_a_segfaulting_solver_is_failed_naming_sigsegv_and_harms_no_other(tmp_path):
+def test_a_segfaulting_solver_is_failed_naming_sigsegv_and_harms_no_other(tmp_path):
     # one worker: the stream's result was held on it, and died with it (issue 28 item 2);
     # no warm-up (it needs a second worker): the crash comes in bad-c's cross-validation
     records = _run_beside_daqp(tmp_path, _bad_library(tmp_path, SEGFAULT, 3), jobs=1, limit=600)
@@ -590,7 +590,7 @@ def test_item28_2_3_a_segfaulting_solver_is_failed_naming_sigsegv_and_harms_no_o
 
 
 @pytest.mark.slow
-def test_item28_2_a_result_others_need_outlives_the_worker_that_computed_it(tmp_path):
+def test_a_result_others_need_outlives_the_worker_that_computed_it(tmp_path):
     # the worker that computed the stream is killed (as a crashing solver's case would kill
     # it) before the task that needs the stream runs: the stream is not lost, nor computed
     # again on the cluster (where a second death would have failed it and its dependants)
@@ -640,13 +640,13 @@ def _view(**workers: dict):
         {"w1": {"host": "10.0.0.1", "nthreads": 1, "resources": {"timing": 0.5}}},
     ],
 )
-def test_item28_6_a_host_that_could_run_two_timed_cases_at_once_is_refused(workers):
+def test_a_host_that_could_run_two_timed_cases_at_once_is_refused(workers):
     with pytest.raises(EngineError, match=r"host 10\.0\.0\.1") as caught:
         _view(**workers).check_timing_hosts()
     assert "--nthreads 1 --resources timing=1" in str(caught.value)
 
 
-def test_item28_6_one_timed_case_at_a_time_per_host_passes():
+def test_one_timed_case_at_a_time_per_host_passes():
     view = _view(
         # two units but one thread, or two threads but one unit: one timed case at a time
         a={"host": "10.0.0.1", "nthreads": 1, "resources": {"timing": 2}},
@@ -659,9 +659,7 @@ def test_item28_6_one_timed_case_at_a_time_per_host_passes():
 
 
 @pytest.mark.slow
-def test_item28_6_a_worker_with_two_threads_and_two_timing_units_is_refused(
-    cluster, tmp_path, capsys
-):
+def test_a_worker_with_two_threads_and_two_timing_units_is_refused(cluster, tmp_path, capsys):
     address, start_worker, procs = cluster
     start_worker("--nthreads", "2", "--resources", "timing=2", "--name", "t2")
     _until(lambda: _timing_workers(address) == 1, procs)
@@ -673,7 +671,7 @@ def test_item28_6_a_worker_with_two_threads_and_two_timing_units_is_refused(
 
 
 @pytest.mark.slow
-def test_item28_3_on_an_existing_cluster_the_nanny_tells_the_signal(cluster):
+def test_on_an_existing_cluster_the_nanny_tells_the_signal(cluster):
     address, start_worker, procs = cluster
     start_worker("--resources", "timing=1", "--name", "t1")
     _until(lambda: _timing_workers(address) == 1, procs)
@@ -696,7 +694,7 @@ def test_item28_3_on_an_existing_cluster_the_nanny_tells_the_signal(cluster):
     assert kills and int(kills.group(1)) >= 2 and "in segfault" in message, message
 
 
-def test_item28_6_workers_of_one_machine_on_two_addresses_are_one_host():
+def test_workers_of_one_machine_on_two_addresses_are_one_host():
     from rmpbench.engine.cluster import WorkerView
 
     info = {
@@ -721,9 +719,7 @@ def _other_address() -> str | None:
 
 
 @pytest.mark.slow
-def test_item28_6_two_timing_workers_of_one_machine_on_two_addresses_are_refused(
-    cluster, tmp_path, capsys
-):
+def test_two_timing_workers_of_one_machine_on_two_addresses_are_refused(cluster, tmp_path, capsys):
     other = _other_address()
     if other is None:
         pytest.skip("this machine has no address but loopback")
@@ -750,7 +746,7 @@ ctypes.string_at(0)
 """
 
 
-def test_item28_3_a_death_is_charged_to_the_task_of_the_thread_that_faulted(tmp_path):
+def test_a_death_is_charged_to_the_task_of_the_thread_that_faulted(tmp_path):
     from rmpbench.engine.worker import NOTES, death_notes
 
     notes = str(tmp_path / "w.notes")

@@ -65,7 +65,7 @@ def _run_refused(tmp_path, capsys, *extra: str) -> str:
     return err
 
 
-# ------------------------------------------------ items 13 and 23: package data checked
+# ------------------------------------------------ package data checked
 
 
 OUT_OF_RANGE = [
@@ -92,7 +92,7 @@ OUT_OF_RANGE = [
 
 
 @pytest.mark.parametrize(("file", "table", "key", "value", "valid"), OUT_OF_RANGE)
-def test_item13_23_a_value_out_of_range_names_file_key_value_and_range(
+def test_a_value_out_of_range_names_file_key_value_and_range(
     data, tmp_path, capsys, file, table, key, value, valid
 ):
     path = data / file
@@ -103,7 +103,7 @@ def test_item13_23_a_value_out_of_range_names_file_key_value_and_range(
     assert valid in err
 
 
-def test_item13_a_preset_without_plpe_is_named_where_the_profile_names_it(data, tmp_path, capsys):
+def test_a_preset_without_plpe_is_named_where_the_profile_names_it(data, tmp_path, capsys):
     drop_table(data / "tight.toml", "plpe")
     err = _run_refused(tmp_path, capsys)
     assert f"{data / 'run' / 'default.toml'}: [front] presets names preset 'tight'" in err
@@ -112,7 +112,7 @@ def test_item13_a_preset_without_plpe_is_named_where_the_profile_names_it(data, 
     assert "missing table [plpe]" in capsys.readouterr().err
 
 
-def test_item13_an_unknown_table_or_key_is_refused(data, tmp_path, capsys):
+def test_an_unknown_table_or_key_is_refused(data, tmp_path, capsys):
     path = data / "run" / "default.toml"
     text = path.read_text()
     path.write_text(text.replace("[front]", "[frnot]"))
@@ -125,7 +125,7 @@ def test_item13_an_unknown_table_or_key_is_refused(data, tmp_path, capsys):
     assert "[quick] has unknown key(s) min_step" in _run_refused(tmp_path, capsys, "--quick")
 
 
-def test_item13_the_packaged_data_pass_their_checks():
+def test_the_packaged_data_pass_their_checks():
     from rmpbench.presets import available_presets, load_preset
     from rmpbench.run_config import load_profile
 
@@ -137,7 +137,7 @@ def test_item13_the_packaged_data_pass_their_checks():
     assert quick().tau == 0.02
 
 
-def test_item30_configuration_errors_are_typed_and_still_value_errors(data):
+def test_configuration_errors_are_typed_and_still_value_errors(data):
     from rmpbench.errors import ConfigError, RmpbenchError, SolverNotFound
     from rmpbench.registry import get_solver
     from rmpbench.run_config import load_profile
@@ -150,7 +150,7 @@ def test_item30_configuration_errors_are_typed_and_still_value_errors(data):
         get_solver("nope")
 
 
-# ----------------------------------------------- item 18: names --solvers cannot select
+# ----------------------------------------------- names --solvers cannot select
 
 
 class _Named:
@@ -173,13 +173,13 @@ class _Named:
         ("c:evil", "--solvers reads c:PATH as a C-ABI library"),
     ],
 )
-def test_item18_a_name_solvers_cannot_select_is_refused_at_registration(name, why):
+def test_a_name_solvers_cannot_select_is_refused_at_registration(name, why):
     with pytest.raises(NameRefused, match=re.escape(f"{name!r} cannot be used: {why}")):
         rmpbench.register(_Named(name))
     assert name not in rmpbench.available_solvers()
 
 
-def test_item18_names_that_only_look_alike_are_registered():
+def test_names_that_only_look_alike_are_registered():
     for name in ("allx", "qp-x", "call", "xc:y"):
         rmpbench.register(_Named(name))
         try:
@@ -188,10 +188,10 @@ def test_item18_names_that_only_look_alike_are_registered():
             unregister(name)
 
 
-# ------------------------------------------------ item 17: c: items that name no library
+# ------------------------------------------------ c: items that name no library
 
 
-def test_item17_a_bare_c_or_a_directory_is_not_reported_as_missing(tmp_path, capsys):
+def test_a_bare_c_or_a_directory_is_not_reported_as_missing(tmp_path, capsys):
     assert main(["list", "solvers", "--solvers", "c:"]) == 2
     err = capsys.readouterr().err
     assert "'c:' names no library; write c:PATH[:PREFIX]" in err
@@ -202,7 +202,7 @@ def test_item17_a_bare_c_or_a_directory_is_not_reported_as_missing(tmp_path, cap
     assert "does not exist" not in err
 
 
-def test_item17_a_path_cut_at_a_comma_says_so(tmp_path, capsys):
+def test_a_path_cut_at_a_comma_says_so(tmp_path, capsys):
     library = tmp_path / "a,b" / "libx.so"
     library.parent.mkdir()
     library.write_bytes(b"")
@@ -211,7 +211,7 @@ def test_item17_a_path_cut_at_a_comma_says_so(tmp_path, capsys):
     assert f"it read c:{tmp_path / 'a'} and b/libx.so" in err
 
 
-# ------------------------------------- item 19: names and messages in report.md and .html
+# ------------------------------------- names and messages in report.md and .html
 
 
 def _shown(markdown: str) -> list[str]:
@@ -249,7 +249,7 @@ NASTY_NAMES = ["<b>bold</b>", "a`b", "``x", "*em* _u_ x_y", "a|b", "[l](http://x
 
 
 @pytest.mark.parametrize("name", NASTY_NAMES)
-def test_item19_a_name_is_shown_as_it_is_in_a_line_a_cell_and_a_code_span(name):
+def test_a_name_is_shown_as_it_is_in_a_line_a_cell_and_a_code_span(name):
     import pandas as pd
 
     from rmpbench.report.markdown import _md
@@ -263,7 +263,7 @@ def test_item19_a_name_is_shown_as_it_is_in_a_line_a_cell_and_a_code_span(name):
     assert cells == ["solver", "t", expected, "1"]
 
 
-def test_item19_the_settings_line_escapes_the_solver_names():
+def test_the_settings_line_escapes_the_solver_names():
     from types import SimpleNamespace
 
     from rmpbench.report.markdown import _settings
@@ -279,7 +279,7 @@ def test_item19_the_settings_line_escapes_the_solver_names():
     assert "solvers in closed loop: <i>x</i>; on the stream only: a`b" in blocks
 
 
-def test_item19_ansi_escapes_leave_the_messages_of_every_table(tmp_path):
+def test_ansi_escapes_leave_the_messages_of_every_table(tmp_path):
     import pandas as pd
 
     from rmpbench.report.markdown import _strip_messages
@@ -295,10 +295,10 @@ def test_item19_ansi_escapes_leave_the_messages_of_every_table(tmp_path):
     assert "\x1b" not in written and "\x07" not in written and "\u202e" not in written
 
 
-# --------------------------------- item 20: a folder left by a run that never ran a case
+# --------------------------------- a folder left by a run that never ran a case
 
 
-def test_item20_a_folder_with_settings_but_no_record_takes_other_settings(tmp_path):
+def test_a_folder_with_settings_but_no_record_takes_other_settings(tmp_path):
     import numpy as np
 
     from rmpbench.store import Store, StoreError
@@ -320,7 +320,7 @@ def test_item20_a_folder_with_settings_but_no_record_takes_other_settings(tmp_pa
     assert "run quick: False there, True here" in str(info.value)
 
 
-# ------------------------------- item 15: SIGTERM while the tables of a run are written
+# ------------------------------- SIGTERM while the tables of a run are written
 
 
 def _terminated_while_writing(*args, **kwargs):
@@ -341,7 +341,7 @@ def _terminated_while_writing(*args, **kwargs):
         (["run", "--quick"], "rmpbench.report", "write_report"),
     ],
 )
-def test_item15_sigterm_while_the_tables_are_written_gives_the_resume_hint(
+def test_sigterm_while_the_tables_are_written_gives_the_resume_hint(
     tmp_path, capsys, monkeypatch, command, module, writer
 ):
     import importlib
@@ -362,10 +362,10 @@ def test_item15_sigterm_while_the_tables_are_written_gives_the_resume_hint(
     assert signal.getsignal(signal.SIGTERM) is before
 
 
-# ------------------------------------------------- item 16: compare on a sweep folder
+# ------------------------------------------------- compare on a sweep folder
 
 
-def test_item16_compare_on_a_sweep_folder_says_it_takes_run_folders(tmp_path, capsys):
+def test_compare_on_a_sweep_folder_says_it_takes_run_folders(tmp_path, capsys):
     from rmpbench.store import Store
 
     sweep = tmp_path / "sweep"
@@ -380,7 +380,7 @@ def test_item16_compare_on_a_sweep_folder_says_it_takes_run_folders(tmp_path, ca
         assert "rmpbench report" not in err  # it cannot make a run's tables of a sweep
 
 
-# ------------------------------------------------ item 21: help that comes from the data
+# ------------------------------------------------ help that comes from the data
 
 
 def _help(capsys, *command: str) -> str:
@@ -389,7 +389,7 @@ def _help(capsys, *command: str) -> str:
     return " ".join(capsys.readouterr().out.split())
 
 
-def test_item21_the_help_states_the_quick_step_and_repeats_of_the_data(data, capsys):
+def test_the_help_states_the_quick_step_and_repeats_of_the_data(data, capsys):
     set_key(data / "run" / "quick.toml", "quick", "tau", "0.05")
     set_key(data / "run" / "default.toml", "run", "repeats", "7")
     set_key(data / "high.toml", "preset", "success_tol", "3e-7")
@@ -402,7 +402,7 @@ def test_item21_the_help_states_the_quick_step_and_repeats_of_the_data(data, cap
     assert "high: ‖x − x*‖∞ ≤ 3e-07" in text
 
 
-def test_item21_the_commands_quick_toml_names_take_quick(capsys):
+def test_the_commands_quick_toml_names_take_quick(capsys):
     text = (REAL / "run" / "quick.toml").read_text()
     named = re.search(r"`--quick` \(rmpbench ([^)]*)\)", text).group(1)
     commands = [c.strip() for c in named.split(",")]
@@ -412,10 +412,10 @@ def test_item21_the_commands_quick_toml_names_take_quick(capsys):
         assert takes == (command in commands), command
 
 
-# ---------------------------------------------------- item 22: export into a run folder
+# ---------------------------------------------------- export into a run folder
 
 
-def test_item22_export_into_a_run_folder_is_refused_and_writes_nothing(tmp_path, capsys):
+def test_export_into_a_run_folder_is_refused_and_writes_nothing(tmp_path, capsys):
     from rmpbench.store import Store
 
     run = tmp_path / "run"
@@ -440,7 +440,7 @@ def test_item22_export_into_a_run_folder_is_refused_and_writes_nothing(tmp_path,
         ("paper_paths", '["four_petals", "nope"]', "one of five_star"),
     ],
 )
-def test_item13_analysis_toml_values_are_checked_when_read(data, key, value, valid):
+def test_analysis_toml_values_are_checked_when_read(data, key, value, valid):
     from rmpbench.analysis import analysis_plan
     from rmpbench.errors import ConfigError
 
@@ -476,7 +476,7 @@ def c_prefix():
 """
 
 
-def test_item18_plugins_named_like_a_selector_are_listed_with_the_reason(tmp_path):
+def test_plugins_named_like_a_selector_are_listed_with_the_reason(tmp_path):
     import os
     import subprocess
     import sys
@@ -508,7 +508,7 @@ def test_item18_plugins_named_like_a_selector_are_listed_with_the_reason(tmp_pat
     assert not any(x.split()[0] in ("all", "a,b", "c:evil") for x in lines if x.strip())
 
 
-def test_item13_a_backend_setting_out_of_range_is_refused_before_any_case(data, tmp_path, capsys):
+def test_a_backend_setting_out_of_range_is_refused_before_any_case(data, tmp_path, capsys):
     path = data / "high.toml"
     text = path.read_text()
     start = text.index("[backends.osqp-compiled]")

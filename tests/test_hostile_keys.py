@@ -84,12 +84,10 @@ def _inputs(scenarios, solvers, *, front: bool = False):
     return cfg, fingerprint_inputs(cfg, cfg.sources())
 
 
-# ----------------------------------------------------------- item 7: keys that collided
+# ----------------------------------------------------------- keys that collided
 
 
-def test_item07_a_solver_named_like_a_point_no_longer_takes_a_front_case_s_key(
-    tmp_path, register_solver
-):
+def test_a_solver_named_like_a_point_no_longer_takes_a_front_case_s_key(tmp_path, register_solver):
     """The issue's reproduction: a plug-in named ``tol=0.01``, scenarios s and s__E47, the
     front on s: (s__E47, tol=0.01) and (s, E47 at tol=0.01) shared xval__s__E47__tol=0.01."""
     name = register_solver(_Plugin("tol=0.01"))
@@ -117,7 +115,7 @@ _PIECES = st.lists(st.sampled_from(["s", "_", "=", "%", "tol", "E47", "0.01", "r
 
 @settings(max_examples=500, deadline=None)
 @given(_NAME)
-def test_item07_a_key_part_gives_its_name_back_and_holds_no_separator(name):
+def test_a_key_part_gives_its_name_back_and_holds_no_separator(name):
     part = key_part(name)
     assert unquote(part) == name  # injective: the name is read back from its part
     assert "__" not in part and "=" not in part
@@ -134,7 +132,7 @@ def test_item07_a_key_part_gives_its_name_back_and_holds_no_separator(name):
 )
 @example(scenarios=["s", "s__E47"], solvers=["E47", "tol=0.01"], presets=["paper"])
 @example(scenarios=["a", "a_"], solvers=["b", "_b"], presets=["paper"])
-def test_item07_no_two_cases_share_a_key_or_a_file_with_any_names(scenarios, solvers, presets):
+def test_no_two_cases_share_a_key_or_a_file_with_any_names(scenarios, solvers, presets):
     """Names with "=", "%" and "_" at their ends (the old rule missed "s_" + "_a" against
     "s" + "__a" too), points with tol and with preset names of the same characters."""
     points = [Point(), Point.of(tol=0.01), *(Point.of(preset=p) for p in presets)]
@@ -160,7 +158,7 @@ def test_item07_no_two_cases_share_a_key_or_a_file_with_any_names(scenarios, sol
     assert len(streams) == len({(c.scenario, c.point.scenario_part()) for c in cases})
 
 
-def test_item07_a_folder_of_the_old_key_format_is_refused_by_resume_naming_it(tmp_path):
+def test_a_folder_of_the_old_key_format_is_refused_by_resume_naming_it(tmp_path):
     """A folder written before the keys changed holds records under the old keys: --resume
     would redo some and never see others. Its settings lack the key format: refused."""
     _, now = _inputs(["four_petals"], ["E47"])
@@ -175,12 +173,10 @@ def test_item07_a_folder_of_the_old_key_format_is_refused_by_resume_naming_it(tm
     assert now["case key format"] == KEY_FORMAT == 2
 
 
-# ------------------------------------------------------ item 8: what the fingerprint missed
+# ------------------------------------------------------ what the fingerprint missed
 
 
-def test_item08_a_c_library_replaced_at_the_same_path_changes_the_fingerprint(
-    tmp_path, register_solver
-):
+def test_a_c_library_replaced_at_the_same_path_changes_the_fingerprint(tmp_path, register_solver):
     lib = tmp_path / "libfp.so"
     lib.write_bytes(b"the first build")
     name = register_solver(CSolver("fp-c", lib, "fp"))  # loaded when first solved: never
@@ -202,7 +198,7 @@ def _distribution(site: Path, dist: str, version: str) -> None:
     (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
 
 
-def test_item08_a_plug_in_s_distribution_version_is_in_the_fingerprint(
+def test_a_plug_in_s_distribution_version_is_in_the_fingerprint(
     tmp_path, register_solver, monkeypatch
 ):
     site = tmp_path / "site"
@@ -218,7 +214,7 @@ def test_item08_a_plug_in_s_distribution_version_is_in_the_fingerprint(
     assert fingerprint(first) != fingerprint(second)
 
 
-def test_item08_a_plug_in_module_without_a_distribution_is_fingerprinted_by_its_file(
+def test_a_plug_in_module_without_a_distribution_is_fingerprinted_by_its_file(
     tmp_path, register_solver, monkeypatch
 ):
     module = tmp_path / "fp_loose_plugin.py"
@@ -235,7 +231,7 @@ def test_item08_a_plug_in_module_without_a_distribution_is_fingerprinted_by_its_
     assert fingerprint(first) != fingerprint(second)
 
 
-def test_item08_both_front_sets_are_in_the_fingerprint():
+def test_both_front_sets_are_in_the_fingerprint():
     """The front's two sets share the name "front": the PLPE tolerances were overwritten by
     the other solvers' presets, so a change of plpe_tol went unseen."""
     cfg, base = _inputs(["four_petals"], ["E47", "daqp"], front=True)
@@ -279,7 +275,7 @@ def test_the_run_and_the_bench_put_each_solver_on_the_front_points_of_the_profil
         assert [r["point"] for r in rows if r["solver"] == solver] == list(labels)
 
 
-# ------------------------------------------------------------- item 9: xval_steps' point
+# ------------------------------------------------------------- xval_steps' point
 
 
 def _hand_built_run(folder: Path, cases: list[Case], qps: int = 3) -> Path:
@@ -297,7 +293,7 @@ def _hand_built_run(folder: Path, cases: list[Case], qps: int = 3) -> Path:
     return folder
 
 
-def test_item09_xval_steps_name_the_point_of_each_row(tmp_path):
+def test_xval_steps_name_the_point_of_each_row(tmp_path):
     tols = (1e-2, 1e-4, 1e-6)
     cases = [Case(Kind.XVAL, "fps", "E47", point=Point.of(tol=t)) for t in tols]
     out = _hand_built_run(tmp_path / "run", cases)
@@ -312,10 +308,10 @@ def test_item09_xval_steps_name_the_point_of_each_row(tmp_path):
     assert xval_steps_table(plain)["point"].tolist() == ["", "", ""]
 
 
-# ------------------------------------------------------ item 10: compare and a lost case
+# ------------------------------------------------------ compare and a lost case
 
 
-def test_item10_compare_reports_a_main_set_case_lost_while_its_front_cases_remain(tmp_path, capsys):
+def test_compare_reports_a_main_set_case_lost_while_its_front_cases_remain(tmp_path, capsys):
     """The issue's reproduction on the committed reference: B loses daqp-compiled's closed
     loops and cross-validation at the run's own settings on the front's scenarios (where it
     keeps its preset=paper and preset=tight rows)."""
@@ -351,10 +347,10 @@ def test_item10_compare_reports_a_main_set_case_lost_while_its_front_cases_remai
     assert f"{len(lost)} regression(s)" in printed
 
 
-# ------------------------------------------------- item 11: sweep --front on two scenarios
+# ------------------------------------------------- sweep --front on two scenarios
 
 
-def test_item11_sweep_front_runs_every_scenario_asked_for(tmp_path):
+def test_sweep_front_runs_every_scenario_asked_for(tmp_path):
     from rmpbench.cli.running import _front_config
 
     a, b = tiny_toml(tmp_path, "a"), tiny_toml(tmp_path, "b")
@@ -369,7 +365,7 @@ def test_item11_sweep_front_runs_every_scenario_asked_for(tmp_path):
         assert where == {"a", "b"}, (solver, point)
 
 
-# --------------------------------------------------- item 12: the README's Python snippets
+# --------------------------------------------------- the README's Python snippets
 
 
 def _readme_snippets() -> list[str]:
@@ -380,7 +376,7 @@ def _readme_snippets() -> list[str]:
     return [textwrap.dedent(s) for s in [*blocks, *inline] if "rmpbench.results" in s]
 
 
-def test_item12_the_readme_s_results_snippets_run_on_the_committed_reference(monkeypatch):
+def test_the_readme_s_results_snippets_run_on_the_committed_reference(monkeypatch):
     assert not (REFERENCE / "cases").exists()  # the committed run: its tables, no records
     snippets = _readme_snippets()
     assert snippets, "the README shows rmpbench.results"
@@ -407,7 +403,7 @@ def test_item12_the_readme_s_results_snippets_run_on_the_committed_reference(mon
         )  # fmt: skip
 
 
-def test_item12_a_folder_with_neither_records_nor_tables_names_what_it_lacks(tmp_path):
+def test_a_folder_with_neither_records_nor_tables_names_what_it_lacks(tmp_path):
     (tmp_path / "empty" / "results").mkdir(parents=True)
     with pytest.raises(ValueError, match=r"no readable case record under .*cases and no table"):
         rmpbench.results.load(tmp_path / "empty")
@@ -417,7 +413,7 @@ def test_item12_a_folder_with_neither_records_nor_tables_names_what_it_lacks(tmp
         rmpbench.results.load(tmp_path / "empty")
 
 
-def test_item07_a_folder_of_the_old_key_format_still_loads_by_its_records_fields(tmp_path):
+def test_a_folder_of_the_old_key_format_still_loads_by_its_records_fields(tmp_path):
     """Tables read a record's scenario, solver and point, never its key: a folder written
     under the old keys (a scenario's "__" as it was) loads as it did."""
     store = Store(tmp_path / "old")
