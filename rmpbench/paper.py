@@ -8,11 +8,12 @@ of Redundant Robot Manipulators": Table II (four-petal compute time, 5 runs), Ta
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
-_TABLES: dict[str, dict[str, list[float]]] = tomllib.loads(
-    Path(__file__).with_name("paper_tables.toml").read_text(encoding="utf-8")
+from rmpbench.data import read_toml
+
+_TABLES: dict[str, dict[str, list[float]]] = read_toml(
+    Path(__file__).with_name("paper_tables.toml")
 )
 
 #: Table II: compute time [s] of 5 runs, four-petal path.
