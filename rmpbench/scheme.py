@@ -30,7 +30,7 @@ def remark1_nu(robot: Robot) -> float:
     return float(np.max((robot.qd_max - robot.qd_min) / (robot.q_max - robot.q_min)))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _cost_terms(scheme, jac, r_d, rdot_d, pos, step):
     """The cost form's H = 𝒥ᵀW𝒥 + damping·I and c −= 𝒥ᵀWṙ, ṙ = ṙ_d + κ(r_d − f(θ))."""
     n = jac.shape[1]
@@ -50,7 +50,7 @@ def _cost_terms(scheme, jac, r_d, rdot_d, pos, step):
             step.H[j, i] = s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def build_step(robot, scheme, theta, r_d, rdot_d, step, pos, work, jac):
     """Fill pos = f(θ) and the QP of the step at θ (equality form: step.H is left as it
     is, I; cost form: H and c of the weighted least-squares task, no equality rows).

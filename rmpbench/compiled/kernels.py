@@ -11,6 +11,13 @@ solver is a parameter of the one loop, nothing is dispatched per step, and every
 cacheable (a NamedTuple class is pickled by name, which a dispatcher passed as an argument
 is not; numba's cache misses on every process for such an argument).
 
+Only the kernel is inlined by numba (``inline="always"``, typed again in each body). The
+helpers below it and beside it (forward kinematics, the Jacobian, the scheme, the PLPE blocks,
+dual-newton's steps) are ``@njit(cache=True, forceinline=True, _nrt=False)``: numba types
+and compiles each once per signature, keeps it in its cache, and LLVM inlines its machine
+code where it is called, so a new state class no longer re-types the whole tree under it.
+They allocate nothing, hence no reference counting (``_nrt=False``).
+
 The kernel contract:
 
 - ``qp`` is a :class:`rmpbench.compiled.bundles.StepQP`; the kernel reads it, never writes it;

@@ -43,7 +43,7 @@ def workspace(n: int, m: int) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     return np.zeros((N_FACTORS, N, N)), tuple(np.zeros(N) for _ in range(N_VECTORS))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _apply_signed(H, J, n, m, u, out, h_identity, sign):
     """out = [H u₁ − sign·Jᵀ u₂; sign·J u₁]: M u for sign = 1, Mᵀ u for sign = −1."""
     for i in range(n):
@@ -63,13 +63,13 @@ def _apply_signed(H, J, n, m, u, out, h_identity, sign):
         out[n + r] = sign * s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def apply_M(H, J, n, m, u, out, h_identity):
     """out = M u = [H u₁ − Jᵀ u₂; J u₁] (eq. (19))."""
     _apply_signed(H, J, n, m, u, out, h_identity, 1.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def apply_MT(H, J, n, m, u, out, h_identity):
     """out = Mᵀ u = [H u₁ + Jᵀ u₂; −J u₁] (H symmetric)."""
     _apply_signed(H, J, n, m, u, out, h_identity, -1.0)
@@ -140,7 +140,7 @@ def factorize(H, J, n, m, F, col, rcond, h_identity, need_minv=True, need_ipm_in
     return FACTOR_OK
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _block_solve(J, n, m, F, ia, ib, ic, r, out, tmp, a_scale):
     """out = [A⁻¹ r₁ + A⁻¹Jᵀ b; b], b = B⁻¹ (r₂ − J A⁻¹ r₁); ``tmp`` is scratch.
 
@@ -170,13 +170,13 @@ def _block_solve(J, n, m, F, ia, ib, ic, r, out, tmp, a_scale):
         out[i] = s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def apply_Minv(J, n, m, F, r, out, tmp, h_identity):
     """out = M⁻¹ r through the Schur complement S = J H⁻¹ Jᵀ (F: the factor workspace)."""
     _block_solve(J, n, m, F, 0, 4, 1, r, out, tmp, 1.0 if h_identity else 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def apply_IpM_inv(J, n, m, F, r, out, tmp, h_identity):
     """out = (I + M)⁻¹ r through the Schur complement K = I + J (I+H)⁻¹ Jᵀ."""
     _block_solve(J, n, m, F, 2, 5, 3, r, out, tmp, 0.5 if h_identity else 0.0)

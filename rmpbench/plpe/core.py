@@ -22,7 +22,7 @@ from rmpbench.status import SINGULAR_CODE as _SINGULAR
 from rmpbench.status import SOLVED_CODE as _SOLVED
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def residual(H, J, c, rdot, lb, ub, omega, U, w, e, h_identity):
     """Write e(U) (eq. (29)) into ``e`` (``w`` is scratch) and return ‖e(U)‖₂²."""
     n = H.shape[0]
@@ -43,7 +43,7 @@ def residual(H, J, c, rdot, lb, ub, omega, U, w, e, h_identity):
     return ee
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def dual_at_box(U, n, m, omega):
     """Whether a multiplier ς reached half the ω box (eq. (18)): Jx = rdot and the bounds
     admit no point, so the "solution" is the box's, not the QP's."""
@@ -114,7 +114,7 @@ def iteration(rule):
     return iterate
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def factor_status(H, J, F, col, rcond, h_identity, need_minv, need_ipm_inv):
     """Factorise for a method (see :func:`rmpbench.plpe.blocks.factorize`); returns
     SOLVED's value when the factors are ready, else FAILED (H not positive definite) or

@@ -48,7 +48,7 @@ def cholesky_inplace(F, idx, k, rcond) -> bool:
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def cholesky_solve(F, idx, k, b, out, offset) -> None:
     """Solve (L Lᵀ) y = b[offset:offset+k] into out[offset:offset+k], L = F[idx] (a factor
     from :func:`cholesky_inplace`); ``out`` may be ``b``."""
@@ -82,7 +82,7 @@ def invert_inplace(F, idx, m, col) -> None:
             F[idx, i, j] = F[idx, m + i, j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def dot(a, b, k) -> float:
     """aᵀb over the first k entries."""
     s = 0.0

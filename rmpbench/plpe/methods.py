@@ -32,7 +32,7 @@ NEEDS_INVERSE: frozenset[str] = frozenset({"E47", "M3", "M6"})
 NEEDS_IPM_INVERSE: frozenset[str] = frozenset({"M4"})
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def rule_94lvi(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(22): Q = I, ρ = ee / eᵀ(I+M)e."""
     N = n + m
@@ -42,14 +42,14 @@ def rule_94lvi(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     return ee / (ee + dot(e, t1, N))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def rule_e47(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(23): Q = M⁻¹, ρ = ee / eᵀ(I+M⁻¹)e."""
     apply_Minv(J, n, m, F, e, d, t1, h_identity)
     return ee / (ee + dot(e, d, n + m))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def direction_i_plus_minv(J, n, m, F, e, d, t1, t2, h_identity):
     """d = (I + M⁻¹) e, the direction of M3 (24) and M6 (27); t1, t2 are scratch (t1 holds
     M⁻¹e on return)."""
@@ -58,7 +58,7 @@ def direction_i_plus_minv(J, n, m, F, e, d, t1, t2, h_identity):
         d[i] = e[i] + t1[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def rule_m3(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(24): Q = I + M⁻¹, ρ = ee / vᵀ(I+M⁻¹)v with v = (I+M⁻¹)e (the literal reading)."""
     N = n + m
@@ -67,14 +67,14 @@ def rule_m3(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     return ee / (dot(d, d, N) + dot(d, t1, N))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def rule_m4(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(25): Q = (I+M)⁻¹, ρ = 1."""
     apply_IpM_inv(J, n, m, F, e, d, t1, h_identity)
     return 1.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def rule_m5(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(26): Q = Mᵀ, ρ = ee / (eᵀMe + ‖Mᵀe‖²)."""
     N = n + m
@@ -83,7 +83,7 @@ def rule_m5(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     return ee / (dot(e, t1, N) + dot(d, d, N))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def rule_m6(H, J, n, m, F, e, ee, d, t1, t2, h_identity):
     """(27): Q = I + M⁻¹, ρ = ee / (eᵀMe + ‖Mᵀe‖²)."""
     N = n + m

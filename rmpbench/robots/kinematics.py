@@ -100,20 +100,20 @@ def make_chain(
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _columns(R):
     """The x, y and z columns (3-tuples) of a row-major 3×3 R."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     return (r00, r10, r20), (r01, r11, r21), (r02, r12, r22)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _matrix(x, y, z):
     """The row-major 3×3 matrix of columns x, y and z."""
     return (x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _turned(a, b, c, s):
     """Columns a, b turned by the angle of cosine c and sine s: c a + s b and −s a + c b."""
     return (
@@ -122,7 +122,7 @@ def _turned(a, b, c, s):
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _turn_z(R, ct, st):
     """R times Rz(θ): its x and y columns turned by θ."""
     x, y, z = _columns(R)
@@ -130,7 +130,7 @@ def _turn_z(R, ct, st):
     return _matrix(x, y, z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _turn_x(R, ca, sa):
     """R times Rx(α) (cos α = ca, sin α = sa): its y and z columns turned by α; for cos α = 0
     an exchange with a sign, y = sa z and z = −sa y (the values of the products with 0 and
@@ -144,7 +144,7 @@ def _turn_x(R, ca, sa):
     return _matrix(x, y, z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _times(R, M, i):
     """R times the fixed rotation M[i] (row-major), each entry Σₖ R[r, k] M[k, c]."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
@@ -164,7 +164,7 @@ def _times(R, M, i):
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _translate(R, p, tx, ty, tz):
     """p + R t, terms whose t entry is 0 left out, in the DH product's order for t = (a, 0,
     d): p + (d z + a x)."""
@@ -189,7 +189,7 @@ def _translate(R, p, tx, ty, tz):
     return (px, py, pz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _origin(rot, trans, general, i, R, p):
     """The running frame (R: nine entries, R[3r + k] = component r of axis k; p: position)
     times the fixed transform Fᵢ: p += R tᵢ, then R Rᵢ (a rotation about x unless
@@ -201,7 +201,7 @@ def _origin(rot, trans, general, i, R, p):
     return _turn_x(R, rot[i, 4], rot[i, 7]), p
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _move(prismatic, qi, R, p, ct, st):
     """The frame moved by a joint: turned by qi about z (cos, sin: ct, st) or slid by qi
     along z."""
@@ -210,7 +210,7 @@ def _move(prismatic, qi, R, p, ct, st):
     return _turn_z(R, ct, st), p
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _cos_sin(prismatic, q, work, count):
     """cos qᵢ and sin qᵢ of the first ``count`` revolute joints into work[i, :2]."""
     for i in range(count):
@@ -219,7 +219,7 @@ def _cos_sin(prismatic, q, work, count):
             work[i, 1] = np.sin(q[i])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _keep_axis(work, i, R, p):
     """Joint i's axis zᵢ (the running frame's z) and origin pᵢ into work[i]."""
     work[i, 0] = R[2]
@@ -230,7 +230,7 @@ def _keep_axis(work, i, R, p):
     work[i, 5] = p[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _tip_position(chain, q, work, general, sliding):
     """The tip's position at q, with every joint's axis and origin in work[:n] (the tip's
     rotation is not needed: past the last joint only t_n is applied, and with
@@ -260,7 +260,7 @@ def _tip_position(chain, q, work, general, sliding):
     return p
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _position_and_columns(prismatic, sliding, axes, p, n, work, pos, jac):
     """The tip position p_e on the task axes, and the Jacobian's columns zᵢ × (p_e − pᵢ)
     (revolute) or zᵢ (prismatic; only looked at when ``sliding``, a constant) from the joint
@@ -291,7 +291,7 @@ def _position_and_columns(prismatic, sliding, axes, p, n, work, pos, jac):
             jac[r, i] = cx if ax == 0 else (cy if ax == 1 else cz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def fk_jacobian(chain, q, pos, jac, work):
     """Tip position and position Jacobian at joint values q (eq. (2)); allocates nothing.
 

@@ -16,20 +16,20 @@ from numba import njit
 UNIT_ROUNDOFF = 1.1102230246251565e-16
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def rounding_floor(n, m):
     """(n + m + 2)·u: a bound on the relative rounding error of F_r's evaluation (each xⱼ
     from a sum of m + 1 terms, then a sum of n + 1 terms)."""
     return (n + m + 2) * UNIT_ROUNDOFF
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _relative(f, size):
     e = abs(f)
     return e / size if size > 0.0 else e
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _evaluate3(state, qp, b):
     """:func:`evaluate` for m = 3, the rows in scalars."""
     J = qp.J
@@ -134,7 +134,7 @@ def _evaluate_rows(state, qp, b):
     return worst
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def evaluate(state, qp, b):
     """From y = Y[b]: A[b] = Jᵀy − c, X[b] = x(y), F[b] = F(y).
 
@@ -187,7 +187,7 @@ def step_residual(state, qp, b, t):
     return worst
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def same_piece(state, qp, b, t):
     """Every variable has the same status (lower, free or upper) at X[b] and at X[t]."""
     lb = qp.lb

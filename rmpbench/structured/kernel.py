@@ -29,7 +29,7 @@ from rmpbench.structured.state import (
 )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def read_diagonal(state, qp):
     """state.h, state.hinv ← the diagonal of qp.H and its reciprocal; False, writing
     nothing, when qp.H has an entry off its diagonal or a diagonal entry that is not > 0."""
@@ -47,7 +47,7 @@ def read_diagonal(state, qp):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def start(state, U):
     """Y[0] ← the multipliers ς of U (warm, where finite) or 0 (cold)."""
     m = state.Y.shape[1]
@@ -57,7 +57,7 @@ def start(state, U):
         state.Y[0, r] = y if np.isfinite(y) else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def kkt_holds(state, qp, b):
     """(x, y) = (X[b], Y[b]) finite, x in the box, and z = Hx + c − Jᵀy = hx − a zero on the
     free variables, ≥ 0 at a lower bound, ≤ 0 at an upper one, to rounding (eqs. (15)-(16)
@@ -87,7 +87,7 @@ def kkt_holds(state, qp, b):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def record(state, status, steps, searches, regularized, residual):
     """state.info and the cumulative state.counts of one solve."""
     state.info[INFO_RESIDUAL] = residual

@@ -30,7 +30,7 @@ LS_UNBOUNDED = 1
 LS_NO_ASCENT = 2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def slope(state, qp, b, t, rdelta, rsize):
     """(φ'(t), the size of its terms) for y = Y[b] (its a = Jᵀy − c in A[b]) along
     state.delta (w = Jᵀδ in state.w, rdelta = rdotᵀδ, rsize = Σ|rdot_r δ_r|): a slope
@@ -50,7 +50,7 @@ def slope(state, qp, b, t, rdelta, rsize):
     return s, size
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _insert(breaks, k, t):
     """Insert t into the sorted breaks[:k] (insertion sort; allocation-free)."""
     j = k
@@ -60,7 +60,7 @@ def _insert(breaks, k, t):
     breaks[j] = t
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _breakpoints(state, qp, b):
     """Sort the positive breakpoints tᵢ = (hᵢ·bound − aᵢ)/wᵢ into state.breaks; their count."""
     lb = qp.lb

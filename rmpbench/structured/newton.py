@@ -28,7 +28,7 @@ from rmpbench.structured.linesearch import LS_NO_ASCENT, LS_UNBOUNDED, certify, 
 from rmpbench.structured.spd import factor, pivoted_solve, solve, solve3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def newton_matrix(state, qp, b, weight):
     """state.M (full) ← J W Jᵀ, W = H⁻¹ on the free variables of X[b] (lbᵢ < xᵢ < ubᵢ),
     ``weight`` × H⁻¹ on the others with lbᵢ < ubᵢ, 0 on fixed ones: J D H⁻¹ Jᵀ for weight
@@ -54,7 +54,7 @@ def newton_matrix(state, qp, b, weight):
             M[q, p] = s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def _direction3(state, qp, b):
     """For m = 3: J D H⁻¹ Jᵀ summed in scalars and Δ = −M⁻¹F by its adjugate; False when
     the matrix is singular to rcond (then the generic path regularizes it)."""
@@ -111,7 +111,7 @@ def _direction_rows(state, qp, b, res):
     return 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def newton_direction(state, qp, b, res):
     """state.delta ← Δ for y = Y[b], the Newton step (J D H⁻¹ Jᵀ) Δ = −F(y); returns 0.
 
@@ -127,7 +127,7 @@ def newton_direction(state, qp, b, res):
     return _direction_rows(state, qp, b, res)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def step_to(state, b, t, tau):
     """Y[t] ← Y[b] + tau·Δ."""
     for r in range(state.Y.shape[1]):
@@ -228,7 +228,7 @@ def _exact_step(state, qp, b, t, res_t):
     return res_t <= state.rounding or step_residual(state, qp, b, t) <= state.rounding
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def iterate(state, qp):
     """Newton from y = Y[0] (the derivation: docs/method.md, "The structured method").
 

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def factor(M, m, rcond):
     """Overwrite the lower triangle of M[:m, :m] with its Cholesky factor (pivots
     inverted); False when a pivot ℓⱼⱼ² falls to or below ``rcond`` × the largest diagonal
@@ -41,7 +41,7 @@ def factor(M, m, rcond):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def solve(M, m, v):
     """v ← (L Lᵀ)⁻¹ v in place, L the factor of :func:`factor` in M."""
     for i in range(m):
@@ -56,7 +56,7 @@ def solve(M, m, v):
         v[i] = s * M[i, i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def solve3(m00, m10, m11, m20, m21, m22, rcond, v):
     """v ← −M⁻¹v for the symmetric 3×3 M (its lower triangle given) by its adjugate, one
     division and no square root; False, v untouched, when det M ≤ rcond × M₀₀M₁₁M₂₂ (for a
@@ -84,7 +84,7 @@ def solve3(m00, m10, m11, m20, m21, m22, rcond, v):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False)
 def pivoted_solve(M, m, perm, tol, v, z):
     """v ← Δ, a basic solution of M Δ = −v, for a symmetric positive semidefinite M (full
     storage, overwritten) by LDLᵀ with complete symmetric pivoting, stopped where the
