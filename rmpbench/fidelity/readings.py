@@ -9,7 +9,7 @@ from numba import njit
 from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.errors import ConfigError
 from rmpbench.plpe.blocks import apply_M
-from rmpbench.plpe.kernel import plpe_state, register_method
+from rmpbench.plpe.kernel import plpe_state, register_methods
 from rmpbench.plpe.linalg import dot
 from rmpbench.plpe.methods import direction_i_plus_minv, rule_m3
 from rmpbench.plpe.solver import PLPE_SPEC, describe
@@ -54,8 +54,7 @@ M3_DENOMINATORS = {
     "M3-2norm": "vᵀv",
 }
 
-for _name, _rule in M3_READINGS.items():
-    register_method(_name, _rule, module=__name__, need_minv=True)
+register_methods("m3_readings", M3_READINGS, module=__name__, need_minv=frozenset(M3_READINGS))
 
 
 def reading_solver(name: str) -> CompiledSolver:

@@ -1,14 +1,18 @@
 """The six PLPE methods as compiled-tier kernels (see :mod:`rmpbench.compiled.kernels`).
 
-Each method has its own state class, a subclass of :class:`PLPEState`, and its own kernel
-made from the one iteration core with its rule (the table
-:data:`rmpbench.plpe.methods.RULES`): each method is compiled on its own, with its rule
-inlined, and nothing is decided per iteration.
+The six methods share two state classes, ``PLPEState_paper`` (H = I, the RMP scheme) and
+``PLPEState_paper_H`` (any H), and one kernel. The kernel factorises what the state's
+method needs, then runs that method's own loop: the one iteration core with the method's
+rule inlined (the table :data:`rmpbench.plpe.methods.RULES`), one loop per method in the
+machine code. The method is chosen once per solve, by the state's ``method`` code, and
+nothing is decided per iteration. Sharing the class is what lets numba compile the closed
+loop and the stream pass once for all six methods instead of once per method.
 """
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -26,17 +30,23 @@ class PLPEState(NamedTuple):
     """Settings and workspace of one PLPE method for problems of one size.
 
     Attributes:
+        method: the method's code in its set of methods (its index in the set's rules).
+        need_minv, need_ipm_inv: whether the method's rule applies M⁻¹ (the factors of
+            S = J H⁻¹ Jᵀ) and (I+M)⁻¹ (those of K = I + J (I+H)⁻¹ Jᵀ).
         tol: stop at ‖e(U)‖₂ ≤ tol (Algorithm 1); max_iter: iteration cap.
         omega: ω, the finite stand-in for +∞ on the dual box (eq. (18)).
         rcond: pivot ratio under which S = J H⁻¹ Jᵀ counts as singular.
-        h_identity: H = I (the RMP scheme; then the class is PLPEState_<method>, whose
-            kernel skips every product with H), else any H (PLPEState_<method>_H).
+        h_identity: H = I (the RMP scheme; then the class is PLPEState_<set>, whose
+            kernel skips every product with H), else any H (PLPEState_<set>_H).
         warm: start from U as given (else from U = 0 at every solve).
         F: factor workspace (6, n+m, n+m); V: five vectors (n+m,).
-        trace: receives ‖e(U_k)‖₂ per iteration up to its length (empty: off).
+        trace: receives ‖e(U)‖₂ per iteration up to its length (empty: off).
         info: info[0] = ‖e(U)‖₂ at exit.
     """
 
+    method: int
+    need_minv: bool
+    need_ipm_inv: bool
     tol: float
     max_iter: int
     omega: float
@@ -49,14 +59,37 @@ class PLPEState(NamedTuple):
     info: np.ndarray
 
 
-def plpe_kernel(rule, need_minv: bool, need_ipm_inv: bool, h_identity: bool):
-    """The kernel of the method with (Q, ρ) rule ``rule``: factorise (M⁻¹'s factors with
-    ``need_minv``, (I+M)⁻¹'s with ``need_ipm_inv``), then iterate from U (eqs. (21)-(27)).
+def _dispatch(iterates: tuple[Callable, ...]) -> Callable:
+    """``run(code, state, qp, U, h_identity)``: the loop ``iterates[code]`` (each inlined;
+    a chain of branches taken once per solve)."""
+    first = iterates[0]
+    if len(iterates) == 1:
 
-    The rule, the factors and ``h_identity`` (H = I, the RMP scheme, with H folded away)
-    are compile-time constants of the kernel.
+        @njit(inline="always")
+        def last(code, state, qp, U, h_identity):
+            return first(state, qp, U, h_identity)
+
+        return last
+    rest = _dispatch(iterates[1:])
+
+    @njit(inline="always")
+    def run(code, state, qp, U, h_identity):
+        if code == 0:
+            return first(state, qp, U, h_identity)
+        return rest(code - 1, state, qp, U, h_identity)
+
+    return run
+
+
+def plpe_kernel(rules: tuple[Callable, ...], h_identity: bool) -> Callable:
+    """The kernel of a set of methods with (Q, ρ) rules ``rules``: factorise what the
+    state's method needs (M⁻¹'s factors, (I+M)⁻¹'s), then iterate from U with the rule
+    ``rules[state.method]`` (eqs. (21)-(27)).
+
+    ``h_identity`` (H = I, the RMP scheme, with H folded away) is a compile-time constant
+    of the kernel, and each rule has its own loop.
     """
-    iterate = iteration(rule)
+    run = _dispatch(tuple(iteration(rule) for rule in rules))
 
     @njit(inline="always")
     def kernel(state, qp, U):
@@ -65,46 +98,71 @@ def plpe_kernel(rule, need_minv: bool, need_ipm_inv: bool, h_identity: bool):
         if not state.warm:
             U[:] = 0.0
         status = factor_status(
-            qp.H, qp.J, state.F, state.V[0], state.rcond, h_identity, need_minv, need_ipm_inv
+            qp.H,
+            qp.J,
+            state.F,
+            state.V[0],
+            state.rcond,
+            h_identity,
+            state.need_minv,
+            state.need_ipm_inv,
         )
         if status != _SOLVED:
             state.info[INFO_RESIDUAL] = np.inf
             return status, 0
-        status, iterations, res = iterate(state, qp, U, h_identity)
+        status, iterations, res = run(state.method, state, qp, U, h_identity)
         state.info[INFO_RESIDUAL] = res
         return status, iterations
 
     return kernel
 
 
-#: (method name, H = I) → its state class.
-STATE_CLASSES: dict[tuple[str, bool], type] = {}
+class MethodClass(NamedTuple):
+    """Where a PLPE method's states come from: the class, the method's code in it, and
+    which factors its rule needs (M⁻¹'s, (I+M)⁻¹'s)."""
+
+    state_class: type
+    code: int
+    need_minv: bool
+    need_ipm_inv: bool
 
 
-def register_method(
-    name: str, rule, *, module: str, need_minv: bool, need_ipm_inv: bool = False
+#: (method name, H = I) → its state class and code.
+STATE_CLASSES: dict[tuple[str, bool], MethodClass] = {}
+
+
+def register_methods(
+    set_name: str,
+    rules: dict[str, Callable],
+    *,
+    module: str,
+    need_minv: frozenset[str],
+    need_ipm_inv: frozenset[str] = frozenset(),
 ) -> None:
-    """Make ``name`` a PLPE method with (Q, ρ) rule ``rule``: two state classes of its own,
-    ``PLPEState_<name>`` (H = I, the RMP scheme) and ``PLPEState_<name>_H`` (any H), in the
-    module named ``module`` (where pickle, and so numba's cache, finds them), each with the
-    kernel :func:`plpe_kernel` makes for it. Each is compiled only where it is used."""
+    """Make each of ``rules`` (name → (Q, ρ) rule) a PLPE method. The set shares two state
+    classes, ``PLPEState_<set_name>`` (H = I, the RMP scheme) and
+    ``PLPEState_<set_name>_H`` (any H), in the module named ``module`` (where pickle, and
+    so numba's cache, finds them), each with the kernel :func:`plpe_kernel` makes for the
+    set. Each is compiled only where it is used, once for the whole set.
+    ``need_minv``, ``need_ipm_inv``: the names whose rule applies M⁻¹, (I+M)⁻¹."""
     for h_identity, suffix in ((True, ""), (False, "_H")):
-        cls = type(f"PLPEState_{name}{suffix}", (PLPEState,), {"__slots__": ()})
+        cls = type(f"PLPEState_{set_name}{suffix}", (PLPEState,), {"__slots__": ()})
         cls.__module__ = module
-        cls.__doc__ = f"The state of PLPE method {name} ({'H = I' if h_identity else 'any H'})."
+        cls.__doc__ = (
+            f"The state of the PLPE methods {', '.join(rules)} "
+            f"({'H = I' if h_identity else 'any H'})."
+        )
         setattr(sys.modules[module], cls.__name__, cls)
-        register_kernel(cls, plpe_kernel(rule, need_minv, need_ipm_inv, h_identity))
-        STATE_CLASSES[name, h_identity] = cls
+        register_kernel(cls, plpe_kernel(tuple(rules.values()), h_identity))
+        for code, name in enumerate(rules):
+            STATE_CLASSES[name, h_identity] = MethodClass(
+                cls, code, name in need_minv, name in need_ipm_inv
+            )
 
 
-for _name, _rule in RULES.items():
-    register_method(
-        _name,
-        _rule,
-        module=__name__,
-        need_minv=_name in NEEDS_INVERSE,
-        need_ipm_inv=_name in NEEDS_IPM_INVERSE,
-    )
+register_methods(
+    "paper", RULES, module=__name__, need_minv=NEEDS_INVERSE, need_ipm_inv=NEEDS_IPM_INVERSE
+)
 
 
 def plpe_state(
@@ -119,7 +177,11 @@ def plpe_state(
 ) -> PLPEState:
     """A state for ``method`` on n variables and m equality rows under ``settings``."""
     F, V = workspace(n, m)
-    return STATE_CLASSES[method, bool(h_identity)](
+    where = STATE_CLASSES[method, bool(h_identity)]
+    return where.state_class(
+        method=where.code,
+        need_minv=where.need_minv,
+        need_ipm_inv=where.need_ipm_inv,
         tol=float(settings["tol"]),
         max_iter=int(settings["max_iter"]),
         omega=float(settings["omega"]),
