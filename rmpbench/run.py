@@ -213,10 +213,17 @@ def _plan(config: RunConfig, sources: dict[str, ScenarioSource]):
             solvers = dict.fromkeys(
                 c.solver for c in todo if c.timed and c.solver and has_kernel(c.solver)
             )
+            leaders: dict[str, str] = {}  # compile group -> its first warm-up's key
             for solver in solvers:
                 args = (first, solver, config.preset)
                 warm[solver] = f"warmup__{solver}"
-                tasks.append(Task(warm[solver], jit_warm_up, args, False, time_limit=limit))
+                # a solver that shares its compiled code waits for the group's first
+                # warm-up, then loads that code from numba's cache, not compiling it twice
+                group = getattr(get_solver(solver), "compile_group", solver)
+                lead = leaders.setdefault(group, warm[solver])
+                wait = () if lead == warm[solver] else (lead,)
+                task = Task(warm[solver], jit_warm_up, args, False, wait, time_limit=limit)
+                tasks.append(task)
         # no timed case beside a compile: numba compiling on the other core slowed a compiled
         # loop up to 1.9x (docs/cluster.md); the warm-ups take both cores meanwhile
         after = tuple(warm.values())

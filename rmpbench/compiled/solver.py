@@ -50,6 +50,8 @@ class CompiledSolver:
             gives it arrays of its own, never ones another solver or the caller reads
             afterwards (:func:`rmpbench.stream.private_arrays`; :meth:`solve` copies the
             caller's QP). False for the package's own kernels, which never write their QP.
+        compile_group: solvers of one group share their state classes, and so everything
+            numba compiles for them (the six PLPE methods); by default, the solver's name.
     """
 
     has_kernel = True
@@ -66,8 +68,10 @@ class CompiledSolver:
         spec: dict[str, SettingSpec],
         make_state: StateFactory,
         describe: Callable[[Status, int, np.ndarray], str] | None = None,
+        compile_group: str | None = None,
     ) -> None:
         self.name = name
+        self.compile_group = compile_group or name
         self.family = family
         self.spec = spec
         self.make_state = make_state

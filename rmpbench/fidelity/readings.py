@@ -9,7 +9,7 @@ from numba import njit
 from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.errors import ConfigError
 from rmpbench.plpe.blocks import apply_M
-from rmpbench.plpe.kernel import plpe_state, register_methods
+from rmpbench.plpe.kernel import STATE_CLASSES, plpe_state, register_methods
 from rmpbench.plpe.linalg import dot
 from rmpbench.plpe.methods import direction_i_plus_minv, rule_m3
 from rmpbench.plpe.solver import PLPE_SPEC, describe
@@ -67,4 +67,5 @@ def reading_solver(name: str) -> CompiledSolver:
             name, n, m, settings, h_identity=H is None, trace=settings.get("trace"), warm=warm
         )
 
-    return CompiledSolver(name, Family.PLPE, PLPE_SPEC, make_state, describe)
+    group = STATE_CLASSES[name, True].state_class.__name__
+    return CompiledSolver(name, Family.PLPE, PLPE_SPEC, make_state, describe, group)

@@ -6,7 +6,7 @@ import numpy as np
 
 from rmpbench.compiled.kernels import INFO_RESIDUAL
 from rmpbench.compiled.solver import CompiledSolver
-from rmpbench.plpe.kernel import plpe_state
+from rmpbench.plpe.kernel import STATE_CLASSES, plpe_state
 from rmpbench.settings import POSITIVE, SettingSpec
 from rmpbench.status import Status
 from rmpbench.words import Family
@@ -48,4 +48,5 @@ def plpe_solver(method: str) -> CompiledSolver:
             warm=warm,
         )
 
-    return CompiledSolver(method, Family.PLPE, PLPE_SPEC, make_state, describe)
+    group = STATE_CLASSES[method, True].state_class.__name__
+    return CompiledSolver(method, Family.PLPE, PLPE_SPEC, make_state, describe, group)
