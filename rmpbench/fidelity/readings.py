@@ -1,6 +1,7 @@
-"""M3's readings of eq. (24) compiled as PLPE methods, for the analysis only: each is
-registered as a kernel (state classes in this module) when it is imported, not in the solver
-registry and not in the default run; :func:`reading_solver` gives its CompiledSolver."""
+"""M3's readings of eq. (24) compiled as PLPE methods, for the analysis only: registered as
+one set (its two state classes, one per form, in this module) when it is imported, not in
+the solver registry and not in the default run; :func:`reading_solver` gives a reading's
+CompiledSolver."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from numba import njit
 from rmpbench.compiled.solver import CompiledSolver
 from rmpbench.errors import ConfigError
 from rmpbench.plpe.blocks import apply_M
-from rmpbench.plpe.kernel import STATE_CLASSES, plpe_state, register_methods
+from rmpbench.plpe.kernel import method_group, plpe_state, register_methods
 from rmpbench.plpe.linalg import dot
 from rmpbench.plpe.methods import direction_i_plus_minv, rule_m3
 from rmpbench.plpe.solver import PLPE_SPEC, describe
@@ -67,5 +68,4 @@ def reading_solver(name: str) -> CompiledSolver:
             name, n, m, settings, h_identity=H is None, trace=settings.get("trace"), warm=warm
         )
 
-    group = STATE_CLASSES[name, True].state_class.__name__
-    return CompiledSolver(name, Family.PLPE, PLPE_SPEC, make_state, describe, group)
+    return CompiledSolver(name, Family.PLPE, PLPE_SPEC, make_state, describe, method_group(name))

@@ -160,6 +160,12 @@ def register_methods(
             )
 
 
+def method_group(method: str) -> str:
+    """The name of the state class ``method`` shares with its set: its compile group
+    (:attr:`rmpbench.compiled.solver.CompiledSolver.compile_group`)."""
+    return STATE_CLASSES[method, True].state_class.__name__
+
+
 register_methods(
     "paper", RULES, module=__name__, need_minv=NEEDS_INVERSE, need_ipm_inv=NEEDS_IPM_INVERSE
 )

@@ -6,7 +6,7 @@ import numpy as np
 
 from rmpbench.compiled.kernels import INFO_RESIDUAL
 from rmpbench.compiled.solver import CompiledSolver
-from rmpbench.plpe.kernel import STATE_CLASSES, plpe_state
+from rmpbench.plpe.kernel import method_group, plpe_state
 from rmpbench.settings import POSITIVE, SettingSpec
 from rmpbench.status import Status
 from rmpbench.words import Family
@@ -48,5 +48,6 @@ def plpe_solver(method: str) -> CompiledSolver:
             warm=warm,
         )
 
-    group = STATE_CLASSES[method, True].state_class.__name__
-    return CompiledSolver(method, Family.PLPE, PLPE_SPEC, make_state, describe, group)
+    return CompiledSolver(
+        method, Family.PLPE, PLPE_SPEC, make_state, describe, method_group(method)
+    )
