@@ -40,7 +40,7 @@ class PLPEState(NamedTuple):
             kernel skips every product with H), else any H (PLPEState_<set>_H).
         warm: start from U as given (else from U = 0 at every solve).
         F: factor workspace (6, n+m, n+m); V: five vectors (n+m,).
-        trace: receives ‖e(U)‖₂ per iteration up to its length (empty: off).
+        trace: receives ‖e(U_k)‖₂ per iteration up to its length (empty: off).
         info: info[0] = ‖e(U)‖₂ at exit.
     """
 
