@@ -4,19 +4,26 @@ A compiled solver is a *state* class (a ``typing.NamedTuple`` holding its settin
 workspace) and a *kernel*, an ``@njit(inline="always")`` function ``kernel(state, qp, U) ->
 (status, iterations)`` registered for that class with :func:`register_kernel`.
 
-Code that solves (the closed loop, the stream passes) is written once as a *body factory*,
-``factory(kernel) -> body(state, *args)``, and turned by :func:`with_kernel` into a function
-that numba compiles once per state class with that class's kernel inlined in the body: the
-solver is a parameter of the one loop, nothing is dispatched per step, and everything stays
-cacheable (a NamedTuple class is pickled by name, which a dispatcher passed as an argument
-is not; numba's cache misses on every process for such an argument).
+Code that solves (the closed loop, the stream passes) is written once and calls
+:func:`solve` ``(state, qp, U)``; numba compiles that code once per state class, and
+:func:`solve` resolves the class's kernel when it does: the solver is a parameter of the one
+loop, nothing is dispatched per step, and everything stays cacheable (a NamedTuple class is
+pickled by name, which a dispatcher passed as an argument is not; numba's cache misses on
+every process for such an argument).
 
-Only the kernel is inlined by numba (``inline="always"``, typed again in each body). The
-helpers below it and beside it (forward kinematics, the Jacobian, the scheme, the PLPE blocks,
-dual-newton's steps) are ``@njit(cache=True, forceinline=True, _nrt=False)``: numba types
-and compiles each once per signature, keeps it in its cache, and LLVM inlines its machine
-code where it is called, so a new state class no longer re-types the whole tree under it.
-They allocate nothing, hence no reference counting (``_nrt=False``).
+How much is compiled where (numba links every function a compiled function calls into its
+own LLVM module and optimises and generates machine code for the whole module again, so
+each level of calls between the loop and the kernel costs one more pass over all of it):
+
+- the kernel is compiled once per state class (and shared by the closed loop and the stream
+  pass), its own ``inline="always"`` calls inlined by numba;
+- LLVM inlines that machine code into the loop (``forceinline``), which is the one cached
+  function above it: one level;
+- the helpers below and beside the kernel (forward kinematics, the Jacobian, the scheme, the
+  PLPE blocks, dual-newton's steps) are ``@njit(cache=True, forceinline=True, _nrt=False)``:
+  numba types and compiles each once per signature, keeps it in its cache, and LLVM inlines
+  its machine code where it is called. They allocate nothing, hence no reference counting
+  (``_nrt=False``).
 
 The kernel contract:
 
@@ -112,40 +119,35 @@ def kernel_of(state_class: type) -> Callable:
     return _KERNELS[state_class]
 
 
-def with_kernel(factory: Callable[[Callable], Callable]) -> Callable:
-    """``f(state, *args)`` running ``factory(kernel_of(type(state)))(state, *args)``.
+def solve(state, qp, U):
+    """Solve ``qp`` into ``U`` with the kernel of ``state``'s class: (status, iterations).
 
     In compiled code the kernel is resolved from the state's NamedTuple class when the
-    caller is compiled, and the body is compiled for it (the kernel inlined); from Python
-    (or with NUMBA_DISABLE_JIT=1) the body runs as plain Python.
+    caller is compiled. numba compiles it once per state class and caller flags (the
+    kernel's IR inlined), and LLVM inlines that machine code into the caller
+    (``forceinline``); from Python, or with NUMBA_DISABLE_JIT=1, this calls the kernel.
 
-    The body is compiled without numba's reference counting (``_nrt=False``): it
-    allocates nothing (its scratch comes in as arguments), and the increments and
-    decrements numba otherwise does on every array an inlined call passes on cost some 40
-    ns per PLPE iteration (measured with only this flag changed: E47 68 ns per iteration
-    without them, 107-111 with; M6 131-133 and 161-162).
+    The kernel is compiled without numba's reference counting (``_nrt=False``), and so are
+    the loops that call it: they allocate nothing (their scratch comes in as arguments),
+    and the increments and decrements numba otherwise does on every array an inlined call
+    passes on cost some 40 ns per PLPE iteration (measured with only this flag changed:
+    E47 68 ns per iteration without them, 107-111 with; M6 131-133 and 161-162).
     """
+    return kernel_of(type(state))(state, qp, U)
 
-    def run(state, *args):
-        return factory(kernel_of(type(state)))(state, *args)
 
-    @overload(run)
-    def _run_compiled(state, *args):
-        if not isinstance(state, types.BaseNamedTuple):
-            return None
-        kernel = _KERNELS.get(state.instance_class)
-        if kernel is None:
-            return None
-        body = njit(_nrt=False)(factory(kernel))
+@overload(solve, jit_options={"forceinline": True, "_nrt": False})
+def _solve_compiled(state, qp, U):
+    if not isinstance(state, types.BaseNamedTuple):
+        return None
+    kernel = _KERNELS.get(state.instance_class)
+    if kernel is None:
+        return None
 
-        def impl(state, *args):
-            return body(state, *args)
+    def impl(state, qp, U):
+        return kernel(state, qp, U)
 
-        return impl
-
-    run.__name__ = factory.__name__
-    run.__doc__ = factory.__doc__
-    return run
+    return impl
 
 
 class NullState(NamedTuple):

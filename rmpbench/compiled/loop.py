@@ -1,9 +1,11 @@
 """The one compiled closed loop and the compiled passes over a stream of QPs.
 
-Each is written once as a body over the solver's kernel (see
-:func:`rmpbench.compiled.kernels.with_kernel`): one source serves the six PLPE methods and
-the compiled-tier adapters of off-the-shelf solvers alike, and numba compiles (and caches)
-one specialisation per state class, the kernel inlined.
+Each is written once and calls the solver's kernel through
+:func:`rmpbench.compiled.kernels.solve`: one source serves the six PLPE methods and the
+compiled-tier adapters of off-the-shelf solvers alike, and numba compiles (and caches) one
+specialisation per state class, with the kernel's machine code inlined. Both are compiled
+with the same flags (``nogil``, ``_nrt=False``), so that one compiled kernel per state class
+serves both.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from numba import get_num_threads, njit
 
 from rmpbench.compiled.bundles import StepQP
 from rmpbench.compiled.ffi import now_ns
-from rmpbench.compiled.kernels import INFO_SOLVE_TIME, with_kernel
+from rmpbench.compiled.kernels import INFO_SOLVE_TIME, solve
 from rmpbench.scheme import build_step
 from rmpbench.status import (
     SOLVED_CODE as _SOLVED,
@@ -36,86 +38,7 @@ def past_deadline(k: int, budget_clock: int, deadline: int, timespec: np.ndarray
     return now_ns(budget_clock, timespec) >= deadline
 
 
-def _closed_loop(kernel):
-    def body(state, robot, scheme, r_d, rdot_d, out, work, clock, budget_clock, budget_ns):
-        deadline = 0 if budget_ns <= 0 else now_ns(budget_clock, work.timespec) + budget_ns
-        n = robot.q0.shape[0]
-        m = r_d.shape[1]  # the task's axes
-        m_eq = work.qp.J.shape[0]  # the QP's equality rows: m, or 0 in the cost form
-        N = r_d.shape[0] - 1
-        qp = work.qp
-        th = work.theta
-        U = work.U
-        U_good = work.U_good
-        for i in range(n + m_eq):
-            U[i] = 0.0
-            U_good[i] = 0.0
-        for i in range(n):
-            out.theta[0, i] = robot.q0[i]
-        for k in range(N + 1):
-            for i in range(n):
-                th[i] = out.theta[k, i]
-            for r in range(m):
-                work.r[r] = r_d[k, r]
-                work.rdot[r] = rdot_d[k, r]
-            build_step(robot, scheme, th, work.r, work.rdot, qp, work.pos, work.fk, work.jac)
-            for r in range(m):
-                out.r_actual[k, r] = work.pos[r]
-            if k == N or past_deadline(k, budget_clock, deadline, work.timespec):
-                return k
-            t0 = now_ns(clock, work.timespec) if clock != 0 else 0
-            status, iterations = kernel(state, qp, U)
-            if clock != 0:
-                out.step_ns[k] = now_ns(clock, work.timespec) - t0
-            out.status[k] = status
-            out.iterations[k] = iterations
-            solved = status == _SOLVED
-            for i in range(n + m_eq):
-                if solved:
-                    U_good[i] = U[i]
-                else:
-                    U[i] = U_good[i]
-            for i in range(n):
-                out.theta_dot[k, i] = U[i] if solved else 0.0
-                out.theta[k + 1, i] = th[i] + scheme.tau * out.theta_dot[k, i]
-        return N
-
-    return body
-
-
-def _solve_sequence(kernel):
-    def body(state, qps, records, warm, clock, Uk, ts, budget_clock, budget_ns):
-        H, c, J, rdot, lb, ub = qps
-        U, status, iterations, step_ns, internal = records
-        deadline = 0 if budget_ns <= 0 else now_ns(budget_clock, ts) + budget_ns
-        K, n = c.shape
-        m = rdot.shape[1]
-        for k in range(K):
-            if past_deadline(k, budget_clock, deadline, ts):
-                return k
-            if k == 0 or not (warm and status[k - 1] == _SOLVED):
-                for i in range(n + m):
-                    Uk[i] = U[k, i]
-            qp = StepQP(H[k], c[k], J[k], rdot[k], lb[k], ub[k])
-            t0 = now_ns(clock, ts) if clock != 0 else 0
-            st, it = kernel(state, qp, Uk)
-            if clock != 0:
-                step_ns[k] = now_ns(clock, ts) - t0
-            status[k] = st
-            iterations[k] = it
-            internal[k] = state.info[INFO_SOLVE_TIME]
-            for i in range(n + m):
-                U[k, i] = Uk[i]
-        return K
-
-    return body
-
-
-_closed_loop_for = with_kernel(_closed_loop)
-_solve_sequence_for = with_kernel(_solve_sequence)
-
-
-@njit(cache=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def _closed_loop_cached(
     robot, scheme, state, r_d, rdot_d, out, work, clock, budget_clock, budget_ns
 ):
@@ -140,13 +63,51 @@ def _closed_loop_cached(
     Returns:
         The steps run: N, or the k it stopped before (records past k are left as given).
     """
-    return _closed_loop_for(
-        state, robot, scheme, r_d, rdot_d, out, work, clock, budget_clock, budget_ns
-    )
+    deadline = 0 if budget_ns <= 0 else now_ns(budget_clock, work.timespec) + budget_ns
+    n = robot.q0.shape[0]
+    m = r_d.shape[1]  # the task's axes
+    m_eq = work.qp.J.shape[0]  # the QP's equality rows: m, or 0 in the cost form
+    N = r_d.shape[0] - 1
+    qp = work.qp
+    th = work.theta
+    U = work.U
+    U_good = work.U_good
+    for i in range(n + m_eq):
+        U[i] = 0.0
+        U_good[i] = 0.0
+    for i in range(n):
+        out.theta[0, i] = robot.q0[i]
+    for k in range(N + 1):
+        for i in range(n):
+            th[i] = out.theta[k, i]
+        for r in range(m):
+            work.r[r] = r_d[k, r]
+            work.rdot[r] = rdot_d[k, r]
+        build_step(robot, scheme, th, work.r, work.rdot, qp, work.pos, work.fk, work.jac)
+        for r in range(m):
+            out.r_actual[k, r] = work.pos[r]
+        if k == N or past_deadline(k, budget_clock, deadline, work.timespec):
+            return k
+        t0 = now_ns(clock, work.timespec) if clock != 0 else 0
+        status, iterations = solve(state, qp, U)
+        if clock != 0:
+            out.step_ns[k] = now_ns(clock, work.timespec) - t0
+        out.status[k] = status
+        out.iterations[k] = iterations
+        solved = status == _SOLVED
+        for i in range(n + m_eq):
+            if solved:
+                U_good[i] = U[i]
+            else:
+                U[i] = U_good[i]
+        for i in range(n):
+            out.theta_dot[k, i] = U[i] if solved else 0.0
+            out.theta[k + 1, i] = th[i] + scheme.tau * out.theta_dot[k, i]
+    return N
 
 
-@njit(cache=True, nogil=True)
-def _solve_sequence_cached(state, qps, records, warm, clock, budget_clock, budget_ns):
+@njit(cache=True, nogil=True, _nrt=False)
+def _solve_sequence_cached(state, qps, records, warm, clock, Uk, ts, budget_clock, budget_ns):
     """Solve the stacked QPs k = 0..K−1 in order: ``qps`` holds StepQP's six fields, each
     stacked (K, …); ``records`` (U, status, iterations, step_ns, internal) receives them.
 
@@ -157,10 +118,28 @@ def _solve_sequence_cached(state, qps, records, warm, clock, budget_clock, budge
     ``budget_clock``, ``budget_ns``: as in :func:`_closed_loop_cached`; returns the problems
     solved (K, or the k it stopped before).
     """
-    # the scratch is allocated here: the body runs without reference counting
-    Uk = np.zeros(qps[1].shape[1] + qps[3].shape[1])
-    ts = np.zeros(2, dtype=np.int64)
-    return _solve_sequence_for(state, qps, records, warm, clock, Uk, ts, budget_clock, budget_ns)
+    H, c, J, rdot, lb, ub = qps
+    U, status, iterations, step_ns, internal = records
+    deadline = 0 if budget_ns <= 0 else now_ns(budget_clock, ts) + budget_ns
+    K, n = c.shape
+    m = rdot.shape[1]
+    for k in range(K):
+        if past_deadline(k, budget_clock, deadline, ts):
+            return k
+        if k == 0 or not (warm and status[k - 1] == _SOLVED):
+            for i in range(n + m):
+                Uk[i] = U[k, i]
+        qp = StepQP(H[k], c[k], J[k], rdot[k], lb[k], ub[k])
+        t0 = now_ns(clock, ts) if clock != 0 else 0
+        st, it = solve(state, qp, Uk)
+        if clock != 0:
+            step_ns[k] = now_ns(clock, ts) - t0
+        status[k] = st
+        iterations[k] = it
+        internal[k] = state.info[INFO_SOLVE_TIME]
+        for i in range(n + m):
+            U[k, i] = Uk[i]
+    return K
 
 
 #: Uncached twins of the cached entries, compiled on first use, for state classes from
@@ -176,7 +155,7 @@ def _entry(cached, state):
         return cached
     twin = _UNCACHED.get(cached)
     if twin is None:
-        twin = _UNCACHED[cached] = njit(cache=False, nogil=True)(cached.py_func)
+        twin = _UNCACHED[cached] = njit(cache=False, nogil=True, _nrt=False)(cached.py_func)
     return twin
 
 
@@ -213,7 +192,10 @@ def solve_sequence(
     run = _entry(_solve_sequence_cached, state)
     qps = (H, c, J, rdot, lb, ub)
     records = (U, status, iterations, step_ns, internal)
-    return int(run(state, qps, records, warm, clock, budget_clock, budget_ns))
+    # scratch for the pass, which runs without reference counting (allocates nothing)
+    Uk = np.zeros(c.shape[1] + rdot.shape[1])
+    ts = np.zeros(2, dtype=np.int64)
+    return int(run(state, qps, records, warm, clock, Uk, ts, budget_clock, budget_ns))
 
 
 def solve_parallel(states, H, c, J, rdot, lb, ub, U, status, iterations) -> None:
