@@ -115,6 +115,7 @@ def _solve_sequence_cached(state, qps, records, warm, clock, Uk, ts, budget_cloc
     (and always without ``warm``) from U[k] as given. U[k] receives answer k; status,
     iterations, the solver's own solve time [s] (internal, NaN where it has none) and,
     with a clock address, the kernel's time [ns] (step_ns) are written per problem.
+    ``Uk`` (n+m,) and ``ts`` (2, int64) are scratch (the pass allocates nothing).
     ``budget_clock``, ``budget_ns``: as in :func:`_closed_loop_cached`; returns the problems
     solved (K, or the k it stopped before).
     """
