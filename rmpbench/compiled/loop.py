@@ -44,24 +44,18 @@ def _closed_loop_cached(
 ):
     """Track r_d in closed loop: per step FK, Jacobian, the QP (eqs. (9)-(13), or the cost
     form of :mod:`rmpbench.task`), the solve and the Euler step θ_{k+1} = θ_k + τθ̇_k, all
-    compiled, with no Python per step.
+    compiled, with no Python per step. Each step warm-starts from the previous step's answer
+    U; a step that is not solved holds still (θ̇ = 0), the next starts from the last solved U.
 
-    Each step warm-starts from the previous step's answer U. A step that is not solved
-    holds still (θ̇ = 0) and the next one starts again from the last solved U.
-
-    Args:
-        robot: RobotBundle; scheme: SchemeBundle; state: a registered solver state.
-        r_d, rdot_d: r_d(t_k) [m] and ṙ_d(t_k) [m/s], (N+1, m).
-        out: LoopOutput of N steps, written; work: LoopWork (scratch).
-        clock: address of clock_gettime to time each solve into out.step_ns, or 0 (untimed).
-        budget_clock, budget_ns: stop before the first step k (a multiple of BUDGET_EVERY)
-            that starts ``budget_ns`` [ns] or more after the loop began (CLOCK_MONOTONIC
-            through clock_gettime at address ``budget_clock``); 0: run every step. The
-            clock is read every BUDGET_EVERY steps only, so an untimed loop stays untimed
-            per step.
-
-    Returns:
-        The steps run: N, or the k it stopped before (records past k are left as given).
+    ``robot``: RobotBundle; ``scheme``: SchemeBundle; ``state``: a registered solver state;
+    ``r_d``, ``rdot_d``: r_d(t_k) [m] and ṙ_d(t_k) [m/s], (N+1, m); ``out``: LoopOutput of N
+    steps, written; ``work``: LoopWork (scratch); ``clock``: address of clock_gettime to time
+    each solve into out.step_ns, or 0 (untimed); ``budget_clock``, ``budget_ns``: stop
+    before the first step k (a multiple of BUDGET_EVERY) that starts ``budget_ns`` [ns] or
+    more after the loop began (CLOCK_MONOTONIC through clock_gettime at ``budget_clock``);
+    0: run every step. The clock is read every BUDGET_EVERY steps only, so an untimed loop
+    stays untimed per step. Returns the steps run: N, or the k it stopped before (records
+    past k are left as given).
     """
     deadline = 0 if budget_ns <= 0 else now_ns(budget_clock, work.timespec) + budget_ns
     n = robot.q0.shape[0]
