@@ -138,6 +138,8 @@ def solve(state, qp, U):
 
 @overload(solve, jit_options={"forceinline": True, "_nrt": False})
 def _solve_compiled(state, qp, U):
+    """The implementation of :func:`solve` for a state of a registered NamedTuple class:
+    its kernel (None for other types, which numba then reports as unsupported)."""
     if not isinstance(state, types.BaseNamedTuple):
         return None
     kernel = _KERNELS.get(state.instance_class)
